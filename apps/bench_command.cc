@@ -1,0 +1,31 @@
+// merge23d bench: benchmarks with a reference in the same run.
+#include <iostream>
+
+#include "apps/command.h"
+#include "bench/render_bench.h"
+
+namespace m23::apps {
+
+void RegisterBench(CLI::App& app, Runner* run) {
+  CLI::App* bench = app.add_subcommand("bench", "Benchmarks (each prints a ratio against a reference run)");
+  bench->require_subcommand(1);
+
+  auto render = std::make_shared<bench::RenderBenchOptions>();
+  auto resolution = std::make_shared<std::string>();
+  CLI::App* cmd = bench->add_subcommand("render", "Ray-cast renderer: rays per second on a ~100k-triangle mesh");
+  cmd->add_option("--mesh", render->mesh, "mesh (default: shared armadillo, else procedural)");
+  cmd->add_option("--resolution", *resolution, "image size WIDTHxHEIGHT (default 1024x1024)");
+  cmd->add_option("--repeats", render->repeats, "renders to time")->capture_default_str();
+  cmd->callback([run, render, resolution] {
+    *run = [render, resolution]() -> Status {
+      if (!resolution->empty() && std::sscanf(resolution->c_str(), "%dx%d", &render->width, &render->height) != 2) {
+        return InvalidInput("--resolution: expected WIDTHxHEIGHT, got '" + *resolution + "'");
+      }
+      M23_ASSIGN_OR_RETURN(const Json result, bench::RunRenderBench(*render));
+      PrintJson(result.dump());
+      return Status::Ok();
+    };
+  });
+}
+
+}  // namespace m23::apps

@@ -1,0 +1,28 @@
+// Benchmark of the ray-cast renderer: rays per second on a ~100k-triangle mesh, next to the
+// floor it is built on (Embree's rtcIntersect1 on the same rays, nothing assembled) in the same run.
+#pragma once
+
+#include <string>
+
+#include "core/json.h"
+#include "core/status.h"
+
+namespace m23::bench {
+
+struct RenderBenchOptions {
+  /// Mesh to render; empty: the armadillo from the shared data when present, else the
+  /// procedural bumpy shell (82k triangles).
+  std::string mesh;
+  int width = 1024;  ///< Image size (> 0).
+  int height = 1024;
+  int repeats = 20;  ///< Renders per pose set (>= 1).
+
+  Status Check() const;
+};
+
+/// Runs the benchmark and returns its measurements (also logged): `triangles`,
+/// `build_seconds`, `rays_per_second` (our Render, full outputs), `raw_rays_per_second` (Embree
+/// alone) and `ratio_to_raw`.
+StatusOr<Json> RunRenderBench(const RenderBenchOptions& options);
+
+}  // namespace m23::bench

@@ -1,0 +1,48 @@
+# The one place that says how a merge23d target is built.
+#
+#   m23_add_library(NAME core SRCS a.cc b.cc PUBLIC_LINK_LIBS ... PRIVATE_LINK_LIBS ...)
+#   m23_add_executable(NAME merge23d SRCS main.cc LINK_LIBS ...)
+#   m23_add_test(NAME core/status SRCS status_test.cc LINK_LIBS ... [LABELS a b] [TIMEOUT s])
+#
+# Libraries are named m23_<NAME>; their public headers are included as "<module>/<file>.h" from the
+# source root. Hardware and solver libraries go in PRIVATE_LINK_LIBS: their headers must never be
+# reachable from one of our public headers.
+
+set(M23_WARNINGS -Wall -Wextra -Wpedantic -Wno-missing-field-initializers)
+if(M23_WERROR)
+  list(APPEND M23_WARNINGS -Werror)
+endif()
+
+function(m23_add_library)
+  cmake_parse_arguments(ARG "" "NAME" "SRCS;PUBLIC_LINK_LIBS;PRIVATE_LINK_LIBS" ${ARGN})
+  add_library(m23_${ARG_NAME} STATIC ${ARG_SRCS})
+  target_include_directories(m23_${ARG_NAME} PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/include)
+  target_compile_options(m23_${ARG_NAME} PRIVATE $<$<COMPILE_LANGUAGE:CXX>:${M23_WARNINGS}>)
+  target_link_libraries(m23_${ARG_NAME} PUBLIC ${ARG_PUBLIC_LINK_LIBS} PRIVATE ${ARG_PRIVATE_LINK_LIBS})
+  add_library(m23::${ARG_NAME} ALIAS m23_${ARG_NAME})
+endfunction()
+
+function(m23_add_executable)
+  cmake_parse_arguments(ARG "" "NAME" "SRCS;LINK_LIBS" ${ARGN})
+  add_executable(${ARG_NAME} ${ARG_SRCS})
+  target_compile_options(${ARG_NAME} PRIVATE ${M23_WARNINGS})
+  target_link_libraries(${ARG_NAME} PRIVATE ${ARG_LINK_LIBS})
+endfunction()
+
+# Test names read module/what; the executable is named module_what.
+function(m23_add_test)
+  cmake_parse_arguments(ARG "" "NAME;TIMEOUT" "SRCS;LINK_LIBS;LABELS" ${ARGN})
+  string(REPLACE "/" "_" exe ${ARG_NAME})
+  add_executable(${exe} ${ARG_SRCS})
+  set_target_properties(${exe} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/tests)
+  target_compile_options(${exe} PRIVATE ${M23_WARNINGS})
+  target_link_libraries(${exe} PRIVATE ${ARG_LINK_LIBS} m23::testing GTest::gtest GTest::gtest_main)
+  add_test(NAME ${ARG_NAME} COMMAND ${exe})
+  string(REGEX MATCH "^[^/]+" module ${ARG_NAME})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 300)
+  endif()
+  set_tests_properties(${ARG_NAME} PROPERTIES
+    LABELS "${module};${ARG_LABELS}" TIMEOUT ${ARG_TIMEOUT}
+    ENVIRONMENT "M23_SHARED_DATA_DIR=${M23_SHARED_DATA_DIR};M23_TEST_TMP=${CMAKE_BINARY_DIR}/test-tmp")
+endfunction()

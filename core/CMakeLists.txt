@@ -1,0 +1,35 @@
+# core: the shared base. Open3D and Embree stay private (only .cc files include them).
+m23_add_library(NAME core
+  SRCS
+    camera.cc
+    config.cc
+    embree_util.cc
+    file_util.cc
+    geometry.cc
+    image_io.cc
+    json.cc
+    logging.cc
+    mesh.cc
+    mesh_io.cc
+    mesh_smoothing.cc
+    open3d_util.cc
+    ply.cc
+    progress.cc
+    raycaster.cc
+    shapes.cc
+    status.cc
+  PUBLIC_LINK_LIBS
+    Eigen3::Eigen
+    opencv_core
+    spdlog::spdlog
+    fmt::fmt
+    nlohmann_json::nlohmann_json
+  PRIVATE_LINK_LIBS
+    opencv_imgproc
+    opencv_imgcodecs
+    opencv_calib3d
+    tomlplusplus::tomlplusplus
+    Open3D::Open3D
+    embree
+    Threads::Threads
+)

@@ -1,0 +1,66 @@
+#include "core/embree_util.h"
+
+#include <algorithm>
+
+namespace m23::embree {
+
+RTCDevice SharedDevice() {
+  struct DeviceDeleter {
+    void operator()(RTCDeviceTy* device) const { rtcReleaseDevice(device); }
+  };
+  static std::unique_ptr<RTCDeviceTy, DeviceDeleter> device(rtcNewDevice(nullptr));
+  return device.get();
+}
+
+Hit Intersect(RTCScene scene, const Eigen::Vector3f& origin, const Eigen::Vector3f& direction) {
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  RTCRayHit ray_hit;
+  ray_hit.ray.org_x = origin.x();
+  ray_hit.ray.org_y = origin.y();
+  ray_hit.ray.org_z = origin.z();
+  ray_hit.ray.dir_x = direction.x();
+  ray_hit.ray.dir_y = direction.y();
+  ray_hit.ray.dir_z = direction.z();
+  ray_hit.ray.tnear = 0;
+  ray_hit.ray.tfar = std::numeric_limits<float>::infinity();
+  ray_hit.ray.mask = static_cast<unsigned>(-1);
+  ray_hit.ray.flags = 0;
+  ray_hit.ray.time = 0;
+  ray_hit.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  ray_hit.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(scene, &context, &ray_hit);
+  Hit hit;
+  if (ray_hit.hit.geomID == RTC_INVALID_GEOMETRY_ID) return hit;
+  hit.t = ray_hit.ray.tfar;
+  hit.primitive = ray_hit.hit.primID;
+  hit.u = ray_hit.hit.u;
+  hit.v = ray_hit.hit.v;
+  return hit;
+}
+
+ScenePtr MakeTriangleScene(const float* positions, size_t vertex_count, const uint32_t* indices, size_t face_count) {
+  RTCDevice device = SharedDevice();
+  if (!device) return nullptr;
+  ScenePtr scene(rtcNewScene(device));
+  rtcSetSceneBuildQuality(scene.get(), RTC_BUILD_QUALITY_HIGH);
+  RTCGeometry geometry = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  auto* vertex_buffer = static_cast<float*>(
+      rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), vertex_count));
+  auto* index_buffer = static_cast<uint32_t*>(
+      rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(uint32_t), face_count));
+  if (!vertex_buffer || !index_buffer) {
+    rtcReleaseGeometry(geometry);
+    return nullptr;
+  }
+  std::copy(positions, positions + 3 * vertex_count, vertex_buffer);
+  std::copy(indices, indices + 3 * face_count, index_buffer);
+  rtcCommitGeometry(geometry);
+  rtcAttachGeometry(scene.get(), geometry);
+  rtcReleaseGeometry(geometry);
+  rtcCommitScene(scene.get());
+  if (rtcGetDeviceError(device) != RTC_ERROR_NONE) return nullptr;
+  return scene;
+}
+
+}  // namespace m23::embree

@@ -1,0 +1,333 @@
+#include "core/mesh.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <list>
+#include <map>
+#include <random>
+
+namespace m23 {
+
+Status ValidateMesh(const Mesh& mesh, const std::string& context) {
+  if (mesh.vertices.empty()) return InvalidInput(context + ": the mesh has no vertices");
+  if (mesh.faces.empty()) return InvalidInput(context + ": the mesh has no faces");
+  if (!mesh.normals.empty() && mesh.normals.size() != mesh.vertices.size()) {
+    return InvalidInput(context + ": " + std::to_string(mesh.normals.size()) + " normals for " +
+                        std::to_string(mesh.vertices.size()) + " vertices");
+  }
+  if (!mesh.colors.empty() && mesh.colors.size() != mesh.vertices.size()) {
+    return InvalidInput(context + ": " + std::to_string(mesh.colors.size()) + " colours for " +
+                        std::to_string(mesh.vertices.size()) + " vertices");
+  }
+  for (size_t i = 0; i < mesh.vertices.size(); ++i) {
+    if (!mesh.vertices[i].allFinite()) {
+      return InvalidInput(context + ": vertex " + std::to_string(i) + " has a NaN or infinite coordinate");
+    }
+  }
+  for (size_t i = 0; i < mesh.normals.size(); ++i) {
+    if (!mesh.normals[i].allFinite()) {
+      return InvalidInput(context + ": the normal of vertex " + std::to_string(i) + " is NaN or infinite");
+    }
+  }
+  const int n = static_cast<int>(mesh.vertices.size());
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    for (int k = 0; k < 3; ++k) {
+      const int index = mesh.faces[f][k];
+      if (index < 0 || index >= n) {
+        return InvalidInput(context + ": face " + std::to_string(f) + " refers to vertex " + std::to_string(index) +
+                            " but there are " + std::to_string(n) + " vertices");
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+std::vector<Eigen::Vector3d> FaceNormals(const Mesh& mesh) {
+  std::vector<Eigen::Vector3d> normals(mesh.faces.size());
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    const auto& face = mesh.faces[f];
+    const Eigen::Vector3d n =
+        (mesh.vertices[face[1]] - mesh.vertices[face[0]]).cross(mesh.vertices[face[2]] - mesh.vertices[face[0]]);
+    const double len = n.norm();
+    normals[f] = len > 0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::Zero();
+  }
+  return normals;
+}
+
+std::vector<double> FaceAreas(const Mesh& mesh) {
+  std::vector<double> areas(mesh.faces.size());
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    const auto& face = mesh.faces[f];
+    areas[f] =
+        0.5 *
+        (mesh.vertices[face[1]] - mesh.vertices[face[0]]).cross(mesh.vertices[face[2]] - mesh.vertices[face[0]]).norm();
+  }
+  return areas;
+}
+
+double SurfaceArea(const Mesh& mesh) {
+  double total = 0;
+  for (double a : FaceAreas(mesh)) total += a;
+  return total;
+}
+
+void ComputeVertexNormals(Mesh* mesh) {
+  std::vector<Eigen::Vector3d> sum(mesh->vertices.size(), Eigen::Vector3d::Zero());
+  const std::vector<Eigen::Vector3d> face_normals = FaceNormals(*mesh);
+  for (size_t f = 0; f < mesh->faces.size(); ++f) {
+    const auto& face = mesh->faces[f];
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3d a = mesh->vertices[face[(k + 1) % 3]] - mesh->vertices[face[k]];
+      const Eigen::Vector3d b = mesh->vertices[face[(k + 2) % 3]] - mesh->vertices[face[k]];
+      const double angle = std::atan2(a.cross(b).norm(), a.dot(b));
+      sum[face[k]] += angle * face_normals[f];
+    }
+  }
+  mesh->normals.resize(mesh->vertices.size());
+  for (size_t i = 0; i < sum.size(); ++i) {
+    const double len = sum[i].norm();
+    mesh->normals[i] = len > 0 ? Eigen::Vector3d(sum[i] / len) : Eigen::Vector3d::UnitZ();
+  }
+}
+
+std::vector<std::pair<int, int>> UniqueEdges(const Mesh& mesh) {
+  std::vector<std::pair<int, int>> edges;
+  edges.reserve(mesh.faces.size() * 3);
+  for (const auto& face : mesh.faces) {
+    for (int k = 0; k < 3; ++k) {
+      const int a = face[k], b = face[(k + 1) % 3];
+      edges.emplace_back(std::min(a, b), std::max(a, b));
+    }
+  }
+  std::sort(edges.begin(), edges.end());
+  edges.erase(std::unique(edges.begin(), edges.end()), edges.end());
+  return edges;
+}
+
+double MeanEdgeLength(const Mesh& mesh) {
+  const auto edges = UniqueEdges(mesh);
+  if (edges.empty()) return 0;
+  double total = 0;
+  for (const auto& [a, b] : edges) total += (mesh.vertices[a] - mesh.vertices[b]).norm();
+  return total / static_cast<double>(edges.size());
+}
+
+std::vector<std::vector<int>> VertexNeighbors(const Mesh& mesh) {
+  std::vector<std::vector<int>> neighbors(mesh.vertices.size());
+  for (const auto& [a, b] : UniqueEdges(mesh)) {
+    neighbors[a].push_back(b);
+    neighbors[b].push_back(a);
+  }
+  return neighbors;
+}
+
+std::vector<std::vector<int>> VertexFaces(const Mesh& mesh) {
+  std::vector<std::vector<int>> result(mesh.vertices.size());
+  for (size_t f = 0; f < mesh.faces.size(); ++f)
+    for (int k = 0; k < 3; ++k) result[mesh.faces[f][k]].push_back(static_cast<int>(f));
+  return result;
+}
+
+int RemoveDegenerateFaces(Mesh* mesh, double min_area) {
+  const std::vector<double> areas = FaceAreas(*mesh);
+  size_t kept = 0;
+  for (size_t f = 0; f < mesh->faces.size(); ++f) {
+    const auto& face = mesh->faces[f];
+    const bool repeated = face[0] == face[1] || face[1] == face[2] || face[0] == face[2];
+    if (!repeated && areas[f] > min_area) mesh->faces[kept++] = face;
+  }
+  const int removed = static_cast<int>(mesh->faces.size() - kept);
+  mesh->faces.resize(kept);
+  return removed;
+}
+
+int RemoveUnusedVertices(Mesh* mesh) {
+  std::vector<int> remap(mesh->vertices.size(), -1);
+  for (const auto& face : mesh->faces)
+    for (int k = 0; k < 3; ++k) remap[face[k]] = 0;
+  int next = 0;
+  for (size_t i = 0; i < remap.size(); ++i) {
+    if (remap[i] < 0) continue;
+    remap[i] = next;
+    mesh->vertices[next] = mesh->vertices[i];
+    if (!mesh->normals.empty()) mesh->normals[next] = mesh->normals[i];
+    if (!mesh->colors.empty()) mesh->colors[next] = mesh->colors[i];
+    ++next;
+  }
+  const int removed = static_cast<int>(mesh->vertices.size()) - next;
+  mesh->vertices.resize(next);
+  if (!mesh->normals.empty()) mesh->normals.resize(next);
+  if (!mesh->colors.empty()) mesh->colors.resize(next);
+  for (auto& face : mesh->faces)
+    for (int k = 0; k < 3; ++k) face[k] = remap[face[k]];
+  return removed;
+}
+
+int CountBoundaryEdges(const Mesh& mesh) {
+  std::map<std::pair<int, int>, int> uses;
+  for (const auto& face : mesh.faces) {
+    for (int k = 0; k < 3; ++k) {
+      const int a = face[k], b = face[(k + 1) % 3];
+      ++uses[{std::min(a, b), std::max(a, b)}];
+    }
+  }
+  int boundary = 0;
+  for (const auto& [edge, count] : uses) boundary += count == 1;
+  return boundary;
+}
+
+namespace {
+
+// The smallest sphere through all of `support` (1 to 4 points), with the points on its surface.
+Sphere SphereThrough(const std::vector<Eigen::Vector3d>& support) {
+  Sphere s;
+  if (support.empty()) return s;
+  const Eigen::Vector3d& p0 = support[0];
+  const int k = static_cast<int>(support.size()) - 1;
+  if (k == 0) {
+    s.center = p0;
+    return s;
+  }
+  // Centre c = p0 + sum_j lambda_j v_j in the affine hull, equidistant from all points:
+  // 2 v_i . (c - p0) = |v_i|^2.
+  Eigen::MatrixXd gram(k, k);
+  Eigen::VectorXd rhs(k);
+  for (int i = 0; i < k; ++i) {
+    const Eigen::Vector3d vi = support[i + 1] - p0;
+    rhs(i) = vi.squaredNorm();
+    for (int j = 0; j < k; ++j) gram(i, j) = 2 * vi.dot(support[j + 1] - p0);
+  }
+  const Eigen::VectorXd lambda = gram.fullPivLu().solve(rhs);
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero();
+  for (int i = 0; i < k; ++i) offset += lambda(i) * (support[i + 1] - p0);
+  s.center = p0 + offset;
+  s.radius = offset.norm();
+  for (const auto& p : support) s.radius = std::max(s.radius, (p - s.center).norm());
+  return s;
+}
+
+bool Contains(const Sphere& s, const Eigen::Vector3d& p) {
+  return (p - s.center).norm() <= s.radius * (1 + 1e-12) + 1e-300;
+}
+
+// Gärtner's move-to-front variant of Welzl's algorithm: recursion depth is bounded by the support
+// size (at most 4), so it handles millions of points.
+Sphere MoveToFront(std::list<Eigen::Vector3d>& points, std::list<Eigen::Vector3d>::iterator end,
+                   std::vector<Eigen::Vector3d>& support) {
+  Sphere ball = SphereThrough(support);
+  if (support.size() == 4) return ball;
+  for (auto it = points.begin(); it != end;) {
+    auto next = std::next(it);
+    if (!Contains(ball, *it)) {
+      support.push_back(*it);
+      ball = MoveToFront(points, it, support);
+      support.pop_back();
+      points.splice(points.begin(), points, it);
+    }
+    it = next;
+  }
+  return ball;
+}
+
+}  // namespace
+
+Sphere BoundingSphere(const std::vector<Eigen::Vector3d>& input) {
+  if (input.empty()) return {};
+  std::vector<Eigen::Vector3d> shuffled = input;
+  std::mt19937_64 rng(12345);  // fixed: the result must not depend on a run
+  std::shuffle(shuffled.begin(), shuffled.end(), rng);
+  std::list<Eigen::Vector3d> points(shuffled.begin(), shuffled.end());
+  std::vector<Eigen::Vector3d> support;
+  // Seed with the support of the first pass; repeat until every point is inside (one or two
+  // passes in practice; the loop guards against round-off).
+  Sphere ball;
+  for (int pass = 0; pass < 4; ++pass) {
+    ball = MoveToFront(points, points.end(), support);
+    bool all_inside = true;
+    for (const auto& p : input) {
+      if ((p - ball.center).norm() > ball.radius * (1 + 1e-9)) {
+        all_inside = false;
+        break;
+      }
+    }
+    if (all_inside) break;
+  }
+  return ball;
+}
+
+void BoundingBox(const Mesh& mesh, Eigen::Vector3d* min_corner, Eigen::Vector3d* max_corner) {
+  *min_corner = Eigen::Vector3d::Constant(std::numeric_limits<double>::infinity());
+  *max_corner = -*min_corner;
+  for (const auto& v : mesh.vertices) {
+    *min_corner = min_corner->cwiseMin(v);
+    *max_corner = max_corner->cwiseMax(v);
+  }
+}
+
+SurfaceSamples SampleSurface(const Mesh& mesh, int count, uint64_t seed) {
+  SurfaceSamples samples;
+  const std::vector<double> areas = FaceAreas(mesh);
+  std::vector<double> cumulative(areas.size());
+  double total = 0;
+  for (size_t f = 0; f < areas.size(); ++f) cumulative[f] = (total += areas[f]);
+  if (total <= 0 || count <= 0) return samples;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  samples.points.reserve(count);
+  samples.face.reserve(count);
+  samples.barycentric.reserve(count);
+  for (int i = 0; i < count; ++i) {
+    const double target = uniform(rng) * total;
+    const int f = static_cast<int>(std::min<size_t>(
+        std::lower_bound(cumulative.begin(), cumulative.end(), target) - cumulative.begin(), areas.size() - 1));
+    // Uniform point in a triangle: (1 - sqrt(r1)) a + sqrt(r1)(1 - r2) b + sqrt(r1) r2 c.
+    const double r1 = std::sqrt(uniform(rng)), r2 = uniform(rng);
+    const Eigen::Vector2d bary(r1 * (1 - r2), r1 * r2);
+    const auto& face = mesh.faces[f];
+    samples.points.push_back((1 - bary.x() - bary.y()) * mesh.vertices[face[0]] + bary.x() * mesh.vertices[face[1]] +
+                             bary.y() * mesh.vertices[face[2]]);
+    samples.face.push_back(f);
+    samples.barycentric.push_back(bary);
+  }
+  return samples;
+}
+
+Eigen::Vector3d SurfaceNormalAt(const Mesh& mesh, int face_index, const Eigen::Vector2d& bary) {
+  const auto& face = mesh.faces[face_index];
+  if (mesh.has_normals()) {
+    const Eigen::Vector3d n = (1 - bary.x() - bary.y()) * mesh.normals[face[0]] + bary.x() * mesh.normals[face[1]] +
+                              bary.y() * mesh.normals[face[2]];
+    if (n.norm() > 0) return n.normalized();
+  }
+  const Eigen::Vector3d n =
+      (mesh.vertices[face[1]] - mesh.vertices[face[0]]).cross(mesh.vertices[face[2]] - mesh.vertices[face[0]]);
+  return n.norm() > 0 ? Eigen::Vector3d(n.normalized()) : Eigen::Vector3d::Zero();
+}
+
+Mesh SubdivideMidpoint(const Mesh& mesh) {
+  Mesh out;
+  out.vertices = mesh.vertices;
+  std::map<std::pair<int, int>, int> midpoint;
+  auto mid = [&](int a, int b) {
+    const auto key = std::make_pair(std::min(a, b), std::max(a, b));
+    auto it = midpoint.find(key);
+    if (it != midpoint.end()) return it->second;
+    const int index = static_cast<int>(out.vertices.size());
+    out.vertices.push_back(0.5 * (mesh.vertices[a] + mesh.vertices[b]));
+    midpoint.emplace(key, index);
+    return index;
+  };
+  out.faces.reserve(mesh.faces.size() * 4);
+  for (const auto& f : mesh.faces) {
+    const int ab = mid(f[0], f[1]), bc = mid(f[1], f[2]), ca = mid(f[2], f[0]);
+    out.faces.emplace_back(f[0], ab, ca);
+    out.faces.emplace_back(ab, f[1], bc);
+    out.faces.emplace_back(ca, bc, f[2]);
+    out.faces.emplace_back(ab, bc, ca);
+  }
+  if (mesh.has_normals()) ComputeVertexNormals(&out);
+  return out;
+}
+
+}  // namespace m23

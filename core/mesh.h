@@ -1,0 +1,87 @@
+// The one triangle-mesh type of merge23d, and the geometry computed from it.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/status.h"
+
+namespace m23 {
+
+/// An indexed triangle mesh. Faces are counter-clockwise seen from outside (their normals point
+/// out). `normals` and `colors` are either empty or hold one entry per vertex.
+struct Mesh {
+  std::vector<Eigen::Vector3d> vertices;
+  std::vector<Eigen::Vector3i> faces;
+  std::vector<Eigen::Vector3d> normals;  ///< Unit per-vertex normals, or empty.
+  std::vector<Eigen::Vector3f> colors;   ///< Per-vertex RGB in [0, 1], or empty.
+
+  bool empty() const { return vertices.empty() || faces.empty(); }
+  bool has_normals() const { return !normals.empty(); }
+};
+
+/// Checks sizes, indices and finiteness: empty mesh, normals or colours of the wrong count,
+/// a face index out of range, a NaN or infinite coordinate. `context` (a file name) leads the
+/// message, e.g. "bunny.ply: face 12 refers to vertex 40000 but there are 35947 vertices".
+Status ValidateMesh(const Mesh& mesh, const std::string& context);
+
+/// Unit normal of each face (zero for a degenerate face).
+std::vector<Eigen::Vector3d> FaceNormals(const Mesh& mesh);
+/// Area of each face.
+std::vector<double> FaceAreas(const Mesh& mesh);
+double SurfaceArea(const Mesh& mesh);
+
+/// Sets per-vertex normals to the angle-weighted mean of the incident face normals.
+void ComputeVertexNormals(Mesh* mesh);
+
+/// Mean length of the mesh's edges (each undirected edge counted once).
+double MeanEdgeLength(const Mesh& mesh);
+
+/// Undirected edges, each once, as (smaller index, larger index), sorted.
+std::vector<std::pair<int, int>> UniqueEdges(const Mesh& mesh);
+
+/// For every vertex, the indices of its neighbours along edges.
+std::vector<std::vector<int>> VertexNeighbors(const Mesh& mesh);
+
+/// For every vertex, the faces around it.
+std::vector<std::vector<int>> VertexFaces(const Mesh& mesh);
+
+/// Removes faces whose area is below `min_area` (or that repeat a vertex). Returns how many.
+/// Query structures need this: Open3D 0.16 aborts on zero-area triangles.
+int RemoveDegenerateFaces(Mesh* mesh, double min_area = 0.0);
+
+/// Removes vertices no face uses, renumbering faces. Returns how many were removed.
+int RemoveUnusedVertices(Mesh* mesh);
+
+/// Number of edges used by only one face (0 for a closed mesh).
+int CountBoundaryEdges(const Mesh& mesh);
+
+/// Smallest sphere enclosing every vertex (Welzl's algorithm), as the paper's error unit.
+struct Sphere {
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();
+  double radius = 0;
+};
+Sphere BoundingSphere(const std::vector<Eigen::Vector3d>& points);
+
+/// Axis-aligned bounds of the vertices.
+void BoundingBox(const Mesh& mesh, Eigen::Vector3d* min_corner, Eigen::Vector3d* max_corner);
+
+/// Points sampled uniformly by area on the surface; `face` and `barycentric` (weights of the
+/// face's 2nd and 3rd vertices) say where each came from. Deterministic for a given seed.
+struct SurfaceSamples {
+  std::vector<Eigen::Vector3d> points;
+  std::vector<int> face;
+  std::vector<Eigen::Vector2d> barycentric;
+};
+SurfaceSamples SampleSurface(const Mesh& mesh, int count, uint64_t seed);
+
+/// Normal of the surface at a barycentric point: the interpolated vertex normal when the mesh
+/// has normals, the face normal otherwise.
+Eigen::Vector3d SurfaceNormalAt(const Mesh& mesh, int face, const Eigen::Vector2d& barycentric);
+
+/// Loop-style midpoint subdivision (each triangle into four), no smoothing: keeps the shape.
+Mesh SubdivideMidpoint(const Mesh& mesh);
+
+}  // namespace m23

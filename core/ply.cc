@@ -1,0 +1,285 @@
+#include "core/ply.h"
+
+#include <bit>
+#include <cstring>
+#include <fstream>
+#include <functional>
+#include <sstream>
+
+namespace m23::ply {
+namespace {
+
+bool ParseType(const std::string& name, Type* type) {
+  static const std::pair<const char*, Type> kNames[] = {
+      {"char", Type::kInt8},     {"int8", Type::kInt8},       {"uchar", Type::kUInt8},    {"uint8", Type::kUInt8},
+      {"short", Type::kInt16},   {"int16", Type::kInt16},     {"ushort", Type::kUInt16},  {"uint16", Type::kUInt16},
+      {"int", Type::kInt32},     {"int32", Type::kInt32},     {"uint", Type::kUInt32},    {"uint32", Type::kUInt32},
+      {"float", Type::kFloat32}, {"float32", Type::kFloat32}, {"double", Type::kFloat64}, {"float64", Type::kFloat64}};
+  for (const auto& [n, t] : kNames) {
+    if (name == n) {
+      *type = t;
+      return true;
+    }
+  }
+  return false;
+}
+
+int TypeSize(Type type) {
+  switch (type) {
+    case Type::kInt8:
+    case Type::kUInt8: return 1;
+    case Type::kInt16:
+    case Type::kUInt16: return 2;
+    case Type::kInt32:
+    case Type::kUInt32:
+    case Type::kFloat32: return 4;
+    case Type::kFloat64: return 8;
+  }
+  return 0;
+}
+
+bool IsInteger(Type type) {
+  return type != Type::kFloat32 && type != Type::kFloat64;
+}
+
+// Reads values of one element entry after another, in the file's format.
+class BodyReader {
+ public:
+  BodyReader(std::istream& in, Format format) : in_(in), format_(format) {}
+
+  // Reads one scalar of `type` as a double; false at end of file or on a malformed token.
+  bool Read(Type type, double* value) {
+    if (format_ == Format::kAscii) {
+      std::string token;
+      if (!(in_ >> token)) return false;
+      char* end = nullptr;
+      *value = std::strtod(token.c_str(), &end);
+      return end && *end == '\0';
+    }
+    unsigned char bytes[8];
+    const int size = TypeSize(type);
+    if (!in_.read(reinterpret_cast<char*>(bytes), size)) return false;
+    const bool file_little = format_ == Format::kBinaryLittleEndian;
+    if (file_little != (std::endian::native == std::endian::little)) std::reverse(bytes, bytes + size);
+    switch (type) {
+      case Type::kInt8: *value = static_cast<int8_t>(bytes[0]); break;
+      case Type::kUInt8: *value = bytes[0]; break;
+      case Type::kInt16: {
+        int16_t v;
+        std::memcpy(&v, bytes, 2);
+        *value = v;
+        break;
+      }
+      case Type::kUInt16: {
+        uint16_t v;
+        std::memcpy(&v, bytes, 2);
+        *value = v;
+        break;
+      }
+      case Type::kInt32: {
+        int32_t v;
+        std::memcpy(&v, bytes, 4);
+        *value = v;
+        break;
+      }
+      case Type::kUInt32: {
+        uint32_t v;
+        std::memcpy(&v, bytes, 4);
+        *value = v;
+        break;
+      }
+      case Type::kFloat32: {
+        float v;
+        std::memcpy(&v, bytes, 4);
+        *value = v;
+        break;
+      }
+      case Type::kFloat64: {
+        std::memcpy(value, bytes, 8);
+        break;
+      }
+    }
+    return true;
+  }
+
+ private:
+  std::istream& in_;
+  Format format_;
+};
+
+// Calls `on_list(values)` for property `list_name` of element `element_name` (when given) and
+// checks the structure of every entry of every element.
+Status WalkBody(const std::filesystem::path& path, const Header& header, const std::string& element_name,
+                const std::string& list_name, const std::function<Status(const std::vector<double>&)>& on_list) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return IoError(path.string() + ": cannot open for reading");
+  in.seekg(header.body_offset);
+  BodyReader reader(in, header.format);
+  std::vector<double> items;
+  for (const Element& element : header.elements) {
+    const bool wanted_element = element.name == element_name;
+    for (int64_t entry = 0; entry < element.count; ++entry) {
+      for (const Property& property : element.properties) {
+        auto where = [&] {
+          return path.string() + ": element '" + element.name + "' entry " + std::to_string(entry) + " of " +
+                 std::to_string(element.count) + ", property '" + property.name + "'";
+        };
+        double value = 0;
+        if (!property.is_list) {
+          if (!reader.Read(property.type, &value)) return InvalidInput(where() + ": file truncated or value malformed");
+          continue;
+        }
+        if (!reader.Read(property.count_type, &value)) {
+          return InvalidInput(where() + ": file truncated or list count malformed");
+        }
+        if (value < 0 || value != static_cast<int64_t>(value)) {
+          return InvalidInput(where() + ": list count " + std::to_string(value) + " is not a non-negative integer");
+        }
+        const auto n = static_cast<int64_t>(value);
+        const bool wanted = wanted_element && property.name == list_name;
+        if (wanted) items.resize(n);
+        for (int64_t i = 0; i < n; ++i) {
+          if (!reader.Read(property.type, &value)) {
+            return InvalidInput(where() + ": file truncated inside a list (item " + std::to_string(i) + " of " +
+                                std::to_string(n) + ")");
+          }
+          if (wanted) items[i] = value;
+        }
+        if (wanted) M23_RETURN_IF_ERROR(on_list(items));
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
+const Element* Header::Find(const std::string& name) const {
+  for (const auto& element : elements)
+    if (element.name == name) return &element;
+  return nullptr;
+}
+
+StatusOr<Header> ReadHeader(const std::filesystem::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return NotFound(path.string() + ": cannot open for reading");
+  Header header;
+  std::string line;
+  int line_number = 0;
+  bool seen_format = false;
+  auto error = [&](const std::string& what) {
+    return InvalidInput(path.string() + ": PLY header line " + std::to_string(line_number) + ": " + what);
+  };
+  while (true) {
+    if (!std::getline(in, line)) return error("file ends before 'end_header'");
+    ++line_number;
+    if (!line.empty() && line.back() == '\r') line.pop_back();
+    if (line_number == 1) {
+      if (line != "ply") return InvalidInput(path.string() + ": not a PLY file (it does not start with 'ply')");
+      continue;
+    }
+    std::istringstream words(line);
+    std::string keyword;
+    words >> keyword;
+    if (keyword.empty() || keyword == "comment" || keyword == "obj_info") continue;
+    if (keyword == "end_header") break;
+    if (keyword == "format") {
+      std::string format, version;
+      words >> format >> version;
+      if (format == "ascii")
+        header.format = Format::kAscii;
+      else if (format == "binary_little_endian")
+        header.format = Format::kBinaryLittleEndian;
+      else if (format == "binary_big_endian")
+        header.format = Format::kBinaryBigEndian;
+      else
+        return error("unknown format '" + format + "' (expected ascii, binary_little_endian or binary_big_endian)");
+      seen_format = true;
+    } else if (keyword == "element") {
+      Element element;
+      std::string count;
+      if (!(words >> element.name >> count)) return error("'element' needs a name and a count");
+      char* end = nullptr;
+      element.count = std::strtoll(count.c_str(), &end, 10);
+      if (!end || *end != '\0' || element.count < 0)
+        return error("element count '" + count + "' is not a non-negative integer");
+      header.elements.push_back(element);
+    } else if (keyword == "property") {
+      if (header.elements.empty()) return error("'property' before any 'element'");
+      Property property;
+      std::string type;
+      words >> type;
+      if (type == "list") {
+        std::string count_type, item_type;
+        words >> count_type >> item_type >> property.name;
+        property.is_list = true;
+        if (!ParseType(count_type, &property.count_type) || !IsInteger(property.count_type)) {
+          return error("list count type '" + count_type + "' is not an integer type");
+        }
+        if (!ParseType(item_type, &property.type)) return error("unknown list item type '" + item_type + "'");
+      } else {
+        words >> property.name;
+        if (!ParseType(type, &property.type)) return error("unknown property type '" + type + "'");
+      }
+      if (property.name.empty()) return error("property without a name");
+      header.elements.back().properties.push_back(property);
+    } else {
+      return error("unknown keyword '" + keyword + "'");
+    }
+  }
+  if (!seen_format) return InvalidInput(path.string() + ": PLY header has no 'format' line");
+  header.body_offset = static_cast<int64_t>(in.tellg());
+  return header;
+}
+
+Status CheckBody(const std::filesystem::path& path, const Header& header) {
+  return WalkBody(path, header, "", "", nullptr);
+}
+
+std::vector<Eigen::Vector3i> TrianglesFromStrips(const std::vector<int64_t>& strip) {
+  std::vector<Eigen::Vector3i> triangles;
+  size_t start = 0;
+  while (start < strip.size()) {
+    size_t end = start;
+    while (end < strip.size() && strip[end] >= 0) ++end;
+    for (size_t i = start; i + 2 < end; ++i) {
+      const int a = static_cast<int>(strip[i]), b = static_cast<int>(strip[i + 1]), c = static_cast<int>(strip[i + 2]);
+      if (a == b || b == c || a == c) continue;  // joins strips; parity still advances
+      if ((i - start) % 2 == 0)
+        triangles.emplace_back(a, b, c);
+      else
+        triangles.emplace_back(b, a, c);
+    }
+    start = end + 1;
+  }
+  return triangles;
+}
+
+StatusOr<std::vector<Eigen::Vector3i>> ReadTristrips(const std::filesystem::path& path, const Header& header) {
+  const Element* strips = header.Find("tristrips");
+  if (!strips) return InvalidInput(path.string() + ": no 'tristrips' element");
+  const Property* list = nullptr;
+  for (const auto& p : strips->properties)
+    if (p.is_list && (p.name == "vertex_indices" || p.name == "vertex_index")) list = &p;
+  if (!list) return InvalidInput(path.string() + ": element 'tristrips' has no 'vertex_indices' list");
+  if (!IsInteger(list->type)) return InvalidInput(path.string() + ": tristrips indices must be of an integer type");
+  std::vector<Eigen::Vector3i> triangles;
+  int64_t strip_entry = 0;
+  M23_RETURN_IF_ERROR(WalkBody(path, header, "tristrips", list->name, [&](const std::vector<double>& values) -> Status {
+    std::vector<int64_t> indices(values.size());
+    for (size_t i = 0; i < values.size(); ++i) {
+      indices[i] = static_cast<int64_t>(values[i]);
+      if (indices[i] < -1) {
+        return InvalidInput(path.string() + ": tristrips entry " + std::to_string(strip_entry) + " holds index " +
+                            std::to_string(indices[i]) + " (only -1 may be negative: it restarts a strip)");
+      }
+    }
+    const auto more = TrianglesFromStrips(indices);
+    triangles.insert(triangles.end(), more.begin(), more.end());
+    ++strip_entry;
+    return Status::Ok();
+  }));
+  return triangles;
+}
+
+}  // namespace m23::ply

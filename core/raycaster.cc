@@ -1,0 +1,167 @@
+#include "core/raycaster.h"
+
+#include <open3d/core/Tensor.h>
+#include <open3d/t/geometry/RaycastingScene.h>
+
+#include <cmath>
+#include <limits>
+#include <opencv2/core/utility.hpp>
+
+#include "core/embree_util.h"
+#include "core/logging.h"
+#include "core/open3d_util.h"
+
+namespace m23 {
+
+namespace o3c = open3d::core;
+
+struct RayCaster::Impl {
+  embree::ScenePtr scene;
+  std::vector<float> positions;  // float32 copies shared by both structures
+  std::vector<uint32_t> indices;
+  std::unique_ptr<open3d::t::geometry::RaycastingScene> closest;  // built on first use
+};
+
+RayCaster::~RayCaster() = default;
+
+StatusOr<std::unique_ptr<RayCaster>> RayCaster::Create(const Mesh& mesh) {
+  M23_RETURN_IF_ERROR(ValidateMesh(mesh, "ray caster"));
+  std::unique_ptr<RayCaster> caster(new RayCaster);
+  caster->mesh_ = mesh;
+  if (!caster->mesh_.has_normals()) ComputeVertexNormals(&caster->mesh_);
+  caster->face_normals_ = FaceNormals(caster->mesh_);
+  caster->impl_ = std::make_unique<Impl>();
+  Impl& impl = *caster->impl_;
+
+  // Triangles of zero area in float32 are left out: Open3D 0.16 aborts on them.
+  impl.positions.reserve(mesh.vertices.size() * 3);
+  for (const auto& v : mesh.vertices)
+    for (int k = 0; k < 3; ++k) impl.positions.push_back(static_cast<float>(v[k]));
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    const auto& face = mesh.faces[f];
+    const Eigen::Vector3f a = mesh.vertices[face[0]].cast<float>(), b = mesh.vertices[face[1]].cast<float>(),
+                          c = mesh.vertices[face[2]].cast<float>();
+    if ((b - a).cross(c - a).norm() <= 0) continue;
+    for (int k = 0; k < 3; ++k) impl.indices.push_back(static_cast<uint32_t>(face[k]));
+    caster->face_of_primitive_.push_back(static_cast<int>(f));
+  }
+  if (caster->face_of_primitive_.empty()) return InvalidInput("ray caster: every triangle of the mesh is degenerate");
+
+  const size_t nv = mesh.vertices.size(), nf = caster->face_of_primitive_.size();
+  impl.scene = embree::MakeTriangleScene(impl.positions.data(), nv, impl.indices.data(), nf);
+  if (!impl.scene) return Failed("ray caster: Embree could not build a scene of " + std::to_string(nf) + " triangles");
+  GetLogger("core")->debug("ray caster: {} triangles ({} degenerate left out)", nf, mesh.faces.size() - nf);
+  return caster;
+}
+
+std::shared_ptr<const std::vector<Eigen::Vector3d>> RayCaster::PixelRaysFor(const CameraIntrinsics& k) const {
+  std::lock_guard lock(rays_mutex_);
+  const auto& c = rays_intrinsics_;
+  if (!rays_ || c.width != k.width || c.height != k.height || c.fx != k.fx || c.fy != k.fy || c.cx != k.cx ||
+      c.cy != k.cy || c.distortion != k.distortion) {
+    rays_ = std::make_shared<const std::vector<Eigen::Vector3d>>(k.PixelRays());
+    rays_intrinsics_ = k;
+  }
+  return rays_;
+}
+
+std::vector<float> RayCaster::CastRays(const std::vector<Eigen::Vector3d>& origins,
+                                       const std::vector<Eigen::Vector3d>& directions,
+                                       std::vector<int>* triangles) const {
+  M23_CHECK(origins.size() == directions.size());
+  const int n = static_cast<int>(origins.size());
+  std::vector<float> t(n);
+  if (triangles) triangles->assign(n, -1);
+  cv::parallel_for_(cv::Range(0, n), [&](const cv::Range& range) {
+    for (int i = range.start; i < range.end; ++i) {
+      const embree::Hit hit =
+          embree::Intersect(impl_->scene.get(), origins[i].cast<float>(), directions[i].cast<float>());
+      t[i] = hit.t;
+      if (triangles && std::isfinite(hit.t)) (*triangles)[i] = face_of_primitive_[hit.primitive];
+    }
+  });
+  return t;
+}
+
+RenderedView RayCaster::Render(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const {
+  const auto pixel_rays = PixelRaysFor(intrinsics);
+  const int width = intrinsics.width, height = intrinsics.height;
+  const Rigid3d world_from_cam = cam_from_world.Inverse();
+  const Eigen::Matrix3f world_from_cam_rotation = world_from_cam.RotationMatrix().cast<float>();
+  const Eigen::Vector3f center = world_from_cam.translation.cast<float>();
+  const Eigen::Matrix3d cam_from_world_rotation = cam_from_world.RotationMatrix();
+
+  RenderedView view;
+  view.depth = cv::Mat(height, width, CV_32F, cv::Scalar(std::numeric_limits<float>::quiet_NaN()));
+  view.normals = cv::Mat(height, width, CV_32FC3, cv::Scalar::all(0));
+  view.geometric_normals = cv::Mat(height, width, CV_32FC3, cv::Scalar::all(0));
+  view.triangle_id = cv::Mat(height, width, CV_32S, cv::Scalar(-1));
+  view.barycentric = cv::Mat(height, width, CV_32FC2, cv::Scalar::all(0));
+  view.mask = cv::Mat(height, width, CV_8U, cv::Scalar(0));
+  cv::parallel_for_(cv::Range(0, height), [&](const cv::Range& rows) {
+    for (int y = rows.start; y < rows.end; ++y) {
+      for (int x = 0; x < width; ++x) {
+        // Directions keep z = 1 in the camera frame, so the hit distance t is the depth z.
+        const Eigen::Vector3f direction =
+            world_from_cam_rotation * (*pixel_rays)[static_cast<size_t>(y) * width + x].cast<float>();
+        const embree::Hit hit = embree::Intersect(impl_->scene.get(), center, direction);
+        if (!std::isfinite(hit.t)) continue;
+        const int face_index = face_of_primitive_[hit.primitive];
+        const auto& face = mesh_.faces[face_index];
+        const double u = hit.u, v = hit.v;
+        const Eigen::Vector3d interpolated =
+            ((1 - u - v) * mesh_.normals[face[0]] + u * mesh_.normals[face[1]] + v * mesh_.normals[face[2]])
+                .normalized();
+        const Eigen::Vector3d n_cam = cam_from_world_rotation * interpolated;
+        const Eigen::Vector3d g_cam = cam_from_world_rotation * face_normals_[face_index];
+        view.depth.at<float>(y, x) = hit.t;
+        view.normals.at<cv::Vec3f>(y, x) = cv::Vec3f(n_cam.x(), n_cam.y(), n_cam.z());
+        view.geometric_normals.at<cv::Vec3f>(y, x) = cv::Vec3f(g_cam.x(), g_cam.y(), g_cam.z());
+        view.triangle_id.at<int>(y, x) = face_index;
+        view.barycentric.at<cv::Vec2f>(y, x) = cv::Vec2f(hit.u, hit.v);
+        view.mask.at<uint8_t>(y, x) = 255;
+      }
+    }
+  });
+  return view;
+}
+
+std::vector<ClosestPoint> RayCaster::ClosestPoints(const std::vector<Eigen::Vector3d>& queries) const {
+  std::call_once(closest_once_, [this] {
+    InitOpen3dLogging();
+    const int64_t nv = static_cast<int64_t>(mesh_.vertices.size());
+    const int64_t nf = static_cast<int64_t>(face_of_primitive_.size());
+    impl_->closest = std::make_unique<open3d::t::geometry::RaycastingScene>();
+    impl_->closest->AddTriangles(o3c::Tensor(impl_->positions, {nv, 3}, o3c::Float32),
+                                 o3c::Tensor(impl_->indices, {nf, 3}, o3c::UInt32));
+  });
+  const int64_t n = static_cast<int64_t>(queries.size());
+  std::vector<ClosestPoint> out(n);
+  if (n == 0) return out;
+  std::vector<float> q(static_cast<size_t>(n) * 3);
+  for (int64_t i = 0; i < n; ++i)
+    for (int k = 0; k < 3; ++k) q[i * 3 + k] = static_cast<float>(queries[i][k]);
+  auto result = impl_->closest->ComputeClosestPoints(o3c::Tensor(q, {n, 3}, o3c::Float32));
+  const float* points = result["points"].GetDataPtr<float>();
+  const uint32_t* ids = result["primitive_ids"].GetDataPtr<uint32_t>();
+  for (int64_t i = 0; i < n; ++i) {
+    ClosestPoint& c = out[i];
+    c.triangle = face_of_primitive_[ids[i]];
+    // Re-express the point on its face in double: float32 positions would limit the accuracy of
+    // small distances. Barycentrics of the float point, clamped to the face, then the point again.
+    const auto& face = mesh_.faces[c.triangle];
+    const Eigen::Vector3d a = mesh_.vertices[face[0]], b = mesh_.vertices[face[1]], cc = mesh_.vertices[face[2]];
+    const Eigen::Vector3d p(points[i * 3], points[i * 3 + 1], points[i * 3 + 2]);
+    const Eigen::Vector3d e1 = b - a, e2 = cc - a, w = p - a;
+    const double d11 = e1.dot(e1), d12 = e1.dot(e2), d22 = e2.dot(e2), w1 = w.dot(e1), w2 = w.dot(e2);
+    const double det = d11 * d22 - d12 * d12;
+    double u = det > 0 ? (d22 * w1 - d12 * w2) / det : 0, v = det > 0 ? (d11 * w2 - d12 * w1) / det : 0;
+    u = std::clamp(u, 0.0, 1.0);
+    v = std::clamp(v, 0.0, 1.0 - u);
+    c.barycentric = {u, v};
+    c.point = a + u * e1 + v * e2;
+  }
+  return out;
+}
+
+}  // namespace m23

@@ -1,0 +1,79 @@
+// Ray casting against one mesh: rendered depth, normals, triangle ids and barycentrics from a
+// camera, and closest-point queries.
+//
+// The acceleration structure for rays (Embree's BVH, used directly) is built once in Create() and
+// reused for every pose, because alignment re-renders the same mesh hundreds of times. Closest
+// points go through Open3D's RaycastingScene (Embree's point queries), built on first use.
+// Debian's Open3D 0.16 answers every CastRays with no hit, which is why rays do not go through
+// it. Degenerate triangles are left out of both (Open3D 0.16 aborts on them); triangle ids
+// still refer to the faces of the mesh given to Create().
+#pragma once
+
+#include <Eigen/Core>
+#include <memory>
+#include <mutex>
+#include <opencv2/core.hpp>
+#include <vector>
+
+#include "core/camera.h"
+#include "core/geometry.h"
+#include "core/mesh.h"
+#include "core/status.h"
+
+namespace m23 {
+
+/// What a render produces, per pixel.
+struct RenderedView {
+  cv::Mat depth;              ///< CV_32F: z of the hit in the camera frame; NaN where no hit.
+  cv::Mat normals;            ///< CV_32FC3: interpolated vertex normal, camera frame, unit.
+  cv::Mat geometric_normals;  ///< CV_32FC3: the hit face's normal, camera frame.
+  cv::Mat triangle_id;        ///< CV_32S: index of the hit face, -1 where no hit.
+  cv::Mat barycentric;        ///< CV_32FC2: weights of the face's 2nd and 3rd vertices.
+  cv::Mat mask;               ///< CV_8U: 255 where a ray hit the mesh.
+};
+
+/// The closest point of the mesh to a query point.
+struct ClosestPoint {
+  Eigen::Vector3d point;
+  int triangle = -1;
+  Eigen::Vector2d barycentric;  ///< Weights of the face's 2nd and 3rd vertices.
+};
+
+class RayCaster {
+ public:
+  /// Builds the acceleration structure. The mesh is copied; vertex normals are computed when it
+  /// has none. Fails on an empty or invalid mesh.
+  static StatusOr<std::unique_ptr<RayCaster>> Create(const Mesh& mesh);
+  ~RayCaster();
+
+  const Mesh& mesh() const { return mesh_; }
+
+  /// Renders the mesh seen by `intrinsics` at `cam_from_world`. Thread-safe.
+  RenderedView Render(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const;
+
+  /// Closest surface points, one per query (parallel).
+  std::vector<ClosestPoint> ClosestPoints(const std::vector<Eigen::Vector3d>& queries) const;
+
+  /// Distance along each ray (origin, direction) to the first hit, in units of the direction's
+  /// length; infinity where there is none. `triangles` (optional) receives the hit face or -1.
+  std::vector<float> CastRays(const std::vector<Eigen::Vector3d>& origins,
+                              const std::vector<Eigen::Vector3d>& directions,
+                              std::vector<int>* triangles = nullptr) const;
+
+ private:
+  RayCaster() = default;
+  // Pixel rays of the last intrinsics used (undistorting them is costly).
+  std::shared_ptr<const std::vector<Eigen::Vector3d>> PixelRaysFor(const CameraIntrinsics& intrinsics) const;
+
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  mutable std::once_flag closest_once_;
+  Mesh mesh_;
+  std::vector<Eigen::Vector3d> face_normals_;
+  std::vector<int> face_of_primitive_;  // scene primitive -> mesh face
+  mutable std::mutex rays_mutex_;
+  mutable CameraIntrinsics rays_intrinsics_;
+  mutable std::shared_ptr<const std::vector<Eigen::Vector3d>> rays_;
+};
+
+}  // namespace m23

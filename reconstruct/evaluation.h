@@ -1,0 +1,53 @@
+// Geometric and normal error of a mesh against a ground truth, in the paper's units: distances
+// as fractions of the truth's bounding-sphere radius, normal errors in degrees.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <vector>
+
+#include "core/json.h"
+#include "core/mesh.h"
+#include "core/status.h"
+
+namespace m23 {
+
+struct EvaluationOptions {
+  /// Points sampled uniformly by area on each surface (>= 1000).
+  int samples = 200000;
+  /// Seed of the sampling.
+  uint64_t seed = 7;
+
+  Status Check() const;
+};
+
+/// Distances are pooled over both directions: samples of the mesh to the truth and samples of
+/// the truth to the mesh (so missing parts and extra parts both count). Normal errors compare
+/// the face normal at each sample with the face normal at its closest point on the other
+/// surface (geometry only: stored vertex normals are ignored).
+struct EvaluationResult {
+  double radius = 0;  ///< Bounding-sphere radius of the truth.
+  int samples = 0;    ///< Per surface.
+  double rms_over_radius = 0;
+  double mean_over_radius = 0;
+  double p95_over_radius = 0;
+  double hausdorff_over_radius = 0;  ///< Largest distance in either direction.
+  double normal_mean_deg = 0;
+  double normal_median_deg = 0;
+
+  /// The keys above (without `samples` and `radius` renamed), for `--json`.
+  Json ToJson() const;
+};
+
+StatusOr<EvaluationResult> EvaluateMesh(const Mesh& mesh, const Mesh& truth, const EvaluationOptions& options);
+
+/// Distance of each vertex of `mesh` to the surface of `truth`.
+StatusOr<std::vector<double>> VertexDistances(const Mesh& mesh, const Mesh& truth);
+
+/// Writes a PNG render of `mesh` coloured by `vertex_errors` (blue at 0 to red at
+/// `saturation` or more), shaded by a headlight, seen from the world +z axis (y up). The paper's
+/// Figure 3 saturates at 0.001 of the radius.
+Status WriteErrorHeatmap(const std::filesystem::path& path, const Mesh& mesh, const std::vector<double>& vertex_errors,
+                         double saturation, int width = 800, int height = 800);
+
+}  // namespace m23

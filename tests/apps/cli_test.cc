@@ -1,0 +1,90 @@
+// The merge23d binary end to end: exit statuses, messages, --json outputs.
+#include <gtest/gtest.h>
+
+#include <array>
+#include <cstdio>
+#include <string>
+
+#include "core/json.h"
+#include "tests/testing/testing.h"
+
+namespace m23 {
+namespace {
+
+struct CommandResult {
+  int exit_code = -1;
+  std::string out;  // stdout and stderr together when `merge` is true
+};
+
+CommandResult RunMerge23d(const std::string& args, bool merge_stderr = true) {
+  const std::string command = std::string(M23_BINARY) + " " + args + (merge_stderr ? " 2>&1" : " 2>/dev/null");
+  CommandResult run;
+  FILE* pipe = ::popen(command.c_str(), "r");
+  if (!pipe) return run;
+  std::array<char, 4096> buffer;
+  while (size_t n = std::fread(buffer.data(), 1, buffer.size(), pipe)) run.out.append(buffer.data(), n);
+  const int status = ::pclose(pipe);
+  run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return run;
+}
+
+TEST(Cli, HelpOnEverySubcommand) {
+  for (const char* cmd : {"--help", "simulate --help", "eval --help", "bench --help", "bench render --help"}) {
+    const CommandResult run = RunMerge23d(cmd);
+    EXPECT_EQ(run.exit_code, 0) << cmd;
+    EXPECT_NE(run.out.find("Usage:"), std::string::npos) << cmd;
+  }
+}
+
+TEST(Cli, BadSceneAndBadValuesExitTwoWithTheField) {
+  const auto dir = testing::MakeTempDir("cli");
+  CommandResult run = RunMerge23d("simulate --scene teapot --out " + (dir / "x").string());
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.out.find("scene: 'teapot' is neither cube, sphere, bumpy"), std::string::npos) << run.out;
+  EXPECT_FALSE(std::filesystem::exists(dir / "x"));
+  run = RunMerge23d("simulate --scene sphere --resolution 64by48 --out " + (dir / "y").string());
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.out.find("--resolution: expected WIDTHxHEIGHT"), std::string::npos) << run.out;
+  run = RunMerge23d("--log-level chatty simulate --out " + (dir / "z").string());
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.out.find("unknown level 'chatty'"), std::string::npos) << run.out;
+}
+
+TEST(Cli, ConfigFileErrorsNameFileAndField) {
+  const auto dir = testing::MakeTempDir("cli");
+  const auto config = dir / "sim.toml";
+  std::FILE* f = std::fopen(config.c_str(), "w");
+  std::fputs("[simulate]\nscene = \"sphere\"\nviews = \"four\"\n", f);
+  std::fclose(f);
+  const CommandResult run = RunMerge23d("simulate --config " + config.string() + " --out " + (dir / "o").string());
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.out.find(config.string() + ":3:9: field 'simulate.views': expected an integer"), std::string::npos)
+      << run.out;
+}
+
+TEST(Cli, MissingMeshExitsTwoNamingIt) {
+  const CommandResult run = RunMerge23d("eval --mesh /nonexistent/a.ply --truth /nonexistent/b.ply");
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.out.find("/nonexistent/a.ply: no such file"), std::string::npos) << run.out;
+}
+
+TEST(Cli, SimulateThenEvalJson) {
+  const auto dir = testing::MakeTempDir("cli");
+  const std::string out = (dir / "scene").string();
+  CommandResult run =
+      RunMerge23d("--log-level warn simulate --scene bumpy --level 4 --views 2 --resolution 120x90 --out " + out);
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  run = RunMerge23d("eval --mesh " + out + "/coarse.ply --truth " + out + "/truth.ply --json --samples 20000",
+                    /*merge_stderr=*/false);
+  ASSERT_EQ(run.exit_code, 0);
+  const Json json = Json::parse(run.out);
+  for (const char* key : {"rms_over_radius", "mean_over_radius", "p95_over_radius", "hausdorff_over_radius",
+                          "normal_mean_deg", "normal_median_deg"}) {
+    ASSERT_TRUE(json.contains(key)) << key;
+    EXPECT_GT(json[key].get<double>(), 0) << key;
+  }
+  EXPECT_LT(json["rms_over_radius"].get<double>(), json["hausdorff_over_radius"].get<double>());
+}
+
+}  // namespace
+}  // namespace m23

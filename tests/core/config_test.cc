@@ -1,0 +1,74 @@
+#include "core/config.h"
+
+#include <gtest/gtest.h>
+
+#include "tests/testing/testing.h"
+
+namespace m23 {
+namespace {
+
+struct Options {
+  int views = 4;
+  double noise_deg = 1.0;
+  std::string scene = "bumpy";
+  bool verbose = false;
+  std::vector<double> position = {0, 0, 0};
+};
+
+Status Load(const std::string& text, Options* options) {
+  M23_ASSIGN_OR_RETURN(auto doc, ConfigDocument::FromString(text, "rig.toml"));
+  ConfigSection s = doc->Root().Section("simulate");
+  s.Read("views", &options->views);
+  s.Read("noise_deg", &options->noise_deg);
+  s.Read("scene", &options->scene);
+  s.Read("verbose", &options->verbose);
+  s.Read("position", &options->position);
+  return doc->Finish();
+}
+
+TEST(Config, ReadsTypedFieldsAndKeepsDefaults) {
+  Options o;
+  ASSERT_TRUE(Load("[simulate]\nviews = 6\nnoise_deg = 2\nposition = [1, 2.5, -3]\n", &o).ok());
+  EXPECT_EQ(o.views, 6);
+  EXPECT_DOUBLE_EQ(o.noise_deg, 2.0);  // an integer is accepted for a number
+  EXPECT_EQ(o.scene, "bumpy");         // absent: default kept
+  EXPECT_EQ(o.position, (std::vector<double>{1, 2.5, -3}));
+}
+
+TEST(Config, WrongTypeNamesFileLineAndField) {
+  Options o;
+  const Status s = Load("[simulate]\nviews = 6\nscene = 3\n", &o);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidInput);
+  EXPECT_EQ(s.message(), "rig.toml:3:9: field 'simulate.scene': expected a string, got an integer (3)");
+}
+
+TEST(Config, UnknownFieldIsAnError) {
+  Options o;
+  const Status s = Load("[simulate]\nveiws = 6\n", &o);
+  EXPECT_EQ(s.message(), "rig.toml:2:9: unknown field 'simulate.veiws'");
+  const Status t = Load("[simulat]\nviews = 6\n", &o);
+  EXPECT_NE(t.message().find("unknown field 'simulat'"), std::string::npos) << t.message();
+}
+
+TEST(Config, SyntaxErrorNamesLine) {
+  Options o;
+  const Status s = Load("[simulate]\nviews = = 6\n", &o);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidInput);
+  EXPECT_EQ(s.message().rfind("rig.toml:2:", 0), 0u) << s.message();
+}
+
+TEST(Config, ArrayElementOfWrongType) {
+  Options o;
+  const Status s = Load("[simulate]\nposition = [1, \"a\", 3]\n", &o);
+  EXPECT_NE(s.message().find("field 'simulate.position': element 1: expected a number"), std::string::npos)
+      << s.message();
+}
+
+TEST(Config, MissingFileIsNotFound) {
+  const auto doc = ConfigDocument::FromFile(testing::MakeTempDir("config") / "absent.toml");
+  EXPECT_EQ(doc.status().code(), StatusCode::kNotFound);
+  EXPECT_NE(doc.status().message().find("absent.toml"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace m23

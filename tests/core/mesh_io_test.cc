@@ -1,0 +1,126 @@
+#include "core/mesh_io.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "core/shapes.h"
+#include "tests/testing/testing.h"
+
+namespace m23 {
+namespace {
+namespace fs = std::filesystem;
+
+fs::path WriteText(const fs::path& path, const std::string& text) {
+  std::ofstream(path, std::ios::binary) << text;
+  return path;
+}
+
+const char* kQuadHeader =
+    "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+    "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n";
+
+TEST(MeshIo, BinaryPlyRoundTripKeepsGeometryAndNormals) {
+  const fs::path dir = testing::MakeTempDir("meshio");
+  Mesh mesh = MakeSphere(3);
+  mesh.colors.assign(mesh.vertices.size(), Eigen::Vector3f(0.2f, 0.4f, 0.6f));
+  ASSERT_TRUE(WriteMeshPly(dir / "s.ply", mesh).ok());
+  auto back = ReadMesh(dir / "s.ply");
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  ASSERT_EQ(back->vertices.size(), mesh.vertices.size());
+  EXPECT_EQ(back->faces, mesh.faces);
+  ASSERT_TRUE(back->has_normals());
+  for (size_t i = 0; i < mesh.vertices.size(); ++i) {
+    EXPECT_LT((back->vertices[i] - mesh.vertices[i]).norm(), 1e-6);
+    EXPECT_LT((back->normals[i] - mesh.normals[i]).norm(), 1e-6);
+  }
+  EXPECT_NEAR(back->colors[0].y(), 0.4f, 1.0 / 255);
+}
+
+TEST(MeshIo, AsciiPlyWithQuadsIsTriangulated) {
+  const fs::path dir = testing::MakeTempDir("meshio");
+  const auto mesh = ReadMesh(WriteText(dir / "q.ply",
+                                       "ply\nformat ascii 1.0\nelement vertex 4\nproperty double x\nproperty double y\n"
+                                       "property double z\nelement face 1\nproperty list uchar uint vertex_indices\n"
+                                       "end_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n"));
+  ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
+  EXPECT_EQ(mesh->faces.size(), 2u);
+  EXPECT_NEAR(SurfaceArea(*mesh), 1.0, 1e-12);
+}
+
+TEST(MeshIo, ObjIsRead) {
+  const fs::path dir = testing::MakeTempDir("meshio");
+  const auto mesh = ReadMesh(WriteText(dir / "t.obj",
+                                       "# tetrahedron\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n"
+                                       "f 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"));
+  ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
+  EXPECT_EQ(mesh->vertices.size(), 4u);
+  EXPECT_EQ(mesh->faces.size(), 4u);
+  EXPECT_EQ(CountBoundaryEdges(*mesh), 0);
+}
+
+struct BadInput {
+  std::string name;
+  std::string text;
+  StatusCode code;
+  std::string expected;  // substring of the message
+};
+
+TEST(MeshIo, BadInputsNameTheFileAndTheProblem) {
+  const fs::path dir = testing::MakeTempDir("meshio");
+  const std::string header = kQuadHeader;
+  const std::vector<BadInput> cases = {
+      {"empty.ply", "", StatusCode::kInvalidInput, "the file is empty"},
+      {"mesh.stl", "solid x\n", StatusCode::kInvalidInput, "unknown mesh format '.stl'"},
+      {"index.ply", header + "0 0 0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n3 1 3 9\n", StatusCode::kInvalidInput,
+       "face 1 refers to vertex 9 but there are 4 vertices"},
+      {"nan.ply", header + "0 0 0\n1 nan 0\n0 1 0\n1 1 0\n3 0 1 2\n3 1 3 2\n", StatusCode::kInvalidInput,
+       "vertex 1 has a NaN or infinite coordinate"},
+      {"short_faces.ply", header + "0 0 0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n", StatusCode::kInvalidInput,
+       "element 'face' entry 1 of 2, property 'vertex_indices': file truncated"},
+      {"short_vertices.ply", header + "0 0 0\n1 0 0\n", StatusCode::kInvalidInput, "element 'vertex' entry 2 of 4"},
+      {"noface.ply",
+       "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\n"
+       "end_header\n0 0 0\n",
+       StatusCode::kInvalidInput, "the mesh has no faces"},
+      {"text.obj", "this is not an obj\n", StatusCode::kInvalidInput, "text.obj"},
+  };
+  for (const auto& c : cases) {
+    const fs::path path = WriteText(dir / c.name, c.text);
+    const auto mesh = ReadMesh(path);
+    ASSERT_FALSE(mesh.ok()) << c.name;
+    EXPECT_EQ(mesh.status().code(), c.code) << c.name << ": " << mesh.status().ToString();
+    EXPECT_NE(mesh.status().message().find(path.string()), std::string::npos) << mesh.status().message();
+    EXPECT_NE(mesh.status().message().find(c.expected), std::string::npos) << c.name << ": " << mesh.status().message();
+  }
+  const auto missing = ReadMesh(dir / "absent.ply");
+  EXPECT_EQ(missing.status().code(), StatusCode::kNotFound);
+}
+
+TEST(MeshIo, WriteRefusesInvalidMeshAndLeavesNothing) {
+  const fs::path dir = testing::MakeTempDir("meshio");
+  Mesh mesh = MakeCube(1);
+  mesh.faces[0][0] = 100;
+  EXPECT_EQ(WriteMeshPly(dir / "bad.ply", mesh).code(), StatusCode::kInvalidInput);
+  EXPECT_TRUE(fs::is_empty(dir));
+}
+
+TEST(MeshIo, SharedRealMeshes) {
+  M23_REQUIRE_SHARED_DATA(bunny_path, "meshes/stanford-bunny.obj");
+  const auto bunny = ReadMesh(bunny_path);
+  ASSERT_TRUE(bunny.ok()) << bunny.status().ToString();
+  // 35,947 vertices in the file, 1,113 of them used by no face: Open3D's OBJ reader keeps the
+  // used ones only.
+  EXPECT_EQ(bunny->vertices.size(), 35947u - 1113u);
+  EXPECT_EQ(bunny->faces.size(), 69451u);
+  EXPECT_EQ(CountBoundaryEdges(*bunny), 223);
+  M23_REQUIRE_SHARED_DATA(armadillo_path, "meshes/armadillo.obj");
+  const auto armadillo = ReadMesh(armadillo_path);
+  ASSERT_TRUE(armadillo.ok()) << armadillo.status().ToString();
+  EXPECT_EQ(armadillo->vertices.size(), 49990u);
+  EXPECT_EQ(armadillo->faces.size(), 99976u);
+  EXPECT_EQ(CountBoundaryEdges(*armadillo), 0);
+}
+
+}  // namespace
+}  // namespace m23

@@ -1,0 +1,88 @@
+#include "core/mesh.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include "core/shapes.h"
+
+namespace m23 {
+namespace {
+
+TEST(Mesh, BoundingSphereOfKnownPointSets) {
+  // Cube corners: the sphere through all eight.
+  std::vector<Eigen::Vector3d> corners;
+  for (int i = 0; i < 8; ++i) corners.emplace_back(i & 1 ? 1 : -1, i & 2 ? 1 : -1, i & 4 ? 1 : -1);
+  Sphere s = BoundingSphere(corners);
+  EXPECT_NEAR(s.radius, std::sqrt(3.0), 1e-9);
+  EXPECT_LT(s.center.norm(), 1e-9);
+  // Random points in a ball of radius 2 plus two antipodal points at radius 3: radius 3.
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<Eigen::Vector3d> points = {{3, 0, 0}, {-3, 0, 0}};
+  for (int i = 0; i < 20000; ++i) {
+    Eigen::Vector3d p(u(rng), u(rng), u(rng));
+    if (p.norm() <= 1) points.push_back(2 * p);
+  }
+  s = BoundingSphere(points);
+  EXPECT_NEAR(s.radius, 3.0, 1e-9);
+  for (const auto& p : points) EXPECT_LE((p - s.center).norm(), s.radius * (1 + 1e-9));
+}
+
+TEST(Mesh, SphereAndCubeAreClosedWithOutwardNormals) {
+  for (const Mesh& mesh : {MakeSphere(3), MakeCube(4)}) {
+    EXPECT_TRUE(ValidateMesh(mesh, "shape").ok());
+    EXPECT_EQ(CountBoundaryEdges(mesh), 0);
+    const auto normals = FaceNormals(mesh);
+    for (size_t f = 0; f < mesh.faces.size(); ++f) {
+      const Eigen::Vector3d centroid =
+          (mesh.vertices[mesh.faces[f][0]] + mesh.vertices[mesh.faces[f][1]] + mesh.vertices[mesh.faces[f][2]]) / 3;
+      ASSERT_GT(normals[f].dot(centroid), 0) << "face " << f << " points inward";
+    }
+  }
+  EXPECT_NEAR(SurfaceArea(MakeCube(4)), 24.0, 1e-9);
+  EXPECT_NEAR(SurfaceArea(MakeSphere(5)), 4 * M_PI, 4 * M_PI * 0.005);  // inscribed polyhedron
+}
+
+TEST(Mesh, SamplingIsUniformByArea) {
+  const Mesh cube = MakeCube(2);  // 6 faces of area 4 each
+  const SurfaceSamples s = SampleSurface(cube, 60000, 11);
+  int on_top = 0;
+  for (const auto& p : s.points) on_top += std::abs(p.y() - 1) < 1e-12;
+  EXPECT_NEAR(on_top / 60000.0, 1.0 / 6, 0.01);  // 3.6 sigma of the binomial
+  const SurfaceSamples again = SampleSurface(cube, 100, 11);
+  EXPECT_EQ(again.points[7], s.points[7]);  // same seed, same samples
+}
+
+TEST(Mesh, ValidateNamesTheProblem) {
+  Mesh mesh = MakeCube(1);
+  mesh.faces[3][1] = 99;
+  EXPECT_EQ(ValidateMesh(mesh, "cube.ply").message(), "cube.ply: face 3 refers to vertex 99 but there are 8 vertices");
+  mesh = MakeCube(1);
+  mesh.vertices[2].y() = std::nan("");
+  EXPECT_EQ(ValidateMesh(mesh, "cube.ply").message(), "cube.ply: vertex 2 has a NaN or infinite coordinate");
+  EXPECT_EQ(ValidateMesh(Mesh{}, "e.ply").message(), "e.ply: the mesh has no vertices");
+}
+
+TEST(Mesh, RemoveDegenerateAndUnused) {
+  Mesh mesh = MakeCube(1);
+  mesh.vertices.push_back({5, 5, 5});  // unused
+  mesh.faces.push_back({0, 0, 1});     // repeated vertex
+  mesh.faces.push_back({0, 1, 1});
+  EXPECT_EQ(RemoveDegenerateFaces(&mesh), 2);
+  EXPECT_EQ(RemoveUnusedVertices(&mesh), 1);
+  EXPECT_EQ(mesh.vertices.size(), 8u);
+  EXPECT_TRUE(ValidateMesh(mesh, "x").ok());
+}
+
+TEST(Mesh, MidpointSubdivisionKeepsShapeAndQuadruplesFaces) {
+  const Mesh cube = MakeCube(2);
+  const Mesh fine = SubdivideMidpoint(cube);
+  EXPECT_EQ(fine.faces.size(), 4 * cube.faces.size());
+  EXPECT_NEAR(SurfaceArea(fine), SurfaceArea(cube), 1e-9);
+  EXPECT_EQ(CountBoundaryEdges(fine), 0);
+  EXPECT_NEAR(MeanEdgeLength(fine), 0.5 * MeanEdgeLength(cube), 1e-9);
+}
+
+}  // namespace
+}  // namespace m23

@@ -1,0 +1,101 @@
+#include "core/raycaster.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "core/shapes.h"
+
+namespace m23 {
+namespace {
+
+// A unit sphere at the origin seen from (0, 0, 4): rendered normals against the analytic ones,
+// depth against the ray-sphere intersection.
+TEST(RayCaster, SphereNormalsAndDepthMatchAnalytic) {
+  const Mesh sphere = MakeSphere(6);  // 82k faces: chord error ~ 1.3e-4 of the radius
+  auto caster = RayCaster::Create(sphere);
+  ASSERT_TRUE(caster.ok()) << caster.status().ToString();
+  const CameraIntrinsics k = CameraIntrinsics::FromFieldOfView(256, 192, 40);
+  const Eigen::Vector3d eye(0, 0, 4);
+  const Rigid3d cam_from_world = LookAt(eye, Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitY());
+  const RenderedView view = (*caster)->Render(k, cam_from_world);
+
+  const Rigid3d world_from_cam = cam_from_world.Inverse();
+  int hits = 0, expected_hits = 0;
+  double max_normal_deg = 0, max_depth_error = 0;
+  for (int y = 0; y < k.height; ++y) {
+    for (int x = 0; x < k.width; ++x) {
+      const Eigen::Vector3d ray_cam = k.Unproject({x, y});
+      const Eigen::Vector3d d = world_from_cam.rotation * ray_cam;  // not unit: z_cam = 1
+      // |eye + t d|^2 = 1
+      const double a = d.squaredNorm(), b = 2 * eye.dot(d), c = eye.squaredNorm() - 1;
+      const double disc = b * b - 4 * a * c;
+      const bool analytic_hit = disc > 0;
+      const bool hit = view.mask.at<uint8_t>(y, x) != 0;
+      expected_hits += analytic_hit;
+      hits += hit;
+      // Pixels near the silhouette may differ between the sphere and its polyhedron.
+      if (!analytic_hit || !hit || disc < 0.05 * b * b) continue;
+      const double t = (-b - std::sqrt(disc)) / (2 * a);
+      max_depth_error = std::max(max_depth_error, std::abs(view.depth.at<float>(y, x) - t));
+      const Eigen::Vector3d n_true = cam_from_world.rotation * (eye + t * d).normalized();
+      const cv::Vec3f n = view.normals.at<cv::Vec3f>(y, x);
+      max_normal_deg = std::max(max_normal_deg, AngleBetweenDeg(n_true, Eigen::Vector3d(n[0], n[1], n[2])));
+      ASSERT_LT(n[2], 0) << "visible normals face the camera";
+    }
+  }
+  EXPECT_NEAR(hits, expected_hits, 0.01 * expected_hits);
+  EXPECT_LT(max_depth_error, 2e-4);  // radius 1: the polyhedron lies within 1.3e-4 inside
+  EXPECT_LT(max_normal_deg, 0.05);   // interpolated normals of an 82k-face sphere
+}
+
+TEST(RayCaster, IdsAndBarycentricsReconstructTheHitPoint) {
+  const Mesh cube = MakeCube(4);
+  auto caster = RayCaster::Create(cube);
+  ASSERT_TRUE(caster.ok());
+  const CameraIntrinsics k = CameraIntrinsics::FromFieldOfView(64, 64, 60);
+  const Rigid3d cam_from_world = LookAt({2.5, 1.5, 3}, Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitY());
+  const RenderedView view = (*caster)->Render(k, cam_from_world);
+  const Rigid3d world_from_cam = cam_from_world.Inverse();
+  int checked = 0;
+  for (int y = 0; y < k.height; ++y) {
+    for (int x = 0; x < k.width; ++x) {
+      const int f = view.triangle_id.at<int>(y, x);
+      if (f < 0) continue;
+      const cv::Vec2f b = view.barycentric.at<cv::Vec2f>(y, x);
+      const auto& face = cube.faces[f];
+      const Eigen::Vector3d from_ids =
+          (1 - b[0] - b[1]) * cube.vertices[face[0]] + b[0] * cube.vertices[face[1]] + b[1] * cube.vertices[face[2]];
+      const Eigen::Vector3d from_depth = world_from_cam * (k.Unproject({x, y}) * view.depth.at<float>(y, x));
+      ASSERT_LT((from_ids - from_depth).norm(), 1e-5);
+      const cv::Vec3f g = view.geometric_normals.at<cv::Vec3f>(y, x);
+      ASSERT_NEAR(std::abs(g[0]) + std::abs(g[1]) + std::abs(g[2]), cv::norm(g) < 1.01 ? 1.0 : 0, 0.8);
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 1000);
+}
+
+TEST(RayCaster, ClosestPointsOnACube) {
+  auto caster = RayCaster::Create(MakeCube(2));
+  ASSERT_TRUE(caster.ok());
+  const auto closest = (*caster)->ClosestPoints({{3, 0.25, 0.5}, {0.2, 0.1, 0.9}, {2, 2, 2}});
+  EXPECT_LT((closest[0].point - Eigen::Vector3d(1, 0.25, 0.5)).norm(), 1e-6);
+  EXPECT_LT((closest[1].point - Eigen::Vector3d(0.2, 0.1, 1)).norm(), 1e-6);  // from inside
+  EXPECT_LT((closest[2].point - Eigen::Vector3d(1, 1, 1)).norm(), 1e-6);      // a corner
+}
+
+TEST(RayCaster, DegenerateTrianglesAreLeftOutNotFatal) {
+  Mesh mesh = MakeCube(1);
+  mesh.faces.push_back({0, 0, 1});
+  mesh.vertices.push_back(mesh.vertices[0]);
+  mesh.faces.push_back({0, static_cast<int>(mesh.vertices.size()) - 1, 1});  // zero area, distinct ids
+  auto caster = RayCaster::Create(mesh);
+  ASSERT_TRUE(caster.ok());
+  const auto t = (*caster)->CastRays({{0, 0, 5}}, {{0, 0, -1}});
+  EXPECT_NEAR(t[0], 4.0, 1e-6);
+  EXPECT_EQ((*caster)->ClosestPoints({{0, 0, 3}})[0].point.z(), 1.0);
+}
+
+}  // namespace
+}  // namespace m23
