@@ -5,11 +5,18 @@ m23_add_executable(NAME merge23d
     command.cc
     bench_command.cc
     eval_command.cc
+    rig_command.cc
     simulate_command.cc
   LINK_LIBS
     m23::core
     m23::reconstruct
     m23::bench
+    m23::light
     CLI11::CLI11
 )
 target_compile_definitions(merge23d PRIVATE M23_VERSION="${PROJECT_VERSION}")
+if(TARGET m23::firmware_sim AND M23_FIRMWARE_ELF)
+  target_link_libraries(merge23d PRIVATE m23::firmware_sim)
+  target_compile_definitions(merge23d PRIVATE M23_HAVE_LIGHT_SIM M23_FIRMWARE_ELF="${M23_FIRMWARE_ELF}")
+  add_dependencies(merge23d m23_firmware_elf)
+endif()

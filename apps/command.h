@@ -20,6 +20,7 @@ using Runner = std::function<Status()>;
 void RegisterSimulate(CLI::App& app, Runner* run);
 void RegisterEval(CLI::App& app, Runner* run);
 void RegisterBench(CLI::App& app, Runner* run);
+void RegisterRig(CLI::App& app, Runner* run);
 
 /// Prints a JSON value on stdout (one line), for `--json`.
 void PrintJson(const std::string& json_text);

@@ -88,3 +88,32 @@ TEST(Cli, SimulateThenEvalJson) {
 
 }  // namespace
 }  // namespace m23
+
+namespace m23 {
+namespace {
+
+#ifdef M23_HAVE_LIGHT_SIM
+// `merge23d rig lights --sim`: the real firmware in simavr behind the real serial driver.
+TEST(CliRig, LightsOnTheSimulatedController) {
+  CommandResult run = RunMerge23d("--log-level warn rig lights --sim --json on 12", /*merge_stderr=*/false);
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  const Json status = Json::parse(run.out);
+  EXPECT_EQ(status["lit_channel"].get<int>(), 12);
+  EXPECT_EQ(status["channels"].get<int>(), 64);
+  run = RunMerge23d("rig lights --sim on 64");
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.out.find("channel 64: the controller on"), std::string::npos) << run.out;
+  run = RunMerge23d("rig lights --sim dance");
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.out.find("unknown action 'dance'"), std::string::npos) << run.out;
+}
+#endif
+
+TEST(CliRig, MissingPortIsNamed) {
+  const CommandResult run = RunMerge23d("rig lights --port /dev/ttyM23NONE status");
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.out.find("/dev/ttyM23NONE: no such serial port"), std::string::npos) << run.out;
+}
+
+}  // namespace
+}  // namespace m23

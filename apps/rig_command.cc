@@ -1,0 +1,158 @@
+// merge23d rig: the rig's devices by hand (ports, lights; camera to come).
+#include <fmt/format.h>
+
+#include <iostream>
+#include <thread>
+
+#include "apps/command.h"
+#include "core/json.h"
+#include "drivers/light/light_controller.h"
+#include "drivers/light/port_list.h"
+#ifdef M23_HAVE_LIGHT_SIM
+#include "firmware/sim/light_sim.h"
+#endif
+
+namespace m23::apps {
+namespace {
+
+Status RunPorts(bool json) {
+  M23_ASSIGN_OR_RETURN(const auto ports, ListSerialPorts());
+  Json list = Json::array();
+  for (const auto& p : ports) {
+    list.push_back({{"path", p.path},
+                    {"description", p.description},
+                    {"transport", p.transport},
+                    {"usb_vid", p.usb_vid},
+                    {"usb_pid", p.usb_pid},
+                    {"serial_number", p.serial_number},
+                    {"manufacturer", p.manufacturer}});
+    if (!json) {
+      std::cout << p.path << "  " << p.transport;
+      if (p.usb_vid >= 0) std::cout << fmt::format("  {:04x}:{:04x}", p.usb_vid, p.usb_pid);
+      if (!p.serial_number.empty()) std::cout << "  serial " << p.serial_number;
+      if (!p.description.empty()) std::cout << "  " << p.description;
+      std::cout << "\n";
+    }
+  }
+  if (json)
+    PrintJson(list.dump());
+  else if (ports.empty())
+    std::cout << "no serial ports found\n";
+  return Status::Ok();
+}
+
+struct LightsArgs {
+  LightControllerOptions options;
+  bool sim = false;
+  std::string firmware;
+  std::vector<std::string> action;
+  bool json = false;
+};
+
+Json StatusJson(const LightControllerInfo& info, const LightStatus& s) {
+  return {{"port", info.port},
+          {"firmware", info.firmware_version},
+          {"channels", info.channel_count},
+          {"lit_channel", s.lit_channel},
+          {"armed_channel", s.armed_channel},
+          {"on_time_ms", s.on_time_ms},
+          {"total_on_time_ms", s.total_on_time_ms},
+          {"uptime_ms", s.uptime_ms},
+          {"faults", s.fault_names},
+          {"heat_fraction", s.heat_fraction},
+          {"hottest_channel", s.hottest_channel},
+          {"resets_seen", s.resets_seen}};
+}
+
+Status RunLights(LightsArgs args) {
+  if (args.action.empty()) return InvalidInput("rig lights: give an action: hello, status, on N, off, flash MS");
+  const std::string& verb = args.action[0];
+  auto number = [&](const char* what) -> StatusOr<int> {
+    if (args.action.size() != 2)
+      return InvalidInput(fmt::format("rig lights {}: expected one number ({})", verb, what));
+    try {
+      size_t used = 0;
+      const int value = std::stoi(args.action[1], &used);
+      if (used == args.action[1].size()) return value;
+    } catch (const std::exception&) {
+    }
+    return InvalidInput(fmt::format("rig lights {}: '{}' is not a number ({})", verb, args.action[1], what));
+  };
+#ifdef M23_HAVE_LIGHT_SIM
+  std::unique_ptr<firmware::LightSim> sim;
+  if (args.sim) {
+    firmware::LightSimOptions sim_options;
+    sim_options.firmware_elf = args.firmware.empty() ? M23_FIRMWARE_ELF : args.firmware;
+    std::string error;
+    sim = firmware::LightSim::Create(sim_options, &error);
+    if (!sim) return InvalidInput("--sim: " + error);
+    sim->Start();
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    args.options.port = sim->pty_name();
+    args.options.banner_timeout_ms = 0;
+  }
+#else
+  if (args.sim) return InvalidInput("--sim: this build has no firmware simulator (install simavr and gcc-avr)");
+#endif
+  M23_ASSIGN_OR_RETURN(auto controller, OpenLightController(args.options));
+  const LightControllerInfo& info = controller->info();
+  if (verb == "hello") {
+    const Json j = {{"port", info.port},
+                    {"protocol", info.protocol_version},
+                    {"firmware", info.firmware_version},
+                    {"channels", info.channel_count},
+                    {"flash", info.has_flash},
+                    {"shutter", info.has_shutter},
+                    {"xsync", info.has_xsync},
+                    {"thermal", info.has_thermal},
+                    {"boot_count", info.boot_count}};
+    if (args.json)
+      PrintJson(j.dump());
+    else
+      std::cout << j.dump(2) << "\n";
+    return Status::Ok();
+  }
+  if (verb == "on") {
+    M23_ASSIGN_OR_RETURN(const int channel, number("channel"));
+    M23_RETURN_IF_ERROR(controller->Light(channel));
+  } else if (verb == "off") {
+    M23_RETURN_IF_ERROR(controller->AllOff());
+  } else if (verb == "flash") {
+    M23_ASSIGN_OR_RETURN(const int ms, number("milliseconds"));
+    M23_RETURN_IF_ERROR(controller->Flash(ms));
+  } else if (verb != "status") {
+    return InvalidInput("rig lights: unknown action '" + verb + "' (expected hello, status, on N, off, flash MS)");
+  }
+  M23_ASSIGN_OR_RETURN(const LightStatus status, controller->GetStatus());
+  const Json j = StatusJson(info, status);
+  if (args.json)
+    PrintJson(j.dump());
+  else
+    std::cout << j.dump(2) << "\n";
+  return Status::Ok();
+}
+
+}  // namespace
+
+void RegisterRig(CLI::App& app, Runner* run) {
+  CLI::App* rig = app.add_subcommand("rig", "The rig's devices: serial ports, the light controller");
+  rig->require_subcommand(1);
+
+  auto ports_json = std::make_shared<bool>(false);
+  CLI::App* ports = rig->add_subcommand("ports", "List serial ports with their USB VID/PID and serial number");
+  ports->add_flag("--json", *ports_json, "print JSON");
+  ports->callback([run, ports_json] { *run = [ports_json] { return RunPorts(*ports_json); }; });
+
+  auto args = std::make_shared<LightsArgs>();
+  CLI::App* lights = rig->add_subcommand("lights", "Talk to the light controller: hello, status, on N, off, flash MS");
+  lights->add_option("--port", args->options.port, "serial device (default: found by --vid/--pid)");
+  lights->add_option("--vid", args->options.usb_vid, "USB vendor id to find the port by");
+  lights->add_option("--pid", args->options.usb_pid, "USB product id to find the port by");
+  lights->add_flag("--sim", args->sim, "start the simulated controller (the real firmware in simavr) instead");
+  lights->add_option("--firmware", args->firmware, "firmware ELF for --sim (default: the one built)");
+  lights->add_flag("--json", args->json, "print JSON");
+  lights->add_option("action", args->action, "hello | status | on N | off | flash MS")->expected(1, 2);
+  lights->callback([run, args] { *run = [args] { return RunLights(*args); }; });
+}
+
+}  // namespace m23::apps

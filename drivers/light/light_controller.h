@@ -1,0 +1,91 @@
+// The rig's lights: an LED ring (or a flash) behind our controller firmware.
+//
+// Every operation is idempotent (retrying after a timeout is safe) and says what happened
+// through its Status: Timeout, Disconnected, DeviceError (the firmware's error code, e.g. a
+// channel that is too hot), InvalidInput (a channel the controller does not have).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "core/config.h"
+#include "core/status.h"
+
+namespace m23 {
+
+/// What the controller said in its handshake.
+struct LightControllerInfo {
+  std::string port;  ///< Where it is connected ("fake" for the fake).
+  int protocol_version = 0;
+  std::string firmware_version;  ///< "1.0.0"
+  int channel_count = 0;
+  bool has_flash = false, has_shutter = false, has_xsync = false, has_thermal = false;
+  uint32_t boot_count = 0;  ///< Changes at every reset of the controller.
+};
+
+/// State reported by the controller.
+struct LightStatus {
+  int lit_channel = -1;     ///< -1 when none.
+  int armed_channel = -1;   ///< -1 when none.
+  uint32_t on_time_ms = 0;  ///< How long the lit channel has been on.
+  uint32_t total_on_time_ms = 0;
+  uint32_t uptime_ms = 0;
+  uint16_t faults = 0;                   ///< Sticky fault bits (firmware/protocol/protocol.h PROTO_FAULT_*).
+  std::vector<std::string> fault_names;  ///< The same, readable.
+  double heat_fraction = 0;              ///< Thermal budget used by the lit (or last) channel, 1 = spent.
+  int hottest_channel = -1;
+  double hottest_fraction = 0;
+  int resets_seen = 0;  ///< Controller resets this driver detected (and recovered from).
+};
+
+class LightController {
+ public:
+  virtual ~LightController() = default;
+  virtual const LightControllerInfo& info() const = 0;
+  /// Lights `channel`, every other one off.
+  virtual Status Light(int channel) = 0;
+  /// Everything off (also disarms).
+  virtual Status AllOff() = 0;
+  /// Loads `channel` to light while the camera's X-sync contact is closed.
+  virtual Status Arm(int channel) = 0;
+  /// Pulses the flash trigger for `duration_ms`.
+  virtual Status Flash(int duration_ms) = 0;
+  /// Pulses the camera's shutter release for `duration_ms`.
+  virtual Status Shutter(int duration_ms) = 0;
+  virtual StatusOr<LightStatus> GetStatus() = 0;
+};
+
+struct LightControllerOptions {
+  /// `serial` (our firmware on a serial port) or `fake` (in process, for tests).
+  std::string kind = "serial";
+  /// Serial device; empty: found by usb_vid/usb_pid/serial_number among the ports.
+  std::string port;
+  int usb_vid = -1;           ///< USB vendor id to find the port by (-1: any).
+  int usb_pid = -1;           ///< USB product id (-1: any).
+  std::string serial_number;  ///< USB serial number (empty: any).
+  int baud = 115200;
+  /// After opening, how long to wait for the firmware's boot banner (an Arduino resets when the
+  /// port opens and its bootloader takes about 1.5 s), ms; 0 skips the wait.
+  int banner_timeout_ms = 2500;
+  /// Deadline of one request-reply exchange, ms (> 0).
+  int reply_timeout_ms = 200;
+  /// Attempts of one request after timeouts or corrupted frames (>= 1).
+  int attempts = 4;
+  /// While a channel is lit or armed, the driver talks to the controller at least this often so
+  /// that its comms watchdog (1 s by default) does not cut the light, ms (> 0; 0 disables).
+  int keepalive_ms = 300;
+  /// Channels of the fake controller.
+  int fake_channels = 32;
+
+  Status Check() const;
+  void ReadConfig(ConfigSection section);
+};
+
+/// Opens the controller the options describe and completes the handshake (hello and version
+/// check). Errors: no such port, permission denied (with the group to join), nothing answering
+/// like our firmware ("wrong device on the port"), firmware too old.
+StatusOr<std::unique_ptr<LightController>> OpenLightController(const LightControllerOptions& options);
+
+}  // namespace m23
