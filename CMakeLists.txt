@@ -31,6 +31,10 @@ find_package(CLI11 REQUIRED)
 find_package(Open3D REQUIRED)
 find_package(embree 3 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(Ceres REQUIRED)
+# CHOLMOD (SuiteSparse) for Eigen's sparse Cholesky.
+find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)
+find_library(CHOLMOD_LIBRARY cholmod REQUIRED)
 
 if(M23_BUILD_TESTS)
   enable_testing()

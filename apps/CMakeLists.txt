@@ -5,6 +5,7 @@ m23_add_executable(NAME merge23d
     command.cc
     bench_command.cc
     eval_command.cc
+    merge_command.cc
     rig_command.cc
     simulate_command.cc
   LINK_LIBS

@@ -21,6 +21,7 @@ void RegisterSimulate(CLI::App& app, Runner* run);
 void RegisterEval(CLI::App& app, Runner* run);
 void RegisterBench(CLI::App& app, Runner* run);
 void RegisterRig(CLI::App& app, Runner* run);
+void RegisterMerge(CLI::App& app, Runner* run);
 
 /// Prints a JSON value on stdout (one line), for `--json`.
 void PrintJson(const std::string& json_text);

@@ -1,11 +1,18 @@
-# reconstruct: synthetic ground truth and evaluation now; photometric stereo, alignment, blending,
-# enhancement and the baselines as they land. Solver libraries stay private.
+# reconstruct: synthetic ground truth, evaluation, and the Merge2-3D steps (alignment, blending,
+# enhancement); photometric stereo and the baselines to come. Solver libraries stay private.
 m23_add_library(NAME reconstruct
   SRCS
+    alignment.cc
+    blending.cc
+    enhancement.cc
     evaluation.cc
+    merge.cc
     synthetic.cc
   PUBLIC_LINK_LIBS
     m23::core
   PRIVATE_LINK_LIBS
     opencv_imgproc
+    Ceres::ceres
+    ${CHOLMOD_LIBRARY}
 )
+target_include_directories(m23_reconstruct PRIVATE ${CHOLMOD_INCLUDE_DIR})

@@ -1,2 +1,6 @@
 m23_add_test(NAME reconstruct/evaluation SRCS evaluation_test.cc LINK_LIBS m23::reconstruct)
 m23_add_test(NAME reconstruct/synthetic SRCS synthetic_test.cc LINK_LIBS m23::reconstruct)
+m23_add_test(NAME reconstruct/enhancement SRCS enhancement_test.cc LINK_LIBS m23::reconstruct Ceres::ceres)
+m23_add_test(NAME reconstruct/alignment SRCS alignment_test.cc LINK_LIBS m23::reconstruct)
+m23_add_test(NAME reconstruct/blending SRCS blending_test.cc LINK_LIBS m23::reconstruct)
+m23_add_test(NAME reconstruct/merge SRCS merge_test.cc LINK_LIBS m23::reconstruct)

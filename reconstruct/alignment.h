@@ -1,0 +1,80 @@
+// Alignment of a normal map to a mesh: the 6-DoF camera pose that makes the mesh's rendered
+// normals agree with the photometric normals (Merge2-3D, Berkiten et al., section 3.1).
+//
+// Energy (docs/algorithms.md): over the union U of the pixels the map covers and the pixels the
+// mesh covers at pose p,
+//   E(p) = ( sum_{x in both} rho(1 - n_mesh(x; p) . n_map(x)) + |U \ both| ) / |U|,
+//   rho(d) = d / (d + s),  s = 1 - cos(sigma_deg),
+// so an agreeing pixel costs about 0, a disagreeing one at most 1, and a pixel only one of the
+// two covers costs 1: sliding the mesh off the map, which would shrink the overlap, never pays.
+// The pose is the initial one composed with a rigid motion of the object about its
+// bounding-sphere centre c, x -> R(omega)(x - c) + c + t, so rotation and translation are
+// decoupled; Nelder-Mead (OpenCV's DownhillSolver) minimises E over (omega, t), coarse to fine
+// over an image pyramid, with restarts around the best point at each level.
+#pragma once
+
+#include <vector>
+
+#include "core/camera.h"
+#include "core/geometry.h"
+#include "core/image_io.h"
+#include "core/json.h"
+#include "core/raycaster.h"
+#include "core/status.h"
+
+namespace m23 {
+
+struct AlignmentOptions {
+  /// Expected initial rotation error, degrees (> 0): sizes the initial simplex.
+  double initial_rot_deg = 5.0;
+  /// Expected initial translation error, fraction of the object size (> 0).
+  double initial_trans_frac = 0.05;
+  /// Width of the robust loss, degrees (> 0).
+  double sigma_deg = 10.0;
+  /// Width of the coarsest pyramid level, pixels (>= 32); levels halve down to it.
+  int coarsest_width = 128;
+  /// Finest level used: 0 the full map, 1 half of it, ... (>= 0).
+  int finest_level = 1;
+  /// Nelder-Mead restarts per level around the best point (>= 0).
+  int restarts = 1;
+  /// Function evaluations per Nelder-Mead run (>= 50).
+  int max_evaluations = 300;
+  /// The map is low-passed before comparing (masked Gaussian of this many mean edge lengths of the
+  /// mesh, projected at the object's distance): a coarse mesh cannot show detail finer than a few
+  /// of its edges, and comparing it with detail it lacks only adds noise to the energy (>= 0).
+  double map_blur_edges = 4.0;
+  /// Minimum fraction of the map's pixels the mesh must cover at the start (in (0, 1)).
+  double min_initial_overlap = 0.2;
+
+  Status Check() const;
+};
+
+struct AlignmentResult {
+  Rigid3d cam_from_world;     ///< The aligned pose.
+  double energy = 0;          ///< E at the finest level.
+  double initial_energy = 0;  ///< E at the initial pose, finest level.
+  double overlap = 0;         ///< Fraction of the map's pixels the mesh covers.
+  int evaluations = 0;        ///< Renders, all levels.
+  double seconds = 0;
+  bool usable = false;  ///< Energy went down and the overlap is sound.
+
+  Json ToJson() const;
+};
+
+/// Aligns one view. `map` and `intrinsics` must have the same size; `caster` is the mesh's,
+/// built once and shared by every view and evaluation.
+StatusOr<AlignmentResult> AlignView(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
+                                    const Rigid3d& cam_from_world_init, const AlignmentOptions& options);
+
+/// The alignment energy of one pose (for tests and diagnostics).
+double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
+                       const Rigid3d& cam_from_world, double sigma_deg, double* overlap = nullptr);
+
+/// Masked Gaussian blur of a normal map (normals renormalised; the mask unchanged).
+NormalMap BlurNormalMap(const NormalMap& map, double sigma_px);
+
+/// Downsamples a normal map by 2 (normals averaged over valid pixels and renormalised, a pixel
+/// valid when all four were).
+NormalMap DownsampleNormalMap(const NormalMap& map);
+
+}  // namespace m23

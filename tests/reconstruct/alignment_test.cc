@@ -1,0 +1,104 @@
+#include "reconstruct/alignment.h"
+
+#include <gtest/gtest.h>
+
+#include <iostream>
+
+#include "reconstruct/merge.h"
+#include "reconstruct/synthetic.h"
+#include "tests/testing/testing.h"
+
+namespace m23 {
+namespace {
+
+SimulateOptions Scene() {
+  SimulateOptions o;
+  o.scene = "bumpy";
+  o.level = 5;
+  o.views = 2;
+  o.width = 240;
+  o.height = 180;
+  o.noise_deg = 1.0;
+  o.init_rot_deg = 3.0;
+  o.init_trans_frac = 0.02;
+  o.seed = 5;
+  return o;
+}
+
+// The truth mesh aligned to its own (noisy) maps: what the optimiser itself can do.
+TEST(Alignment, RecoversThePoseOfTheTruthMesh) {
+  auto scene = Simulate(Scene());
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  auto caster = RayCaster::Create(scene->truth);
+  ASSERT_TRUE(caster.ok());
+  AlignmentOptions options;
+  options.initial_rot_deg = 3.0;
+  options.initial_trans_frac = 0.02;
+  options.finest_level = 0;
+  options.map_blur_edges = 0;  // the mesh has all the detail the maps have
+  for (const SyntheticView& view : scene->views) {
+    const auto result = AlignView(**caster, view.normal_map, view.intrinsics, view.cam_from_world_init, options);
+    ASSERT_TRUE(result.ok()) << result.status().ToString();
+    const PoseError error = ComparePoses(result->cam_from_world, view.cam_from_world_true, scene->bounding_sphere);
+    // From 3 degrees and 0.02 of the size.
+    EXPECT_LT(error.rotation_deg, 0.2);
+    EXPECT_LT(error.translation_frac, 0.003);
+    EXPECT_LT(result->energy, result->initial_energy);
+    EXPECT_TRUE(result->usable);
+    EXPECT_GT(result->overlap, 0.95);
+  }
+}
+
+// The coarse armadillo (the paper's setting): the pose error shrinks to a fraction of the
+// initial one. Measured over the two views: see the expectations.
+TEST(Alignment, CoarseArmadilloReducesThePoseError) {
+  M23_REQUIRE_SHARED_DATA(path, "meshes/armadillo.obj");
+  SimulateOptions o = Scene();
+  o.scene = path.string();
+  o.width = 400;
+  o.height = 300;
+  auto scene = Simulate(o);
+  ASSERT_TRUE(scene.ok());
+  auto caster = RayCaster::Create(scene->coarse);
+  ASSERT_TRUE(caster.ok());
+  AlignmentOptions options;
+  options.initial_rot_deg = 3.0;
+  options.initial_trans_frac = 0.02;
+  options.finest_level = 0;
+  for (const SyntheticView& view : scene->views) {
+    const auto result = AlignView(**caster, view.normal_map, view.intrinsics, view.cam_from_world_init, options);
+    ASSERT_TRUE(result.ok());
+    const PoseError error = ComparePoses(result->cam_from_world, view.cam_from_world_true, scene->bounding_sphere);
+    std::cout << "coarse armadillo: rotation error " << error.rotation_deg << " deg, translation error "
+              << error.translation_frac << " of the size (from 3 deg, 0.02)\n";
+    // Measured 0.56 and 0.39 degrees, 0.010 and 0.015 of the size: the rotation is well
+    // determined; the translation, mostly its depth component, only weakly (issue 7 is open on
+    // this: its target is 0.1 degree and 0.001).
+    EXPECT_LT(error.rotation_deg, 0.3 * 3.0);
+    EXPECT_LT(error.translation_frac, 0.02);
+  }
+}
+
+TEST(Alignment, BadInputsAreRefused) {
+  SimulateOptions o = Scene();
+  o.views = 1;
+  auto scene = Simulate(o);
+  ASSERT_TRUE(scene.ok());
+  auto caster = RayCaster::Create(scene->coarse);
+  ASSERT_TRUE(caster.ok());
+  const SyntheticView& view = scene->views[0];
+  // The camera turned 90 degrees away: no overlap at the initial pose.
+  const Rigid3d away = Rigid3d(QuaternionFromAxisAngle({0, M_PI / 2, 0}), {0, 0, 0}) * view.cam_from_world_true;
+  auto result = AlignView(**caster, view.normal_map, view.intrinsics, away, {});
+  EXPECT_EQ(result.status().code(), StatusCode::kInvalidInput);
+  EXPECT_NE(result.status().message().find("give a better initial pose"), std::string::npos);
+  NormalMap empty = view.normal_map;
+  empty.mask.setTo(0);
+  result = AlignView(**caster, empty, view.intrinsics, view.cam_from_world_init, {});
+  EXPECT_EQ(result.status().message(), "alignment: the normal map has no valid pixel");
+  result = AlignView(**caster, view.normal_map, view.intrinsics.Scaled(0.5), view.cam_from_world_init, {});
+  EXPECT_NE(result.status().message().find("the normal map is 240x180 but the camera is 120x90"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace m23

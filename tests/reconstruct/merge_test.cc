@@ -1,0 +1,51 @@
+#include "reconstruct/merge.h"
+
+#include <gtest/gtest.h>
+
+#include "core/file_util.h"
+#include "tests/testing/testing.h"
+
+namespace m23 {
+namespace {
+namespace fs = std::filesystem;
+
+TEST(Merge, ReadViewsErrorsNameTheFile) {
+  const fs::path dir = testing::MakeTempDir("merge");
+  EXPECT_EQ(ReadViews(dir / "absent").status().code(), StatusCode::kNotFound);
+  EXPECT_NE(ReadViews(dir).status().message().find("no view directories"), std::string::npos);
+
+  SimulateOptions o;
+  o.scene = "sphere";
+  o.level = 3;
+  o.views = 1;
+  o.width = 80;
+  o.height = 60;
+  auto scene = Simulate(o);
+  ASSERT_TRUE(scene.ok());
+  ASSERT_TRUE(WriteSyntheticScene(*scene, o, dir / "scene").ok());
+  auto views = ReadViews(dir / "scene" / "views");
+  ASSERT_TRUE(views.ok()) << views.status().ToString();
+  ASSERT_EQ(views->size(), 1u);
+  EXPECT_TRUE(views->at(0).camera.cam_from_world_true.has_value());
+
+  // A camera.json that disagrees with its map's size.
+  auto camera = ReadJsonFile(dir / "scene/views/000/camera.json");
+  ASSERT_TRUE(camera.ok());
+  (*camera)["intrinsics"]["width"] = 81;
+  ASSERT_TRUE(WriteJsonFile(dir / "scene/views/000/camera.json", *camera).ok());
+  EXPECT_NE(ReadViews(dir / "scene" / "views").status().message().find("the map is 80x60 but camera.json says 81x60"),
+            std::string::npos);
+}
+
+TEST(Merge, PoseErrorOfAKnownMotion) {
+  const Sphere sphere{{1, 2, 3}, 2.0};
+  const Rigid3d truth = LookAt({0, 0, 10}, sphere.center, Eigen::Vector3d::UnitY());
+  const Eigen::Quaterniond r = QuaternionFromAxisAngle(Eigen::Vector3d(0, 1, 0) * (0.5 * M_PI / 180));
+  const Rigid3d motion(r, sphere.center - r * sphere.center + Eigen::Vector3d(0.004, 0, 0));
+  const PoseError error = ComparePoses(truth * motion, truth, sphere);
+  EXPECT_NEAR(error.rotation_deg, 0.5, 1e-9);
+  EXPECT_NEAR(error.translation_frac, 0.004 / 4.0, 1e-12);
+}
+
+}  // namespace
+}  // namespace m23
