@@ -13,6 +13,7 @@ m23_add_executable(NAME merge23d
     m23::reconstruct
     m23::bench
     m23::light
+    m23::camera
     CLI11::CLI11
 )
 target_compile_definitions(merge23d PRIVATE M23_VERSION="${PROJECT_VERSION}")

@@ -1,11 +1,13 @@
-// merge23d rig: the rig's devices by hand (ports, lights; camera to come).
+// merge23d rig: the rig's devices by hand (ports, lights, camera).
 #include <fmt/format.h>
 
 #include <iostream>
 #include <thread>
 
 #include "apps/command.h"
+#include "core/config.h"
 #include "core/json.h"
+#include "drivers/camera/camera_command.h"
 #include "drivers/light/light_controller.h"
 #include "drivers/light/port_list.h"
 #ifdef M23_HAVE_LIGHT_SIM
@@ -132,10 +134,30 @@ Status RunLights(LightsArgs args) {
   return Status::Ok();
 }
 
+struct CameraArgs {
+  CameraCommand command;
+  std::vector<std::string> action;
+  std::string rig;
+};
+
+Status RunCamera(CameraArgs args) {
+  if (args.action.empty())
+    return InvalidInput("rig camera: give an action: list, summary, get NAME, set NAME=VALUE, capture");
+  args.command.action = args.action[0];
+  if (args.action.size() > 1) args.command.argument = args.action[1];
+  CameraOptions options;
+  if (!args.rig.empty()) {
+    M23_ASSIGN_OR_RETURN(auto doc, ConfigDocument::FromFile(args.rig));
+    ReadCameraOptions(doc->Root().Section("camera"), &options);
+    M23_RETURN_IF_ERROR(doc->Finish());
+  }
+  return RunCameraCommand(args.command, options, std::cout);
+}
+
 }  // namespace
 
 void RegisterRig(CLI::App& app, Runner* run) {
-  CLI::App* rig = app.add_subcommand("rig", "The rig's devices: serial ports, the light controller");
+  CLI::App* rig = app.add_subcommand("rig", "The rig's devices: serial ports, the light controller, the camera");
   rig->require_subcommand(1);
 
   auto ports_json = std::make_shared<bool>(false);
@@ -153,6 +175,19 @@ void RegisterRig(CLI::App& app, Runner* run) {
   lights->add_flag("--json", args->json, "print JSON");
   lights->add_option("action", args->action, "hello | status | on N | off | flash MS")->expected(1, 2);
   lights->callback([run, args] { *run = [args] { return RunLights(*args); }; });
+
+  auto camera = std::make_shared<CameraArgs>();
+  CLI::App* cam =
+      rig->add_subcommand("camera", "The tethered camera: list, summary, get NAME, set NAME=VALUE, capture");
+  cam->add_option("action", camera->action, "list | summary | get NAME | set NAME=VALUE | capture")->expected(1, 2);
+  cam->add_option("--rig", camera->rig, "rig TOML file whose [camera] table selects and configures the camera");
+  cam->add_option("--out", camera->command.out_dir, "capture: directory for the downloaded files");
+  cam->add_flag("--trigger", camera->command.use_trigger, "capture: trigger, then wait for the file-added event");
+  cam->add_flag("--keep", camera->command.keep_on_camera, "capture: keep the files on the camera");
+  cam->add_flag("--json", camera->command.json, "print JSON");
+  cam->add_flag("--virtual", camera->command.use_virtual, "use the virtual camera (our libgphoto2 camlib)");
+  cam->add_option("--virtual-root", camera->command.virtual_root, "the virtual camera's folder")->capture_default_str();
+  cam->callback([run, camera] { *run = [camera] { return RunCamera(*camera); }; });
 }
 
 }  // namespace m23::apps

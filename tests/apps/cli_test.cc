@@ -16,8 +16,8 @@ struct CommandResult {
   std::string out;  // stdout and stderr together when `merge` is true
 };
 
-CommandResult RunMerge23d(const std::string& args, bool merge_stderr = true) {
-  const std::string command = std::string(M23_BINARY) + " " + args + (merge_stderr ? " 2>&1" : " 2>/dev/null");
+CommandResult RunMerge23d_Env(const std::string& env, const std::string& args, bool merge_stderr = true) {
+  const std::string command = env + std::string(M23_BINARY) + " " + args + (merge_stderr ? " 2>&1" : " 2>/dev/null");
   CommandResult run;
   FILE* pipe = ::popen(command.c_str(), "r");
   if (!pipe) return run;
@@ -26,6 +26,10 @@ CommandResult RunMerge23d(const std::string& args, bool merge_stderr = true) {
   const int status = ::pclose(pipe);
   run.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return run;
+}
+
+CommandResult RunMerge23d(const std::string& args, bool merge_stderr = true) {
+  return RunMerge23d_Env("", args, merge_stderr);
 }
 
 TEST(Cli, HelpOnEverySubcommand) {
@@ -113,6 +117,27 @@ TEST(CliRig, MissingPortIsNamed) {
   const CommandResult run = RunMerge23d("rig lights --port /dev/ttyM23NONE status");
   EXPECT_EQ(run.exit_code, 2);
   EXPECT_NE(run.out.find("/dev/ttyM23NONE: no such serial port"), std::string::npos) << run.out;
+}
+
+}  // namespace
+}  // namespace m23
+
+namespace m23 {
+namespace {
+
+// `merge23d rig camera --virtual`: the real libgphoto2 front end and our driver on the virtual camlib.
+TEST(CliRig, CameraOnTheVirtualCamlib) {
+  const auto dir = testing::MakeTempDir("cli-camera");
+  std::filesystem::create_directories(dir / "vcam" / "queue");
+  const std::string prefix = "HOME=" + dir.string() + " ";  // keep ~/.gphoto out of the test
+  const std::string root = " --virtual --virtual-root " + (dir / "vcam").string();
+  CommandResult run = RunMerge23d_Env(prefix, "rig camera summary" + root);
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  EXPECT_NE(run.out.find("merge23d Virtual DSLR"), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find("iso: 100"), std::string::npos) << run.out;
+  run = RunMerge23d_Env(prefix, "rig camera set iso=12345" + root);
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.out.find("the camera does not offer '12345'; it offers: 100, 200"), std::string::npos) << run.out;
 }
 
 }  // namespace

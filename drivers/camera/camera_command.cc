@@ -1,0 +1,136 @@
+#include "drivers/camera/camera_command.h"
+
+#include <cstdlib>
+
+#include "core/file_util.h"
+#include "core/json.h"
+
+namespace m23 {
+namespace fs = std::filesystem;
+
+namespace {
+
+Json SettingJson(const SettingInfo& s) {
+  return Json{{"name", s.name},   {"widget", s.widget},   {"label", s.label},
+              {"value", s.value}, {"choices", s.choices}, {"read_only", s.read_only}};
+}
+
+void PrintSetting(const SettingInfo& s, std::ostream& out) {
+  out << s.name << " (" << s.widget << ") = " << s.value << (s.read_only ? "  [read-only]" : "") << "\n";
+  if (!s.choices.empty()) {
+    out << "  choices:";
+    for (const std::string& c : s.choices) out << " '" << c << "'";
+    out << "\n";
+  }
+}
+
+}  // namespace
+
+std::string VirtualCamlibsDir() {
+  if (const char* env = std::getenv("M23_VCAM_CAMLIBS"); env && *env) return env;
+  return M23_VCAM_CAMLIBS_DIR;
+}
+
+Status RunCameraCommand(const CameraCommand& command, const CameraOptions& rig_options, std::ostream& out) {
+  CameraOptions options = rig_options;
+  if (command.use_virtual) {
+    M23_RETURN_IF_ERROR(EnsureDirectory(command.virtual_root / "queue"));
+    const std::string port = "disk:" + fs::absolute(command.virtual_root).lexically_normal().string();
+    options.driver = "gphoto2";
+    if (options.camlibs_dir.empty()) options.camlibs_dir = VirtualCamlibsDir();
+    options.extra_ports.push_back(port);
+    options.model = "merge23d Virtual DSLR";
+    options.port = port;
+  }
+  const std::string& action = command.action;
+  if (action == "list") {
+    M23_ASSIGN_OR_RETURN(std::vector<CameraInfo> cameras, DetectCameras(options));
+    if (command.json) {
+      Json list = Json::array();
+      for (const CameraInfo& c : cameras) list.push_back({{"model", c.model}, {"port", c.port}});
+      out << list.dump(2) << "\n";
+    } else {
+      if (cameras.empty()) out << "no camera detected\n";
+      for (const CameraInfo& c : cameras) out << c.model << "\t" << c.port << "\n";
+    }
+    return Status::Ok();
+  }
+  if (action != "summary" && action != "get" && action != "set" && action != "capture") {
+    return InvalidInput("rig camera: unknown action '" + action + "' (expected list, summary, get, set or capture)");
+  }
+  if ((action == "get" || action == "set") && command.argument.empty()) {
+    return InvalidInput("rig camera " + action + ": missing " + (action == "get" ? "NAME" : "NAME=VALUE"));
+  }
+  if (action == "capture" && command.out_dir.empty()) return InvalidInput("rig camera capture: --out DIR is required");
+  std::string set_name, set_value;
+  if (action == "set") {
+    const size_t eq = command.argument.find('=');
+    if (eq == std::string::npos || eq == 0) {
+      return InvalidInput("rig camera set: expected NAME=VALUE, got '" + command.argument + "'");
+    }
+    set_name = command.argument.substr(0, eq);
+    set_value = command.argument.substr(eq + 1);
+  }
+  M23_ASSIGN_OR_RETURN(std::unique_ptr<Camera> camera, OpenCamera(options));
+  if (action == "summary") {
+    M23_ASSIGN_OR_RETURN(std::string summary, camera->Summary());
+    M23_ASSIGN_OR_RETURN(std::vector<SettingInfo> settings, camera->ListSettings());
+    if (command.json) {
+      Json s = Json::array();
+      for (const SettingInfo& setting : settings) s.push_back(SettingJson(setting));
+      out << Json{{"model", camera->info().model}, {"port", camera->info().port}, {"summary", summary}, {"settings", s}}
+                 .dump(2)
+          << "\n";
+    } else {
+      out << camera->info().model << " on " << camera->info().port << "\n" << summary << "\n";
+      for (const SettingInfo& setting : settings) PrintSetting(setting, out);
+    }
+    return Status::Ok();
+  }
+  if (action == "get") {
+    M23_ASSIGN_OR_RETURN(SettingInfo setting, camera->GetSetting(command.argument));
+    if (command.json) {
+      out << SettingJson(setting).dump(2) << "\n";
+    } else {
+      PrintSetting(setting, out);
+    }
+    return Status::Ok();
+  }
+  if (action == "set") {
+    M23_RETURN_IF_ERROR(camera->SetSetting(set_name, set_value));
+    M23_ASSIGN_OR_RETURN(SettingInfo setting, camera->GetSetting(set_name));
+    if (command.json) {
+      out << SettingJson(setting).dump(2) << "\n";
+    } else {
+      out << setting.name << " = " << setting.value << "\n";
+    }
+    return Status::Ok();
+  }
+  CaptureRequest request;
+  request.out_dir = command.out_dir;
+  request.use_trigger = command.use_trigger;
+  request.delete_from_camera = !command.keep_on_camera;
+  M23_ASSIGN_OR_RETURN(CaptureResult result, camera->Capture(request));
+  if (command.json) {
+    Json files = Json::array();
+    for (const CapturedFile& f : result.files) {
+      files.push_back({{"path", f.path.string()},
+                       {"camera_path", f.camera_folder + "/" + f.camera_name},
+                       {"size_bytes", f.size_bytes},
+                       {"sha256", f.sha256}});
+    }
+    out << Json{{"files", files},
+                {"capture_ms", result.capture_ms},
+                {"download_ms", result.download_ms},
+                {"busy_retries", result.busy_retries},
+                {"reinits", result.reinits}}
+               .dump(2)
+        << "\n";
+  } else {
+    for (const CapturedFile& f : result.files)
+      out << f.path.string() << "\t" << f.size_bytes << "\t" << f.sha256 << "\n";
+  }
+  return Status::Ok();
+}
+
+}  // namespace m23

@@ -1,0 +1,35 @@
+// The logic of `merge23d rig camera {list,summary,get NAME,set NAME=VALUE,capture --out DIR}`,
+// kept in the driver library so that apps/ only parses the command line.
+#pragma once
+
+#include <filesystem>
+#include <ostream>
+#include <string>
+
+#include "drivers/camera/camera.h"
+
+namespace m23 {
+
+/// One `rig camera` invocation.
+struct CameraCommand {
+  std::string action;             ///< "list", "summary", "get", "set" or "capture".
+  std::string argument;           ///< get: NAME; set: NAME=VALUE; otherwise empty.
+  std::filesystem::path out_dir;  ///< capture: --out DIR (required).
+  bool use_trigger = false;       ///< capture: --trigger (trigger, then wait for FILE_ADDED).
+  bool keep_on_camera = false;    ///< capture: --keep (do not delete files on the camera).
+  bool json = false;              ///< --json: machine-readable output on `out`.
+  /// --virtual: use the virtual camera (our camlib) on port disk:<virtual_root>; camlibs_dir
+  /// defaults to the build's camlib directory (or $M23_VCAM_CAMLIBS when set).
+  bool use_virtual = false;
+  std::filesystem::path virtual_root = "vcam";  ///< --virtual-root DIR: the virtual camera's folder.
+};
+
+/// Runs `command` with `options` (from the rig config), writing results to `out`. Errors are
+/// returned, not printed: InvalidInput for a bad command or value (exit 2), device statuses for
+/// the camera's failures (exit 1).
+Status RunCameraCommand(const CameraCommand& command, const CameraOptions& options, std::ostream& out);
+
+/// The directory holding the virtual camlib built with this library.
+std::string VirtualCamlibsDir();
+
+}  // namespace m23
