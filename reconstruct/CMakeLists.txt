@@ -16,3 +16,12 @@ m23_add_library(NAME reconstruct
     ${CHOLMOD_LIBRARY}
 )
 target_include_directories(m23_reconstruct PRIVATE ${CHOLMOD_INCLUDE_DIR})
+
+# Sub-libraries of the module, each with its own CMakeLists.txt:
+#   photometric/ -> m23_photometric (photometric stereo)
+#   baselines/   -> m23_baselines   (iterated screened Poisson, iterated Nehab et al. 2005)
+foreach(part photometric baselines)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt)
+    add_subdirectory(${part})
+  endif()
+endforeach()
