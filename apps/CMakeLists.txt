@@ -6,11 +6,13 @@ m23_add_executable(NAME merge23d
     bench_command.cc
     eval_command.cc
     merge_command.cc
+    ps_command.cc
     rig_command.cc
     simulate_command.cc
   LINK_LIBS
     m23::core
     m23::reconstruct
+    m23::photometric
     m23::bench
     m23::light
     m23::camera

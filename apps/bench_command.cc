@@ -3,6 +3,7 @@
 
 #include "apps/command.h"
 #include "bench/render_bench.h"
+#include "reconstruct/photometric/ps_bench.h"
 
 namespace m23::apps {
 
@@ -22,6 +23,25 @@ void RegisterBench(CLI::App& app, Runner* run) {
         return InvalidInput("--resolution: expected WIDTHxHEIGHT, got '" + *resolution + "'");
       }
       M23_ASSIGN_OR_RETURN(const Json result, bench::RunRenderBench(*render));
+      PrintJson(result.dump());
+      return Status::Ok();
+    };
+  });
+
+  auto ps = std::make_shared<PsBenchOptions>();
+  CLI::App* ps_cmd = bench->add_subcommand(
+      "ps",
+      "Photometric stereo: megapixel-lights per second and peak memory at 24 MP x 32 lights, against an "
+      "in-memory per-pixel least-squares reference");
+  ps_cmd->add_option("--width", ps->width, "full-size width")->capture_default_str();
+  ps_cmd->add_option("--height", ps->height, "full-size height")->capture_default_str();
+  ps_cmd->add_option("--lights", ps->lights, "lights")->capture_default_str();
+  ps_cmd->add_option("--method", ps->method, "solver of the full-size run: robust or l2")->capture_default_str();
+  ps_cmd->add_option("--threads", ps->threads, "threads (0: all cores)")->capture_default_str();
+  ps_cmd->add_flag("!--no-full-size", ps->full_size, "skip the full-size run (a quick check)");
+  ps_cmd->callback([run, ps] {
+    *run = [ps]() -> Status {
+      M23_ASSIGN_OR_RETURN(const Json result, RunPhotometricBench(*ps));
       PrintJson(result.dump());
       return Status::Ok();
     };

@@ -142,3 +142,33 @@ TEST(CliRig, CameraOnTheVirtualCamlib) {
 
 }  // namespace
 }  // namespace m23
+
+namespace m23 {
+namespace {
+
+TEST(CliPs, UwGreySphereAndAWrongLightFile) {
+  M23_REQUIRE_SHARED_DATA(list, "psm-uw/gray.txt");
+  M23_REQUIRE_SHARED_DATA(lights, "psm-uw/lights.txt");
+  const auto dir = testing::MakeTempDir("cli-ps");
+  CommandResult run = RunMerge23d("--log-level warn ps --images " + list.string() + " --lights " + lights.string() +
+                                      " --gamma 1 --json --out " + (dir / "gray").string(),
+                                  /*merge_stderr=*/false);
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  const Json summary = Json::parse(run.out);
+  EXPECT_GT(summary["pixels"].get<int>(), 30000);  // the sphere's mask is about 37,000 pixels
+  EXPECT_TRUE(summary["usable"].get<bool>());
+  EXPECT_TRUE(std::filesystem::exists(dir / "gray" / "normals.exr"));
+  // Eleven directions for twelve images.
+  const auto short_lights = dir / "eleven.txt";
+  std::FILE* f = std::fopen(short_lights.c_str(), "w");
+  std::fputs("11\n", f);
+  for (int i = 0; i < 11; ++i) std::fputs("0 0 1\n", f);
+  std::fclose(f);
+  run = RunMerge23d("ps --images " + list.string() + " --lights " + short_lights.string() + " --out " +
+                    (dir / "bad").string());
+  EXPECT_EQ(run.exit_code, 2) << run.out;
+  EXPECT_NE(run.out.find("eleven.txt"), std::string::npos) << run.out;
+}
+
+}  // namespace
+}  // namespace m23

@@ -1,0 +1,14 @@
+# Photometric stereo (m23_photometric): light files, radiometry, L2 and robust solvers streamed in
+# bands of rows, the `merge23d ps` command and its benchmark. Image decoding is injected by the
+# caller (ImageDecoder) because reconstruct depends on core only.
+m23_add_library(NAME photometric
+  SRCS
+    lights.cc
+    photometric_stereo.cc
+    ps_bench.cc
+    ps_command.cc
+  PUBLIC_LINK_LIBS
+    m23::core
+  PRIVATE_LINK_LIBS
+    opencv_imgcodecs
+)

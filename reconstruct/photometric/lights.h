@@ -1,0 +1,73 @@
+// Light sets for photometric stereo, and the readers of every light file we accept.
+//
+// All directions are returned in our convention (core/conventions.h): unit vectors in the camera
+// frame (x right, y down, z forward) pointing from the surface toward the light. Files written in
+// x right, y up, z toward the viewer are converted on import by FromYUpZTowardViewer, and only
+// there:
+//  - our `lights.json`: camera frame already (its "frame" field must say so), no conversion;
+//  - RTI `.lp` files: y up, z toward the viewer, converted;
+//  - count-then-vectors text files (the UW set's `lights.txt`): y up, z toward the viewer, converted;
+//  - DiLiGenT `light_directions.txt` (+ `light_intensities.txt`): y up, z toward the viewer, converted.
+#pragma once
+
+#include <Eigen/Core>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/json.h"
+#include "core/status.h"
+
+namespace m23 {
+
+/// Name written into (and required in) the "frame" field of our lights.json.
+inline constexpr const char* kLightsFrameName = "opencv_camera: x right, y down, z forward; toward the light";
+
+/// One light of a capture.
+struct Light {
+  /// Unit vector from the surface toward the light, camera frame. For a near light, the direction
+  /// from the scene centre; per-pixel directions come from `position`.
+  Eigen::Vector3d direction = Eigen::Vector3d(0, 0, -1);
+  /// Relative intensity per colour channel, in R, G, B order (> 0). For a near light, the radiant
+  /// intensity: the irradiance at distance d is intensity / d^2 (d in the unit of `position`).
+  Eigen::Vector3d intensity_rgb = Eigen::Vector3d::Ones();
+  /// Position of the light in the camera frame (same unit as the depth estimate), when known.
+  std::optional<Eigen::Vector3d> position;
+  /// Image file named by the light file (RTI .lp), else empty.
+  std::string image;
+};
+
+/// The lights of one capture, in image order.
+struct LightSet {
+  std::vector<Light> lights;
+  /// Where they were read from (for messages).
+  std::string source;
+
+  int size() const { return static_cast<int>(lights.size()); }
+  /// True when every light has a position (near-light model possible).
+  bool HasPositions() const;
+};
+
+/// Reads a light file, choosing the format by name: `*.json` (ours), `*.lp` (RTI), a file named
+/// `light_directions.txt` (DiLiGenT; `light_intensities.txt` beside it is read when present),
+/// any other text file as a count followed by that many unit vectors (UW). Errors name the file and
+/// line and say what was expected.
+StatusOr<LightSet> ReadLightFile(const std::filesystem::path& path);
+
+/// Our lights.json: {"frame": kLightsFrameName, "lights": [{"direction": [x, y, z],
+/// "intensity": [r, g, b] (optional), "position": [x, y, z] (optional), "image": "..." (optional)}]}.
+StatusOr<LightSet> ReadLightsJson(const std::filesystem::path& path);
+Json LightsToJson(const LightSet& lights);
+Status WriteLightsJson(const std::filesystem::path& path, const LightSet& lights);
+
+/// RTI light-positions file: a count, then per line `image x y z` (y up, z toward the viewer).
+StatusOr<LightSet> ReadRtiLp(const std::filesystem::path& path);
+
+/// A count on the first line, then that many lines of `x y z` (y up, z toward the viewer).
+StatusOr<LightSet> ReadCountedDirections(const std::filesystem::path& path);
+
+/// DiLiGenT: one `x y z` per line (y up, z toward the viewer), and optionally one `r g b` per line.
+StatusOr<LightSet> ReadDiligent(const std::filesystem::path& directions, const std::filesystem::path& intensities = {});
+
+}  // namespace m23

@@ -1,0 +1,163 @@
+// Photometric stereo: normals and albedo of a view from images under known lights, streamed in
+// bands of rows so that peak memory does not grow with the number of lights.
+//
+// Model (docs/photometric-stereo.md): after radiometric correction, the value of pixel p under
+// light i in channel c is I_ic = rho_c * max(0, l_i . n), with l_i the unit direction toward the
+// light in the camera frame (docs/conventions.md) and n the outward unit normal. Solvers:
+//  - "l2": Woodham (1980), least squares of b = rho n over every usable sample.
+//  - "robust": rank-dropping initialisation (darkest and brightest usable samples left out), then
+//    iteratively reweighted least squares with Tukey's biweight (Beaton and Tukey 1974), scale from
+//    the median absolute residual; samples of weight zero are outliers (shadows, highlights).
+// Colour: the normal is solved from the mean of the channels (all channels jointly), then the
+// albedo of each channel by least squares along that normal over the same inliers.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "core/camera.h"
+#include "core/image_io.h"
+#include "core/status.h"
+#include "reconstruct/photometric/lights.h"
+
+namespace m23 {
+
+/// A linear image as a decoder hands it over.
+struct LinearImage {
+  cv::Mat image;                 ///< CV_16UC1 or CV_16UC3 (B, G, R), proportional to radiance.
+  int saturation_level = 65535;  ///< Value at and above which the sensor clipped (> 0).
+};
+
+/// Decodes one file into a linear image (RAW, 8-bit with the inverse sRGB curve, 16-bit linear).
+/// The photometric library does not decode itself: reconstruct depends on core only, so the caller
+/// (apps, tests) wraps drivers/camera's DecodeImage in a lambda (tests/reconstruct/photometric/decoder.h).
+using ImageDecoder = std::function<StatusOr<LinearImage>(const std::filesystem::path&)>;
+
+/// Where the images of one view come from, band by band. Implementations: InMemoryImageStack,
+/// the disk-backed stack of OpenImageFiles, and the benchmark's generator.
+class ImageStack {
+ public:
+  virtual ~ImageStack() = default;
+  virtual int width() const = 0;
+  virtual int height() const = 0;
+  virtual int channels() const = 0;  ///< 1 or 3 (B, G, R).
+  virtual int lights() const = 0;
+  /// Clipping level of image `light` (> 0).
+  virtual int saturation_level(int light) const = 0;
+  virtual bool has_ambient() const = 0;
+  /// Fills `images` (one CV_16UC(channels) Mat of `rows` x width per light) and, when there is an
+  /// ambient frame, `ambient`, with rows [y0, y0 + rows). Called from one thread at a time.
+  virtual Status ReadRows(int y0, int rows, std::vector<cv::Mat>* images, cv::Mat* ambient) = 0;
+};
+
+/// A stack of whole images held in memory (tests, small data).
+class InMemoryImageStack : public ImageStack {
+ public:
+  /// All images CV_16UC1 or all CV_16UC3, one size; `ambient` empty or like them.
+  static StatusOr<std::unique_ptr<InMemoryImageStack>> Create(std::vector<cv::Mat> images, cv::Mat ambient = {},
+                                                              int saturation_level = 65535);
+  int width() const override { return images_[0].cols; }
+  int height() const override { return images_[0].rows; }
+  int channels() const override { return images_[0].channels(); }
+  int lights() const override { return static_cast<int>(images_.size()); }
+  int saturation_level(int) const override { return saturation_level_; }
+  bool has_ambient() const override { return !ambient_.empty(); }
+  Status ReadRows(int y0, int rows, std::vector<cv::Mat>* images, cv::Mat* ambient) override;
+
+ private:
+  std::vector<cv::Mat> images_;
+  cv::Mat ambient_;
+  int saturation_level_ = 65535;
+};
+
+/// Decodes `files` (and the `ambient` frame when not empty) one at a time into a scratch file
+/// under `scratch_dir`, laid out in bands of `band_rows` rows so that each band of all lights is
+/// read back contiguously; the scratch file is removed with the stack. Peak memory: one decoded
+/// image. Errors name the file: unreadable, or of another size or channel count than the first.
+StatusOr<std::unique_ptr<ImageStack>> OpenImageFiles(const std::vector<std::filesystem::path>& files,
+                                                     const std::filesystem::path& ambient, const ImageDecoder& decode,
+                                                     const std::filesystem::path& scratch_dir, int band_rows = 64);
+
+/// Options of RunPhotometricStereo. Every field has a default; Check() names a bad one.
+struct PsOptions {
+  /// "l2" (Woodham) or "robust" (rank-dropping start, then Tukey IRLS).
+  std::string method = "robust";
+  /// A sample is unusable when any channel reaches this fraction of its image's saturation level,
+  /// in (0, 1].
+  double saturation_fraction = 0.98;
+  /// ... or when the mean of its channels, after ambient subtraction and before the intensity
+  /// division, is below this fraction of the saturation level (noise floor), in [0, 1).
+  double noise_floor_fraction = 0.002;
+  /// Pixels with fewer usable (l2) or inlier (robust) samples are masked out, >= 3.
+  int min_inliers = 3;
+  /// robust: fraction of the usable samples, darkest first, left out of the initial fit, [0, 0.8].
+  double drop_dark_fraction = 0.2;
+  /// robust: fraction of the usable samples, brightest first, left out of the initial fit, [0, 0.8].
+  double drop_bright_fraction = 0.25;
+  /// robust: reweighting iterations after the initial fit (0: rank dropping only), [0, 50].
+  int irls_iterations = 10;
+  /// robust: Tukey's constant in units of the residual scale, > 0. 4.685 gives 95% Gaussian
+  /// efficiency; 3.0 measured better on shadows and highlights (docs/photometric-stereo.md).
+  double tukey_c = 3.0;
+  /// robust: lower bound of the residual scale, as a fraction of the pixel's fitted albedo, > 0.
+  /// Keeps noise-free data from rejecting everything over rounding differences.
+  double min_scale_fraction = 0.01;
+  /// Rows per band streamed through memory, >= 1.
+  int tile_rows = 64;
+  /// Worker threads, 0 for OpenCV's default (all cores).
+  int threads = 0;
+  /// Near lights: use each light's position, per-pixel directions and inverse-square fall-off.
+  /// Needs `intrinsics` and a depth (`near_depth` or a depth map given to RunPhotometricStereo).
+  bool near_light = false;
+  /// Camera of the view (near lights only; distortion honoured).
+  CameraIntrinsics intrinsics;
+  /// Near lights: z of the surface in the camera frame, same unit as light positions (> 0), used
+  /// where no depth map is given.
+  double near_depth = 0;
+
+  Status Check() const;
+};
+
+/// What a run produced, and how it went.
+struct PsResult {
+  NormalMap normals;     ///< Camera frame, unit, (0, 0, 0) where masked (docs/conventions.md).
+  cv::Mat albedo;        ///< CV_32FC(channels), B, G, R like the input, 0 where masked.
+  cv::Mat confidence;    ///< CV_32F: fraction of the lights that were inliers, 0 where masked.
+  int64_t pixels = 0;    ///< Pixels with a normal.
+  int64_t rejected = 0;  ///< Pixels inside the input mask masked for too few inliers.
+  int lights = 0;
+  double seconds = 0;        ///< Wall time of the run.
+  double read_seconds = 0;   ///< ... of which reading bands from the stack.
+  double mean_inliers = 0;   ///< Mean inlier count over the solved pixels.
+  double mean_residual = 0;  ///< Mean RMS residual of the inliers, relative to the albedo.
+  bool usable = false;       ///< At least one pixel solved.
+  std::string message;       ///< One line for logs and reports.
+  std::string BriefReport() const;
+};
+
+/// Runs photometric stereo on a stack. `mask` (CV_8U, non-zero = object) may be empty (every
+/// pixel); `depth` (CV_32F z in the camera frame) may be empty. The number of lights must match
+/// the stack's.
+StatusOr<PsResult> RunPhotometricStereo(ImageStack& stack, const LightSet& lights, const cv::Mat& mask,
+                                        const PsOptions& options, const cv::Mat& depth = {});
+
+/// Writes a view's outputs into `dir`: normals.exr (+ normals.json, normals_preview.png),
+/// albedo.exr, albedo_preview.png (8-bit sRGB, 99th percentile to white), mask.png,
+/// confidence.exr. Each atomically.
+Status WritePsOutputs(const PsResult& result, const std::filesystem::path& dir);
+
+/// Angular errors (degrees) between two normal maps over pixels valid in both.
+struct AngularErrorStats {
+  int64_t pixels = 0;
+  double mean_deg = 0;
+  double median_deg = 0;
+  double p95_deg = 0;
+};
+AngularErrorStats CompareNormalMaps(const NormalMap& estimate, const NormalMap& truth);
+
+}  // namespace m23
