@@ -13,6 +13,7 @@ m23_add_executable(NAME merge23d
     m23::core
     m23::reconstruct
     m23::photometric
+    m23::baselines
     m23::bench
     m23::light
     m23::camera

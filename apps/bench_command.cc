@@ -3,6 +3,7 @@
 
 #include "apps/command.h"
 #include "bench/render_bench.h"
+#include "reconstruct/baselines/paper_bench.h"
 #include "reconstruct/photometric/ps_bench.h"
 
 namespace m23::apps {
@@ -24,6 +25,28 @@ void RegisterBench(CLI::App& app, Runner* run) {
       }
       M23_ASSIGN_OR_RETURN(const Json result, bench::RunRenderBench(*render));
       PrintJson(result.dump());
+      return Status::Ok();
+    };
+  });
+
+  auto paper = std::make_shared<PaperBenchOptions>();
+  auto paper_json = std::make_shared<bool>(false);
+  CLI::App* paper_cmd = bench->add_subcommand(
+      "paper",
+      "The paper's comparison: ours, iterated screened Poisson and iterated Nehab et al. 2005 on the same "
+      "aligned and blended normals");
+  paper_cmd->add_option("--scene", paper->scene, "armadillo (shared data), cube, bumpy, or a mesh path")
+      ->capture_default_str();
+  paper_cmd->add_option("--views", paper->views, "views")->capture_default_str();
+  paper_cmd->add_option("--seed", paper->seed, "seed")->capture_default_str();
+  paper_cmd->add_option("--report", paper->report_dir, "write index.html, heatmaps and renders here");
+  paper_cmd->add_flag("--exact-normals", paper->exact_normals,
+                      "calibration: the truth's normals at the coarse mesh's vertices, no maps, no alignment");
+  paper_cmd->add_flag("--json", *paper_json, "print the JSON on one line (default: indented)");
+  paper_cmd->callback([run, paper, paper_json] {
+    *run = [paper, paper_json]() -> Status {
+      M23_ASSIGN_OR_RETURN(const Json result, RunPaperBench(*paper));
+      PrintJson(*paper_json ? result.dump() : result.dump(2));
       return Status::Ok();
     };
   });

@@ -1,0 +1,76 @@
+// The Merge2-3D paper's comparison (its Figures 3 to 5): our geometry step against iterated
+// screened Poisson and iterated Nehab et al. 2005 on identical inputs, evaluated against the
+// truth. Behind `merge23d bench paper`.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include "core/json.h"
+#include "core/status.h"
+#include "reconstruct/alignment.h"
+#include "reconstruct/baselines/nehab.h"
+#include "reconstruct/baselines/poisson.h"
+#include "reconstruct/blending.h"
+#include "reconstruct/enhancement.h"
+#include "reconstruct/evaluation.h"
+
+namespace m23 {
+
+struct PaperBenchOptions {
+  /// `armadillo` (meshes/armadillo.obj under M23_SHARED_DATA_DIR, else ../shared/data), `cube`,
+  /// `bumpy`, `sphere`, or the path of a .ply/.obj mesh.
+  std::string scene = "armadillo";
+  /// Simulated views (>= 1); unused for `cube` and with `exact_normals`.
+  int views = 6;
+  /// Seed of the simulation (noise, initial poses).
+  uint64_t seed = 1;
+  /// Normal-map size, pixels (> 0).
+  int width = 1024;
+  int height = 768;
+  /// Map noise, degrees per tangent axis (>= 0).
+  double noise_deg = 1.0;
+  /// Initial pose error of each view: rotation, degrees, and translation, fraction of the object
+  /// size (>= 0); alignment starts there.
+  double init_rot_deg = 5.0;
+  double init_trans_frac = 0.05;
+  /// Procedural scene subdivision level (cube cells = 2^level), as SimulateOptions::level.
+  int level = 6;
+  /// Calibration mode: the coarse mesh with the exact truth normal at each of its vertices (the
+  /// truth's interpolated normal at the closest point): no maps, no alignment. The cube always
+  /// runs this way on the truth itself (the paper's Figure 4).
+  bool exact_normals = false;
+  /// Methods to run, in this order; each one of `ours`, `poisson`, `nehab`.
+  std::vector<std::string> methods = {"ours", "poisson", "nehab"};
+  /// When not empty: writes index.html, heatmaps and shaded renders there.
+  std::string report_dir;
+
+  AlignmentOptions alignment;
+  BlendingOptions blending;
+  EnhancementOptions ours;
+  PoissonOptions poisson;
+  NehabOptions nehab;
+  EvaluationOptions evaluation;
+
+  Status Check() const;
+};
+
+/// Runs the comparison. The JSON holds `scene`, `input` (how the targets were made, alignment
+/// and blend statistics), `coarse` (the input mesh's errors), `methods` (per method `name`,
+/// `rms_over_radius`, `mean_over_radius`, `p95_over_radius`, `normal_mean_deg`, `seconds`,
+/// `peak_rss_mb`, `details`, and for the cube `edge_dihedral_error_deg`) and `ratios`
+/// (`ours_over_poisson_rms`, `ours_over_nehab_rms`, when those methods ran).
+StatusOr<Json> RunPaperBench(const PaperBenchOptions& options);
+
+/// Mean error, degrees, of the dihedral angle along the truth's sharp edges (faces meeting at
+/// more than 30 degrees; edges at a corner, a vertex with more than two sharp edges, left out):
+/// at each edge's midpoint the angle between the normals of `mesh`'s faces closest to the
+/// points `offset` into each of the two truth faces, against the truth's own angle.
+StatusOr<double> EdgeDihedralErrorDeg(const Mesh& mesh, const Mesh& truth, double offset);
+
+/// Peak resident memory of the process since the last ResetPeakRss(), MB (Linux VmHWM).
+double PeakRssMb();
+/// Resets the peak (writes 5 to /proc/self/clear_refs); false where the kernel refuses.
+bool ResetPeakRss();
+
+}  // namespace m23

@@ -1,0 +1,72 @@
+#include "reconstruct/baselines/paper_bench.h"
+
+#include <gtest/gtest.h>
+
+#include "tests/testing/testing.h"
+
+namespace m23 {
+namespace {
+
+PaperBenchOptions Tiny(const std::string& scene) {
+  PaperBenchOptions options;
+  options.scene = scene;
+  options.level = scene == "cube" ? 3 : 4;
+  options.views = 2;
+  options.width = 160;
+  options.height = 120;
+  options.ours.max_iterations = 5;
+  options.poisson.iterations = 1;
+  options.nehab.iterations = 1;
+  options.evaluation.samples = 5000;
+  return options;
+}
+
+void ExpectMethodKeys(const Json& out, bool dihedral) {
+  ASSERT_TRUE(out.contains("methods")) << out.dump(2);
+  ASSERT_EQ(out["methods"].size(), 3u);
+  std::vector<std::string> names;
+  for (const auto& m : out["methods"]) {
+    names.push_back(m["name"]);
+    for (const char* key :
+         {"rms_over_radius", "mean_over_radius", "p95_over_radius", "normal_mean_deg", "seconds", "peak_rss_mb"}) {
+      ASSERT_TRUE(m.contains(key)) << key;
+      EXPECT_TRUE(m[key].is_number()) << key;
+      EXPECT_GE(m[key].get<double>(), 0) << key;
+    }
+    EXPECT_EQ(m.contains("edge_dihedral_error_deg"), dihedral);
+  }
+  EXPECT_EQ(names, (std::vector<std::string>{"ours", "poisson", "nehab"}));
+  EXPECT_TRUE(out["ratios"]["ours_over_poisson_rms"].is_number());
+  EXPECT_TRUE(out["ratios"]["ours_over_nehab_rms"].is_number());
+}
+
+TEST(PaperBench, JsonHasTheKeysWithMaps) {
+  const auto out = RunPaperBench(Tiny("bumpy"));
+  ASSERT_TRUE(out.ok()) << out.status().ToString();
+  ExpectMethodKeys(*out, false);
+  EXPECT_EQ((*out)["input"]["views"].size(), 2u);
+}
+
+TEST(PaperBench, CubeReportsEdgeDihedralErrorsAndWritesTheReport) {
+  PaperBenchOptions options = Tiny("cube");
+  options.report_dir = (testing::MakeTempDir("paper_bench") / "report").string();
+  const auto out = RunPaperBench(options);
+  ASSERT_TRUE(out.ok()) << out.status().ToString();
+  ExpectMethodKeys(*out, true);
+  // The input is the truth itself: no error, sharp edges.
+  EXPECT_LT((*out)["coarse"]["rms_over_radius"].get<double>(), 1e-6);  // float sampling
+  EXPECT_LT((*out)["coarse"]["edge_dihedral_error_deg"].get<double>(), 1e-6);
+  for (const char* file : {"index.html", "ours_heatmap.png", "poisson_shaded.png", "nehab_heatmap.png"}) {
+    EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(options.report_dir) / file)) << file;
+  }
+}
+
+TEST(PaperBench, RejectsUnknownMethod) {
+  PaperBenchOptions options;
+  options.methods = {"ours", "marching"};
+  EXPECT_EQ(RunPaperBench(options).status().message(),
+            "methods: unknown method 'marching' (expected ours, poisson or nehab)");
+}
+
+}  // namespace
+}  // namespace m23
