@@ -29,6 +29,7 @@ void Progress::Update(int64_t done) {
   if (tty_) {
     if (now - last_draw_ < std::chrono::milliseconds(100) && done_ < total_) return;
     last_draw_ = now;
+    drawn_ = true;
     const int width = 30, filled = static_cast<int>(fraction * width);
     std::fprintf(stderr, "\r%s [%.*s%*s] %3d%% %lld/%lld  ETA %4.0fs", label_.c_str(), filled,
                  "==============================", width - filled, "", static_cast<int>(fraction * 100),
@@ -46,7 +47,7 @@ void Progress::Update(int64_t done) {
 void Progress::Finish() {
   if (finished_) return;
   finished_ = true;
-  if (tty_) std::fprintf(stderr, "\n");
+  if (tty_ && drawn_) std::fprintf(stderr, "\n");
 }
 
 }  // namespace m23

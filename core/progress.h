@@ -26,6 +26,7 @@ class Progress {
   int64_t done_ = 0;
   bool tty_;
   bool finished_ = false;
+  bool drawn_ = false;  // a bar is on the terminal line
   int last_decile_ = -1;
   std::chrono::steady_clock::time_point start_, last_draw_;
 };
