@@ -2,6 +2,7 @@
 #include <iostream>
 
 #include "apps/command.h"
+#include "bench/align_bench.h"
 #include "bench/render_bench.h"
 #include "reconstruct/baselines/paper_bench.h"
 #include "reconstruct/photometric/ps_bench.h"
@@ -24,6 +25,24 @@ void RegisterBench(CLI::App& app, Runner* run) {
         return InvalidInput("--resolution: expected WIDTHxHEIGHT, got '" + *resolution + "'");
       }
       M23_ASSIGN_OR_RETURN(const Json result, bench::RunRenderBench(*render));
+      PrintJson(result.dump());
+      return Status::Ok();
+    };
+  });
+
+  auto align = std::make_shared<bench::AlignBenchOptions>();
+  CLI::App* align_cmd = bench->add_subcommand(
+      "align", "Alignment over many seeds: how many converge below 0.1 degree and 0.001 of the size");
+  align_cmd->add_option("--scene", align->scene, "armadillo (shared data), cube, sphere, bumpy or a mesh path")
+      ->capture_default_str();
+  align_cmd->add_option("--seeds", align->seeds, "seeds 1..N")->capture_default_str();
+  align_cmd->add_option("--views", align->views, "views per seed")->capture_default_str();
+  align_cmd->add_option("--width", align->width, "map width")->capture_default_str();
+  align_cmd->add_option("--height", align->height, "map height")->capture_default_str();
+  align_cmd->add_option("--finest-level", align->alignment.finest_level, "finest pyramid level")->capture_default_str();
+  align_cmd->callback([run, align] {
+    *run = [align]() -> Status {
+      M23_ASSIGN_OR_RETURN(const Json result, bench::RunAlignBench(*align));
       PrintJson(result.dump());
       return Status::Ok();
     };

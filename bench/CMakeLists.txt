@@ -2,9 +2,11 @@
 # in the same run.
 m23_add_library(NAME bench
   SRCS
+    align_bench.cc
     render_bench.cc
   PUBLIC_LINK_LIBS
     m23::core
+    m23::reconstruct
   PRIVATE_LINK_LIBS
     embree
     opencv_core

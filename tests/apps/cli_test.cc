@@ -33,7 +33,9 @@ CommandResult RunMerge23d(const std::string& args, bool merge_stderr = true) {
 }
 
 TEST(Cli, HelpOnEverySubcommand) {
-  for (const char* cmd : {"--help", "simulate --help", "eval --help", "bench --help", "bench render --help"}) {
+  for (const char* cmd : {"--help", "simulate --help", "eval --help", "merge --help", "ps --help", "bench --help",
+                          "bench render --help", "bench align --help", "bench paper --help", "bench ps --help",
+                          "rig --help", "rig lights --help", "rig camera --help"}) {
     const CommandResult run = RunMerge23d(cmd);
     EXPECT_EQ(run.exit_code, 0) << cmd;
     EXPECT_NE(run.out.find("Usage:"), std::string::npos) << cmd;

@@ -1,0 +1,31 @@
+// Benchmark of the alignment over many seeds: issue 7's criterion (rotation under 0.1 degree and
+// translation under 0.001 of the object size from 5 degrees and 0.05) counted per seed.
+#pragma once
+
+#include <string>
+
+#include "core/json.h"
+#include "core/status.h"
+#include "reconstruct/alignment.h"
+
+namespace m23::bench {
+
+struct AlignBenchOptions {
+  std::string scene = "armadillo";  ///< armadillo (shared data), cube, sphere, bumpy or a mesh path.
+  int seeds = 20;                   ///< Seeds 1..seeds (>= 1).
+  int views = 6;                    ///< Views per seed (>= 1).
+  int width = 1024, height = 768;   ///< Map size.
+  double init_rot_deg = 5.0;        ///< Initial rotation error, degrees.
+  double init_trans_frac = 0.05;    ///< Initial translation error, fraction of the size.
+  double max_rot_deg = 0.1;         ///< A view converged below both thresholds.
+  double max_trans_frac = 0.001;
+  AlignmentOptions alignment;  ///< initial_* are set from the fields above.
+
+  Status Check() const;
+};
+
+/// Per seed: the worst view's errors, whether every view converged, seconds; and in total the
+/// number of converged seeds.
+StatusOr<Json> RunAlignBench(const AlignBenchOptions& options);
+
+}  // namespace m23::bench
