@@ -63,7 +63,8 @@ Json StatusJson(const LightControllerInfo& info, const LightStatus& s) {
           {"faults", s.fault_names},
           {"heat_fraction", s.heat_fraction},
           {"hottest_channel", s.hottest_channel},
-          {"resets_seen", s.resets_seen}};
+          {"resets_seen", s.resets_seen},
+          {"resends", s.resends}};
 }
 
 Status RunLights(LightsArgs args) {

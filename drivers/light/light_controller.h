@@ -38,6 +38,7 @@ struct LightStatus {
   int hottest_channel = -1;
   double hottest_fraction = 0;
   int resets_seen = 0;  ///< Controller resets this driver detected (and recovered from).
+  int64_t resends = 0;  ///< Requests this driver sent again (timeouts, corrupted frames).
 };
 
 class LightController {

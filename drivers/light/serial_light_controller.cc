@@ -124,6 +124,7 @@ class SerialLightController final : public LightController {
     status.hottest_channel = s.hottest_channel == PROTO_NO_CHANNEL ? -1 : s.hottest_channel;
     status.hottest_fraction = s.hottest_permille / 1000.0;
     status.resets_seen = resets_seen_;
+    status.resends = resends_;
     if (s.state == PROTO_STATE_IDLE) active_ = false;
     return status;
   }
@@ -287,6 +288,7 @@ class SerialLightController final : public LightController {
 
     for (int attempt = 1; attempt <= options_.attempts; ++attempt) {
       if (attempt > 1) {
+        ++resends_;
         log_->debug("{}: attempt {} of '{}'", info_.port, attempt, what);
         // Let the line go quiet first: one corrupted frame can draw several error replies
         // (a flipped bit can split it in two), and they must not be taken for this attempt's.
@@ -308,7 +310,6 @@ class SerialLightController final : public LightController {
       if (!reply.ok()) return reply.status();
       if (reply->has_value()) return std::move(**reply);
     }
-    ++timeouts_;
     return Timeout(fmt::format("{}: no valid answer to '{}' after {} attempts of {} ms", info_.port, what,
                                options_.attempts, options_.reply_timeout_ms));
   }
@@ -361,7 +362,6 @@ class SerialLightController final : public LightController {
           continue;
         }
         if (reply.type == PROTO_TYPE_ERROR && IsTransmissionError(reply.error)) {
-          ++retransmissions_;
           retry = true;
           continue;
         }
@@ -401,7 +401,7 @@ class SerialLightController final : public LightController {
   bool reset_pending_ = false;
   int resets_seen_ = 0;
   int64_t unparsed_bytes_ = 0;  // received since the last valid packet
-  int64_t retransmissions_ = 0, timeouts_ = 0;
+  int64_t resends_ = 0;         // attempts after the first, over every request
   std::atomic<bool> active_{false};
   std::atomic<Clock::time_point> last_sent_{Clock::now()};
   std::mutex keepalive_mutex_;

@@ -100,6 +100,7 @@ TEST_F(SerialSimTest, CorruptedFramesAreRetried) {
   ASSERT_TRUE(status.ok());
   EXPECT_NE(std::find(status->fault_names.begin(), status->fault_names.end(), "frame error"), status->fault_names.end())
       << "the noise did reach the firmware";
+  EXPECT_GT(status->resends, 0) << "and the driver sent the corrupted requests again";
 }
 
 TEST_F(SerialSimTest, ResetMidSessionIsDetectedAndRecovered) {
