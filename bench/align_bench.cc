@@ -21,11 +21,7 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
   M23_RETURN_IF_ERROR(options.Check());
   auto log = GetLogger("bench");
   SimulateOptions simulate;
-  simulate.scene = options.scene;
-  if (options.scene == "armadillo") {
-    const char* env = std::getenv("M23_SHARED_DATA_DIR");
-    simulate.scene = (std::filesystem::path(env ? env : "../shared/data") / "meshes" / "armadillo.obj").string();
-  }
+  simulate.scene = ResolveSceneName(options.scene);
   simulate.views = options.views;
   simulate.width = options.width;
   simulate.height = options.height;

@@ -8,6 +8,7 @@
 #include <opencv2/core/utility.hpp>
 
 #include "core/embree_util.h"
+#include "core/file_util.h"
 #include "core/logging.h"
 #include "core/mesh_io.h"
 #include "core/raycaster.h"
@@ -21,9 +22,7 @@ double Seconds(std::chrono::steady_clock::time_point since) {
 }
 
 std::string DefaultMeshPath() {
-  const char* env = std::getenv("M23_SHARED_DATA_DIR");
-  const std::filesystem::path dir = env ? env : "../shared/data";
-  const auto path = dir / "meshes" / "armadillo.obj";
+  const auto path = SharedDataDir() / "meshes" / "armadillo.obj";
   std::error_code ec;
   return std::filesystem::exists(path, ec) ? path.string() : "";
 }

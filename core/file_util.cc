@@ -5,6 +5,7 @@
 
 #include <atomic>
 #include <cerrno>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -22,6 +23,11 @@ StatusOr<std::string> ReadTextFile(const fs::path& path) {
   buffer << in.rdbuf();
   if (in.bad()) return IoError(path.string() + ": read failed");
   return buffer.str();
+}
+
+fs::path SharedDataDir() {
+  const char* env = std::getenv("M23_SHARED_DATA_DIR");
+  return env ? fs::path(env) : fs::path("../shared/data");
 }
 
 Status EnsureDirectory(const fs::path& dir) {

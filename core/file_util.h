@@ -12,6 +12,10 @@ namespace m23 {
 /// Reads a whole file. NotFound when it does not exist; IoError when it cannot be read.
 StatusOr<std::string> ReadTextFile(const std::filesystem::path& path);
 
+/// Where the shared real data is: $M23_SHARED_DATA_DIR, else ../shared/data (beside a checkout,
+/// relative to the working directory). The folder may be absent; callers check.
+std::filesystem::path SharedDataDir();
+
 /// Creates `dir` and its parents when missing; IoError naming the directory otherwise.
 Status EnsureDirectory(const std::filesystem::path& dir);
 

@@ -87,6 +87,10 @@ void SimulateOptions::ReadConfig(ConfigSection s) {
   s.Read("level", &level);
 }
 
+std::string ResolveSceneName(const std::string& scene) {
+  return scene == "armadillo" ? (SharedDataDir() / "meshes" / "armadillo.obj").string() : scene;
+}
+
 StatusOr<Mesh> MakeSceneMesh(const SimulateOptions& options) {
   if (options.scene == "cube") return MakeCube(1 << options.level);
   if (options.scene == "sphere") return MakeSphere(options.level);

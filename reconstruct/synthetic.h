@@ -73,6 +73,10 @@ struct SyntheticScene {
   std::vector<SyntheticView> views;
 };
 
+/// A scene name as the benchmarks take it: `armadillo` is the shared data's armadillo
+/// (SharedDataDir()/meshes/armadillo.obj); any other name is returned as it is.
+std::string ResolveSceneName(const std::string& scene);
+
 /// Builds the truth mesh of a scene name (procedural) or reads it (a path).
 StatusOr<Mesh> MakeSceneMesh(const SimulateOptions& options);
 

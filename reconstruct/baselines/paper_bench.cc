@@ -117,13 +117,6 @@ StatusOr<double> EdgeDihedralErrorDeg(const Mesh& mesh, const Mesh& truth, doubl
 
 namespace {
 
-std::string ResolveScene(const std::string& scene) {
-  if (scene != "armadillo") return scene;
-  const char* env = std::getenv("M23_SHARED_DATA_DIR");
-  const fs::path dir = env ? fs::path(env) : fs::path("../shared/data");
-  return (dir / "meshes" / "armadillo.obj").string();
-}
-
 // Grey headlight shading of `mesh` seen from `eye` toward the bounding-sphere centre, the whole
 // object on the left and a close-up (a quarter of the field of view) on the right.
 Status WriteShadedRender(const fs::path& path, const Mesh& mesh, const Eigen::Vector3d& view_direction, int size) {
@@ -199,7 +192,7 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
 
   // The inputs shared by every method: one mesh and one target normal per vertex.
   SimulateOptions sim;
-  sim.scene = ResolveScene(options.scene);
+  sim.scene = ResolveSceneName(options.scene);
   sim.views = exact ? 1 : options.views;
   sim.width = exact ? 64 : options.width;
   sim.height = exact ? 48 : options.height;
