@@ -1,0 +1,10 @@
+# capture: everything between the rig and a session on disk, in layers:
+#   session/     -> m23_session     (session store: manifest, journal, frames; the sequencer)
+#   calibration/ -> m23_calibration (sphere detection, light calibration, camera intrinsics)
+#   virtual/     -> m23_virtual_rig (the virtual rig: rendered scene, simulated firmware, virtual camera)
+# and at the top, m23_capture (rig configuration, rig doctor, the capture job) on all three.
+foreach(part session calibration virtual)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt)
+    add_subdirectory(${part})
+  endif()
+endforeach()

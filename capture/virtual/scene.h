@@ -1,0 +1,158 @@
+// The virtual rig's scene: an object on a turntable, a mirror and a matte sphere beside it on a
+// dark stage, a fixed camera and an LED ring around it, rendered per exposure under the LED that
+// is lit (docs/virtual-rig.md).
+//
+// Frames. Everything is in the fixed camera's frame (OpenCV: x right, y down, z forward), metres.
+// The camera, the LEDs and the spheres never move; view v turns the object about the turntable
+// axis (through the object centre, along -y) by v * 360 / views degrees. ObjectPose(v) is
+// cam_from_object: the pose the Merge2-3D alignment must recover for that view.
+//
+// Radiometry. RenderRadiance() gives linear scene radiance in arbitrary units (an LED of
+// intensity 1 at 1 m on a white Lambertian surface facing it gives 1/pi): Lambertian plus a
+// Blinn-Phong lobe on the object, cast shadows from every surface, each LED a near point light
+// (inverse square), a small emitting disc for reflections in the mirror. Expose() turns radiance
+// into sensor counts: gain, shot noise (Poisson via a Gaussian), read noise, black level,
+// clipping, and an optical blur.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <filesystem>
+#include <memory>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "core/camera.h"
+#include "core/config.h"
+#include "core/geometry.h"
+#include "core/mesh.h"
+#include "core/status.h"
+
+namespace m23::virtual_rig {
+
+/// A calibration sphere on the stage.
+struct SphereTarget {
+  std::string kind = "mirror";                                ///< "mirror" (chrome) or "matte" (white diffuse).
+  Eigen::Vector3d center_in_cam = Eigen::Vector3d(0, 0, 0.6);  ///< Centre in the camera frame, m.
+  double radius_m = 0.0125;                                   ///< Radius, m (a 25 mm ball).
+  double reflectance = 0.9;                                   ///< mirror: specular reflectance; matte: albedo.
+
+  Status Check(const std::string& field) const;
+};
+
+/// One LED of the ring.
+struct VirtualLed {
+  int channel = 0;                                             ///< Controller channel that lights it.
+  Eigen::Vector3d position_in_cam = Eigen::Vector3d::Zero();   ///< m.
+  double intensity = 1.0;                                      ///< Radiant intensity, relative units (W/sr).
+  Eigen::Vector3d color_rgb = Eigen::Vector3d(1, 1, 1);        ///< Spectral weights on R, G, B.
+  double radius_m = 0.004;                                     ///< Emitting disc (seen in the mirror), m.
+};
+
+/// A ring of LEDs centred on the camera's optical axis, facing the object.
+struct LedRing {
+  int count = 12;           ///< LEDs on the ring (> 0).
+  int first_channel = 0;    ///< Channel of the first LED; the others follow.
+  double radius_m = 0.25;   ///< Ring radius about the optical axis, m (> 0).
+  double z_m = 0.15;        ///< Ring plane's z in the camera frame (>= 0: in front of the lens), m.
+  double phase_deg = 0;     ///< Angle of the first LED from +x toward +y (image down), degrees.
+
+  Status Check(const std::string& field) const;
+};
+
+struct VirtualSceneOptions {
+  /// The object: a procedural scene name ("bumpy", "sphere", "cube") or a mesh file (PLY/OBJ),
+  /// resolved by ResolveSceneName.
+  std::string object = "bumpy";
+  double object_radius_m = 0.05;     ///< The object is scaled to this bounding-sphere radius, m.
+  double object_distance_m = 0.6;    ///< Camera centre to object centre (on the optical axis), m.
+  int views = 2;                     ///< Turntable positions, evenly spaced (>= 1).
+  double object_albedo = 0.6;        ///< Lambertian albedo of the object (grey), in (0, 1].
+  double object_specular = 0.15;     ///< Blinn-Phong lobe weight (>= 0; 0 is purely Lambertian).
+  double object_shininess = 40;      ///< Blinn-Phong exponent (> 0).
+  double stage_albedo = 0.03;        ///< The dark stage plane's albedo, in [0, 1).
+  double stage_y_m = 0.05;           ///< The stage plane y = stage_y_m (below the object; y is down), m.
+  std::vector<SphereTarget> spheres = DefaultSpheres();  ///< The calibration spheres.
+  std::vector<LedRing> rings = DefaultRings();           ///< The LEDs, ring by ring.
+  std::vector<double> led_intensities;  ///< Per LED (channel order) radiant intensity; empty: all 1.
+  int width_px = 1024;                  ///< Image width, pixels.
+  int height_px = 768;                  ///< Image height, pixels.
+  double focal_px = 2400;               ///< Focal length, pixels (principal point at the centre).
+  int samples_per_pixel = 4;            ///< Supersampling: n x n rays per pixel (>= 1).
+  double blur_sigma_px = 0.6;           ///< Optical blur (Gaussian sigma), pixels (>= 0).
+  // Sensor.
+  double gain_counts = 2.0e5;   ///< Counts per unit of radiance at 1 s (sets the exposure), > 0.
+  double electrons_per_count = 0.5;  ///< Conversion used for shot noise (> 0; 0 turns it off is not allowed).
+  double read_noise_counts = 2.0;    ///< Read noise sigma, counts (>= 0).
+  int black_level = 256;             ///< Sensor black level, counts (>= 0).
+  int white_level = 16383;           ///< Sensor saturation, counts (14 bit), > black_level.
+  double ambient = 0.0;              ///< Stray light (radiance added everywhere, relative), >= 0.
+  uint64_t seed = 1;                 ///< Noise seed (each shot adds its own index).
+
+  static std::vector<SphereTarget> DefaultSpheres();
+  static std::vector<LedRing> DefaultRings();
+  Status Check() const;
+};
+
+/// Reads VirtualSceneOptions from a TOML table (`[virtual]` of a rig config): the scalar fields
+/// by name, `[[virtual.spheres]]`, `[[virtual.rings]]`. Check() is not called.
+Status ReadVirtualSceneOptions(ConfigSection section, VirtualSceneOptions* options);
+
+/// What one sphere looks like from the camera, for tests of the detector.
+struct SphereImage {
+  Eigen::Vector2d center_px;  ///< Projection of the sphere's centre.
+  double radius_px = 0;       ///< Approximate radius of its outline (focal * r / depth).
+};
+
+class VirtualScene {
+ public:
+  /// Builds the scene (mesh, ray-casting structure). InvalidInput naming the field on bad options.
+  static StatusOr<std::unique_ptr<VirtualScene>> Create(const VirtualSceneOptions& options);
+  ~VirtualScene();
+
+  const VirtualSceneOptions& options() const { return options_; }
+  /// Pinhole intrinsics of the camera (no distortion).
+  const CameraIntrinsics& intrinsics() const { return intrinsics_; }
+  /// The object mesh in its own frame (scaled, centred at the origin).
+  const Mesh& object_mesh() const { return object_; }
+  /// cam_from_object for view `view` (0-based).
+  Rigid3d ObjectPose(int view) const;
+  const std::vector<SphereTarget>& spheres() const { return options_.spheres; }
+  /// The LEDs in channel order.
+  const std::vector<VirtualLed>& leds() const { return leds_; }
+  /// The LED of `channel`, or nullptr.
+  const VirtualLed* Led(int channel) const;
+  /// Where sphere `index` appears in the image.
+  SphereImage SphereInImage(int index) const;
+  /// Unit direction from `point_in_cam` toward LED `channel`'s centre.
+  Eigen::Vector3d LightDirection(int channel, const Eigen::Vector3d& point_in_cam) const;
+  /// Irradiance from LED `channel` at `point_in_cam` on a surface facing it (intensity / d^2).
+  double Irradiance(int channel, const Eigen::Vector3d& point_in_cam) const;
+
+  /// Linear radiance, CV_32FC3 (B, G, R), for view `view` with the LEDs of `lit_mask` on (bit i =
+  /// channel i; 0 = all dark, leaving only `ambient`).
+  cv::Mat RenderRadiance(int view, uint64_t lit_mask) const;
+  /// Sensor counts, CV_16UC3 (B, G, R) in [0, white_level], black level included, for an
+  /// exposure of `exposure_s`; noise drawn from seed + shot.
+  cv::Mat Expose(const cv::Mat& radiance, double exposure_s, uint64_t shot) const;
+  /// Truth normals of view `view`, CV_32FC3 unit vectors in the camera frame (x, y, z in channels
+  /// 0, 1, 2), zero where the object is not seen; and its mask (CV_8U, 255 on the object).
+  void RenderObjectNormals(int view, cv::Mat* normals, cv::Mat* mask) const;
+
+  /// Writes the scene's truth beside a session: truth/scene.json (intrinsics, per view
+  /// cam_from_object, spheres, LEDs with their direction and irradiance at each sphere's centre),
+  /// truth/object.ply, truth/views/<v>/normals.exr + mask.png.
+  Status WriteTruth(const std::filesystem::path& dir) const;
+
+ private:
+  VirtualScene() = default;
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  VirtualSceneOptions options_;
+  CameraIntrinsics intrinsics_;
+  Mesh object_;
+  std::vector<VirtualLed> leds_;
+};
+
+}  // namespace m23::virtual_rig
