@@ -98,6 +98,8 @@ Status ConfigDocument::Finish() {
         unknown = Location(&node) + ": unknown field '" + name + "'";
       } else if (node.is_table()) {
         walk(*node.as_table(), name);
+      } else if (const toml::array* array = node.as_array(); array && array->is_array_of_tables()) {
+        for (size_t i = 0; i < array->size(); ++i) walk(*array->get(i)->as_table(), name + "[" + std::to_string(i) + "]");
       }
     }
   };
@@ -224,6 +226,22 @@ void ConfigSection::Read(const std::string& key, std::vector<std::string>* out) 
   *out = std::move(values);
 }
 
+void ConfigSection::Read(const std::string& key, std::vector<int>* out) {
+  const auto* node = static_cast<const toml::node*>(Lookup(key));
+  if (!node) return;
+  const toml::array* array = node->as_array();
+  if (!array) return Fail(key, "expected an array of integers, got " + Describe<int>(*node));
+  std::vector<int> values;
+  for (size_t i = 0; i < array->size(); ++i) {
+    auto v = array->get(i)->value_exact<int64_t>();
+    if (!v || *v < std::numeric_limits<int>::min() || *v > std::numeric_limits<int>::max()) {
+      return Fail(key, "element " + std::to_string(i) + ": expected an integer, got " + Describe<int>(*array->get(i)));
+    }
+    values.push_back(static_cast<int>(*v));
+  }
+  *out = std::move(values);
+}
+
 ConfigSection ConfigSection::Section(const std::string& key) {
   const auto* node = static_cast<const toml::node*>(Lookup(key));
   if (!node) return ConfigSection(doc_, nullptr, FieldName(key));
@@ -232,6 +250,30 @@ ConfigSection ConfigSection::Section(const std::string& key) {
     return ConfigSection(doc_, nullptr, FieldName(key));
   }
   return ConfigSection(doc_, node->as_table(), FieldName(key));
+}
+
+std::vector<ConfigSection> ConfigSection::Sections(const std::string& key) {
+  std::vector<ConfigSection> out;
+  const auto* node = static_cast<const toml::node*>(Lookup(key));
+  if (!node) return out;
+  const toml::array* array = node->as_array();
+  if (!array || !array->is_array_of_tables()) {
+    Fail(key, std::string("expected an array of tables ([[") + FieldName(key) + "]]), got " + TypeName(*node));
+    return out;
+  }
+  for (size_t i = 0; i < array->size(); ++i) {
+    const toml::node* element = array->get(i);
+    doc_->MarkRead(element);
+    out.push_back(ConfigSection(doc_, element->as_table(), FieldName(key) + "[" + std::to_string(i) + "]"));
+  }
+  return out;
+}
+
+std::vector<std::string> ConfigSection::Keys() const {
+  std::vector<std::string> out;
+  if (!table_) return out;
+  for (const auto& [key, node] : *static_cast<const toml::table*>(table_)) out.emplace_back(key.str());
+  return out;
 }
 
 }  // namespace m23

@@ -39,12 +39,19 @@ class ConfigSection {
   void Read(const std::string& key, std::string* out);
   void Read(const std::string& key, std::vector<double>* out);
   void Read(const std::string& key, std::vector<std::string>* out);
+  void Read(const std::string& key, std::vector<int>* out);
+
+  /// Keys of this table, in document order (none are marked as read).
+  std::vector<std::string> Keys() const;
 
   /// Whether `key` is present in this table (and marks it as known).
   bool Has(const std::string& key);
 
   /// A sub-table; absent when missing. A key holding something other than a table is an error.
   ConfigSection Section(const std::string& key);
+  /// The tables of an array of tables (`[[key]]`), in order, named "key[i]"; empty when missing.
+  /// A key holding something else is an error.
+  std::vector<ConfigSection> Sections(const std::string& key);
 
   /// Records an error about `key` of this table (e.g. from an option struct's Check()).
   void Fail(const std::string& key, const std::string& what);

@@ -70,5 +70,34 @@ TEST(Config, MissingFileIsNotFound) {
   EXPECT_NE(doc.status().message().find("absent.toml"), std::string::npos);
 }
 
+// [[rings]] tables are read one by one with their own field names; a typo inside one is still
+// an unknown field, named with its index.
+TEST(Config, ArrayOfTablesReadsEachAndNamesTheElement) {
+  const std::string text = "[[rings]]\ncount = 12\n[[rings]]\ncount = 8\nchannels = [1, 2]\n";
+  auto doc = ConfigDocument::FromString(text, "rig.toml").value();
+  std::vector<int> counts;
+  std::vector<int> channels;
+  for (ConfigSection ring : doc->Root().Sections("rings")) {
+    int count = 0;
+    ring.Read("count", &count);
+    ring.Read("channels", &channels);
+    counts.push_back(count);
+  }
+  EXPECT_TRUE(doc->Finish().ok());
+  EXPECT_EQ(counts, (std::vector<int>{12, 8}));
+  EXPECT_EQ(channels, (std::vector<int>{1, 2}));
+
+  auto typo = ConfigDocument::FromString("[[rings]]\ncount = 12\n[[rings]]\ncuont = 8\n", "rig.toml").value();
+  for (ConfigSection ring : typo->Root().Sections("rings")) {
+    int count = 0;
+    ring.Read("count", &count);
+  }
+  EXPECT_EQ(typo->Finish().message(), "rig.toml:4:9: unknown field 'rings[1].cuont'");
+
+  auto not_tables = ConfigDocument::FromString("rings = 3\n", "rig.toml").value();
+  EXPECT_TRUE(not_tables->Root().Sections("rings").empty());
+  EXPECT_NE(not_tables->Finish().message().find("expected an array of tables"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace m23
