@@ -7,6 +7,7 @@ pkg_check_modules(GPHOTO2 REQUIRED IMPORTED_TARGET libgphoto2)
 pkg_check_modules(LIBUSB REQUIRED IMPORTED_TARGET libusb-1.0)
 pkg_check_modules(LIBRAW REQUIRED IMPORTED_TARGET libraw)
 pkg_check_modules(LIBEXIF REQUIRED IMPORTED_TARGET libexif)
+find_package(TIFF REQUIRED)
 
 # The virtual camera: a libgphoto2 camlib, alone in its own directory so that CAMLIBS can point
 # at it (libgphoto2 then loads no other camlib). Built as a module: libgphoto2 dlopen()s it.
@@ -30,6 +31,7 @@ m23_add_library(NAME camera
     gphoto2_camera.cc
     gphoto2_util.cc
     usb_reset.cc
+    virtual/dng_writer.cc
   PUBLIC_LINK_LIBS
     m23::core
   PRIVATE_LINK_LIBS
@@ -38,6 +40,7 @@ m23_add_library(NAME camera
     PkgConfig::LIBRAW
     PkgConfig::LIBEXIF
     OpenSSL::Crypto
+    TIFF::TIFF
     opencv_imgproc
     opencv_imgcodecs
     Threads::Threads

@@ -10,7 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/file_util.h"
-#include "tests/drivers/camera/dng_writer.h"
+#include "drivers/camera/virtual/dng_writer.h"
 #include "tests/testing/testing.h"
 
 namespace m23 {
@@ -21,8 +21,8 @@ constexpr double kBlack = 512;
 constexpr uint32_t kWhite = 15000;
 
 // LinearRaw DNG: R ramps across x from the black level past saturation; G and B fixed fractions.
-testing::DngSpec RampSpec() {
-  testing::DngSpec spec;
+DngSpec RampSpec() {
+  DngSpec spec;
   spec.width = 80;
   spec.height = 32;  // LibRaw (like dcraw) refuses images under 22 pixels a side
   spec.samples = 3;
@@ -47,8 +47,8 @@ double Expected(double raw, double wb_ratio = 1.0) {
 TEST(ImageDecode, LinearRawDngIsLinearBlackSubtractedAndClipped) {
   const fs::path dir = testing::MakeTempDir("decode");
   const fs::path dng = dir / "ramp.dng";
-  const testing::DngSpec spec = RampSpec();
-  ASSERT_EQ(testing::WriteDng(dng, spec), "");
+  const DngSpec spec = RampSpec();
+  ASSERT_TRUE(WriteDng(dng, spec).ok());
   auto decoded = DecodeImage(dng);
   ASSERT_TRUE(decoded.ok()) << decoded.status().ToString();
   const cv::Mat& image = decoded->image;
@@ -76,8 +76,8 @@ TEST(ImageDecode, LinearRawDngIsLinearBlackSubtractedAndClipped) {
 TEST(ImageDecode, FixedWhiteBalanceScalesChannelsByRatio) {
   const fs::path dir = testing::MakeTempDir("decode");
   const fs::path dng = dir / "ramp.dng";
-  const testing::DngSpec spec = RampSpec();
-  ASSERT_EQ(testing::WriteDng(dng, spec), "");
+  const DngSpec spec = RampSpec();
+  ASSERT_TRUE(WriteDng(dng, spec).ok());
   DecodeOptions options;
   options.white_balance = {2.0, 1.0, 1.5, 1.0};  // R x2, B x1.5 relative to G
   auto decoded = DecodeImage(dng, options);
@@ -95,7 +95,7 @@ TEST(ImageDecode, FixedWhiteBalanceScalesChannelsByRatio) {
 
 TEST(ImageDecode, BayerDngHalfSizeKeepsEachCellsChannels) {
   const fs::path dir = testing::MakeTempDir("decode");
-  testing::DngSpec spec;
+  DngSpec spec;
   spec.width = 64;
   spec.height = 32;
   spec.samples = 1;
@@ -115,7 +115,7 @@ TEST(ImageDecode, BayerDngHalfSizeKeepsEachCellsChannels) {
   spec.iso = 400;
   spec.focal_length_mm = 50;
   const fs::path dng = dir / "bayer.dng";
-  ASSERT_EQ(testing::WriteDng(dng, spec), "");
+  ASSERT_TRUE(WriteDng(dng, spec).ok());
   DecodeOptions options;
   options.half_size = true;
   auto decoded = DecodeImage(dng, options);

@@ -1,14 +1,18 @@
-#include "tests/drivers/camera/dng_writer.h"
+#include "drivers/camera/virtual/dng_writer.h"
 
 #include <tiffio.h>
 
 #include <algorithm>
 
-namespace m23::testing {
+namespace m23 {
 
-std::string WriteDng(const std::filesystem::path& path, const DngSpec& spec) {
+Status WriteDng(const std::filesystem::path& path, const DngSpec& spec) {
   TIFF* tif = TIFFOpen(path.c_str(), "w");
-  if (!tif) return "cannot create " + path.string();
+  if (spec.width <= 0 || spec.height <= 0 || (spec.samples != 1 && spec.samples != 3) ||
+      spec.pixels.size() != static_cast<size_t>(spec.width) * spec.height * spec.samples) {
+    return InvalidInput("DNG " + path.string() + ": pixels do not match width x height x samples");
+  }
+  if (!tif) return IoError("cannot create the DNG " + path.string());
   uint64_t exif_offset = 0;
   const bool exif = spec.exposure_s > 0 || spec.aperture_f > 0 || spec.iso > 0 || spec.focal_length_mm > 0;
   if (exif) {
@@ -23,7 +27,7 @@ std::string WriteDng(const std::filesystem::path& path, const DngSpec& spec) {
     if (spec.focal_length_mm > 0) TIFFSetField(tif, EXIFTAG_FOCALLENGTH, spec.focal_length_mm);
     if (!TIFFWriteCustomDirectory(tif, &exif_offset)) {
       TIFFClose(tif);
-      return "cannot write the EXIF directory";
+      return IoError("cannot write the EXIF directory of " + path.string());
     }
     TIFFCreateDirectory(tif);
   }
@@ -39,10 +43,11 @@ std::string WriteDng(const std::filesystem::path& path, const DngSpec& spec) {
   TIFFSetField(tif, TIFFTAG_ROWSPERSTRIP, spec.height);
   TIFFSetField(tif, TIFFTAG_ORIENTATION, ORIENTATION_TOPLEFT);
   TIFFSetField(tif, TIFFTAG_MAKE, "merge23d");
-  TIFFSetField(tif, TIFFTAG_MODEL, "Test DNG");
+  TIFFSetField(tif, TIFFTAG_MODEL, spec.model.c_str());
   TIFFSetField(tif, TIFFTAG_DNGVERSION, version);
   TIFFSetField(tif, TIFFTAG_DNGBACKWARDVERSION, backward);
-  TIFFSetField(tif, TIFFTAG_UNIQUECAMERAMODEL, "merge23d Test DNG");
+  const std::string unique = "merge23d " + spec.model;
+  TIFFSetField(tif, TIFFTAG_UNIQUECAMERAMODEL, unique.c_str());
   if (spec.samples == 1) {
     const uint16_t dim[2] = {2, 2};
     const uint8_t pattern[4] = {0, 1, 1, 2};  // R G / G B
@@ -67,12 +72,12 @@ std::string WriteDng(const std::filesystem::path& path, const DngSpec& spec) {
     std::copy_n(spec.pixels.begin() + static_cast<long>(y) * spec.width * spec.samples, row.size(), row.begin());
     if (TIFFWriteScanline(tif, row.data(), static_cast<uint32_t>(y), 0) < 0) {
       TIFFClose(tif);
-      return "cannot write row " + std::to_string(y);
+      return IoError("cannot write row " + std::to_string(y) + " of " + path.string());
     }
   }
   const bool ok = TIFFWriteDirectory(tif);
   TIFFClose(tif);
-  return ok ? "" : "cannot write the DNG directory";
+  return ok ? Status::Ok() : IoError("cannot write the DNG directory of " + path.string());
 }
 
-}  // namespace m23::testing
+}  // namespace m23

@@ -1,4 +1,5 @@
-// Writes small DNG files with libtiff for the decoder tests, so LibRaw's real DNG path runs.
+// Writes DNG files with libtiff, as a camera would: the virtual rig's shots and the decoder's
+// tests (so LibRaw's real DNG path runs).
 #pragma once
 
 #include <cstdint>
@@ -6,9 +7,11 @@
 #include <string>
 #include <vector>
 
-namespace m23::testing {
+#include "core/status.h"
 
-/// What to put in a test DNG.
+namespace m23 {
+
+/// What to put in a DNG.
 struct DngSpec {
   int width = 0;
   int height = 0;
@@ -21,9 +24,10 @@ struct DngSpec {
   double aperture_f = 0;         ///< EXIF FNumber.
   uint16_t iso = 0;              ///< EXIF ISOSpeedRatings.
   double focal_length_mm = 0;    ///< EXIF FocalLength.
+  std::string model = "Test DNG";  ///< TIFF Model (Make is "merge23d").
 };
 
-/// Writes `spec` as an uncompressed DNG 1.4; returns an error message or "".
-std::string WriteDng(const std::filesystem::path& path, const DngSpec& spec);
+/// Writes `spec` as an uncompressed DNG 1.4 (not atomically: write to a temporary name).
+Status WriteDng(const std::filesystem::path& path, const DngSpec& spec);
 
-}  // namespace m23::testing
+}  // namespace m23
