@@ -99,7 +99,8 @@ Status ConfigDocument::Finish() {
       } else if (node.is_table()) {
         walk(*node.as_table(), name);
       } else if (const toml::array* array = node.as_array(); array && array->is_array_of_tables()) {
-        for (size_t i = 0; i < array->size(); ++i) walk(*array->get(i)->as_table(), name + "[" + std::to_string(i) + "]");
+        for (size_t i = 0; i < array->size(); ++i)
+          walk(*array->get(i)->as_table(), name + "[" + std::to_string(i) + "]");
       }
     }
   };

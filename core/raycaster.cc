@@ -66,18 +66,20 @@ std::shared_ptr<const std::vector<Eigen::Vector3d>> RayCaster::PixelRaysFor(cons
 }
 
 std::vector<float> RayCaster::CastRays(const std::vector<Eigen::Vector3d>& origins,
-                                       const std::vector<Eigen::Vector3d>& directions,
-                                       std::vector<int>* triangles) const {
+                                       const std::vector<Eigen::Vector3d>& directions, std::vector<int>* triangles,
+                                       std::vector<Eigen::Vector2f>* barycentrics) const {
   M23_CHECK(origins.size() == directions.size());
   const int n = static_cast<int>(origins.size());
   std::vector<float> t(n);
   if (triangles) triangles->assign(n, -1);
+  if (barycentrics) barycentrics->assign(n, Eigen::Vector2f::Zero());
   cv::parallel_for_(cv::Range(0, n), [&](const cv::Range& range) {
     for (int i = range.start; i < range.end; ++i) {
       const embree::Hit hit =
           embree::Intersect(impl_->scene.get(), origins[i].cast<float>(), directions[i].cast<float>());
       t[i] = hit.t;
       if (triangles && std::isfinite(hit.t)) (*triangles)[i] = face_of_primitive_[hit.primitive];
+      if (barycentrics && std::isfinite(hit.t)) (*barycentrics)[i] = {hit.u, hit.v};
     }
   });
   return t;

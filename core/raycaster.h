@@ -55,10 +55,11 @@ class RayCaster {
   std::vector<ClosestPoint> ClosestPoints(const std::vector<Eigen::Vector3d>& queries) const;
 
   /// Distance along each ray (origin, direction) to the first hit, in units of the direction's
-  /// length; infinity where there is none. `triangles` (optional) receives the hit face or -1.
+  /// length; infinity where there is none. `triangles` (optional) receives the hit face or -1,
+  /// `barycentrics` (optional) the weights of its 2nd and 3rd vertices. Parallel.
   std::vector<float> CastRays(const std::vector<Eigen::Vector3d>& origins,
-                              const std::vector<Eigen::Vector3d>& directions,
-                              std::vector<int>* triangles = nullptr) const;
+                              const std::vector<Eigen::Vector3d>& directions, std::vector<int>* triangles = nullptr,
+                              std::vector<Eigen::Vector2f>* barycentrics = nullptr) const;
 
  private:
   RayCaster() = default;

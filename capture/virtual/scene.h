@@ -1,6 +1,6 @@
-// The virtual rig's scene: an object on a turntable, a mirror and a matte sphere beside it on a
-// dark stage, a fixed camera and an LED ring around it, rendered per exposure under the LED that
-// is lit (docs/virtual-rig.md).
+// The virtual rig's scene: an object on a turntable, a mirror and a matte sphere beside it, a
+// dark backdrop behind them (black velvet), a fixed camera and an LED ring around it, rendered per exposure under the
+// LED that is lit (docs/virtual-rig.md).
 //
 // Frames. Everything is in the fixed camera's frame (OpenCV: x right, y down, z forward), metres.
 // The camera, the LEDs and the spheres never move; view v turns the object about the turntable
@@ -10,7 +10,8 @@
 // Radiometry. RenderRadiance() gives linear scene radiance in arbitrary units (an LED of
 // intensity 1 at 1 m on a white Lambertian surface facing it gives 1/pi): Lambertian plus a
 // Blinn-Phong lobe on the object, cast shadows from every surface, each LED a near point light
-// (inverse square), a small emitting disc for reflections in the mirror. Expose() turns radiance
+// (inverse square); its reflection in a mirror sphere is added in closed form (far smaller than a
+// pixel, rays would miss it), at the exact point the law of reflection gives. Expose() turns radiance
 // into sensor counts: gain, shot noise (Poisson via a Gaussian), read noise, black level,
 // clipping, and an optical blur.
 #pragma once
@@ -33,30 +34,30 @@ namespace m23::virtual_rig {
 
 /// A calibration sphere on the stage.
 struct SphereTarget {
-  std::string kind = "mirror";                                ///< "mirror" (chrome) or "matte" (white diffuse).
+  std::string kind = "mirror";                                 ///< "mirror" (chrome) or "matte" (white diffuse).
   Eigen::Vector3d center_in_cam = Eigen::Vector3d(0, 0, 0.6);  ///< Centre in the camera frame, m.
-  double radius_m = 0.0125;                                   ///< Radius, m (a 25 mm ball).
-  double reflectance = 0.9;                                   ///< mirror: specular reflectance; matte: albedo.
+  double radius_m = 0.0125;                                    ///< Radius, m (a 25 mm ball).
+  double reflectance = 0.9;                                    ///< mirror: specular reflectance; matte: albedo.
 
   Status Check(const std::string& field) const;
 };
 
 /// One LED of the ring.
 struct VirtualLed {
-  int channel = 0;                                             ///< Controller channel that lights it.
-  Eigen::Vector3d position_in_cam = Eigen::Vector3d::Zero();   ///< m.
-  double intensity = 1.0;                                      ///< Radiant intensity, relative units (W/sr).
-  Eigen::Vector3d color_rgb = Eigen::Vector3d(1, 1, 1);        ///< Spectral weights on R, G, B.
-  double radius_m = 0.004;                                     ///< Emitting disc (seen in the mirror), m.
+  int channel = 0;                                            ///< Controller channel that lights it.
+  Eigen::Vector3d position_in_cam = Eigen::Vector3d::Zero();  ///< m.
+  double intensity = 1.0;                                     ///< Radiant intensity, relative units (W/sr).
+  Eigen::Vector3d color_rgb = Eigen::Vector3d(1, 1, 1);       ///< Spectral weights on R, G, B.
+  double radius_m = 0.004;                                    ///< Emitting disc (seen in the mirror), m.
 };
 
 /// A ring of LEDs centred on the camera's optical axis, facing the object.
 struct LedRing {
-  int count = 12;           ///< LEDs on the ring (> 0).
-  int first_channel = 0;    ///< Channel of the first LED; the others follow.
-  double radius_m = 0.25;   ///< Ring radius about the optical axis, m (> 0).
-  double z_m = 0.15;        ///< Ring plane's z in the camera frame (>= 0: in front of the lens), m.
-  double phase_deg = 0;     ///< Angle of the first LED from +x toward +y (image down), degrees.
+  int count = 12;          ///< LEDs on the ring (> 0).
+  int first_channel = 0;   ///< Channel of the first LED; the others follow.
+  double radius_m = 0.25;  ///< Ring radius about the optical axis, m (> 0).
+  double z_m = 0.15;       ///< Ring plane's z in the camera frame (>= 0: in front of the lens), m.
+  double phase_deg = 0;    ///< Angle of the first LED from +x toward +y (image down), degrees.
 
   Status Check(const std::string& field) const;
 };
@@ -65,24 +66,24 @@ struct VirtualSceneOptions {
   /// The object: a procedural scene name ("bumpy", "sphere", "cube") or a mesh file (PLY/OBJ),
   /// resolved by ResolveSceneName.
   std::string object = "bumpy";
-  double object_radius_m = 0.05;     ///< The object is scaled to this bounding-sphere radius, m.
-  double object_distance_m = 0.6;    ///< Camera centre to object centre (on the optical axis), m.
-  int views = 2;                     ///< Turntable positions, evenly spaced (>= 1).
-  double object_albedo = 0.6;        ///< Lambertian albedo of the object (grey), in (0, 1].
-  double object_specular = 0.15;     ///< Blinn-Phong lobe weight (>= 0; 0 is purely Lambertian).
-  double object_shininess = 40;      ///< Blinn-Phong exponent (> 0).
-  double stage_albedo = 0.03;        ///< The dark stage plane's albedo, in [0, 1).
-  double stage_y_m = 0.05;           ///< The stage plane y = stage_y_m (below the object; y is down), m.
+  double object_radius_m = 0.05;   ///< The object is scaled to this bounding-sphere radius, m.
+  double object_distance_m = 0.6;  ///< Camera centre to object centre (on the optical axis), m.
+  int views = 2;                   ///< Turntable positions, evenly spaced (>= 1).
+  double object_albedo = 0.6;      ///< Lambertian albedo of the object (grey), in (0, 1].
+  double object_specular = 0.15;   ///< Blinn-Phong lobe weight (>= 0; 0 is purely Lambertian).
+  double object_shininess = 40;    ///< Blinn-Phong exponent (> 0).
+  double backdrop_albedo = 0.03;   ///< The dark backdrop's albedo, in [0, 1).
+  double backdrop_z_m = 0.8;       ///< The backdrop is the plane z = backdrop_z_m, behind everything, m.
   std::vector<SphereTarget> spheres = DefaultSpheres();  ///< The calibration spheres.
   std::vector<LedRing> rings = DefaultRings();           ///< The LEDs, ring by ring.
-  std::vector<double> led_intensities;  ///< Per LED (channel order) radiant intensity; empty: all 1.
-  int width_px = 1024;                  ///< Image width, pixels.
-  int height_px = 768;                  ///< Image height, pixels.
-  double focal_px = 2400;               ///< Focal length, pixels (principal point at the centre).
-  int samples_per_pixel = 4;            ///< Supersampling: n x n rays per pixel (>= 1).
-  double blur_sigma_px = 0.6;           ///< Optical blur (Gaussian sigma), pixels (>= 0).
+  std::vector<double> led_intensities;                   ///< Per LED (channel order) radiant intensity; empty: all 1.
+  int width_px = 1024;                                   ///< Image width, pixels.
+  int height_px = 768;                                   ///< Image height, pixels.
+  double focal_px = 2400;                                ///< Focal length, pixels (principal point at the centre).
+  int samples_per_pixel = 4;                             ///< Supersampling: n x n rays per pixel (>= 1).
+  double blur_sigma_px = 0.6;                            ///< Optical blur (Gaussian sigma), pixels (>= 0).
   // Sensor.
-  double gain_counts = 2.0e5;   ///< Counts per unit of radiance at 1 s (sets the exposure), > 0.
+  double gain_counts = 2.0e5;        ///< Counts per unit of radiance at 1 s (sets the exposure), > 0.
   double electrons_per_count = 0.5;  ///< Conversion used for shot noise (> 0; 0 turns it off is not allowed).
   double read_noise_counts = 2.0;    ///< Read noise sigma, counts (>= 0).
   int black_level = 256;             ///< Sensor black level, counts (>= 0).
@@ -147,6 +148,8 @@ class VirtualScene {
 
  private:
   VirtualScene() = default;
+  // Adds the closed-form highlight of `led` in mirror sphere `sphere` to `radiance`.
+  void AddMirrorHighlight(int sphere, const VirtualLed& led, const Rigid3d& cam_from_object, cv::Mat* radiance) const;
   struct Impl;
   std::unique_ptr<Impl> impl_;
   VirtualSceneOptions options_;

@@ -17,13 +17,13 @@ struct DngSpec {
   int height = 0;
   /// 3 for LinearRaw (RGB per pixel, interleaved), 1 for a Bayer CFA (RGGB) mosaic.
   int samples = 3;
-  std::vector<uint16_t> pixels;  ///< width * height * samples raw values.
-  double black_level = 0;        ///< BlackLevel (one value for all channels).
-  uint32_t white_level = 65535;  ///< WhiteLevel.
-  double exposure_s = 0;         ///< EXIF ExposureTime (0: not written).
-  double aperture_f = 0;         ///< EXIF FNumber.
-  uint16_t iso = 0;              ///< EXIF ISOSpeedRatings.
-  double focal_length_mm = 0;    ///< EXIF FocalLength.
+  std::vector<uint16_t> pixels;    ///< width * height * samples raw values.
+  double black_level = 0;          ///< BlackLevel (one value for all channels).
+  uint32_t white_level = 65535;    ///< WhiteLevel.
+  double exposure_s = 0;           ///< EXIF ExposureTime (0: not written).
+  double aperture_f = 0;           ///< EXIF FNumber.
+  uint16_t iso = 0;                ///< EXIF ISOSpeedRatings.
+  double focal_length_mm = 0;      ///< EXIF FocalLength.
   std::string model = "Test DNG";  ///< TIFF Model (Make is "merge23d").
 };
 
