@@ -17,6 +17,7 @@ m23_add_executable(NAME merge23d
     m23::bench
     m23::light
     m23::camera
+    m23::capture
     CLI11::CLI11
 )
 target_compile_definitions(merge23d PRIVATE M23_VERSION="${PROJECT_VERSION}")

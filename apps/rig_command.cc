@@ -1,10 +1,15 @@
 // merge23d rig: the rig's devices by hand (ports, lights, camera).
 #include <fmt/format.h>
+#include <unistd.h>  // environ
 
 #include <iostream>
+#include <map>
 #include <thread>
 
 #include "apps/command.h"
+#include "capture/rig_config.h"
+#include "capture/virtual/scene.h"
+#include "capture/virtual/shot.h"
 #include "core/config.h"
 #include "core/json.h"
 #include "drivers/camera/camera_command.h"
@@ -155,6 +160,35 @@ Status RunCamera(CameraArgs args) {
   return RunCameraCommand(args.command, options, std::cout);
 }
 
+struct RenderShotArgs {
+  std::string rig;
+  std::string rig_dir;
+  std::string out;
+  bool png = false;
+};
+
+// The virtual camera's render command: one exposure of the virtual rig, drawn from the scene of
+// the rig file under the LEDs lit now, into $M23_VCAM_OUT.
+Status RunRenderShot(const RenderShotArgs& args) {
+  M23_ASSIGN_OR_RETURN(const RigConfig rig, LoadRigConfig(args.rig));
+  if (!rig.is_virtual) return InvalidInput("rig render-shot: " + args.rig + " is not a virtual rig ([rig] virtual)");
+  std::map<std::string, std::string> env;
+  for (char** e = environ; *e; ++e) {
+    const std::string entry = *e;
+    if (const size_t eq = entry.find('='); eq != std::string::npos && entry.rfind("M23_VCAM_", 0) == 0) {
+      env[entry.substr(0, eq)] = entry.substr(eq + 1);
+    }
+  }
+  const std::string out = !args.out.empty() ? args.out : env.count("M23_VCAM_OUT") ? env["M23_VCAM_OUT"] : "";
+  if (out.empty()) return InvalidInput("rig render-shot: give --out or set M23_VCAM_OUT");
+  M23_ASSIGN_OR_RETURN(virtual_rig::ShotRequest request, virtual_rig::ShotRequestFromEnvironment(env, args.rig_dir));
+  request.png = args.png;
+  M23_ASSIGN_OR_RETURN(const auto scene, virtual_rig::VirtualScene::Create(rig.virtual_scene));
+  char stem[32];
+  std::snprintf(stem, sizeof stem, "%04llu", static_cast<unsigned long long>(request.shot));
+  return virtual_rig::WriteShot(*scene, request, out, stem);
+}
+
 }  // namespace
 
 void RegisterRig(CLI::App& app, Runner* run) {
@@ -189,6 +223,15 @@ void RegisterRig(CLI::App& app, Runner* run) {
   cam->add_flag("--virtual", camera->command.use_virtual, "use the virtual camera (our libgphoto2 camlib)");
   cam->add_option("--virtual-root", camera->command.virtual_root, "the virtual camera's folder")->capture_default_str();
   cam->callback([run, camera] { *run = [camera] { return RunCamera(*camera); }; });
+
+  auto shot = std::make_shared<RenderShotArgs>();
+  CLI::App* render = rig->add_subcommand(
+      "render-shot", "Virtual rig: render one exposure (the virtual camera runs this for each shot)");
+  render->add_option("--rig", shot->rig, "virtual rig TOML file")->required();
+  render->add_option("--rig-dir", shot->rig_dir, "the rig's state directory (lights.state, stage.state)")->required();
+  render->add_option("--out", shot->out, "output directory (default: $M23_VCAM_OUT)");
+  render->add_flag("--png", shot->png, "also write an 8-bit PNG of the shot, to look at");
+  render->callback([run, shot] { *run = [shot] { return RunRenderShot(*shot); }; });
 }
 
 }  // namespace m23::apps

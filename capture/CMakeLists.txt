@@ -8,3 +8,13 @@ foreach(part session calibration virtual)
     add_subdirectory(${part})
   endif()
 endforeach()
+
+m23_add_library(NAME capture
+  SRCS
+    rig_config.cc
+  PUBLIC_LINK_LIBS
+    m23::core
+    m23::camera
+    m23::light
+    m23::virtual_rig
+)

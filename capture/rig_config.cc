@@ -1,0 +1,289 @@
+#include "capture/rig_config.h"
+
+#include <cmath>
+#include <numbers>
+#include <set>
+
+#include "core/config.h"
+#include "core/file_util.h"
+
+namespace m23 {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+// An option struct's Check() names the field; this adds the file.
+Status InFile(const std::string& source, const Status& status) {
+  if (status.ok()) return status;
+  return Status(status.code(), source + ": " + status.message());
+}
+
+std::string TwoDigits(int i) {
+  char buffer[16];
+  std::snprintf(buffer, sizeof buffer, "%02d", i);
+  return buffer;
+}
+
+void ReadCapture(ConfigSection s, CaptureSettings* c) {
+  s.Read("views", &c->views);
+  s.Read("view_names", &c->view_names);
+  s.Read("ambient_frame", &c->ambient_frame);
+  s.Read("frame_retries", &c->frame_retries);
+  s.Read("min_lit_over_ambient", &c->min_lit_over_ambient);
+  s.Read("max_saturated_fraction", &c->max_saturated_fraction);
+  s.Read("handheld_interval_ms", &c->handheld_interval_ms);
+  s.Read("expected_frame_mb", &c->expected_frame_mb);
+  ReadDecodeOptions(s.Section("decode"), &c->decode);
+}
+
+Status CheckCapture(const CaptureSettings& c) {
+  if (c.views < 1) return InvalidInput("capture.views: expected >= 1, got " + std::to_string(c.views));
+  if (!c.view_names.empty() && static_cast<int>(c.view_names.size()) != c.views) {
+    return InvalidInput("capture.view_names: expected one name per view (" + std::to_string(c.views) + "), got " +
+                        std::to_string(c.view_names.size()));
+  }
+  std::set<std::string> names;
+  for (const std::string& n : c.view_names) {
+    if (n.empty() || n.find('/') != std::string::npos || n == "." || n == "..") {
+      return InvalidInput("capture.view_names: '" + n + "' is not a valid folder name");
+    }
+    if (!names.insert(n).second) return InvalidInput("capture.view_names: '" + n + "' appears twice");
+  }
+  if (c.frame_retries < 0) return InvalidInput("capture.frame_retries: expected >= 0");
+  if (!(c.min_lit_over_ambient > 1)) return InvalidInput("capture.min_lit_over_ambient: expected > 1");
+  if (!(c.max_saturated_fraction >= 0 && c.max_saturated_fraction <= 1)) {
+    return InvalidInput("capture.max_saturated_fraction: expected in [0, 1]");
+  }
+  if (c.handheld_interval_ms < 0) return InvalidInput("capture.handheld_interval_ms: expected >= 0");
+  if (!(c.expected_frame_mb > 0)) return InvalidInput("capture.expected_frame_mb: expected > 0");
+  Status decode = c.decode.Check();
+  if (!decode.ok()) return InvalidInput("capture.decode." + decode.message());
+  return Status::Ok();
+}
+
+void ReadSpheres(ConfigSection s, SphereSettings* o) {
+  s.Read("mirror_count", &o->mirror_count);
+  s.Read("matte_count", &o->matte_count);
+  s.Read("mirror_radius_m", &o->mirror_radius_m);
+  s.Read("matte_radius_m", &o->matte_radius_m);
+  s.Read("min_radius_px", &o->min_radius_px);
+  s.Read("max_radius_px", &o->max_radius_px);
+  s.Read("disagreement_warn_deg", &o->disagreement_warn_deg);
+  for (ConfigSection h : s.Sections("hint")) {
+    SphereHint hint;
+    h.Read("kind", &hint.kind);
+    std::vector<double> center;
+    h.Read("center_px", &center);
+    if (center.size() == 2) {
+      hint.center_px = {center[0], center[1]};
+    } else if (h.Has("center_px")) {
+      h.Fail("center_px", "expected [x, y] in pixels");
+    } else {
+      h.Fail("center_px", "required: the sphere's centre [x, y] in pixels");
+    }
+    h.Read("radius_px", &hint.radius_px);
+    h.Read("fixed", &hint.fixed);
+    if (hint.kind != "mirror" && hint.kind != "matte") h.Fail("kind", "expected \"mirror\" or \"matte\"");
+    if (!(hint.radius_px > 0)) h.Fail("radius_px", "expected > 0");
+    o->hints.push_back(hint);
+  }
+}
+
+Status CheckSpheres(const SphereSettings& s) {
+  if (s.mirror_count < 0) return InvalidInput("spheres.mirror_count: expected >= 0");
+  if (s.matte_count < 0) return InvalidInput("spheres.matte_count: expected >= 0");
+  if (!(s.mirror_radius_m >= 0)) return InvalidInput("spheres.mirror_radius_m: expected >= 0 (0: unknown)");
+  if (!(s.matte_radius_m >= 0)) return InvalidInput("spheres.matte_radius_m: expected >= 0 (0: unknown)");
+  if (!(s.min_radius_px > 0)) return InvalidInput("spheres.min_radius_px: expected > 0");
+  if (!(s.max_radius_px > s.min_radius_px)) return InvalidInput("spheres.max_radius_px: expected > min_radius_px");
+  if (!(s.disagreement_warn_deg > 0)) return InvalidInput("spheres.disagreement_warn_deg: expected > 0");
+  return Status::Ok();
+}
+
+// `[intrinsics]`: either fx, fy, cx, cy (+ distortion), or focal_mm + sensor_width_mm (the
+// principal point at the centre); width and height always.
+Status ReadIntrinsics(ConfigSection s, std::optional<CameraIntrinsics>* out) {
+  if (!s.present()) return Status::Ok();
+  CameraIntrinsics k;
+  s.Read("width", &k.width);
+  s.Read("height", &k.height);
+  double focal_mm = 0, sensor_width_mm = 0;
+  s.Read("focal_mm", &focal_mm);
+  s.Read("sensor_width_mm", &sensor_width_mm);
+  s.Read("fx", &k.fx);
+  s.Read("fy", &k.fy);
+  k.cx = (k.width - 1) / 2.0;
+  k.cy = (k.height - 1) / 2.0;
+  s.Read("cx", &k.cx);
+  s.Read("cy", &k.cy);
+  std::vector<double> distortion;
+  s.Read("distortion", &distortion);
+  if (!distortion.empty()) {
+    if (distortion.size() != 5) {
+      s.Fail("distortion", "expected 5 values (OpenCV k1, k2, p1, p2, k3)");
+    } else {
+      std::copy(distortion.begin(), distortion.end(), k.distortion.begin());
+    }
+  }
+  if (focal_mm > 0 || sensor_width_mm > 0) {
+    if (!(focal_mm > 0 && sensor_width_mm > 0)) {
+      s.Fail(focal_mm > 0 ? "sensor_width_mm" : "focal_mm", "focal_mm and sensor_width_mm go together (both > 0)");
+    } else if (k.fx > 0) {
+      s.Fail("fx", "give either fx/fy or focal_mm/sensor_width_mm, not both");
+    } else {
+      k.fx = k.fy = focal_mm / sensor_width_mm * k.width;
+    }
+  }
+  if (k.fy == 0) k.fy = k.fx;
+  *out = k;
+  return Status::Ok();
+}
+
+}  // namespace
+
+StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& source) {
+  M23_ASSIGN_OR_RETURN(auto doc, ConfigDocument::FromString(text, source));
+  RigConfig rig;
+  rig.source = source;
+  rig.text = text;
+  ConfigSection root = doc->Root();
+  ConfigSection rig_section = root.Section("rig");
+  rig_section.Read("name", &rig.name);
+  rig_section.Read("virtual", &rig.is_virtual);
+
+  ConfigSection camera = root.Section("camera");
+  ReadCameraOptions(camera, &rig.camera);
+  ConfigSection settings = camera.Section("settings");
+  for (const std::string& key : settings.Keys()) {
+    std::string value;
+    settings.Read(key, &value);
+    rig.camera_settings.emplace_back(key, value);
+  }
+
+  ConfigSection lights = root.Section("lights");
+  lights.Read("mode", &rig.light_mode);
+  double object_distance_m = 0.6;
+  lights.Read("object_distance_m", &object_distance_m);
+  std::vector<int> channels;
+  lights.Read("channels", &channels);
+  int handheld_count = 0;
+  lights.Read("count", &handheld_count);
+  ConfigSection controller = lights.Section("controller");
+  rig.use_controller = controller.present() || rig.light_mode != "handheld";
+  rig.controller.ReadConfig(controller);
+  std::vector<virtual_rig::LedRing> rings;
+  for (ConfigSection r : lights.Sections("ring")) {
+    virtual_rig::LedRing ring;
+    r.Read("count", &ring.count);
+    r.Read("first_channel", &ring.first_channel);
+    r.Read("radius_m", &ring.radius_m);
+    r.Read("z_m", &ring.z_m);
+    r.Read("phase_deg", &ring.phase_deg);
+    rings.push_back(ring);
+  }
+
+  ReadCapture(root.Section("capture"), &rig.capture);
+  ReadSpheres(root.Section("spheres"), &rig.spheres);
+  M23_RETURN_IF_ERROR(ReadIntrinsics(root.Section("intrinsics"), &rig.intrinsics));
+
+  ConfigSection virtual_section = root.Section("virtual");
+  if (!rings.empty()) rig.virtual_scene.rings = rings;  // the scene's LEDs are the rig's, unless overridden
+  if (virtual_section.present()) {
+    M23_RETURN_IF_ERROR(virtual_rig::ReadVirtualSceneOptions(virtual_section, &rig.virtual_scene));
+    if (!virtual_section.Has("views") && root.Section("capture").Has("views")) {
+      rig.virtual_scene.views = rig.capture.views;
+    }
+  }
+  M23_RETURN_IF_ERROR(doc->Finish());
+
+  // Cross-field checks, now that every value is read.
+  if (rig.light_mode != "led" && rig.light_mode != "xsync" && rig.light_mode != "handheld") {
+    return InvalidInput(source + ": lights.mode: expected \"led\", \"xsync\" or \"handheld\", got \"" + rig.light_mode +
+                        "\"");
+  }
+  if (!(object_distance_m > 0)) return InvalidInput(source + ": lights.object_distance_m: expected > 0");
+  if (rig.is_virtual) {
+    if (!virtual_section.present())
+      return InvalidInput(source + ": rig.virtual is true but there is no [virtual] table");
+    if (rig.light_mode == "handheld") {
+      return InvalidInput(source + ": lights.mode: the virtual rig lights its LEDs through the controller (\"led\")");
+    }
+    M23_RETURN_IF_ERROR(InFile(source, rig.virtual_scene.Check()));
+    if (!root.Section("capture").Has("views")) rig.capture.views = rig.virtual_scene.views;
+    if (rig.capture.views != rig.virtual_scene.views) {
+      return InvalidInput(source + ": capture.views (" + std::to_string(rig.capture.views) +
+                          ") differs from virtual.views (" + std::to_string(rig.virtual_scene.views) + ")");
+    }
+    if (rings.empty()) rings = rig.virtual_scene.rings;
+    object_distance_m = rig.virtual_scene.object_distance_m;
+    if (!rig.intrinsics) {
+      CameraIntrinsics k;
+      k.width = rig.virtual_scene.width_px;
+      k.height = rig.virtual_scene.height_px;
+      k.fx = k.fy = rig.virtual_scene.focal_px;
+      k.cx = (k.width - 1) / 2.0;
+      k.cy = (k.height - 1) / 2.0;
+      rig.intrinsics = k;
+    }
+  }
+  M23_RETURN_IF_ERROR(InFile(source, rig.camera.Check()));
+  if (rig.use_controller) M23_RETURN_IF_ERROR(InFile(source, rig.controller.Check()));
+  M23_RETURN_IF_ERROR(InFile(source, CheckCapture(rig.capture)));
+  M23_RETURN_IF_ERROR(InFile(source, CheckSpheres(rig.spheres)));
+  if (rig.intrinsics) {
+    Status k = rig.intrinsics->Check();
+    if (!k.ok()) return InvalidInput(source + ": intrinsics: " + k.message());
+  }
+
+  // The lights, in capture order.
+  if (rig.light_mode == "handheld") {
+    if (handheld_count <= 0)
+      return InvalidInput(source + ": lights.count: expected the number of flash exposures (> 0)");
+    for (int i = 0; i < handheld_count; ++i) rig.lights.push_back({-1, "flash" + TwoDigits(i), "handheld", {}});
+    return rig;
+  }
+  if (handheld_count != 0) return InvalidInput(source + ": lights.count: only for mode = \"handheld\"");
+  std::map<int, Eigen::Vector3d> nominal;  // channel -> direction from the object centre
+  for (size_t i = 0; i < rings.size(); ++i) {
+    M23_RETURN_IF_ERROR(InFile(source, rings[i].Check("lights.ring[" + std::to_string(i) + "]")));
+    for (int k = 0; k < rings[i].count; ++k) {
+      const double a = (rings[i].phase_deg + 360.0 * k / rings[i].count) * std::numbers::pi / 180;
+      const Eigen::Vector3d led(rings[i].radius_m * std::cos(a), rings[i].radius_m * std::sin(a), rings[i].z_m);
+      if (!nominal.emplace(rings[i].first_channel + k, (led - Eigen::Vector3d(0, 0, object_distance_m)).normalized())
+               .second) {
+        return InvalidInput(source + ": lights.ring[" + std::to_string(i) + "]: channel " +
+                            std::to_string(rings[i].first_channel + k) + " is on two rings");
+      }
+    }
+  }
+  if (channels.empty()) {
+    for (const auto& [channel, direction] : nominal) channels.push_back(channel);
+  }
+  if (channels.empty()) {
+    return InvalidInput(source +
+                        ": lights: give the channels (lights.channels) or the ring geometry ([[lights.ring]])");
+  }
+  std::set<int> seen;
+  for (int channel : channels) {
+    if (channel < 0 || channel > 63) {
+      return InvalidInput(source + ": lights.channels: " + std::to_string(channel) + " is not a channel (0..63)");
+    }
+    if (!seen.insert(channel).second) {
+      return InvalidInput(source + ": lights.channels: channel " + std::to_string(channel) + " appears twice");
+    }
+    RigLight light{channel, "led" + TwoDigits(channel), rig.light_mode, {}};
+    if (auto it = nominal.find(channel); it != nominal.end()) light.nominal_direction = it->second;
+    rig.lights.push_back(light);
+  }
+  return rig;
+}
+
+StatusOr<RigConfig> LoadRigConfig(const fs::path& path) {
+  M23_ASSIGN_OR_RETURN(const std::string text, ReadTextFile(path));
+  M23_ASSIGN_OR_RETURN(RigConfig rig, ParseRigConfig(text, path.string()));
+  rig.source = path;
+  return rig;
+}
+
+}  // namespace m23

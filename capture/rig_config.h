@@ -1,0 +1,89 @@
+// A rig profile (config/*.toml): the camera, the lights, how a session is captured, the spheres
+// in the frame, the camera's intrinsics, and for the virtual rig its scene. One TOML table per
+// option struct; every field named in errors as file:line:col and `table.field`
+// (docs/rig-config.md).
+#pragma once
+
+#include <Eigen/Core>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "capture/virtual/scene.h"
+#include "core/camera.h"
+#include "core/status.h"
+#include "drivers/camera/camera.h"
+#include "drivers/camera/image_decode.h"
+#include "drivers/light/light_controller.h"
+
+namespace m23 {
+
+/// One light of the rig, as the session records it.
+struct RigLight {
+  int channel = -1;  ///< Controller channel (-1 for a hand-held flash).
+  std::string name;  ///< "led05", "flash03".
+  std::string kind;  ///< "led" (lit by the controller), "xsync" (armed, lit by the camera's X-sync), "handheld".
+  std::optional<Eigen::Vector3d> nominal_direction;  ///< Toward the light from the object centre, camera frame.
+};
+
+/// `[capture]`: how a session is taken.
+struct CaptureSettings {
+  int views = 1;                        ///< Turntable positions (>= 1).
+  std::vector<std::string> view_names;  ///< Optional names (one per view); default "v00", "v01", ...
+  bool ambient_frame = true;            ///< An ambient (all-off) frame per view.
+  int frame_retries = 2;                ///< Retakes of a frame that fails its checks (>= 0).
+  double min_lit_over_ambient = 1.5;  ///< A lit frame's 99th percentile must exceed the ambient's by this factor (> 1).
+  double max_saturated_fraction = 0.02;  ///< Largest fraction of saturated pixels in a frame, in [0, 1].
+  int handheld_interval_ms = 0;          ///< Hand-held mode: wait this long between exposures; 0 prompts instead.
+  double expected_frame_mb = 8;          ///< Size of one frame on disk, MB (for the free-space check; > 0).
+  DecodeOptions decode;                  ///< `[capture.decode]`: how frames are decoded for the checks.
+};
+
+/// A hint or a fixed value for one sphere (`[[spheres.hint]]`).
+struct SphereHint {
+  std::string kind = "mirror";  ///< "mirror" or "matte".
+  Eigen::Vector2d center_px = Eigen::Vector2d::Zero();
+  double radius_px = 0;
+  bool fixed = false;  ///< Use as it is, do not detect.
+};
+
+/// `[spheres]`: what calibration should find in the frame.
+struct SphereSettings {
+  int mirror_count = 1;              ///< Mirror (chrome) spheres in the frame (>= 0).
+  int matte_count = 1;               ///< Matte (white) spheres (>= 0).
+  double mirror_radius_m = 0;        ///< Physical radius of the mirror spheres, m (0: unknown, directions only).
+  double matte_radius_m = 0;         ///< ... of the matte spheres.
+  double min_radius_px = 8;          ///< Smallest sphere outline radius to look for, px (> 0).
+  double max_radius_px = 400;        ///< Largest, px (> min_radius_px).
+  double disagreement_warn_deg = 2;  ///< Warn when spheres or nominal directions disagree by more, degrees.
+  std::vector<SphereHint> hints;
+};
+
+/// A whole rig profile.
+struct RigConfig {
+  std::filesystem::path source;  ///< The file it was read from.
+  std::string text;              ///< Its text, copied into each session as rig.toml.
+  std::string name;              ///< `[rig] name`.
+  bool is_virtual = false;       ///< `[rig] virtual`: run on the virtual rig (simulated firmware, virtual camera).
+  CameraOptions camera;          ///< `[camera]`.
+  /// `[camera.settings]`, in file order: logical names (iso, shutter, aperture, image_format,
+  /// capture_target) or widget names, with the values to set before the first frame.
+  std::vector<std::pair<std::string, std::string>> camera_settings;
+  std::string light_mode = "led";                  ///< `[lights] mode`: "led", "xsync" or "handheld".
+  bool use_controller = true;                      ///< False in hand-held mode without `[lights.controller]`.
+  LightControllerOptions controller;               ///< `[lights.controller]`.
+  std::vector<RigLight> lights;                    ///< In capture order.
+  CaptureSettings capture;                         ///< `[capture]`.
+  SphereSettings spheres;                          ///< `[spheres]`.
+  std::optional<CameraIntrinsics> intrinsics;      ///< `[intrinsics]`, when given.
+  virtual_rig::VirtualSceneOptions virtual_scene;  ///< `[virtual]` (virtual rigs only).
+};
+
+/// Reads and validates a rig profile. InvalidInput naming the file, line and field.
+StatusOr<RigConfig> LoadRigConfig(const std::filesystem::path& path);
+/// The same from text (`source` names it in errors).
+StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& source);
+
+}  // namespace m23
