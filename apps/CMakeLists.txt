@@ -7,6 +7,7 @@ m23_add_executable(NAME merge23d
     eval_command.cc
     merge_command.cc
     ps_command.cc
+    capture_command.cc
     rig_command.cc
     simulate_command.cc
   LINK_LIBS

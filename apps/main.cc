@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
   m23::apps::RegisterEval(app, &run);
   m23::apps::RegisterBench(app, &run);
   m23::apps::RegisterPs(app, &run);
+  m23::apps::RegisterCapture(app, &run);
   m23::apps::RegisterMerge(app, &run);
   m23::apps::RegisterRig(app, &run);
 

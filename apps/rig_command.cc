@@ -7,6 +7,7 @@
 #include <thread>
 
 #include "apps/command.h"
+#include "capture/doctor.h"
 #include "capture/rig_config.h"
 #include "capture/virtual/scene.h"
 #include "capture/virtual/shot.h"
@@ -189,6 +190,26 @@ Status RunRenderShot(const RenderShotArgs& args) {
   return virtual_rig::WriteShot(*scene, request, out, stem);
 }
 
+struct DoctorArgs {
+  DoctorOptions options;
+  bool json = false;
+};
+
+Status RunDoctor(DoctorArgs args) {
+  std::error_code error;
+  args.options.render_executable = std::filesystem::read_symlink("/proc/self/exe", error);
+  const DoctorReport report = RunRigDoctor(args.options);
+  if (args.json) {
+    PrintJson(report.ToJson().dump());
+  } else {
+    std::cout << report.ToText();
+  }
+  if (report.ok()) return Status::Ok();
+  int failed = 0;
+  for (const DoctorCheck& c : report.checks) failed += c.ok ? 0 : 1;
+  return DeviceError(fmt::format("rig doctor: {} check(s) failed", failed), 0);
+}
+
 }  // namespace
 
 void RegisterRig(CLI::App& app, Runner* run) {
@@ -223,6 +244,15 @@ void RegisterRig(CLI::App& app, Runner* run) {
   cam->add_flag("--virtual", camera->command.use_virtual, "use the virtual camera (our libgphoto2 camlib)");
   cam->add_option("--virtual-root", camera->command.virtual_root, "the virtual camera's folder")->capture_default_str();
   cam->callback([run, camera] { *run = [camera] { return RunCamera(*camera); }; });
+
+  auto doctor = std::make_shared<DoctorArgs>();
+  CLI::App* doc = rig->add_subcommand("doctor", "Check everything a session needs before it starts; say what to fix");
+  doc->add_option("--rig", doctor->options.rig_file, "rig profile (TOML)")->required();
+  doc->add_option("--out", doctor->options.session_parent, "where the session will be written (free space)")
+      ->capture_default_str();
+  doc->add_option("--firmware", doctor->options.firmware_elf, "virtual rig: firmware ELF (default: the one built)");
+  doc->add_flag("--json", doctor->json, "print JSON");
+  doc->callback([run, doctor] { *run = [doctor] { return RunDoctor(*doctor); }; });
 
   auto shot = std::make_shared<RenderShotArgs>();
   CLI::App* render = rig->add_subcommand(

@@ -11,10 +11,13 @@ endforeach()
 
 m23_add_library(NAME capture
   SRCS
+    capture_job.cc
+    doctor.cc
     rig_config.cc
   PUBLIC_LINK_LIBS
     m23::core
     m23::camera
     m23::light
     m23::virtual_rig
+    m23::session
 )

@@ -3,3 +3,15 @@ foreach(part session calibration virtual)
     add_subdirectory(${part})
   endif()
 endforeach()
+
+m23_add_test(NAME capture/rig_config SRCS rig_config_test.cc LINK_LIBS m23::capture)
+target_compile_definitions(capture_rig_config PRIVATE M23_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# The whole chain on the virtual rig: firmware in simavr, libgphoto2 with the virtual camlib, the
+# render command (merge23d itself), the sequencer, the session store; and kill -9 + --resume of the
+# real command.
+m23_add_test(NAME capture/virtual_session SRCS virtual_session_test.cc
+  LINK_LIBS m23::capture LABELS virtual-rig camera-virtual firmware-sim TIMEOUT 600)
+target_compile_definitions(capture_virtual_session PRIVATE
+  M23_MERGE23D="$<TARGET_FILE:merge23d>" M23_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(capture_virtual_session merge23d)

@@ -1,0 +1,281 @@
+#include "capture/doctor.h"
+
+#include <fmt/format.h>
+#include <grp.h>
+#include <sys/stat.h>
+#include <sys/statvfs.h>
+#include <unistd.h>
+
+#include <fstream>
+#include <sstream>
+
+#include "capture/rig_config.h"
+#include "capture/virtual/virtual_rig.h"
+#include "drivers/camera/camera.h"
+#include "drivers/light/light_controller.h"
+
+namespace m23 {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+DoctorCheck Pass(std::string name, std::string detail) { return {std::move(name), true, false, std::move(detail), ""}; }
+DoctorCheck Fail(std::string name, std::string detail, std::string advice) {
+  return {std::move(name), false, false, std::move(detail), std::move(advice)};
+}
+DoctorCheck Skip(std::string name, std::string detail) { return {std::move(name), true, true, std::move(detail), ""}; }
+
+// "usb:001,007" -> /dev/bus/usb/001/007.
+std::optional<fs::path> UsbDeviceNode(const std::string& port) {
+  unsigned bus = 0, device = 0;
+  if (std::sscanf(port.c_str(), "usb:%u,%u", &bus, &device) != 2) return std::nullopt;
+  return fs::path(fmt::format("/dev/bus/usb/{:03d}/{:03d}", bus, device));
+}
+
+// Which group owns a device node, for "join group X".
+std::string GroupOf(const fs::path& path) {
+  struct stat st {};
+  if (stat(path.c_str(), &st) != 0) return "";
+  const struct group* g = getgrgid(st.st_gid);
+  return g ? g->gr_name : std::to_string(st.st_gid);
+}
+
+}  // namespace
+
+bool DoctorReport::ok() const {
+  for (const DoctorCheck& c : checks) {
+    if (!c.ok) return false;
+  }
+  return true;
+}
+
+std::string DoctorReport::ToText() const {
+  std::ostringstream out;
+  for (const DoctorCheck& c : checks) {
+    out << (c.skipped ? "n/a " : c.ok ? "ok  " : "FAIL") << "  " << c.name;
+    if (!c.detail.empty()) out << ": " << c.detail;
+    out << "\n";
+    if (!c.ok && !c.advice.empty()) out << "      -> " << c.advice << "\n";
+  }
+  out << (ok() ? "all checks passed\n" : "some checks failed: fix them before capturing\n");
+  return out.str();
+}
+
+Json DoctorReport::ToJson() const {
+  Json list = Json::array();
+  for (const DoctorCheck& c : checks) {
+    list.push_back({{"name", c.name}, {"ok", c.ok}, {"skipped", c.skipped}, {"detail", c.detail}, {"advice", c.advice}});
+  }
+  return {{"ok", ok()}, {"checks", list}};
+}
+
+std::vector<std::string> ProcessesHolding(const fs::path& device) {
+  std::vector<std::string> holders;
+  std::error_code error;
+  const fs::path target = fs::weakly_canonical(device, error);
+  for (const auto& proc : fs::directory_iterator("/proc", error)) {
+    const std::string pid = proc.path().filename().string();
+    if (pid.find_first_not_of("0123456789") != std::string::npos || pid == std::to_string(getpid())) continue;
+    std::error_code fd_error;
+    for (const auto& fd : fs::directory_iterator(proc.path() / "fd", fd_error)) {
+      std::error_code link_error;
+      if (fs::read_symlink(fd.path(), link_error) == target && !link_error) {
+        std::ifstream comm(proc.path() / "comm");
+        std::string name;
+        std::getline(comm, name);
+        holders.push_back(name + " (pid " + pid + ")");
+        break;
+      }
+    }
+  }
+  return holders;
+}
+
+DoctorReport RunRigDoctor(const DoctorOptions& options) {
+  DoctorReport report;
+  auto& checks = report.checks;
+  auto loaded = LoadRigConfig(options.rig_file);
+  if (!loaded.ok()) {
+    checks.push_back(Fail("rig profile", loaded.status().message(), "fix the field named above"));
+    return report;
+  }
+  const RigConfig& rig = *loaded;
+  checks.push_back(Pass("rig profile", options.rig_file.string() + (rig.is_virtual ? " (virtual rig)" : "")));
+
+  std::unique_ptr<virtual_rig::VirtualRig> virtual_rig;
+  CameraOptions camera_options = rig.camera;
+  LightControllerOptions controller_options = rig.controller;
+  fs::path work_dir;
+  if (rig.is_virtual) {
+    work_dir = fs::temp_directory_path() / fmt::format("merge23d-doctor-{}", getpid());
+    virtual_rig::VirtualRigOptions v;
+    v.dir = work_dir;
+    v.rig_file = fs::absolute(options.rig_file);
+    v.render_executable = options.render_executable;
+    v.firmware_elf = options.firmware_elf;
+    auto started = virtual_rig::VirtualRig::Start(v);
+    if (!started.ok()) {
+      checks.push_back(Fail("virtual rig", started.status().message(), "run scripts/install-deps, then rebuild"));
+      return report;
+    }
+    virtual_rig = std::move(*started);
+    checks.push_back(Pass("virtual rig", "firmware in simavr on " + virtual_rig->light_port()));
+    camera_options = virtual_rig->camera_options(rig.camera);
+    controller_options.port = virtual_rig->light_port();
+  }
+
+  // Camera.
+  auto detected = DetectCameras(camera_options);
+  bool camera_found = false;
+  if (!detected.ok()) {
+    checks.push_back(Fail("camera detected", detected.status().message(), "check libgphoto2's installation"));
+  } else {
+    std::string names;
+    for (const CameraInfo& c : *detected) {
+      const bool model_ok = camera_options.model.empty() || c.model == camera_options.model;
+      const bool port_ok = camera_options.port.empty() || c.port == camera_options.port;
+      camera_found |= model_ok && port_ok;
+      names += (names.empty() ? "" : ", ") + c.model + " on " + c.port;
+    }
+    if (camera_found) {
+      checks.push_back(Pass("camera detected", names));
+    } else {
+      checks.push_back(Fail("camera detected",
+                            names.empty() ? "no camera found" : "found only: " + names,
+                            "connect the camera by USB, switch it on, set it to PC/PTP mode and disable auto "
+                            "power-off; `merge23d rig camera list` shows what libgphoto2 sees"));
+    }
+  }
+  if (const auto node = UsbDeviceNode(camera_options.port)) {
+    const auto holders = ProcessesHolding(*node);
+    if (holders.empty()) {
+      checks.push_back(Pass("camera not claimed", "no other process holds " + node->string()));
+    } else {
+      std::string list;
+      for (const std::string& h : holders) list += (list.empty() ? "" : ", ") + h;
+      checks.push_back(Fail("camera not claimed", node->string() + " is held by " + list,
+                            "close that program (a desktop's gvfs-gphoto2-volume-monitor or gvfsd-gphoto2 mounts "
+                            "cameras: unmount it in the file manager or stop those services)"));
+    }
+  } else {
+    checks.push_back(Skip("camera not claimed", camera_options.port.empty() ? "no fixed USB port configured"
+                                                                            : camera_options.port + " is not a USB port"));
+  }
+  if (camera_found) {
+    auto camera = OpenCamera(camera_options);
+    if (!camera.ok()) {
+      checks.push_back(Fail("camera opens", camera.status().message(), "see the message; then retry"));
+    } else {
+      checks.push_back(Pass("camera opens", (*camera)->info().model + " on " + (*camera)->info().port));
+      auto battery = (*camera)->GetSetting("batterylevel");
+      if (battery.ok()) {
+        checks.push_back(Pass("camera battery", battery->value));
+      } else {
+        checks.push_back(Skip("camera battery", "not reported by this camera"));
+      }
+      auto summary = (*camera)->Summary();
+      std::string free_space;
+      if (summary.ok()) {
+        std::istringstream lines(*summary);
+        for (std::string line; std::getline(lines, line);) {
+          if (line.find("Free Space") != std::string::npos) free_space += (free_space.empty() ? "" : "; ") + line;
+        }
+      }
+      if (!free_space.empty()) {
+        checks.push_back(Pass("camera card", free_space));
+      } else {
+        checks.push_back(Skip("camera card", "free space not reported by this camera"));
+      }
+      for (const auto& [name, value] : rig.camera_settings) {
+        const Status set = (*camera)->SetSetting(name, value);
+        if (set.ok()) {
+          checks.push_back(Pass("camera setting " + name, value));
+        } else {
+          checks.push_back(Fail("camera setting " + name, set.message(),
+                                "change [camera.settings] " + name + " in " + options.rig_file.string() +
+                                    " to a value the camera offers"));
+        }
+      }
+    }
+  }
+
+  // Light controller.
+  if (!rig.use_controller) {
+    checks.push_back(Skip("light controller", "hand-held mode without a controller"));
+  } else {
+    if (!controller_options.port.empty() && controller_options.kind == "serial") {
+      const fs::path port = controller_options.port;
+      if (!fs::exists(port)) {
+        checks.push_back(Fail("controller port", port.string() + " does not exist",
+                              "plug the controller in; `merge23d rig ports` lists the serial ports"));
+      } else if (access(port.c_str(), R_OK | W_OK) != 0) {
+        const std::string group = GroupOf(port);
+        checks.push_back(Fail("controller port", port.string() + " is not readable and writable by this user",
+                              "join its group: sudo usermod -aG " + group + " $USER, then log in again"));
+      } else {
+        checks.push_back(Pass("controller port", port.string()));
+      }
+    }
+    auto controller = OpenLightController(controller_options);
+    if (!controller.ok()) {
+      checks.push_back(Fail("controller hello", controller.status().message(), "see the message above"));
+    } else {
+      const LightControllerInfo& info = (*controller)->info();
+      checks.push_back(Pass("controller hello", fmt::format("firmware {} (protocol {}), {} channels on {}",
+                                                            info.firmware_version, info.protocol_version,
+                                                            info.channel_count, info.port)));
+      for (const RigLight& light : rig.lights) {
+        if (light.channel < 0) continue;
+        const std::string name = "channel " + std::to_string(light.channel) + " lights";
+        Status lit = (*controller)->Light(light.channel);
+        std::string detail;
+        if (lit.ok()) {
+          auto status = (*controller)->GetStatus();
+          if (!status.ok()) {
+            lit = status.status();
+          } else if (status->lit_channel != light.channel) {
+            lit = DeviceError(fmt::format("the controller reports channel {} lit", status->lit_channel), 0);
+          }
+        }
+        if (lit.ok() && virtual_rig) {  // the pin itself
+          const std::string line = virtual_rig->StateLine();
+          const size_t at = line.find("mask=");
+          const uint64_t mask = at == std::string::npos ? 0 : std::stoull(line.substr(at + 5), nullptr, 16);
+          if (!((mask >> light.channel) & 1u)) lit = DeviceError("the simulated pin stayed low: " + line, 0);
+          detail = "pin high";
+        }
+        (void)(*controller)->AllOff();
+        if (lit.ok()) {
+          checks.push_back(Pass(name, detail.empty() ? "the controller reports it lit" : detail));
+        } else {
+          checks.push_back(Fail(name, lit.message(), "check the LED's wiring and the channel in [lights]"));
+        }
+      }
+    }
+  }
+
+  // Disk.
+  const int frames = rig.capture.views * (static_cast<int>(rig.lights.size()) + (rig.capture.ambient_frame ? 1 : 0));
+  const double needed_mb = frames * rig.capture.expected_frame_mb * 1.1;
+  struct statvfs vfs {};
+  std::error_code error;
+  const fs::path where = fs::absolute(options.session_parent, error);
+  if (statvfs(where.c_str(), &vfs) != 0) {
+    checks.push_back(Fail("disk space", "cannot read the free space of " + where.string(), "check the folder exists"));
+  } else {
+    const double free_mb = static_cast<double>(vfs.f_bavail) * vfs.f_frsize / 1e6;
+    const std::string detail = fmt::format("{:.0f} MB free in {}, the session needs about {:.0f} MB ({} frames)",
+                                           free_mb, where.string(), needed_mb, frames);
+    if (free_mb >= needed_mb) {
+      checks.push_back(Pass("disk space", detail));
+    } else {
+      checks.push_back(Fail("disk space", detail, "free some space or write the session elsewhere"));
+    }
+  }
+  virtual_rig.reset();
+  if (!work_dir.empty()) fs::remove_all(work_dir, error);
+  return report;
+}
+
+}  // namespace m23

@@ -1,0 +1,100 @@
+// Rig profiles: the shipped ones load, and each kind of mistake is named by file, line and field.
+#include "capture/rig_config.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "tests/testing/testing.h"
+
+namespace m23 {
+namespace {
+
+const std::string kConfigDir = std::string(M23_SOURCE_DIR) + "/config/";
+
+TEST(RigConfig, ShippedProfilesLoad) {
+  auto virtual_rig = LoadRigConfig(kConfigDir + "virtual-rig.toml");
+  ASSERT_TRUE(virtual_rig.ok()) << virtual_rig.status().message();
+  EXPECT_TRUE(virtual_rig->is_virtual);
+  EXPECT_EQ(virtual_rig->capture.views, 2);
+  ASSERT_EQ(virtual_rig->lights.size(), 24u);  // two rings of 12
+  EXPECT_EQ(virtual_rig->virtual_scene.rings.size(), 2u);
+  ASSERT_TRUE(virtual_rig->intrinsics.has_value());
+  EXPECT_EQ(virtual_rig->intrinsics->fx, 2400);
+  // Nominal direction of LED 0 (inner ring, +x): from the object centre (0, 0, 0.6) to (0.25, 0, 0.1).
+  const Eigen::Vector3d expected = Eigen::Vector3d(0.25, 0, -0.5).normalized();
+  ASSERT_TRUE(virtual_rig->lights[0].nominal_direction.has_value());
+  EXPECT_LT((*virtual_rig->lights[0].nominal_direction - expected).norm(), 1e-12);
+  EXPECT_EQ(virtual_rig->camera_settings.front(), (std::pair<std::string, std::string>("iso", "100")));
+
+  auto ring = LoadRigConfig(kConfigDir + "led-ring-32.toml");
+  ASSERT_TRUE(ring.ok()) << ring.status().message();
+  EXPECT_EQ(ring->lights.size(), 32u);
+  EXPECT_EQ(ring->controller.usb_vid, 0x2341);
+  EXPECT_EQ(ring->capture.view_names.size(), 8u);
+  ASSERT_TRUE(ring->intrinsics.has_value());
+  EXPECT_NEAR(ring->intrinsics->fx, 100.0 / 36.0 * 5760, 1e-9);  // focal_mm / sensor_width_mm * width
+
+  auto handheld = LoadRigConfig(kConfigDir + "handheld-flash.toml");
+  ASSERT_TRUE(handheld.ok()) << handheld.status().message();
+  EXPECT_FALSE(handheld->use_controller);
+  ASSERT_EQ(handheld->lights.size(), 24u);
+  EXPECT_EQ(handheld->lights[3].kind, "handheld");
+  EXPECT_EQ(handheld->spheres.mirror_count, 2);
+}
+
+// The error for `text` (a whole rig file), or "" when it loads.
+std::string ErrorOf(const std::string& text) {
+  auto rig = ParseRigConfig(text, "rig.toml");
+  return rig.ok() ? "" : rig.status().message();
+}
+
+const char* kMinimal = R"(
+[rig]
+name = "t"
+[lights]
+channels = [0, 1, 2]
+[lights.controller]
+kind = "fake"
+)";
+
+TEST(RigConfig, MistakesAreNamedByFileLineAndField) {
+  EXPECT_EQ(ErrorOf(kMinimal), "");
+  EXPECT_EQ(ErrorOf(std::string(kMinimal) + "[capture]\nviews = \"two\"\n"),
+            "rig.toml:10:9: field 'capture.views': expected an integer, got a string (\"two\")");
+  EXPECT_EQ(ErrorOf(std::string(kMinimal) + "[capture]\nveiws = 2\n"), "rig.toml:10:1: unknown field 'capture.veiws'");
+  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nviews = 0\n").find("capture.views: expected >= 1"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nmax_saturated_fraction = 1.5\n").find("capture.max_saturated_fraction"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf("[lights]\nchannels = [0, 64]\n[lights.controller]\nkind = \"fake\"\n").find("64 is not a channel"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf("[lights]\nchannels = [3, 3]\n").find("channel 3 appears twice"), std::string::npos);
+  EXPECT_NE(ErrorOf("[lights]\nmode = \"strobe\"\nchannels = [1]\n").find("lights.mode"), std::string::npos);
+  EXPECT_NE(ErrorOf("[lights]\nmode = \"handheld\"\n").find("lights.count"), std::string::npos);
+  EXPECT_NE(ErrorOf("[lights]\n").find("give the channels"), std::string::npos);
+  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[camera]\nbusy_retries = -1\n").find("camera.busy_retries"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[intrinsics]\nwidth = 100\nheight = 100\nfocal_mm = 50\n")
+                .find("sensor_width_mm"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[[spheres.hint]]\nkind = \"chrome\"\ncenter_px = [1, 2]\nradius_px = 3\n")
+                .find("spheres.hint[0].kind"),
+            std::string::npos);
+}
+
+TEST(RigConfig, VirtualRigFieldsAreCheckedToo) {
+  const std::string base = "[rig]\nvirtual = true\n[lights.controller]\nkind = \"serial\"\n";
+  EXPECT_NE(ErrorOf(base).find("no [virtual] table"), std::string::npos);
+  EXPECT_EQ(ErrorOf(base + "[virtual]\nviews = 3\n"), "");
+  EXPECT_NE(ErrorOf(base + "[capture]\nviews = 2\n[virtual]\nviews = 3\n").find("differs from virtual.views"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(base + "[virtual]\nfocal_px = -1\n").find("virtual.focal_px"), std::string::npos);
+  EXPECT_NE(ErrorOf(base + "[[virtual.spheres]]\nkind = \"matte\"\ncenter_m = [0, 0]\n").find("virtual.spheres[0].center_m"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(base + "[virtual]\n[[virtual.spheres]]\nkind = \"matte\"\nradius = 0.01\n").find("unknown field 'virtual.spheres[0].radius'"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace m23

@@ -1,0 +1,202 @@
+// Captures on the virtual rig through the real drivers, and checks what lands on disk against the
+// scene's truth: every frame present once with its checksum, each lit frame showing the LED the
+// firmware lit (the matte sphere's brightness as the closed form predicts), the ambient frame
+// dark; then kill -9 of `merge23d capture` mid-session and `--resume` to completion.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <fstream>
+#include <numbers>
+#include <random>
+#include <thread>
+
+#include "capture/capture_job.h"
+#include "capture/session/session.h"
+#include "capture/virtual/scene.h"
+#include "core/file_util.h"
+#include "drivers/camera/image_decode.h"
+#include "tests/testing/testing.h"
+
+namespace m23 {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A small virtual rig: 2 views x 4 LEDs at 320 x 240, so a session takes seconds.
+std::string SmallRig(int views) {
+  return R"([rig]
+name = "small virtual rig"
+virtual = true
+[camera]
+capture_timeout_ms = 60000
+[camera.settings]
+iso = "100"
+shutter = "1/30"
+image_format = "RAW"
+[lights]
+mode = "led"
+channels = [0, 3, 12, 18]
+[lights.controller]
+kind = "serial"
+banner_timeout_ms = 0
+reply_timeout_ms = 300
+[[lights.ring]]
+count = 12
+first_channel = 0
+radius_m = 0.25
+z_m = 0.1
+[[lights.ring]]
+count = 12
+first_channel = 12
+radius_m = 0.45
+z_m = 0.3
+phase_deg = 15
+[capture]
+views = )" + std::to_string(views) +
+         R"(
+[virtual]
+object = "sphere"
+width_px = 320
+height_px = 240
+focal_px = 750
+samples_per_pixel = 1
+)";
+}
+
+fs::path WriteRig(const fs::path& dir, int views) {
+  const fs::path rig = dir / "rig.toml";
+  EXPECT_TRUE(WriteFileAtomic(rig, SmallRig(views)).ok());
+  return rig;
+}
+
+// Mean decoded green level over a small disc at the matte sphere's centre.
+double MatteLevel(const fs::path& frame, const virtual_rig::VirtualScene& scene) {
+  auto decoded = DecodeImage(frame);
+  EXPECT_TRUE(decoded.ok()) << decoded.status().message();
+  if (!decoded.ok()) return -1;
+  const virtual_rig::SphereImage matte = scene.SphereInImage(1);
+  double sum = 0;
+  int n = 0;
+  for (int dy = -2; dy <= 2; ++dy) {
+    for (int dx = -2; dx <= 2; ++dx) {
+      sum += decoded->image.at<cv::Vec3w>(static_cast<int>(std::lround(matte.center_px.y())) + dy,
+                                          static_cast<int>(std::lround(matte.center_px.x())) + dx)[1];
+      ++n;
+    }
+  }
+  return sum / n;
+}
+
+TEST(VirtualSession, CapturesEveryFrameAndEachShowsTheLedTheFirmwareLit) {
+  const fs::path dir = testing::MakeTempDir("virtual_session");
+  const fs::path rig_file = WriteRig(dir, 2);
+  CaptureJobOptions job;
+  job.rig_file = rig_file;
+  job.session_dir = dir / "session";
+  job.render_executable = M23_MERGE23D;
+  job.install_signals = false;
+  const CaptureSessionResult result = RunCaptureJob(job);
+  ASSERT_TRUE(result.usable()) << result.message;
+  EXPECT_EQ(result.frames_total, 2 * (1 + 4));
+  EXPECT_EQ(result.frames_captured, 10);
+
+  auto session = LoadSession(job.session_dir);  // verifies every checksum
+  ASSERT_TRUE(session.ok()) << session.status().message();
+  EXPECT_EQ(session->status(), SessionStatus::kComplete);
+  ASSERT_EQ(session->frames().size(), 10u);
+  EXPECT_TRUE(fs::exists(job.session_dir / "truth" / "scene.json"));
+  EXPECT_TRUE(fs::exists(job.session_dir / "truth" / "views" / "001" / "normals.exr"));
+
+  // The matte sphere's centre under each LED against the closed form: rho/pi * I cos / d^2,
+  // times the sensor's gain; decoded to 0..65535 with the black level removed.
+  auto rig = LoadRigConfig(rig_file);
+  ASSERT_TRUE(rig.ok());
+  auto scene = virtual_rig::VirtualScene::Create(rig->virtual_scene);
+  ASSERT_TRUE(scene.ok());
+  const auto& o = rig->virtual_scene;
+  const virtual_rig::SphereTarget& matte = (*scene)->spheres()[1];
+  const Eigen::Vector3d front = matte.center_in_cam - matte.radius_m * matte.center_in_cam.normalized();
+  const double to_decoded = 65535.0 / (o.white_level - o.black_level);
+  for (int view = 0; view < 2; ++view) {
+    const FrameRecord* ambient = session->FindFrame(view, kAmbientLight);
+    ASSERT_NE(ambient, nullptr);
+    EXPECT_LT(MatteLevel(session->PathOf(ambient->files[0]), **scene), 20) << "ambient frame of view " << view;
+    for (int channel : {0, 3, 12, 18}) {
+      const FrameRecord* frame = session->FindFrame(view, channel);
+      ASSERT_NE(frame, nullptr) << "view " << view << " channel " << channel;
+      const Eigen::Vector3d n = (front - matte.center_in_cam).normalized();
+      const double cosine = std::max(0.0, n.dot((*scene)->LightDirection(channel, front)));
+      const double expected = matte.reflectance / std::numbers::pi * (*scene)->Irradiance(channel, front) * cosine *
+                              o.gain_counts / 30.0 * to_decoded;
+      // 25 pixels around the centre: shading varies across them by about 1%, noise about 0.5%.
+      EXPECT_NEAR(MatteLevel(session->PathOf(frame->files[0]), **scene), expected, 0.03 * expected)
+          << "view " << view << " channel " << channel;
+    }
+  }
+}
+
+// Runs `merge23d capture` with `args` in a child; returns its pid.
+pid_t Spawn(const std::vector<std::string>& args, const fs::path& log) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_APPEND, 0644);
+    dup2(fd, 1);
+    dup2(fd, 2);
+    std::vector<char*> argv;
+    for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  return pid;
+}
+
+TEST(VirtualSession, KillNineThenResumeCompletesWithoutLossOrDuplicates) {
+  const fs::path dir = testing::MakeTempDir("virtual_resume");
+  const fs::path rig_file = WriteRig(dir, 2);
+  const fs::path session = dir / "session";
+  const fs::path log = dir / "capture.log";
+  std::mt19937 rng(7);
+  std::vector<std::string> args = {M23_MERGE23D, "capture", "--rig", rig_file.string(), "--out", session.string()};
+  int kills = 0;
+  for (int round = 0; round < 8; ++round) {
+    const pid_t pid = Spawn(args, log);
+    // Kill at a random moment: while starting, between frames, mid-download or mid-journal.
+    std::this_thread::sleep_for(std::chrono::milliseconds(std::uniform_int_distribution<int>(300, 2500)(rng)));
+    int status = 0;
+    if (waitpid(pid, &status, WNOHANG) == 0) {
+      kill(pid, SIGKILL);
+      waitpid(pid, &status, 0);
+      ++kills;
+    } else if (WIFEXITED(status) && WEXITSTATUS(status) == 0) {
+      break;  // finished before the kill
+    }
+    if (fs::exists(session / "session.json")) args = {M23_MERGE23D, "capture", "--resume", session.string()};
+    // After every kill the session on disk must be loadable with all recorded frames intact.
+    if (fs::exists(session / "session.json")) {
+      auto loaded = LoadSession(session);
+      ASSERT_TRUE(loaded.ok()) << "after kill " << kills << ": " << loaded.status().message();
+    }
+  }
+  // Finish it.
+  const pid_t pid = Spawn(args, log);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << ReadTextFile(log).value_or("");
+  EXPECT_GE(kills, 3);
+  auto loaded = LoadSession(session);
+  ASSERT_TRUE(loaded.ok()) << loaded.status().message();
+  EXPECT_EQ(loaded->status(), SessionStatus::kComplete);
+  ASSERT_EQ(loaded->frames().size(), 10u);
+  for (int view = 0; view < 2; ++view) {
+    EXPECT_NE(loaded->FindFrame(view, kAmbientLight), nullptr);
+    for (int channel : {0, 3, 12, 18}) EXPECT_NE(loaded->FindFrame(view, channel), nullptr);
+  }
+  EXPECT_TRUE(loaded->unreferenced_files().empty());
+}
+
+}  // namespace
+}  // namespace m23
