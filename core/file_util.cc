@@ -73,6 +73,16 @@ Status AtomicOutput::Commit() {
   return Status::Ok();
 }
 
+Status SyncDirectory(const fs::path& dir) {
+  const int fd = ::open(dir.empty() ? "." : dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) return IoError(dir.string() + ": cannot open directory to sync: " + std::strerror(errno));
+  const int sync_result = ::fsync(fd);
+  const int sync_errno = errno;
+  ::close(fd);
+  if (sync_result != 0) return IoError(dir.string() + ": fsync of the directory failed: " + std::strerror(sync_errno));
+  return Status::Ok();
+}
+
 Status WriteAtomically(const fs::path& path, const std::function<Status(const fs::path&)>& write) {
   if (!path.parent_path().empty()) M23_RETURN_IF_ERROR(EnsureDirectory(path.parent_path()));
   AtomicOutput output(path);

@@ -44,6 +44,10 @@ class AtomicOutput {
   bool committed_ = false;
 };
 
+/// fsyncs a directory, so that renames and new entries in it survive a power cut or a crash
+/// (AtomicOutput::Commit() syncs the file, not its folder). IoError naming the directory.
+Status SyncDirectory(const std::filesystem::path& dir);
+
 /// Writes `contents` to `path` through an AtomicOutput.
 Status WriteFileAtomic(const std::filesystem::path& path, const std::string& contents);
 

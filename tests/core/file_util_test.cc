@@ -37,5 +37,13 @@ TEST(FileUtil, ReadMissingFileIsNotFound) {
   EXPECT_NE(text.status().message().find("/nonexistent/m23/file.txt"), std::string::npos);
 }
 
+TEST(FileUtil, SyncDirectory) {
+  const fs::path dir = testing::MakeTempDir("atomic");
+  EXPECT_TRUE(SyncDirectory(dir).ok());
+  const Status missing = SyncDirectory(dir / "absent");
+  EXPECT_EQ(missing.code(), StatusCode::kIoError);
+  EXPECT_NE(missing.message().find("absent"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace m23
