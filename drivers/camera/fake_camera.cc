@@ -91,7 +91,13 @@ StatusOr<CaptureResult> FakeCamera::Capture(const CaptureRequest& request) {
   char stem[32];
   std::snprintf(stem, sizeof stem, "IMG_%04d", capture_count_ % 10000);
   std::vector<std::pair<std::string, std::string>> shot;  // name, bytes
-  if (!options_.image_files.empty()) {
+  if (options_.render) {
+    if (format.find("RAW") != std::string::npos) shot.emplace_back(stem + std::string(".DNG"), "");
+    if (format.find("JPEG") != std::string::npos) shot.emplace_back(stem + std::string(".JPG"), "");
+    for (auto& [name, bytes] : shot) {
+      M23_ASSIGN_OR_RETURN(bytes, options_.render(capture_count_, name));
+    }
+  } else if (!options_.image_files.empty()) {
     const std::string& source = options_.image_files[(capture_count_ - 1) % options_.image_files.size()];
     M23_ASSIGN_OR_RETURN(std::string bytes, ReadTextFile(source));
     std::string ext = fs::path(source).extension().string();

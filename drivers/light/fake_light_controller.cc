@@ -71,6 +71,11 @@ int FakeLightController::lit_channel() const {
   return lit_;
 }
 
+int FakeLightController::armed_channel() const {
+  std::lock_guard lock(mutex_);
+  return armed_;
+}
+
 std::vector<std::string> FakeLightController::calls() const {
   std::lock_guard lock(mutex_);
   return calls_;

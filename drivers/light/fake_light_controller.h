@@ -24,6 +24,8 @@ class FakeLightController final : public LightController {
 
   /// The channel lit now (-1 for none), as a camera simulation would read it.
   int lit_channel() const;
+  /// The channel armed for X-sync now (-1 for none).
+  int armed_channel() const;
   /// Every call's name and argument, in order ("light 3", "off", "flash 20", ...).
   std::vector<std::string> calls() const;
   /// Makes the next `count` calls fail with `status` (e.g. Timeout, Disconnected).

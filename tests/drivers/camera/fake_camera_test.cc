@@ -56,6 +56,24 @@ TEST(FakeCamera, InjectedFaultsSurfaceInOrder) {
   EXPECT_EQ(corrupted.status().device_code(), kCorruptedDataCode);
 }
 
+TEST(FakeCamera, RenderCallbackMakesTheShot) {
+  const fs::path dir = testing::MakeTempDir("fake");
+  FakeCameraOptions options;
+  std::vector<std::string> asked;
+  options.render = [&](int shot, const std::string& name) -> StatusOr<std::string> {
+    asked.push_back(std::to_string(shot) + " " + name);
+    if (shot == 2) return Disconnected("rendered fault");
+    return name.find(".JPG") != std::string::npos ? std::string("\xFF\xD8 jpeg \xFF\xD9") : std::string("II*\0 raw", 8);
+  };
+  FakeCamera camera(options);
+  auto result = camera.Capture({dir});
+  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  ASSERT_EQ(result->files.size(), 2u);
+  EXPECT_EQ(camera.last_shot().at("IMG_0001.JPG"), "\xFF\xD8 jpeg \xFF\xD9");
+  EXPECT_EQ(camera.Capture({dir}).status().code(), StatusCode::kDisconnected);
+  EXPECT_EQ(asked, (std::vector<std::string>{"1 IMG_0001.DNG", "1 IMG_0001.JPG", "2 IMG_0002.DNG"}));
+}
+
 TEST(FakeCamera, OptionsCheckNamesTheField) {
   CameraOptions options;
   EXPECT_TRUE(options.Check().ok());
