@@ -3,6 +3,7 @@ m23_add_library(NAME session
   SRCS
     journal.cc
     session.cc
+    sequencer.cc
   PUBLIC_LINK_LIBS
     m23::core
     m23::camera

@@ -1,0 +1,337 @@
+// The sequencer against the fakes: a complete session, injected faults (busy camera, disconnect,
+// serial drop, a black frame, saturation), the lights off on every way out, stop and resume.
+#include "capture/session/sequencer.h"
+
+#include <gtest/gtest.h>
+
+#include <csignal>
+#include <set>
+#include <sstream>
+
+#include "core/file_util.h"
+#include "tests/capture/session/fake_rig.h"
+#include "tests/testing/testing.h"
+
+namespace m23 {
+namespace {
+namespace fs = std::filesystem;
+using testing::FakeRig;
+using testing::FakeRigOptions;
+using testing::FakeRigPlan;
+using testing::RecordingStage;
+
+CaptureSessionResult RunOn(FakeRig& rig, const CapturePlan& plan, const fs::path& dir, Stage* stage,
+                           const std::atomic<bool>* stop = nullptr) {
+  SequencerDevices devices;
+  devices.camera = &rig.camera();
+  devices.lights = &rig.lights();
+  devices.stage = stage;
+  devices.stop = stop;
+  return RunSequencer(plan, devices, {dir, "fake-rig", "name = \"fake-rig\"\n"});
+}
+
+// Every frame of the plan recorded once, checksums right (LoadSession verifies them).
+void ExpectCompleteSession(const fs::path& dir, int views, int lights) {
+  auto session = LoadSession(dir);
+  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  EXPECT_EQ(session->status(), SessionStatus::kComplete);
+  EXPECT_EQ(session->frames().size(), static_cast<size_t>(views * (lights + 1)));
+  std::set<std::string> keys;
+  for (const FrameRecord& frame : session->frames()) EXPECT_TRUE(keys.insert(frame.Key()).second) << frame.Key();
+  for (int v = 0; v < views; ++v) {
+    EXPECT_NE(session->FindFrame(v, kAmbientLight), nullptr);
+    for (int c = 0; c < lights; ++c) EXPECT_NE(session->FindFrame(v, c), nullptr) << v << "/" << c;
+  }
+  EXPECT_TRUE(session->unreferenced_files().empty());
+}
+
+TEST(Sequencer, CompleteSession) {
+  const fs::path dir = testing::MakeTempDir("seq") / "session";
+  FakeRig rig;
+  RecordingStage stage;
+  const CaptureSessionResult result = RunOn(rig, FakeRigPlan(2, 4), dir, &stage);
+  ASSERT_TRUE(result.usable()) << result.BriefReport();
+  EXPECT_EQ(result.frames_total, 10);
+  EXPECT_EQ(result.frames_captured, 10);
+  EXPECT_EQ(result.frames_skipped, 0);
+  EXPECT_EQ(result.device_retries, 0);
+  EXPECT_EQ(result.frame_retries, 0);
+  EXPECT_GT(result.mean_timings.total_ms, 0);
+  EXPECT_EQ(stage.views, (std::vector<int>{0, 1}));
+  // Ambient with everything off, then each LED lit during its own exposure.
+  EXPECT_EQ(rig.lit_at_shot(), (std::vector<int>{-1, 0, 1, 2, 3, -1, 0, 1, 2, 3}));
+  EXPECT_EQ(rig.lights().lit_channel(), -1);
+  EXPECT_EQ(rig.camera().GetSetting("image_format")->value, "Large Fine JPEG");
+  ExpectCompleteSession(dir, 2, 4);
+  auto session = LoadSession(dir);
+  const FrameRecord* lit = session->FindFrame(1, 3);
+  const FrameRecord* ambient = session->FindFrame(1, kAmbientLight);
+  EXPECT_GT(lit->exposure.high_level, 3 * ambient->exposure.high_level);
+  EXPECT_EQ(lit->files[0].path, "frames/v01/l03.jpg");
+  EXPECT_EQ(*ReadTextFile(dir / "rig.toml"), "name = \"fake-rig\"\n");
+  EXPECT_FALSE(fs::exists(dir / "frames/.incoming") && !fs::is_empty(dir / "frames/.incoming"));
+}
+
+TEST(Sequencer, BusyCameraAndSerialDropAreRetried) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  FakeRig rig;
+  RecordingStage stage;
+  rig.camera().FailNext(Busy("fake camera busy"), 2);          // the first setting, twice
+  rig.lights().FailNext(2, Timeout("fake serial: no reply"));  // the first AllOff, twice
+  const CaptureSessionResult result = RunOn(rig, FakeRigPlan(1, 3), dir, &stage);
+  ASSERT_TRUE(result.usable()) << result.BriefReport();
+  EXPECT_EQ(result.device_retries, 4);
+  ExpectCompleteSession(dir, 1, 3);
+  EXPECT_EQ(rig.lights().lit_channel(), -1);
+}
+
+TEST(Sequencer, PersistentSerialTimeoutFailsWithLightsOff) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  RecordingStage stage;
+  CapturePlan plan = FakeRigPlan(1, 3);
+  plan.device_retries = 2;
+  // The controller stops answering: AllOff fails 3 times (1 + 2 retries), then answers again.
+  const fs::path dir2 = dir;
+  FakeRig rig2;
+  rig2.lights().FailNext(3, Timeout("fake serial: no reply"));
+  const CaptureSessionResult result = RunOn(rig2, plan, dir2, &stage);
+  ASSERT_EQ(result.outcome, CaptureOutcome::kFailed);
+  EXPECT_EQ(result.status.code(), StatusCode::kTimeout);
+  EXPECT_NE(result.message.find("light controller: all off (still failing after 2 retries)"), std::string::npos)
+      << result.message;
+  EXPECT_EQ(rig2.lights().lit_channel(), -1);
+  EXPECT_EQ(rig2.lights().calls().back(), "off") << "the guard turned the lights off";
+  auto session = LoadSession(dir2);
+  ASSERT_TRUE(session.ok());
+  EXPECT_EQ(session->status(), SessionStatus::kFailed);
+}
+
+TEST(Sequencer, CameraDisconnectStopsWithAClearMessage) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  FakeRigOptions options;
+  options.failing_shots[4] = Disconnected("giving up on camera merge23d Fake DSLR on fake: (cable?)");
+  FakeRig rig(options);
+  RecordingStage stage;
+  const CaptureSessionResult result = RunOn(rig, FakeRigPlan(2, 4), dir, &stage);
+  ASSERT_EQ(result.outcome, CaptureOutcome::kFailed);
+  EXPECT_EQ(result.status.code(), StatusCode::kDisconnected);
+  EXPECT_NE(result.message.find("view 0 (view0), light 2 (l02): camera: giving up on camera"), std::string::npos)
+      << result.message;
+  EXPECT_EQ(result.frames_captured, 3);
+  EXPECT_EQ(rig.lights().lit_channel(), -1);
+  EXPECT_EQ(rig.lights().calls().back(), "off");
+  auto session = LoadSession(dir);
+  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  EXPECT_EQ(session->status(), SessionStatus::kFailed);
+  EXPECT_NE(session->status_message().find("l02"), std::string::npos);
+  EXPECT_EQ(session->frames().size(), 3u);
+  // The camera is back: resuming takes the rest.
+  FakeRig rig2;
+  const CaptureSessionResult resumed = RunOn(rig2, FakeRigPlan(2, 4), dir, &stage);
+  ASSERT_TRUE(resumed.usable()) << resumed.BriefReport();
+  EXPECT_EQ(resumed.frames_skipped, 3);
+  EXPECT_EQ(resumed.frames_captured, 7);
+  ExpectCompleteSession(dir, 2, 4);
+}
+
+TEST(Sequencer, BlackFrameIsRetakenThenFails) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  FakeRigOptions options;
+  options.dead_channels = {2};
+  FakeRig rig(options);
+  RecordingStage stage;
+  CapturePlan plan = FakeRigPlan(1, 4);
+  plan.frame_retries = 2;
+  const CaptureSessionResult result = RunOn(rig, plan, dir, &stage);
+  ASSERT_EQ(result.outcome, CaptureOutcome::kFailed);
+  EXPECT_EQ(result.frame_retries, 2);
+  EXPECT_NE(result.message.find("view 0 (view0), light 2 (l02): black frame: LED 2 (l02) did not light?"),
+            std::string::npos)
+      << result.message;
+  EXPECT_NE(result.message.find("(all 3 exposures rejected)"), std::string::npos) << result.message;
+  EXPECT_EQ(rig.lights().lit_channel(), -1);
+  EXPECT_FALSE(fs::exists(dir / "frames/v00/l02.jpg")) << "a rejected frame is not kept under its final name";
+  auto session = LoadSession(dir);
+  ASSERT_TRUE(session.ok());
+  EXPECT_EQ(session->frames().size(), 3u);  // ambient, l00, l01
+  EXPECT_TRUE(session->unreferenced_files().empty());
+}
+
+TEST(Sequencer, OneDarkShotIsRetakenAndPasses) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  FakeRigOptions options;
+  options.dead_shots = {3};  // l01's first exposure
+  FakeRig rig(options);
+  RecordingStage stage;
+  const CaptureSessionResult result = RunOn(rig, FakeRigPlan(1, 3), dir, &stage);
+  ASSERT_TRUE(result.usable()) << result.BriefReport();
+  EXPECT_EQ(result.frame_retries, 1);
+  EXPECT_EQ(rig.camera().capture_count(), 5);
+  ExpectCompleteSession(dir, 1, 3);
+}
+
+TEST(Sequencer, SaturatedFrameFails) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  FakeRigOptions options;
+  options.saturating_channels = {1};
+  FakeRig rig(options);
+  RecordingStage stage;
+  CapturePlan plan = FakeRigPlan(1, 3);
+  plan.frame_retries = 0;
+  const CaptureSessionResult result = RunOn(rig, plan, dir, &stage);
+  ASSERT_EQ(result.outcome, CaptureOutcome::kFailed);
+  EXPECT_NE(result.message.find("light 1 (l01): saturated: 100.0% of the pixels are clipped (at most 5.0% allowed)"),
+            std::string::npos)
+      << result.message;
+  EXPECT_EQ(rig.lights().lit_channel(), -1);
+}
+
+TEST(Sequencer, StopThenResumeWithoutDuplicates) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  std::atomic<bool> stop{false};
+  FakeRigOptions options;
+  options.stop_at_shot = 4;
+  options.stop = &stop;
+  FakeRig rig(options);
+  RecordingStage stage;
+  const CaptureSessionResult result = RunOn(rig, FakeRigPlan(2, 4), dir, &stage, &stop);
+  ASSERT_EQ(result.outcome, CaptureOutcome::kInterrupted) << result.BriefReport();
+  EXPECT_EQ(result.frames_captured, 4) << "the exposure under way when the stop came is finished and kept";
+  EXPECT_EQ(rig.lights().lit_channel(), -1);
+  auto session = LoadSession(dir);
+  ASSERT_TRUE(session.ok());
+  EXPECT_EQ(session->status(), SessionStatus::kInterrupted);
+  EXPECT_EQ(session->frames().size(), 4u);
+
+  stop = false;
+  FakeRig rig2;
+  const CaptureSessionResult resumed = RunOn(rig2, FakeRigPlan(2, 4), dir, &stage, &stop);
+  ASSERT_TRUE(resumed.usable()) << resumed.BriefReport();
+  EXPECT_EQ(resumed.frames_skipped, 4);
+  EXPECT_EQ(resumed.frames_captured, 6);
+  EXPECT_EQ(rig2.lit_at_shot(), (std::vector<int>{3, -1, 0, 1, 2, 3}));
+  ExpectCompleteSession(dir, 2, 4);
+  // A complete session resumed again takes nothing.
+  FakeRig rig3;
+  const CaptureSessionResult again = RunOn(rig3, FakeRigPlan(2, 4), dir, &stage, &stop);
+  EXPECT_TRUE(again.usable());
+  EXPECT_EQ(again.frames_captured, 0);
+  EXPECT_EQ(rig3.camera().capture_count(), 0);
+}
+
+TEST(Sequencer, ResumeWithAnotherPlanIsRefused) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  FakeRig rig;
+  RecordingStage stage;
+  ASSERT_TRUE(RunOn(rig, FakeRigPlan(1, 2), dir, &stage).usable());
+  const CaptureSessionResult result = RunOn(rig, FakeRigPlan(1, 3), dir, &stage);
+  EXPECT_EQ(result.outcome, CaptureOutcome::kFailed);
+  EXPECT_NE(result.message.find("the plan's lights differ from the session's"), std::string::npos) << result.message;
+}
+
+TEST(Sequencer, FlashIsArmedAndHandheldWaitsForTheOperator) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  FakeRig rig;
+  CapturePlan plan = FakeRigPlan(1, 0);
+  plan.lights = {{0, "flash0", LightKind::kFlash, std::nullopt}, {1, "hand1", LightKind::kHandheld, std::nullopt}};
+  std::istringstream in("\n");
+  std::ostringstream out;
+  PromptOperator person(in, out);
+  SequencerDevices devices;
+  devices.camera = &rig.camera();
+  devices.lights = &rig.lights();
+  devices.person = &person;
+  // The fake scene lights nothing for a hand-held light: its frame is dark, so the check is off.
+  plan.min_lit_over_ambient = 1;
+  plan.min_lit_increase = 0;
+  const CaptureSessionResult result = RunSequencer(plan, devices, {dir, "fake-rig", ""});
+  ASSERT_TRUE(result.usable()) << result.BriefReport();
+  EXPECT_EQ(rig.lit_at_shot(), (std::vector<int>{-1, 0, -1}));
+  EXPECT_NE(out.str().find("place the light at position 1 (hand1) and press Enter"), std::string::npos) << out.str();
+  const std::vector<std::string> calls = rig.lights().calls();
+  EXPECT_NE(std::find(calls.begin(), calls.end(), "arm 0"), calls.end());
+  // No answer from the operator: interrupted, resumable.
+  const fs::path dir2 = testing::MakeTempDir("seq");
+  std::istringstream empty("");
+  PromptOperator silent(empty, out);
+  devices.person = &silent;
+  FakeRig rig2;
+  devices.camera = &rig2.camera();
+  devices.lights = &rig2.lights();
+  const CaptureSessionResult stopped = RunSequencer(plan, devices, {dir2, "fake-rig", ""});
+  EXPECT_EQ(stopped.outcome, CaptureOutcome::kInterrupted) << stopped.BriefReport();
+  EXPECT_EQ(stopped.frames_captured, 2);
+}
+
+TEST(Sequencer, IntervalOperatorAndPromptStage) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  FakeRig rig;
+  CapturePlan plan = FakeRigPlan(2, 0);
+  plan.lights = {{0, "", LightKind::kHandheld, std::nullopt}};
+  plan.ambient_frame = false;
+  plan.min_lit_over_ambient = 1;
+  plan.min_lit_increase = 0;
+  plan.handheld_interval_ms = 30;
+  std::istringstream in("\n");
+  std::ostringstream out;
+  PromptStage stage(in, out);
+  SequencerDevices devices;
+  devices.camera = &rig.camera();
+  devices.stage = &stage;
+  const CaptureSessionResult result = RunSequencer(plan, devices, {dir, "fake-rig", ""});
+  ASSERT_TRUE(result.usable()) << result.BriefReport();
+  EXPECT_GE(result.mean_timings.light_ms, 29);
+  EXPECT_EQ(out.str(), "Turn the object to view 1 (view1) and press Enter.\n");
+  auto session = LoadSession(dir);
+  ASSERT_TRUE(session.ok());
+  EXPECT_EQ(session->frames().size(), 2u);
+  EXPECT_EQ(session->lights()[0].name, "l00");
+  EXPECT_EQ(session->lights()[0].kind, LightKind::kHandheld);
+}
+
+TEST(Sequencer, StopSignalsSetTheFlag) {
+  std::atomic<bool> stop{false};
+  {
+    auto guard = InstallStopSignals(&stop);
+    std::raise(SIGTERM);
+    EXPECT_TRUE(stop.load());
+    stop = false;
+    std::raise(SIGINT);
+    EXPECT_TRUE(stop.load());
+  }
+  struct sigaction current {};
+  sigaction(SIGINT, nullptr, &current);
+  EXPECT_EQ(current.sa_handler, SIG_DFL) << "the previous handler is back";
+}
+
+TEST(Sequencer, PlanCheckNamesTheField) {
+  CapturePlan plan = FakeRigPlan(1, 2);
+  EXPECT_TRUE(plan.Check().ok());
+  plan.views.clear();
+  EXPECT_NE(plan.Check().message().find("plan.views"), std::string::npos);
+  plan = FakeRigPlan(1, 2);
+  plan.lights[1].channel = 0;
+  EXPECT_NE(plan.Check().message().find("plan.lights[1].channel: duplicate channel 0"), std::string::npos);
+  plan = FakeRigPlan(1, 2);
+  plan.max_saturated_fraction = 0;
+  EXPECT_NE(plan.Check().message().find("plan.max_saturated_fraction"), std::string::npos);
+  plan = FakeRigPlan(1, 2);
+  plan.frame_retries = -1;
+  EXPECT_NE(plan.Check().message().find("plan.frame_retries"), std::string::npos);
+  plan = FakeRigPlan(1, 2);
+  plan.lights[0].nominal_direction = std::array<double, 3>{1, 1, 0};
+  EXPECT_NE(plan.Check().message().find("plan.lights[0].nominal_direction"), std::string::npos);
+  // A bad camera setting is refused before the first frame, naming it.
+  const fs::path dir = testing::MakeTempDir("seq");
+  FakeRig rig;
+  plan = FakeRigPlan(1, 2);
+  plan.camera_settings["iso"] = "250";
+  RecordingStage stage;
+  const CaptureSessionResult result = RunOn(rig, plan, dir, &stage);
+  EXPECT_EQ(result.outcome, CaptureOutcome::kFailed);
+  EXPECT_NE(result.message.find("camera: setting iso = 250"), std::string::npos) << result.message;
+  EXPECT_EQ(rig.camera().capture_count(), 0);
+}
+
+}  // namespace
+}  // namespace m23
