@@ -54,6 +54,17 @@ std::string NewSessionId() {
 
 // ---- JSON of the parts ------------------------------------------------------------------------
 
+// The fields of FrameExposure as the manifest names them (one table for writing and reading).
+constexpr std::pair<const char*, double FrameExposure::*> kExposureFields[] = {
+    {"exposure_s", &FrameExposure::exposure_s},
+    {"iso", &FrameExposure::iso},
+    {"aperture_f", &FrameExposure::aperture_f},
+    {"focal_length_mm", &FrameExposure::focal_length_mm},
+    {"mean_level", &FrameExposure::mean_level},
+    {"high_level", &FrameExposure::high_level},
+    {"saturated_fraction", &FrameExposure::saturated_fraction},
+};
+
 Json LightToJson(const LightInfo& light) {
   Json j = {{"channel", light.channel}, {"name", light.name}, {"kind", LightKindName(light.kind)}};
   if (light.nominal_direction) j["nominal_direction"] = *light.nominal_direction;
@@ -65,18 +76,12 @@ Json FrameToJson(const FrameRecord& frame) {
   for (const FrameFile& f : frame.files) {
     files.push_back({{"path", f.path}, {"sha256", f.sha256}, {"size_bytes", f.size_bytes}});
   }
-  const FrameExposure& e = frame.exposure;
+  Json exposure = Json::object();
+  for (const auto& [name, member] : kExposureFields) exposure[name] = frame.exposure.*member;
   return {{"view", frame.view},
           {"light", frame.light},
           {"files", files},
-          {"exposure",
-           {{"exposure_s", e.exposure_s},
-            {"iso", e.iso},
-            {"aperture_f", e.aperture_f},
-            {"focal_length_mm", e.focal_length_mm},
-            {"mean_level", e.mean_level},
-            {"high_level", e.high_level},
-            {"saturated_fraction", e.saturated_fraction}}},
+          {"exposure", exposure},
           {"capture_time", frame.capture_time},
           {"status", frame.status}};
 }
@@ -117,15 +122,9 @@ Status ParseFrame(const Json& j, const std::string& context, FrameRecord* frame)
   }
   Json exposure;
   M23_RETURN_IF_ERROR(GetJsonField(j, "exposure", keyed, &exposure));
-  FrameExposure& e = frame->exposure;
-  const std::string exposure_context = keyed + ": exposure";
-  M23_RETURN_IF_ERROR(GetJsonField(exposure, "exposure_s", exposure_context, &e.exposure_s));
-  M23_RETURN_IF_ERROR(GetJsonField(exposure, "iso", exposure_context, &e.iso));
-  M23_RETURN_IF_ERROR(GetJsonField(exposure, "aperture_f", exposure_context, &e.aperture_f));
-  M23_RETURN_IF_ERROR(GetJsonField(exposure, "focal_length_mm", exposure_context, &e.focal_length_mm));
-  M23_RETURN_IF_ERROR(GetJsonField(exposure, "mean_level", exposure_context, &e.mean_level));
-  M23_RETURN_IF_ERROR(GetJsonField(exposure, "high_level", exposure_context, &e.high_level));
-  M23_RETURN_IF_ERROR(GetJsonField(exposure, "saturated_fraction", exposure_context, &e.saturated_fraction));
+  for (const auto& [name, member] : kExposureFields) {
+    M23_RETURN_IF_ERROR(GetJsonField(exposure, name, keyed + ": exposure", &(frame->exposure.*member)));
+  }
   M23_RETURN_IF_ERROR(GetJsonField(j, "capture_time", keyed, &frame->capture_time));
   M23_RETURN_IF_ERROR(GetJsonField(j, "status", keyed, &frame->status));
   if (frame->status != "ok") return InvalidInput(keyed + ": status '" + frame->status + "', expected \"ok\"");
