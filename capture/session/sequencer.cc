@@ -225,7 +225,7 @@ std::string CaptureSessionResult::BriefReport() const {
   char text[512];
   std::snprintf(text, sizeof text,
                 "capture %s: %d of %d frames (%d this run, %d already recorded), %d device retries, %d frames "
-                "retaken, %.1f s; per frame: light %.1f ms, capture %.1f ms, download %.1f ms, check %.1f ms, "
+                "retaken, %.2f s; per frame: light %.1f ms, capture %.1f ms, download %.1f ms, check %.1f ms, "
                 "store %.1f ms, total %.1f ms",
                 CaptureOutcomeName(outcome), frames_captured + frames_skipped, frames_total, frames_captured,
                 frames_skipped, device_retries, frame_retries, total_s, mean_timings.light_ms, mean_timings.capture_ms,
