@@ -4,6 +4,7 @@
 // dark; then kill -9 of `merge23d capture` mid-session and `--resume` to completion.
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <fcntl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -185,7 +186,7 @@ TEST(VirtualSession, KillNineThenResumeCompletesWithoutLossOrDuplicates) {
   const pid_t pid = Spawn(args, log);
   int status = 0;
   waitpid(pid, &status, 0);
-  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << ReadTextFile(log).value_or("");
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << *ReadTextFile(log);
   EXPECT_GE(kills, 3);
   auto loaded = LoadSession(session);
   ASSERT_TRUE(loaded.ok()) << loaded.status().message();
