@@ -302,6 +302,8 @@ class Sequencer {
       ++result_->device_retries;
       log_->warn("{}: {}; retrying in {} ms", what, s.ToString(), backoff_ms);
       std::this_thread::sleep_for(std::chrono::milliseconds(backoff_ms));
+      // A stop request does not wait for a device that keeps failing.
+      if (StopRequested(devices_.stop)) return s.WithContext(what + " (stopped while retrying)");
       backoff_ms *= 2;
     }
   }

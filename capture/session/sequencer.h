@@ -131,6 +131,8 @@ class IntervalOperator final : public Operator {
 
 /// Makes SIGINT and SIGTERM set `*stop` (the handler only stores to the atomic, which is
 /// async-signal-safe) for as long as the guard lives; the previous handlers come back after.
+/// One guard at a time per process. Handlers use SA_RESTART: blocking calls in the drivers are
+/// not cut short; the sequencer reads the flag between exposures and between retries.
 class StopSignals {
  public:
   explicit StopSignals(std::atomic<bool>* stop);

@@ -15,6 +15,9 @@ FakeRig::FakeRig(FakeRigOptions options) : options_(std::move(options)), lights_
 StatusOr<std::string> FakeRig::Render(int shot, const std::string& name) {
   if (options_.capture_delay_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(options_.capture_delay_ms));
   if (options_.stop_at_shot == shot && options_.stop != nullptr) options_.stop->store(true);
+  if (auto it = options_.light_faults_at_shot.find(shot); it != options_.light_faults_at_shot.end()) {
+    lights_.FailNext(it->second.first, it->second.second);
+  }
   if (auto it = options_.failing_shots.find(shot); it != options_.failing_shots.end()) return it->second;
   if (name.size() < 4 || name.substr(name.size() - 4) != ".JPG") {
     return InvalidInput("the fake rig makes JPEG frames only (set image_format to Large Fine JPEG), asked for " + name);

@@ -27,6 +27,9 @@ struct FakeRigOptions {
   int capture_delay_ms = 0;           ///< Time each exposure takes.
   /// Shot numbers (1-based) whose capture fails with the given status (e.g. Disconnected).
   std::map<int, Status> failing_shots;
+  /// At these shots (1-based), during the exposure, the controller's next `first` calls start
+  /// failing with `second` (a serial line dropping mid-session).
+  std::map<int, std::pair<int, Status>> light_faults_at_shot;
   int stop_at_shot = 0;  ///< Set `stop` when this shot is taken (0: never).
   std::atomic<bool>* stop = nullptr;
 };

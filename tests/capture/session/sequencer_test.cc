@@ -106,6 +106,33 @@ TEST(Sequencer, PersistentSerialTimeoutFailsWithLightsOff) {
   EXPECT_EQ(session->status(), SessionStatus::kFailed);
 }
 
+TEST(Sequencer, SerialDropMidSession) {
+  // Retried: the LED-off after shot 3 times out twice, then the controller answers again.
+  const fs::path dir = testing::MakeTempDir("seq");
+  FakeRigOptions options;
+  options.light_faults_at_shot[3] = {2, Timeout("fake serial: no reply")};
+  FakeRig rig(options);
+  RecordingStage stage;
+  const CaptureSessionResult result = RunOn(rig, FakeRigPlan(1, 4), dir, &stage);
+  ASSERT_TRUE(result.usable()) << result.BriefReport();
+  EXPECT_EQ(result.device_retries, 2);
+  ExpectCompleteSession(dir, 1, 4);
+  // Permanent: the controller is gone after shot 3; the guard's AllOff reaches it once it is back.
+  const fs::path dir2 = testing::MakeTempDir("seq");
+  options.light_faults_at_shot[3] = {1, Disconnected("serial port /dev/ttyACM0 vanished")};
+  FakeRig rig2(options);
+  const CaptureSessionResult failed = RunOn(rig2, FakeRigPlan(1, 4), dir2, &stage);
+  ASSERT_EQ(failed.outcome, CaptureOutcome::kFailed);
+  EXPECT_NE(failed.message.find("view 0 (view0), light 1 (l01): light controller: all off: serial port /dev/ttyACM0"),
+            std::string::npos)
+      << failed.message;
+  EXPECT_EQ(rig2.lights().lit_channel(), -1);
+  EXPECT_EQ(rig2.lights().calls().back(), "off");
+  auto session = LoadSession(dir2);
+  ASSERT_TRUE(session.ok());
+  EXPECT_EQ(session->frames().size(), 2u) << "the frame whose LED could not be turned off is not recorded";
+}
+
 TEST(Sequencer, CameraDisconnectStopsWithAClearMessage) {
   const fs::path dir = testing::MakeTempDir("seq");
   FakeRigOptions options;
