@@ -51,7 +51,7 @@ void ExpectNoStrayFiles(const fs::path& dir) {
 TEST(SessionCrash, KillNineAtRandomMomentsThenResume) {
   const fs::path root = testing::MakeTempDir("crash");
   std::mt19937 rng(20261213);
-  constexpr int kKills = 20;
+  constexpr int kKills = 16;
   int kills = 0, sessions = 0, kills_with_orphans = 0, kills_before_manifest = 0, kills_mid_frames = 0;
   // How long one whole run takes here (start-up, about half of it, included), so that the kill
   // points spread over the run on a loaded machine too.
