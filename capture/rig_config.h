@@ -68,7 +68,7 @@ struct RigConfig {
   std::string name;              ///< `[rig] name`.
   bool is_virtual = false;       ///< `[rig] virtual`: run on the virtual rig (simulated firmware, virtual camera).
   CameraOptions camera;          ///< `[camera]`.
-  /// `[camera.settings]`, in file order: logical names (iso, shutter, aperture, image_format,
+  /// `[camera.settings]`, sorted by name (the order they are applied in): logical names (iso, shutter, aperture, image_format,
   /// capture_target) or widget names, with the values to set before the first frame.
   std::vector<std::pair<std::string, std::string>> camera_settings;
   std::string light_mode = "led";                  ///< `[lights] mode`: "led", "xsync" or "handheld".

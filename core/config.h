@@ -41,7 +41,7 @@ class ConfigSection {
   void Read(const std::string& key, std::vector<std::string>* out);
   void Read(const std::string& key, std::vector<int>* out);
 
-  /// Keys of this table, in document order (none are marked as read).
+  /// Keys of this table, sorted (TOML tables are unordered); none is marked as read.
   std::vector<std::string> Keys() const;
 
   /// Whether `key` is present in this table (and marks it as known).

@@ -84,12 +84,12 @@ Status LedRing::Check(const std::string& field) const {
 std::vector<SphereTarget> VirtualSceneOptions::DefaultSpheres() {
   SphereTarget mirror;
   mirror.kind = "mirror";
-  mirror.center_in_cam = Vector3d(-0.095, 0.035, 0.6);
+  mirror.center_in_cam = Vector3d(-0.1, 0.06, 0.55);  // low and in front: no LED's shadow of the object reaches it
   mirror.radius_m = 0.0125;
   mirror.reflectance = 0.9;
   SphereTarget matte = mirror;
   matte.kind = "matte";
-  matte.center_in_cam = Vector3d(0.095, 0.035, 0.6);
+  matte.center_in_cam = Vector3d(0.1, 0.06, 0.55);
   matte.reflectance = 0.85;
   return {mirror, matte};
 }
@@ -304,7 +304,9 @@ SphereImage VirtualScene::SphereInImage(int index) const {
   const SphereTarget& s = options_.spheres[index];
   SphereImage image;
   image.center_px = intrinsics_.Project(s.center_in_cam);
-  image.radius_px = options_.focal_px * s.radius_m / s.center_in_cam.z();
+  // The half-angle of the cone tangent to the sphere, at the focal length: the outline's radius for
+  // a sphere on the optical axis (off axis the outline is an ellipse about a shifted centre).
+  image.radius_px = options_.focal_px * std::tan(std::asin(s.radius_m / s.center_in_cam.norm()));
   return image;
 }
 

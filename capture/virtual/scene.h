@@ -103,7 +103,9 @@ Status ReadVirtualSceneOptions(ConfigSection section, VirtualSceneOptions* optio
 /// What one sphere looks like from the camera, for tests of the detector.
 struct SphereImage {
   Eigen::Vector2d center_px;  ///< Projection of the sphere's centre.
-  double radius_px = 0;       ///< Approximate radius of its outline (focal * r / depth).
+  /// focal * tan(alpha), alpha the half-angle of the cone from the camera tangent to the sphere:
+  /// the outline's radius on the optical axis (off axis the outline is an ellipse).
+  double radius_px = 0;
 };
 
 class VirtualScene {

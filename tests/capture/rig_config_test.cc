@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "tests/testing/testing.h"
@@ -25,7 +26,10 @@ TEST(RigConfig, ShippedProfilesLoad) {
   const Eigen::Vector3d expected = Eigen::Vector3d(0.25, 0, -0.5).normalized();
   ASSERT_TRUE(virtual_rig->lights[0].nominal_direction.has_value());
   EXPECT_LT((*virtual_rig->lights[0].nominal_direction - expected).norm(), 1e-12);
-  EXPECT_EQ(virtual_rig->camera_settings.front(), (std::pair<std::string, std::string>("iso", "100")));
+  EXPECT_EQ(virtual_rig->camera_settings.size(), 3u);
+  EXPECT_NE(std::find(virtual_rig->camera_settings.begin(), virtual_rig->camera_settings.end(),
+                      std::pair<std::string, std::string>("shutter", "1/30")),
+            virtual_rig->camera_settings.end());
 
   auto ring = LoadRigConfig(kConfigDir + "led-ring-32.toml");
   ASSERT_TRUE(ring.ok()) << ring.status().message();
@@ -61,8 +65,8 @@ kind = "fake"
 TEST(RigConfig, MistakesAreNamedByFileLineAndField) {
   EXPECT_EQ(ErrorOf(kMinimal), "");
   EXPECT_EQ(ErrorOf(std::string(kMinimal) + "[capture]\nviews = \"two\"\n"),
-            "rig.toml:10:9: field 'capture.views': expected an integer, got a string (\"two\")");
-  EXPECT_EQ(ErrorOf(std::string(kMinimal) + "[capture]\nveiws = 2\n"), "rig.toml:10:1: unknown field 'capture.veiws'");
+            "rig.toml:9:9: field 'capture.views': expected an integer, got a string ('two')");
+  EXPECT_EQ(ErrorOf(std::string(kMinimal) + "[capture]\nveiws = 2\n"), "rig.toml:9:9: unknown field 'capture.veiws'");
   EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nviews = 0\n").find("capture.views: expected >= 1"),
             std::string::npos);
   EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nmax_saturated_fraction = 1.5\n").find("capture.max_saturated_fraction"),

@@ -73,22 +73,45 @@ fs::path WriteRig(const fs::path& dir, int views) {
   return rig;
 }
 
-// Mean decoded green level over a small disc at the matte sphere's centre.
+// The 5 x 5 pixels around the matte sphere's centre.
+std::vector<cv::Point> MattePixels(const virtual_rig::VirtualScene& scene) {
+  const virtual_rig::SphereImage matte = scene.SphereInImage(1);
+  std::vector<cv::Point> pixels;
+  for (int dy = -2; dy <= 2; ++dy) {
+    for (int dx = -2; dx <= 2; ++dx) {
+      pixels.emplace_back(static_cast<int>(std::lround(matte.center_px.x())) + dx,
+                          static_cast<int>(std::lround(matte.center_px.y())) + dy);
+    }
+  }
+  return pixels;
+}
+
+// Mean decoded green level over those pixels.
 double MatteLevel(const fs::path& frame, const virtual_rig::VirtualScene& scene) {
   auto decoded = DecodeImage(frame);
   EXPECT_TRUE(decoded.ok()) << decoded.status().message();
   if (!decoded.ok()) return -1;
-  const virtual_rig::SphereImage matte = scene.SphereInImage(1);
   double sum = 0;
-  int n = 0;
-  for (int dy = -2; dy <= 2; ++dy) {
-    for (int dx = -2; dx <= 2; ++dx) {
-      sum += decoded->image.at<cv::Vec3w>(static_cast<int>(std::lround(matte.center_px.y())) + dy,
-                                          static_cast<int>(std::lround(matte.center_px.x())) + dx)[1];
-      ++n;
-    }
+  const auto pixels = MattePixels(scene);
+  for (const cv::Point& p : pixels) sum += decoded->image.at<cv::Vec3w>(p)[1];
+  return sum / pixels.size();
+}
+
+// The closed form over the same pixels: rho/pi * I cos / d^2 where each pixel's ray meets the
+// sphere (no shadow reaches the sphere's front from these LEDs).
+double ExpectedMatteRadiance(const virtual_rig::VirtualScene& scene, int channel) {
+  const virtual_rig::SphereTarget& matte = scene.spheres()[1];
+  double sum = 0;
+  const auto pixels = MattePixels(scene);
+  for (const cv::Point& px : pixels) {
+    const Eigen::Vector3d d = scene.intrinsics().Unproject({double(px.x), double(px.y)}).normalized();
+    const double b = d.dot(matte.center_in_cam);
+    const double t = b - std::sqrt(b * b - matte.center_in_cam.squaredNorm() + matte.radius_m * matte.radius_m);
+    const Eigen::Vector3d p = t * d, n = (p - matte.center_in_cam).normalized();
+    const double cosine = std::max(0.0, n.dot(scene.LightDirection(channel, p)));
+    sum += matte.reflectance / std::numbers::pi * scene.Irradiance(channel, p) * cosine;
   }
-  return sum / n;
+  return sum / pixels.size();
 }
 
 TEST(VirtualSession, CapturesEveryFrameAndEachShowsTheLedTheFirmwareLit) {
@@ -118,8 +141,6 @@ TEST(VirtualSession, CapturesEveryFrameAndEachShowsTheLedTheFirmwareLit) {
   auto scene = virtual_rig::VirtualScene::Create(rig->virtual_scene);
   ASSERT_TRUE(scene.ok());
   const auto& o = rig->virtual_scene;
-  const virtual_rig::SphereTarget& matte = (*scene)->spheres()[1];
-  const Eigen::Vector3d front = matte.center_in_cam - matte.radius_m * matte.center_in_cam.normalized();
   const double to_decoded = 65535.0 / (o.white_level - o.black_level);
   for (int view = 0; view < 2; ++view) {
     const FrameRecord* ambient = session->FindFrame(view, kAmbientLight);
@@ -128,12 +149,9 @@ TEST(VirtualSession, CapturesEveryFrameAndEachShowsTheLedTheFirmwareLit) {
     for (int channel : {0, 3, 12, 18}) {
       const FrameRecord* frame = session->FindFrame(view, channel);
       ASSERT_NE(frame, nullptr) << "view " << view << " channel " << channel;
-      const Eigen::Vector3d n = (front - matte.center_in_cam).normalized();
-      const double cosine = std::max(0.0, n.dot((*scene)->LightDirection(channel, front)));
-      const double expected = matte.reflectance / std::numbers::pi * (*scene)->Irradiance(channel, front) * cosine *
-                              o.gain_counts / 30.0 * to_decoded;
-      // 25 pixels around the centre: shading varies across them by about 1%, noise about 0.5%.
-      EXPECT_NEAR(MatteLevel(session->PathOf(frame->files[0]), **scene), expected, 0.03 * expected)
+      const double expected = ExpectedMatteRadiance(**scene, channel) * o.gain_counts / 30.0 * to_decoded;
+      // Shot noise of the 25-pixel mean: about 0.1%; the 0.6 px blur mixes in neighbours.
+      EXPECT_NEAR(MatteLevel(session->PathOf(frame->files[0]), **scene), expected, 0.01 * expected)
           << "view " << view << " channel " << channel;
     }
   }
