@@ -496,11 +496,17 @@ StatusOr<SphereDetectionResult> DetectSpheres(const ViewStats& stats, const Came
         duplicate |= (other.outline_center_px - sphere.outline_center_px).norm() <
                      0.5 * (other.outline_radius_px + sphere.outline_radius_px);
       }
-      for (const auto& other : refined) {
-        duplicate |= (other.outline_center_px - sphere.outline_center_px).norm() <
-                     0.5 * (other.outline_radius_px + sphere.outline_radius_px);
-      }
       if (duplicate) continue;
+      // Overlapping candidates: the larger outline wins (a smaller circle inside a sphere is a
+      // feature of it, e.g. the ring of an LED ring's highlights on a mirror).
+      bool inside_larger = false;
+      for (auto it = refined.begin(); it != refined.end();) {
+        const bool overlap = (it->outline_center_px - sphere.outline_center_px).norm() <
+                             0.5 * (it->outline_radius_px + sphere.outline_radius_px);
+        if (overlap && it->outline_radius_px >= sphere.outline_radius_px) inside_larger = true;
+        it = overlap && it->outline_radius_px < sphere.outline_radius_px ? refined.erase(it) : it + 1;
+      }
+      if (inside_larger) continue;
       Classify(stats, &sphere);
       Log()->debug(
           "Hough candidate ({:.1f}, {:.1f}) r {:.1f} px -> ({:.2f}, {:.2f}) r {:.2f}, {} of {} edge points, median "

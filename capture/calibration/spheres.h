@@ -90,7 +90,7 @@ struct SphereDetectionOptions {
   double matte_radius_m = 0;              ///< Physical radius of the matte spheres, m (0: unknown).
   int profiles = 360;                     ///< Radial profiles sampled for the edge (>= 16).
   double edge_search_fraction = 0.15;     ///< Profiles span radius * (1 -/+ this), (0, 0.5).
-  double edge_smoothing_px = 1.0;         ///< Gaussian sigma before taking gradients, px (>= 0).
+  double edge_smoothing_px = 0.0;         ///< Gaussian sigma before taking gradients, px (>= 0).
   double huber_px = 0.3;                  ///< Huber threshold of the edge fits, px (> 0).
   double outlier_cutoff_px = 1.0;         ///< Minimum outlier cutoff of the edge fits, px (> 0).
   int max_hough_side_px = 640;            ///< Hough runs on the maximum image shrunk to this side at most (>= 64).
