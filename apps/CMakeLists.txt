@@ -8,6 +8,7 @@ m23_add_executable(NAME merge23d
     merge_command.cc
     ps_command.cc
     capture_command.cc
+    calibrate_command.cc
     rig_command.cc
     simulate_command.cc
   LINK_LIBS

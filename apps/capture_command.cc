@@ -68,7 +68,8 @@ void RegisterCapture(CLI::App& app, Runner* run) {
   cmd->add_option("--out", args->job.session_dir, "the new session's folder");
   cmd->add_option("--resume", args->resume, "continue the session in this folder where it stopped");
   cmd->add_option("--firmware", args->job.firmware_elf, "virtual rig: firmware ELF (default: the one built)");
-  cmd->add_option("--sim-speed", args->job.sim_speed, "virtual rig: simulated seconds per second")->capture_default_str();
+  cmd->add_option("--sim-speed", args->job.sim_speed, "virtual rig: simulated seconds per second")
+      ->capture_default_str();
   cmd->add_flag("--json", args->json, "print a JSON summary on stdout");
   cmd->callback([run, args] { *run = [args] { return RunCapture(*args); }; });
 }

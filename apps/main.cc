@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   m23::apps::RegisterBench(app, &run);
   m23::apps::RegisterPs(app, &run);
   m23::apps::RegisterCapture(app, &run);
+  m23::apps::RegisterCalibrate(app, &run);
   m23::apps::RegisterMerge(app, &run);
   m23::apps::RegisterRig(app, &run);
 

@@ -14,10 +14,14 @@ m23_add_library(NAME capture
     capture_job.cc
     doctor.cc
     rig_config.cc
+    session_calibration.cc
   PUBLIC_LINK_LIBS
     m23::core
     m23::camera
     m23::light
     m23::virtual_rig
     m23::session
+    m23::calibration
+  PRIVATE_LINK_LIBS
+    m23::camera
 )

@@ -85,7 +85,9 @@ CapturePlan MakeCapturePlan(const RigConfig& rig) {
     PlanLight p;
     p.channel = light.kind == "handheld" ? static_cast<int>(i) : light.channel;
     p.name = light.name;
-    p.kind = light.kind == "handheld" ? LightKind::kHandheld : light.kind == "xsync" ? LightKind::kFlash : LightKind::kLed;
+    p.kind = light.kind == "handheld" ? LightKind::kHandheld
+             : light.kind == "xsync"  ? LightKind::kFlash
+                                      : LightKind::kLed;
     if (light.nominal_direction) {
       p.nominal_direction = std::array<double, 3>{light.nominal_direction->x(), light.nominal_direction->y(),
                                                   light.nominal_direction->z()};
@@ -105,13 +107,14 @@ CapturePlan MakeCapturePlan(const RigConfig& rig) {
 CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
   auto log = GetLogger("capture");
   if (Status s = options.Check(); !s.ok()) return Failed(s, options.session_dir);
-  const fs::path rig_file = options.resume && options.rig_file.empty() ? options.session_dir / "rig.toml"
-                                                                        : options.rig_file;
+  const fs::path rig_file =
+      options.resume && options.rig_file.empty() ? options.session_dir / "rig.toml" : options.rig_file;
   auto loaded = LoadRigConfig(rig_file);
   if (!loaded.ok()) return Failed(loaded.status(), options.session_dir);
   const RigConfig& rig = *loaded;
   const CapturePlan plan = MakeCapturePlan(rig);
-  if (Status s = plan.Check(); !s.ok()) return Failed(InvalidInput(rig_file.string() + ": " + s.message()), options.session_dir);
+  if (Status s = plan.Check(); !s.ok())
+    return Failed(InvalidInput(rig_file.string() + ": " + s.message()), options.session_dir);
 
   std::istream& in = options.in ? *options.in : std::cin;
   std::ostream& out = options.out ? *options.out : std::cout;

@@ -22,8 +22,8 @@ struct CaptureJobOptions {
   /// The executable the virtual camera runs for each shot (`rig render-shot`); normally
   /// merge23d itself (/proc/self/exe).
   std::filesystem::path render_executable;
-  std::string firmware_elf;   ///< Virtual rig: the firmware ELF (empty: the one built).
-  double sim_speed = 1.0;     ///< Virtual rig: simulated seconds per second of the firmware.
+  std::string firmware_elf;     ///< Virtual rig: the firmware ELF (empty: the one built).
+  double sim_speed = 1.0;       ///< Virtual rig: simulated seconds per second of the firmware.
   std::istream* in = nullptr;   ///< Operator input (prompts); null: std::cin.
   std::ostream* out = nullptr;  ///< Operator prompts; null: std::cout.
   /// Set from outside (or by SIGINT/SIGTERM when install_signals) to stop between exposures.

@@ -20,11 +20,15 @@ namespace fs = std::filesystem;
 
 namespace {
 
-DoctorCheck Pass(std::string name, std::string detail) { return {std::move(name), true, false, std::move(detail), ""}; }
+DoctorCheck Pass(std::string name, std::string detail) {
+  return {std::move(name), true, false, std::move(detail), ""};
+}
 DoctorCheck Fail(std::string name, std::string detail, std::string advice) {
   return {std::move(name), false, false, std::move(detail), std::move(advice)};
 }
-DoctorCheck Skip(std::string name, std::string detail) { return {std::move(name), true, true, std::move(detail), ""}; }
+DoctorCheck Skip(std::string name, std::string detail) {
+  return {std::move(name), true, true, std::move(detail), ""};
+}
 
 // "usb:001,007" -> /dev/bus/usb/001/007.
 std::optional<fs::path> UsbDeviceNode(const std::string& port) {
@@ -65,7 +69,8 @@ std::string DoctorReport::ToText() const {
 Json DoctorReport::ToJson() const {
   Json list = Json::array();
   for (const DoctorCheck& c : checks) {
-    list.push_back({{"name", c.name}, {"ok", c.ok}, {"skipped", c.skipped}, {"detail", c.detail}, {"advice", c.advice}});
+    list.push_back(
+        {{"name", c.name}, {"ok", c.ok}, {"skipped", c.skipped}, {"detail", c.detail}, {"advice", c.advice}});
   }
   return {{"ok", ok()}, {"checks", list}};
 }
@@ -141,8 +146,7 @@ DoctorReport RunRigDoctor(const DoctorOptions& options) {
     if (camera_found) {
       checks.push_back(Pass("camera detected", names));
     } else {
-      checks.push_back(Fail("camera detected",
-                            names.empty() ? "no camera found" : "found only: " + names,
+      checks.push_back(Fail("camera detected", names.empty() ? "no camera found" : "found only: " + names,
                             "connect the camera by USB, switch it on, set it to PC/PTP mode and disable auto "
                             "power-off; `merge23d rig camera list` shows what libgphoto2 sees"));
     }
@@ -159,8 +163,9 @@ DoctorReport RunRigDoctor(const DoctorOptions& options) {
                             "cameras: unmount it in the file manager or stop those services)"));
     }
   } else {
-    checks.push_back(Skip("camera not claimed", camera_options.port.empty() ? "no fixed USB port configured"
-                                                                            : camera_options.port + " is not a USB port"));
+    checks.push_back(Skip("camera not claimed", camera_options.port.empty()
+                                                    ? "no fixed USB port configured"
+                                                    : camera_options.port + " is not a USB port"));
   }
   if (camera_found) {
     auto camera = OpenCamera(camera_options);
@@ -222,9 +227,9 @@ DoctorReport RunRigDoctor(const DoctorOptions& options) {
       checks.push_back(Fail("controller hello", controller.status().message(), "see the message above"));
     } else {
       const LightControllerInfo& info = (*controller)->info();
-      checks.push_back(Pass("controller hello", fmt::format("firmware {} (protocol {}), {} channels on {}",
-                                                            info.firmware_version, info.protocol_version,
-                                                            info.channel_count, info.port)));
+      checks.push_back(
+          Pass("controller hello", fmt::format("firmware {} (protocol {}), {} channels on {}", info.firmware_version,
+                                               info.protocol_version, info.channel_count, info.port)));
       for (const RigLight& light : rig.lights) {
         if (light.channel < 0) continue;
         const std::string name = "channel " + std::to_string(light.channel) + " lights";

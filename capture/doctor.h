@@ -14,11 +14,11 @@ namespace m23 {
 
 /// One check's result.
 struct DoctorCheck {
-  std::string name;     ///< e.g. "camera detected".
-  bool ok = false;      ///< Passed (or not applicable, see `skipped`).
-  bool skipped = false; ///< Not applicable here (e.g. battery level not reported); counts as ok.
-  std::string detail;   ///< What was found.
-  std::string advice;   ///< What to do when it failed.
+  std::string name;      ///< e.g. "camera detected".
+  bool ok = false;       ///< Passed (or not applicable, see `skipped`).
+  bool skipped = false;  ///< Not applicable here (e.g. battery level not reported); counts as ok.
+  std::string detail;    ///< What was found.
+  std::string advice;    ///< What to do when it failed.
 };
 
 /// All checks, in the order they ran.
@@ -32,10 +32,10 @@ struct DoctorReport {
 };
 
 struct DoctorOptions {
-  std::filesystem::path rig_file;            ///< The rig profile.
+  std::filesystem::path rig_file;              ///< The rig profile.
   std::filesystem::path session_parent = ".";  ///< Where the session will be written (free space).
-  std::filesystem::path render_executable;   ///< Virtual rig: the render command's executable.
-  std::string firmware_elf;                  ///< Virtual rig: firmware ELF (empty: the one built).
+  std::filesystem::path render_executable;     ///< Virtual rig: the render command's executable.
+  std::string firmware_elf;                    ///< Virtual rig: firmware ELF (empty: the one built).
 };
 
 /// Runs every check it can; a failure does not stop the others unless they depend on it.

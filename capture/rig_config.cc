@@ -72,7 +72,8 @@ void ReadSpheres(ConfigSection s, SphereSettings* o) {
   s.Read("disagreement_warn_deg", &o->disagreement_warn_deg);
   for (ConfigSection h : s.Sections("hint")) {
     SphereHint hint;
-    h.Read("kind", &hint.kind);
+    std::string kind = "mirror";
+    h.Read("kind", &kind);
     std::vector<double> center;
     h.Read("center_px", &center);
     if (center.size() == 2) {
@@ -84,7 +85,11 @@ void ReadSpheres(ConfigSection s, SphereSettings* o) {
     }
     h.Read("radius_px", &hint.radius_px);
     h.Read("fixed", &hint.fixed);
-    if (hint.kind != "mirror" && hint.kind != "matte") h.Fail("kind", "expected \"mirror\" or \"matte\"");
+    if (auto parsed = ParseSphereKind(kind, "kind"); parsed.ok()) {
+      hint.kind = *parsed;
+    } else {
+      h.Fail("kind", "expected \"mirror\" or \"matte\", got \"" + kind + "\"");
+    }
     if (!(hint.radius_px > 0)) h.Fail("radius_px", "expected > 0");
     o->hints.push_back(hint);
   }
@@ -244,12 +249,14 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
     return rig;
   }
   if (handheld_count != 0) return InvalidInput(source + ": lights.count: only for mode = \"handheld\"");
-  std::map<int, Eigen::Vector3d> nominal;  // channel -> direction from the object centre
+  std::map<int, Eigen::Vector3d> nominal;    // channel -> direction from the object centre
+  std::map<int, Eigen::Vector3d> positions;  // channel -> LED position
   for (size_t i = 0; i < rings.size(); ++i) {
     M23_RETURN_IF_ERROR(InFile(source, rings[i].Check("lights.ring[" + std::to_string(i) + "]")));
     for (int k = 0; k < rings[i].count; ++k) {
       const double a = (rings[i].phase_deg + 360.0 * k / rings[i].count) * std::numbers::pi / 180;
       const Eigen::Vector3d led(rings[i].radius_m * std::cos(a), rings[i].radius_m * std::sin(a), rings[i].z_m);
+      positions[rings[i].first_channel + k] = led;
       if (!nominal.emplace(rings[i].first_channel + k, (led - Eigen::Vector3d(0, 0, object_distance_m)).normalized())
                .second) {
         return InvalidInput(source + ": lights.ring[" + std::to_string(i) + "]: channel " +
@@ -273,7 +280,10 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
       return InvalidInput(source + ": lights.channels: channel " + std::to_string(channel) + " appears twice");
     }
     RigLight light{channel, "led" + TwoDigits(channel), rig.light_mode, {}};
-    if (auto it = nominal.find(channel); it != nominal.end()) light.nominal_direction = it->second;
+    if (auto it = nominal.find(channel); it != nominal.end()) {
+      light.nominal_direction = it->second;
+      light.nominal_position = positions.at(channel);
+    }
     rig.lights.push_back(light);
   }
   return rig;

@@ -11,6 +11,7 @@
 #include <utility>
 #include <vector>
 
+#include "capture/calibration/spheres.h"
 #include "capture/virtual/scene.h"
 #include "core/camera.h"
 #include "core/status.h"
@@ -26,6 +27,7 @@ struct RigLight {
   std::string name;  ///< "led05", "flash03".
   std::string kind;  ///< "led" (lit by the controller), "xsync" (armed, lit by the camera's X-sync), "handheld".
   std::optional<Eigen::Vector3d> nominal_direction;  ///< Toward the light from the object centre, camera frame.
+  std::optional<Eigen::Vector3d> nominal_position;   ///< The LED's position from the ring geometry, camera frame, m.
 };
 
 /// `[capture]`: how a session is taken.
@@ -41,14 +43,6 @@ struct CaptureSettings {
   DecodeOptions decode;                  ///< `[capture.decode]`: how frames are decoded for the checks.
 };
 
-/// A hint or a fixed value for one sphere (`[[spheres.hint]]`).
-struct SphereHint {
-  std::string kind = "mirror";  ///< "mirror" or "matte".
-  Eigen::Vector2d center_px = Eigen::Vector2d::Zero();
-  double radius_px = 0;
-  bool fixed = false;  ///< Use as it is, do not detect.
-};
-
 /// `[spheres]`: what calibration should find in the frame.
 struct SphereSettings {
   int mirror_count = 1;              ///< Mirror (chrome) spheres in the frame (>= 0).
@@ -58,7 +52,7 @@ struct SphereSettings {
   double min_radius_px = 8;          ///< Smallest sphere outline radius to look for, px (> 0).
   double max_radius_px = 400;        ///< Largest, px (> min_radius_px).
   double disagreement_warn_deg = 2;  ///< Warn when spheres or nominal directions disagree by more, degrees.
-  std::vector<SphereHint> hints;
+  std::vector<SphereHint> hints;     ///< `[[spheres.hint]]`: kind, center_px, radius_px, fixed.
 };
 
 /// A whole rig profile.
@@ -68,8 +62,8 @@ struct RigConfig {
   std::string name;              ///< `[rig] name`.
   bool is_virtual = false;       ///< `[rig] virtual`: run on the virtual rig (simulated firmware, virtual camera).
   CameraOptions camera;          ///< `[camera]`.
-  /// `[camera.settings]`, sorted by name (the order they are applied in): logical names (iso, shutter, aperture, image_format,
-  /// capture_target) or widget names, with the values to set before the first frame.
+  /// `[camera.settings]`, sorted by name (the order they are applied in): logical names (iso, shutter, aperture,
+  /// image_format, capture_target) or widget names, with the values to set before the first frame.
   std::vector<std::pair<std::string, std::string>> camera_settings;
   std::string light_mode = "led";                  ///< `[lights] mode`: "led", "xsync" or "handheld".
   bool use_controller = true;                      ///< False in hand-held mode without `[lights.controller]`.

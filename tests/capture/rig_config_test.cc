@@ -69,7 +69,8 @@ TEST(RigConfig, MistakesAreNamedByFileLineAndField) {
   EXPECT_EQ(ErrorOf(std::string(kMinimal) + "[capture]\nveiws = 2\n"), "rig.toml:9:9: unknown field 'capture.veiws'");
   EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nviews = 0\n").find("capture.views: expected >= 1"),
             std::string::npos);
-  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nmax_saturated_fraction = 1.5\n").find("capture.max_saturated_fraction"),
+  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nmax_saturated_fraction = 1.5\n")
+                .find("capture.max_saturated_fraction"),
             std::string::npos);
   EXPECT_NE(ErrorOf("[lights]\nchannels = [0, 64]\n[lights.controller]\nkind = \"fake\"\n").find("64 is not a channel"),
             std::string::npos);
@@ -94,9 +95,11 @@ TEST(RigConfig, VirtualRigFieldsAreCheckedToo) {
   EXPECT_NE(ErrorOf(base + "[capture]\nviews = 2\n[virtual]\nviews = 3\n").find("differs from virtual.views"),
             std::string::npos);
   EXPECT_NE(ErrorOf(base + "[virtual]\nfocal_px = -1\n").find("virtual.focal_px"), std::string::npos);
-  EXPECT_NE(ErrorOf(base + "[[virtual.spheres]]\nkind = \"matte\"\ncenter_m = [0, 0]\n").find("virtual.spheres[0].center_m"),
-            std::string::npos);
-  EXPECT_NE(ErrorOf(base + "[virtual]\n[[virtual.spheres]]\nkind = \"matte\"\nradius = 0.01\n").find("unknown field 'virtual.spheres[0].radius'"),
+  EXPECT_NE(
+      ErrorOf(base + "[[virtual.spheres]]\nkind = \"matte\"\ncenter_m = [0, 0]\n").find("virtual.spheres[0].center_m"),
+      std::string::npos);
+  EXPECT_NE(ErrorOf(base + "[virtual]\n[[virtual.spheres]]\nkind = \"matte\"\nradius = 0.01\n")
+                .find("unknown field 'virtual.spheres[0].radius'"),
             std::string::npos);
 }
 

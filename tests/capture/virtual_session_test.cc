@@ -2,9 +2,9 @@
 // scene's truth: every frame present once with its checksum, each lit frame showing the LED the
 // firmware lit (the matte sphere's brightness as the closed form predicts), the ambient frame
 // dark; then kill -9 of `merge23d capture` mid-session and `--resume` to completion.
+#include <fcntl.h>
 #include <gtest/gtest.h>
 #include <signal.h>
-#include <fcntl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -56,7 +56,8 @@ radius_m = 0.45
 z_m = 0.3
 phase_deg = 15
 [capture]
-views = )" + std::to_string(views) +
+views = )" +
+         std::to_string(views) +
          R"(
 [virtual]
 object = "sphere"

@@ -89,11 +89,12 @@ const DetectedSphere* Match(const LightCalibrationResult& result, const VirtualS
   return best;
 }
 
-// The default rig: 24 LEDs on two rings, a mirror and a matte sphere 380 px left and right of
-// the image centre. Issue 5's targets: mean direction error <= 0.5 degrees, intensities within 2%.
+// The default rig: 24 LEDs on two rings, a mirror and a matte sphere 436 px left and right of
+// the image centre, 262 px below it. Issue 5's targets: mean direction error <= 0.5 degrees, intensities within 2%.
 TEST(CalibrationVirtualRig, DefaultRigDirectionsAndIntensities) {
   VirtualSceneOptions scene_options;
   scene_options.object = "sphere";
+  scene_options.samples_per_pixel = 2;  // 2 s a frame instead of 8; the highlights are closed-form anyway
   const Rendered r = Render(scene_options, 0.02, "default");
   const VirtualScene& scene = *r.scene;
   const FrameLoader load = [&](int i) -> StatusOr<cv::Mat> { return r.frames[i]; };
@@ -116,11 +117,8 @@ TEST(CalibrationVirtualRig, DefaultRigDirectionsAndIntensities) {
         SphereKindName(s->kind), (s->center_px - truth.center_px).norm(), s->radius_px - truth.radius_px,
         (s->outline_center_px - truth.center_px).norm(), s->residual_px, s->edge_inliers, s->edge_points,
         s->center_in_cam ? 1000 * (*s->center_in_cam - scene.spheres()[index].center_in_cam).norm() : -1.0);
-    // Measured: centre 0.015-0.03 px; radius 0.70-0.76 px too small (an unresolved inward bias of
-    // the gradient-maximum edge on these renders; docs/light-calibration.md). The issue's 0.2 px
-    // radius target is not met yet.
     EXPECT_LT((s->center_px - truth.center_px).norm(), 0.1);
-    EXPECT_NEAR(s->radius_px, truth.radius_px, 1.0);
+    EXPECT_NEAR(s->radius_px, truth.radius_px, 0.2);
   }
   const Eigen::Vector3d mirror_center = scene.spheres()[mirror_index].center_in_cam;
   const Eigen::Vector3d matte_center = scene.spheres()[matte_index].center_in_cam;
@@ -129,7 +127,11 @@ TEST(CalibrationVirtualRig, DefaultRigDirectionsAndIntensities) {
   for (const auto& led : scene.leds()) truth_mean += scene.Irradiance(led.channel, matte_center);
   truth_mean /= scene.leds().size();
   for (const auto& light : result->lights) {
-    const double angle = AngleDeg(light.direction, scene.LightDirection(light.channel, mirror_center));
+    // Without a distance, the mirror measures the direction at its reflection point (a centimetre
+    // from the centre: up to 1.4 degrees of parallax for these near LEDs); compare it there.
+    ASSERT_TRUE(light.mirrors[0].surface_point_in_cam.has_value());
+    const double angle =
+        AngleDeg(light.direction, scene.LightDirection(light.channel, *light.mirrors[0].surface_point_in_cam));
     sum += angle;
     worst = std::max(worst, angle);
     const double matte_angle = light.matte_direction
@@ -148,7 +150,8 @@ TEST(CalibrationVirtualRig, DefaultRigDirectionsAndIntensities) {
   }
   const double n = result->lights.size();
   std::printf(
-      "measured virtual default rig: mirror direction mean %.3f max %.3f deg; matte direction mean %.3f deg; "
+      "measured virtual default rig: mirror direction (at the reflection point) mean %.3f max %.3f deg; matte "
+      "direction mean %.3f deg; "
       "intensity mean %.2f%% max %.2f%%\n",
       sum / n, worst, sum_matte / n, 100 * sum_i / n, 100 * worst_i);
   EXPECT_EQ(result->lights.size(), 24u);
@@ -170,11 +173,10 @@ TEST(CalibrationVirtualRig, DefaultRigDirectionsAndIntensities) {
               options.nominal_light_distance_m, sum_c / n, worst_c);
   EXPECT_LT(sum_c / n, 0.5);
   EXPECT_LT(worst_c, 0.7);
-  EXPECT_LT(sum / n, 0.6);
-  EXPECT_LT(worst, 1.2);
-  // Measured: mean 0.68%, max 3.6% (the issue's 2% holds on average, not for every light).
-  EXPECT_LT(sum_i / n, 0.02);
-  EXPECT_LT(worst_i, 0.04);
+  EXPECT_LT(sum / n, 0.5);
+  EXPECT_LT(worst, 1.0);
+  EXPECT_LT(sum_i / n, 0.01);
+  EXPECT_LT(worst_i, 0.02);
 
   // The files read back with the same directions.
   const auto calib = testing::MakeTempDir("virtual_calib") / "calib";
