@@ -9,6 +9,7 @@ m23_add_executable(NAME merge23d
     ps_command.cc
     capture_command.cc
     calibrate_command.cc
+    process_command.cc
     rig_command.cc
     simulate_command.cc
   LINK_LIBS
@@ -20,6 +21,7 @@ m23_add_executable(NAME merge23d
     m23::light
     m23::camera
     m23::capture
+    m23::pipeline
     CLI11::CLI11
 )
 target_compile_definitions(merge23d PRIVATE M23_VERSION="${PROJECT_VERSION}")

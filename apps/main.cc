@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
   m23::apps::RegisterPs(app, &run);
   m23::apps::RegisterCapture(app, &run);
   m23::apps::RegisterCalibrate(app, &run);
+  m23::apps::RegisterProcess(app, &run);
   m23::apps::RegisterMerge(app, &run);
   m23::apps::RegisterRig(app, &run);
 

@@ -245,7 +245,8 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   if (rig.light_mode == "handheld") {
     if (handheld_count <= 0)
       return InvalidInput(source + ": lights.count: expected the number of flash exposures (> 0)");
-    for (int i = 0; i < handheld_count; ++i) rig.lights.push_back({-1, "flash" + TwoDigits(i), "handheld", {}});
+    for (int i = 0; i < handheld_count; ++i) rig.lights.push_back({-1, "flash" + TwoDigits(i), "handheld", {}, {}});
+    rig.object_distance_m = object_distance_m;
     return rig;
   }
   if (handheld_count != 0) return InvalidInput(source + ": lights.count: only for mode = \"handheld\"");
@@ -279,13 +280,14 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
     if (!seen.insert(channel).second) {
       return InvalidInput(source + ": lights.channels: channel " + std::to_string(channel) + " appears twice");
     }
-    RigLight light{channel, "led" + TwoDigits(channel), rig.light_mode, {}};
+    RigLight light{channel, "led" + TwoDigits(channel), rig.light_mode, {}, {}};
     if (auto it = nominal.find(channel); it != nominal.end()) {
       light.nominal_direction = it->second;
       light.nominal_position = positions.at(channel);
     }
     rig.lights.push_back(light);
   }
+  rig.object_distance_m = object_distance_m;
   return rig;
 }
 

@@ -122,14 +122,15 @@ StatusOr<Json> CompareWithTruth(const LightCalibrationResult& result, const fs::
   }
 }
 
-StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, const RigConfig& rig) {
+StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, const RigConfig& rig,
+                                                    const fs::path& calib_dir) {
   auto log = GetLogger("calibration");
   const auto start = std::chrono::steady_clock::now();
   SessionCalibrationResult out;
   const LightCalibrationOptions base = CalibrationOptionsFor(rig);
   const CameraIntrinsics* intrinsics = rig.intrinsics ? &*rig.intrinsics : nullptr;
   if (!intrinsics) out.warnings.push_back("no [intrinsics] in the rig profile: orthographic calibration");
-  const fs::path calib = session.dir() / "calib";
+  const fs::path calib = calib_dir.empty() ? session.dir() / "calib" : calib_dir;
   for (const ViewInfo& view : session.views()) {
     std::vector<const FrameRecord*> lit;
     const FrameRecord* ambient_frame = nullptr;

@@ -42,7 +42,9 @@ LightCalibrationOptions CalibrationOptionsFor(const RigConfig& rig);
 
 /// Calibrates every view of `session` and writes SESSION/calib/. InvalidInput for a session
 /// without lit frames; a result that is not usable() when a view's spheres or lights are not found.
-StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, const RigConfig& rig);
+/// `calib_dir`: where to write (default SESSION/calib).
+StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, const RigConfig& rig,
+                                                    const std::filesystem::path& calib_dir = {});
 
 /// Errors of a view's calibration against a virtual scene's truth (SESSION/truth/scene.json).
 StatusOr<Json> CompareWithTruth(const LightCalibrationResult& result, const std::filesystem::path& scene_json);

@@ -111,6 +111,7 @@ std::vector<LedRing> VirtualSceneOptions::DefaultRings() {
 
 Status VirtualSceneOptions::Check() const {
   if (object.empty()) return InvalidInput("virtual.object: expected a scene name or a mesh path");
+  if (object_level < 1 || object_level > 8) return InvalidInput("virtual.object_level: expected 1..8");
   if (!(object_radius_m > 0)) return InvalidInput("virtual.object_radius_m: expected > 0");
   if (!(object_distance_m > object_radius_m)) {
     return InvalidInput("virtual.object_distance_m: expected more than object_radius_m (the camera would be inside)");
@@ -186,6 +187,7 @@ Status ReadPoint(ConfigSection& section, const std::string& key, Vector3d* out) 
 Status ReadVirtualSceneOptions(ConfigSection section, VirtualSceneOptions* options) {
   VirtualSceneOptions& o = *options;
   section.Read("object", &o.object);
+  section.Read("object_level", &o.object_level);
   section.Read("object_radius_m", &o.object_radius_m);
   section.Read("object_distance_m", &o.object_distance_m);
   section.Read("views", &o.views);
@@ -249,6 +251,7 @@ StatusOr<std::unique_ptr<VirtualScene>> VirtualScene::Create(const VirtualSceneO
 
   SimulateOptions simulate;
   simulate.scene = ResolveSceneName(options.object);
+  simulate.level = options.object_level;
   M23_ASSIGN_OR_RETURN(Mesh mesh, MakeSceneMesh(simulate));
   // Scale and centre: the bounding sphere becomes the origin with radius object_radius_m.
   const Sphere bounds = BoundingSphere(mesh.vertices);

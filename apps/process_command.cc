@@ -1,0 +1,141 @@
+// merge23d process: a stored session (or every session under a folder) to an enhanced mesh.
+#include <fmt/format.h>
+
+#include <atomic>
+#include <iostream>
+#include <mutex>
+#include <sstream>
+#include <thread>
+
+#include "apps/command.h"
+#include "capture/session/sequencer.h"
+#include "pipeline/process.h"
+
+namespace m23::apps {
+namespace {
+
+struct ProcessArgs {
+  ProcessOptions options;
+  std::string steps;
+  std::string all;
+  int jobs = 1;
+  bool json = false;
+};
+
+std::vector<std::string> Split(const std::string& list) {
+  std::vector<std::string> out;
+  std::stringstream in(list);
+  for (std::string item; std::getline(in, item, ',');) {
+    if (!item.empty()) out.push_back(item);
+  }
+  return out;
+}
+
+// One short line of key numbers for the summary table.
+std::string KeyMetrics(const Json& m) {
+  std::string out;
+  if (m.contains("enhance") && m["enhance"].contains("rms_ratio")) {
+    out += fmt::format("rms x{:.2f} normals x{:.2f}", m["enhance"]["rms_ratio"].get<double>(),
+                       m["enhance"]["normal_ratio"].get<double>());
+  }
+  if (m.contains("ps")) {
+    for (const auto& [view, v] : m["ps"].items()) {
+      if (v.contains("normal_error_mean_deg")) {
+        out += fmt::format("{}ps {} {:.1f} deg", out.empty() ? "" : ", ", view, v["normal_error_mean_deg"].get<double>());
+        break;
+      }
+    }
+  }
+  return out;
+}
+
+Status RunOne(const ProcessArgs& args, const std::atomic<bool>* stop) {
+  ProcessOptions options = args.options;
+  options.steps = Split(args.steps);
+  options.stop = stop;
+  const ProcessResult result = RunProcess(options, [](int i, int n, const std::string& step) {
+    std::cerr << "progress: step " << step << " " << i << "/" << n << std::endl;
+  });
+  if (args.json) {
+    PrintJson(result.ToJson().dump());
+  } else {
+    std::cerr << result.Summary();
+  }
+  return result.status;
+}
+
+Status RunAll(const ProcessArgs& args, const std::atomic<bool>* stop) {
+  std::vector<std::filesystem::path> sessions;
+  std::error_code error;
+  for (auto it = std::filesystem::recursive_directory_iterator(args.all, error);
+       it != std::filesystem::recursive_directory_iterator(); it.increment(error)) {
+    if (error) break;
+    if (it->is_directory() && std::filesystem::exists(it->path() / "session.json")) {
+      sessions.push_back(it->path());
+      it.disable_recursion_pending();
+    }
+  }
+  if (error) return IoError("process --all: cannot list " + args.all + ": " + error.message());
+  std::sort(sessions.begin(), sessions.end());
+  if (sessions.empty()) return NotFound("process --all: no session (a folder with session.json) under " + args.all);
+  struct Row {
+    std::string session, status, metrics;
+    double seconds = 0;
+  };
+  std::vector<Row> rows(sessions.size());
+  std::atomic<size_t> next{0};
+  auto worker = [&] {
+    for (size_t i; (i = next++) < sessions.size();) {
+      if (stop->load()) break;
+      ProcessOptions options = args.options;
+      options.session = sessions[i];
+      options.steps = Split(args.steps);
+      options.stop = stop;
+      const ProcessResult r = RunProcess(options);
+      rows[i] = {sessions[i].string(), r.status.ok() ? "ok" : "failed: " + r.status.message(), KeyMetrics(r.metrics),
+                 r.seconds};
+    }
+  };
+  std::vector<std::thread> threads;
+  for (int j = 0; j < std::max(1, args.jobs); ++j) threads.emplace_back(worker);
+  for (auto& t : threads) t.join();
+  int failed = 0;
+  Json table = Json::array();
+  std::cout << fmt::format("{:<50} {:>8}  {:<40} {}\n", "session", "time s", "key metrics", "status");
+  for (const Row& r : rows) {
+    failed += r.status.rfind("ok", 0) == 0 ? 0 : 1;
+    table.push_back({{"session", r.session}, {"status", r.status}, {"seconds", r.seconds}, {"metrics", r.metrics}});
+    if (!args.json) std::cout << fmt::format("{:<50} {:>8.1f}  {:<40} {}\n", r.session, r.seconds, r.metrics, r.status);
+  }
+  if (args.json) PrintJson(table.dump());
+  return failed ? DeviceError(fmt::format("process --all: {} of {} sessions failed", failed, rows.size()), 0)
+                : Status::Ok();
+}
+
+}  // namespace
+
+void RegisterProcess(CLI::App& app, Runner* run) {
+  auto args = std::make_shared<ProcessArgs>();
+  CLI::App* cmd = app.add_subcommand(
+      "process", "Reprocess a stored session: calibrate, ps, align, blend, enhance, report (unchanged steps skipped)");
+  cmd->add_option("session", args->options.session, "the session folder");
+  cmd->add_option("--all", args->all, "process every session under this folder instead");
+  cmd->add_option("--jobs", args->jobs, "--all: sessions processed at once")->capture_default_str();
+  cmd->add_option("--mesh", args->options.mesh, "the coarse scan (PLY/OBJ); default for virtual sessions: the truth smoothed");
+  cmd->add_option("--steps", args->steps, "comma-separated steps to run (default: all)");
+  cmd->add_option("--config", args->options.config, "TOML with [ps], [align], [blend], [enhance], [process] run");
+  cmd->add_option("--run", args->options.run, "run name: outputs under SESSION/processed/<run>/")->capture_default_str();
+  cmd->add_flag("--force", args->options.force, "redo the chosen steps even when up to date");
+  cmd->add_flag("--json", args->json, "print a JSON result on stdout");
+  cmd->callback([run, args] {
+    *run = [args]() -> Status {
+      std::atomic<bool> stop{false};
+      const auto signals = InstallStopSignals(&stop);
+      if (!args->all.empty()) return RunAll(*args, &stop);
+      if (args->options.session.empty()) return InvalidInput("process: give a session folder or --all ROOT");
+      return RunOne(*args, &stop);
+    };
+  });
+}
+
+}  // namespace m23::apps

@@ -1,0 +1,651 @@
+#include "pipeline/process.h"
+
+#include <signal.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <optional>
+
+#include "capture/rig_config.h"
+#include "capture/session/session.h"
+#include "capture/session_calibration.h"
+#include "capture/virtual/scene.h"
+#include <opencv2/imgproc.hpp>
+
+#include "core/config.h"
+#include "core/file_util.h"
+#include "core/image_io.h"
+#include "core/logging.h"
+#include "core/mesh_io.h"
+#include "core/mesh_smoothing.h"
+#include "core/raycaster.h"
+#include "drivers/camera/file_check.h"
+#include "drivers/camera/image_decode.h"
+#include "pipeline/report.h"
+#include "reconstruct/evaluation.h"
+#include "reconstruct/merge.h"
+#include "reconstruct/photometric/photometric_stereo.h"
+
+#ifndef M23_VERSION
+#define M23_VERSION "unknown"
+#endif
+
+namespace m23 {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+Eigen::Vector3d Vec3(const Json& j) { return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()}; }
+
+// The parameters of each step, read from the config (every field optional) and recorded in its stamp.
+struct Parameters {
+  PsOptions ps;
+  double object_albedo_fraction = 0.25;  ///< ps: object pixels have albedo above this fraction of the 95th percentile.
+  double sphere_margin = 1.15;           ///< ps: sphere discs (times this) are left out of the object.
+  AlignmentOptions align;
+  std::string init_poses;  ///< align: JSON list of cam_from_world per view (non-virtual rigs).
+  BlendingOptions blend;
+  EnhancementOptions enhance;
+
+  Json PsJson() const {
+    return {{"method", ps.method}, {"near_light", ps.near_light}, {"saturation_fraction", ps.saturation_fraction},
+            {"min_inliers", ps.min_inliers}, {"tukey_c", ps.tukey_c}, {"object_albedo_fraction", object_albedo_fraction},
+            {"sphere_margin", sphere_margin}};
+  }
+  Json AlignJson() const {
+    return {{"initial_rot_deg", align.initial_rot_deg}, {"initial_trans_frac", align.initial_trans_frac},
+            {"sigma_deg", align.sigma_deg}, {"finest_level", align.finest_level}, {"restarts", align.restarts},
+            {"max_evaluations", align.max_evaluations}, {"map_blur_edges", align.map_blur_edges},
+            {"init_poses", init_poses}};
+  }
+  Json BlendJson() const {
+    return {{"edge_weight", blend.edge_weight}, {"unseen_weight", blend.unseen_weight},
+            {"border_px", blend.border_px}, {"min_cosine", blend.min_cosine}};
+  }
+  Json EnhanceJson() const {
+    return {{"position_weight", enhance.position_weight}, {"normal_weight", enhance.normal_weight},
+            {"normal_term", enhance.normal_term}, {"max_iterations", enhance.max_iterations}};
+  }
+};
+
+Status ReadParameters(const fs::path& path, Parameters* p, std::string* run) {
+  p->ps.near_light = true;
+  if (path.empty()) return Status::Ok();
+  M23_ASSIGN_OR_RETURN(auto doc, ConfigDocument::FromFile(path));
+  ConfigSection root = doc->Root();
+  root.Section("process").Read("run", run);
+  ConfigSection ps = root.Section("ps");
+  ps.Read("method", &p->ps.method);
+  ps.Read("near_light", &p->ps.near_light);
+  ps.Read("saturation_fraction", &p->ps.saturation_fraction);
+  ps.Read("min_inliers", &p->ps.min_inliers);
+  ps.Read("tukey_c", &p->ps.tukey_c);
+  ps.Read("object_albedo_fraction", &p->object_albedo_fraction);
+  ps.Read("sphere_margin", &p->sphere_margin);
+  ConfigSection align = root.Section("align");
+  align.Read("initial_rot_deg", &p->align.initial_rot_deg);
+  align.Read("initial_trans_frac", &p->align.initial_trans_frac);
+  align.Read("sigma_deg", &p->align.sigma_deg);
+  align.Read("finest_level", &p->align.finest_level);
+  align.Read("restarts", &p->align.restarts);
+  align.Read("max_evaluations", &p->align.max_evaluations);
+  align.Read("map_blur_edges", &p->align.map_blur_edges);
+  align.Read("init_poses", &p->init_poses);
+  ConfigSection blend = root.Section("blend");
+  blend.Read("edge_weight", &p->blend.edge_weight);
+  blend.Read("unseen_weight", &p->blend.unseen_weight);
+  blend.Read("border_px", &p->blend.border_px);
+  blend.Read("min_cosine", &p->blend.min_cosine);
+  ConfigSection enhance = root.Section("enhance");
+  enhance.Read("position_weight", &p->enhance.position_weight);
+  enhance.Read("normal_weight", &p->enhance.normal_weight);
+  enhance.Read("normal_term", &p->enhance.normal_term);
+  enhance.Read("max_iterations", &p->enhance.max_iterations);
+  M23_RETURN_IF_ERROR(doc->Finish());
+  const std::string where = path.string() + ": ";
+  if (Status s = p->ps.Check(); !s.ok()) return InvalidInput(where + "ps." + s.message());
+  if (!(p->object_albedo_fraction >= 0 && p->object_albedo_fraction < 1)) {
+    return InvalidInput(where + "ps.object_albedo_fraction: expected in [0, 1)");
+  }
+  if (!(p->sphere_margin >= 1)) return InvalidInput(where + "ps.sphere_margin: expected >= 1");
+  if (Status s = p->align.Check(); !s.ok()) return InvalidInput(where + "align." + s.message());
+  if (Status s = p->blend.Check(); !s.ok()) return InvalidInput(where + "blend." + s.message());
+  if (Status s = p->enhance.Check(); !s.ok()) return InvalidInput(where + "enhance." + s.message());
+  return Status::Ok();
+}
+
+// Everything the steps share.
+struct Context {
+  ProcessOptions options;
+  Session session;
+  RigConfig rig;
+  Parameters params;
+  fs::path run_dir;
+  fs::path truth_dir;  // SESSION/truth when it exists
+  std::map<std::string, std::string> hashes;  // step -> input hash
+};
+
+std::string FramesDigest(const Session& session) {
+  std::string all;
+  for (const FrameRecord& f : session.frames()) {
+    for (const FrameFile& file : f.files) all += file.path + ":" + file.sha256 + "\n";
+  }
+  return Sha256OfBytes(all);
+}
+
+StatusOr<std::string> MeshDigest(const Context& c) {
+  if (!c.options.mesh.empty()) return Sha256OfFile(c.options.mesh);
+  if (!c.truth_dir.empty()) {
+    M23_ASSIGN_OR_RETURN(const std::string truth, Sha256OfFile(c.truth_dir / "object.ply"));
+    return "simulated-from-truth:" + truth;
+  }
+  return InvalidInput("process: align needs the coarse scan (--mesh FILE); this session has no truth to simulate one from");
+}
+
+// The coarse mesh: the given scan, or the virtual truth smoothed with sigma = 4 mean edge lengths.
+StatusOr<Mesh> CoarseMesh(const Context& c) {
+  if (!c.options.mesh.empty()) return ReadMesh(c.options.mesh);
+  M23_ASSIGN_OR_RETURN(Mesh mesh, ReadMesh(c.truth_dir / "object.ply"));
+  MeshSmoothingOptions smoothing;
+  smoothing.sigma = 4 * MeanEdgeLength(mesh);
+  M23_RETURN_IF_ERROR(SmoothMesh(smoothing, &mesh));
+  mesh.normals.clear();
+  ComputeVertexNormals(&mesh);
+  return mesh;
+}
+
+// ---- steps ----------------------------------------------------------------------------------------
+
+StatusOr<Json> RunCalibrate(Context& c, const fs::path& out) {
+  M23_ASSIGN_OR_RETURN(const SessionCalibrationResult result, CalibrateSession(c.session, c.rig, out));
+  if (!result.usable()) return DeviceError("calibrate: " + result.message, 0);
+  Json metrics = Json::object();
+  for (const ViewCalibration& v : result.views) {
+    Json view = {{"lights", v.result.lights_calibrated}};
+    if (!v.truth_errors.is_null()) {
+      view["direction_error_mean_deg"] = v.truth_errors["direction_error_deg"]["mean"];
+      view["direction_error_max_deg"] = v.truth_errors["direction_error_deg"]["max"];
+      view["intensity_error_mean"] = v.truth_errors["intensity_error"]["mean_abs"];
+      view["intensity_error_max"] = v.truth_errors["intensity_error"]["max_abs"];
+    }
+    metrics[v.view] = view;
+  }
+  return metrics;
+}
+
+// The initial pose of a view: the virtual turntable's, or the init_poses file's.
+StatusOr<std::optional<Rigid3d>> InitialPose(const Context& c, int view) {
+  if (!c.params.init_poses.empty()) {
+    M23_ASSIGN_OR_RETURN(const Json poses, ReadJsonFile(c.params.init_poses));
+    if (!poses.is_array() || view >= static_cast<int>(poses.size())) {
+      return InvalidInput(c.params.init_poses + ": expected a list of one cam_from_world per view");
+    }
+    M23_ASSIGN_OR_RETURN(Rigid3d pose, Rigid3dFromJson(poses[view], c.params.init_poses + "[" + std::to_string(view) + "]"));
+    return std::optional<Rigid3d>(pose);
+  }
+  if (c.rig.is_virtual) {
+    M23_ASSIGN_OR_RETURN(auto scene, virtual_rig::VirtualScene::Create(c.rig.virtual_scene));
+    return std::optional<Rigid3d>(scene->ObjectPose(view));
+  }
+  return std::optional<Rigid3d>();
+}
+
+StatusOr<Json> RunPs(Context& c, const fs::path& out) {
+  auto log = GetLogger("process");
+  if (!c.rig.intrinsics) return InvalidInput("ps: the rig profile gives no [intrinsics] (needed for near lights and the merge)");
+  const CameraIntrinsics& k = *c.rig.intrinsics;
+  const fs::path calib = c.run_dir / "calibrate";
+  Json metrics = Json::object();
+  for (const ViewInfo& view : c.session.views()) {
+    const fs::path view_calib = calib / view.name;
+    M23_ASSIGN_OR_RETURN(const Json lights_json, ReadJsonFile(view_calib / "lights.json"));
+    M23_ASSIGN_OR_RETURN(LightSet lights, ReadLightFile(view_calib / "lights.json"));
+    M23_ASSIGN_OR_RETURN(const Json spheres_json, ReadJsonFile(view_calib / "spheres.json"));
+    std::optional<Eigen::Vector3d> mirror, matte;
+    std::vector<std::pair<Eigen::Vector2d, double>> discs;
+    for (const Json& s : spheres_json.at("spheres")) {
+      discs.push_back({{s.at("center_px").at(0).get<double>(), s.at("center_px").at(1).get<double>()},
+                       s.at("radius_px").get<double>()});
+      if (!s.contains("center_in_cam")) continue;
+      (s.at("kind").get<std::string>() == "mirror" ? mirror : matte) = Vec3(s.at("center_in_cam"));
+    }
+    // Frames in the lights' order (matched by file name), and the ambient frame.
+    std::vector<fs::path> files;
+    fs::path ambient;
+    std::vector<int> channels;
+    const auto view_frames = c.session.FramesOfView(view.index);
+    for (const FrameRecord* f : view_frames) {
+      if (f->light == kAmbientLight) ambient = c.session.PathOf(f->files.front());
+    }
+    for (const Json& l : lights_json.at("lights")) {
+      const std::string image = l.value("image", "");
+      const FrameRecord* match = nullptr;
+      for (const FrameRecord* f : view_frames) {
+        if (fs::path(f->files.front().path).filename() == image) match = f;
+      }
+      if (!match) return InvalidInput(view_calib.string() + "/lights.json: image '" + image + "' is not a frame of view " + view.name);
+      files.push_back(c.session.PathOf(match->files.front()));
+      channels.push_back(match->light);
+    }
+    // Near lights: each LED along its calibrated ray from the mirror, at the rig's nominal
+    // distance; radiant intensity from the matte sphere's irradiance and that distance.
+    PsOptions ps = c.params.ps;
+    bool near = ps.near_light && mirror && matte;
+    for (size_t i = 0; near && i < lights.lights.size(); ++i) {
+      const RigLight* rig_light = nullptr;
+      for (const RigLight& r : c.rig.lights) {
+        if (r.channel == channels[i]) rig_light = &r;
+      }
+      if (!rig_light || !rig_light->nominal_position) {
+        near = false;
+        break;
+      }
+      Light& light = lights.lights[i];
+      const Eigen::Vector3d position =
+          *mirror + (*rig_light->nominal_position - *mirror).norm() * light.direction.normalized();
+      light.intensity_rgb *= (position - *matte).squaredNorm();
+      light.position = position;
+      light.direction = (position - Eigen::Vector3d(0, 0, c.rig.object_distance_m)).normalized();
+    }
+    if (!near) {
+      for (Light& light : lights.lights) light.position.reset();
+      ps.near_light = false;
+    } else {
+      ps.intrinsics = k;
+      ps.near_depth = c.rig.object_distance_m;
+    }
+    const DecodeOptions decode = c.rig.capture.decode;
+    const ImageDecoder decoder = [decode](const fs::path& path) -> StatusOr<LinearImage> {
+      M23_ASSIGN_OR_RETURN(DecodedImage d, DecodeImage(path, decode));
+      return LinearImage{d.image, d.metadata.saturation_level};
+    };
+    M23_RETURN_IF_ERROR(EnsureDirectory(out / "scratch"));
+    M23_ASSIGN_OR_RETURN(auto stack, OpenImageFiles(files, ambient, decoder, out / "scratch"));
+    cv::Mat mask(stack->height(), stack->width(), CV_8U, cv::Scalar(255));
+    for (const auto& [center, radius] : discs) {
+      cv::circle(mask, cv::Point(cvRound(center.x()), cvRound(center.y())), cvRound(radius * c.params.sphere_margin),
+                 cv::Scalar(0), cv::FILLED);
+    }
+    log->info("ps: view {}: {} lights ({} lights)", view.name, files.size(), near ? "near" : "distant");
+    M23_ASSIGN_OR_RETURN(PsResult result, RunPhotometricStereo(*stack, lights, mask, ps));
+    stack.reset();
+    fs::remove_all(out / "scratch");
+    // The object: bright albedo (the backdrop is black velvet).
+    cv::Mat albedo_mean;
+    cv::transform(result.albedo, albedo_mean, cv::Matx13f(1.f / 3, 1.f / 3, 1.f / 3));
+    std::vector<float> values;
+    for (int y = 0; y < albedo_mean.rows; ++y)
+      for (int x = 0; x < albedo_mean.cols; ++x)
+        if (result.normals.mask.at<uint8_t>(y, x)) values.push_back(albedo_mean.at<float>(y, x));
+    if (values.empty()) return DeviceError("ps: view " + view.name + ": no pixel has a normal", 0);
+    std::nth_element(values.begin(), values.begin() + values.size() * 95 / 100, values.end());
+    const float threshold = c.params.object_albedo_fraction * values[values.size() * 95 / 100];
+    cv::Mat object = (albedo_mean > threshold) & result.normals.mask;
+    result.normals.mask = object;
+    result.normals.normals.setTo(cv::Scalar::all(0), ~object);
+    const fs::path view_dir = out / "views" / ViewDirName(view.index);
+    M23_RETURN_IF_ERROR(WritePsOutputs(result, view_dir));
+    M23_ASSIGN_OR_RETURN(const std::optional<Rigid3d> init, InitialPose(c, view.index));
+    Json camera = {{"intrinsics", CameraIntrinsicsToJson(k)},
+                   {"cam_from_world_init", Rigid3dToJson(init.value_or(Rigid3d()))},
+                   {"init_known", init.has_value()}};
+    Json view_metrics = {{"pixels", cv::countNonZero(object)}, {"near_light", near}};
+    if (!c.truth_dir.empty()) {
+      const fs::path truth_view = c.truth_dir / "views" / ViewDirName(view.index);
+      M23_ASSIGN_OR_RETURN(const ViewCamera truth_camera, ReadViewCamera(truth_view / "camera.json"));
+      if (truth_camera.cam_from_world_true) camera["cam_from_world_true"] = Rigid3dToJson(*truth_camera.cam_from_world_true);
+      M23_ASSIGN_OR_RETURN(const NormalMap truth, ReadNormalMap(truth_view / "normals.exr", truth_view / "mask.png"));
+      const AngularErrorStats errors = CompareNormalMaps(result.normals, truth);
+      view_metrics["normal_error_mean_deg"] = errors.mean_deg;
+      view_metrics["normal_error_median_deg"] = errors.median_deg;
+      view_metrics["normal_error_p95_deg"] = errors.p95_deg;
+    }
+    M23_RETURN_IF_ERROR(WriteJsonFile(view_dir / "camera.json", camera));
+    metrics[view.name] = view_metrics;
+  }
+  return metrics;
+}
+
+StatusOr<Json> RunAlign(Context& c, const fs::path& out) {
+  M23_ASSIGN_OR_RETURN(const Mesh coarse, CoarseMesh(c));
+  M23_RETURN_IF_ERROR(WriteMeshPly(out / "coarse.ply", coarse));
+  M23_ASSIGN_OR_RETURN(const std::vector<ViewInput> views, ReadViews(c.run_dir / "ps" / "views"));
+  M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(coarse));
+  const Sphere sphere = BoundingSphere(coarse.vertices);
+  Json poses = Json::array();
+  Json metrics = Json::object();
+  for (size_t i = 0; i < views.size(); ++i) {
+    M23_ASSIGN_OR_RETURN(const Json camera, ReadJsonFile(c.run_dir / "ps" / "views" / views[i].name / "camera.json"));
+    if (!camera.value("init_known", true)) {
+      return InvalidInput("align: view " + views[i].name +
+                          " has no initial pose: give [align] init_poses = \"poses.json\" in the --config file");
+    }
+    M23_ASSIGN_OR_RETURN(const AlignmentResult a, AlignView(*caster, views[i].map, views[i].camera.intrinsics,
+                                                            views[i].camera.cam_from_world_init, c.params.align));
+    Json entry = a.ToJson();
+    entry["view"] = views[i].name;
+    entry["cam_from_world"] = Rigid3dToJson(a.cam_from_world);
+    Json m = {{"energy", a.energy}, {"overlap", a.overlap}, {"evaluations", a.evaluations}, {"seconds", a.seconds}};
+    if (views[i].camera.cam_from_world_true) {
+      const PoseError e = ComparePoses(a.cam_from_world, *views[i].camera.cam_from_world_true, sphere);
+      entry["rotation_error_deg"] = m["rotation_error_deg"] = e.rotation_deg;
+      entry["translation_error_frac"] = m["translation_error_frac"] = e.translation_frac;
+    }
+    poses.push_back(entry);
+    metrics[views[i].name] = m;
+  }
+  M23_RETURN_IF_ERROR(WriteJsonFile(out / "poses.json", poses));
+  return metrics;
+}
+
+// The views with their aligned poses and PS confidence.
+StatusOr<std::vector<AlignedView>> AlignedViews(const Context& c) {
+  M23_ASSIGN_OR_RETURN(const std::vector<ViewInput> views, ReadViews(c.run_dir / "ps" / "views"));
+  M23_ASSIGN_OR_RETURN(const Json poses, ReadJsonFile(c.run_dir / "align" / "poses.json"));
+  if (poses.size() != views.size()) return InvalidInput("align/poses.json: one pose per view expected");
+  std::vector<AlignedView> aligned;
+  for (size_t i = 0; i < views.size(); ++i) {
+    AlignedView v;
+    v.map = views[i].map;
+    v.intrinsics = views[i].camera.intrinsics;
+    M23_ASSIGN_OR_RETURN(v.cam_from_world, Rigid3dFromJson(poses[i].at("cam_from_world"), "align/poses.json"));
+    auto confidence = ReadFloatImage(c.run_dir / "ps" / "views" / views[i].name / "confidence.exr");
+    if (confidence.ok()) v.confidence = *confidence;
+    aligned.push_back(std::move(v));
+  }
+  return aligned;
+}
+
+StatusOr<Json> RunBlend(Context& c, const fs::path& out) {
+  M23_ASSIGN_OR_RETURN(Mesh coarse, ReadMesh(c.run_dir / "align" / "coarse.ply"));
+  M23_ASSIGN_OR_RETURN(const std::vector<AlignedView> views, AlignedViews(c));
+  M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(coarse));
+  M23_ASSIGN_OR_RETURN(const BlendResult blend, BlendNormals(*caster, views, c.params.blend));
+  coarse.normals = blend.normals;
+  M23_RETURN_IF_ERROR(WriteMeshPly(out / "blended.ply", coarse));
+  return blend.ToJson();
+}
+
+StatusOr<Json> RunEnhance(Context& c, const fs::path& out) {
+  M23_ASSIGN_OR_RETURN(const Mesh blended, ReadMesh(c.run_dir / "blend" / "blended.ply"));
+  if (blended.normals.size() != blended.vertices.size()) return InvalidInput("blend/blended.ply: no vertex normals");
+  Mesh coarse = blended;
+  coarse.normals.clear();
+  ComputeVertexNormals(&coarse);
+  M23_ASSIGN_OR_RETURN(const EnhancementResult enhanced, EnhanceGeometry(coarse, blended.normals, c.params.enhance));
+  M23_RETURN_IF_ERROR(WriteMeshPly(out / "enhanced.ply", enhanced.mesh));
+  Json metrics = enhanced.ToJson();
+  if (!c.truth_dir.empty()) {
+    M23_ASSIGN_OR_RETURN(const Mesh truth, ReadMesh(c.truth_dir / "object.ply"));
+    EvaluationOptions eval;
+    M23_ASSIGN_OR_RETURN(const EvaluationResult before, EvaluateMesh(coarse, truth, eval));
+    M23_ASSIGN_OR_RETURN(const EvaluationResult after, EvaluateMesh(enhanced.mesh, truth, eval));
+    metrics["coarse"] = before.ToJson();
+    metrics["enhanced"] = after.ToJson();
+    metrics["rms_ratio"] = after.rms_over_radius / before.rms_over_radius;
+    metrics["normal_ratio"] = after.normal_mean_deg / before.normal_mean_deg;
+  }
+  return metrics;
+}
+
+StatusOr<Json> RunReport(Context& c, const fs::path& out) {
+  ReportInputs inputs;
+  inputs.session = c.session.dir();
+  inputs.run_dir = c.run_dir;
+  inputs.truth_dir = c.truth_dir;
+  inputs.session_id = c.session.header().session_id;
+  inputs.rig_name = c.rig.name;
+  for (const ViewInfo& v : c.session.views()) inputs.views.push_back(v.name);
+  M23_RETURN_IF_ERROR(WriteReport(inputs, out));
+  return Json{{"report", (out / "report.html").string()}};
+}
+
+struct StepDef {
+  std::string name;
+  std::function<StatusOr<std::string>(Context&)> hash;  // the input hash
+  std::function<StatusOr<Json>(Context&, const fs::path&)> run;
+};
+
+std::string HashOf(const std::string& step, const Json& params, const std::vector<std::string>& inputs) {
+  Json j = {{"step", step}, {"params", params}, {"inputs", inputs}, {"version", M23_VERSION}};
+  return Sha256OfBytes(j.dump());
+}
+
+std::vector<StepDef> Steps() {
+  return {
+      {"calibrate",
+       [](Context& c) -> StatusOr<std::string> {
+         return HashOf("calibrate", Json::object(), {FramesDigest(c.session), Sha256OfBytes(c.rig.text)});
+       },
+       RunCalibrate},
+      {"ps",
+       [](Context& c) -> StatusOr<std::string> {
+         return HashOf("ps", c.params.PsJson(), {c.hashes["calibrate"], FramesDigest(c.session)});
+       },
+       RunPs},
+      {"align",
+       [](Context& c) -> StatusOr<std::string> {
+         M23_ASSIGN_OR_RETURN(const std::string mesh, MeshDigest(c));
+         std::string init;
+         if (!c.params.init_poses.empty()) {
+           M23_ASSIGN_OR_RETURN(init, Sha256OfFile(c.params.init_poses));
+         }
+         return HashOf("align", c.params.AlignJson(), {c.hashes["ps"], mesh, init});
+       },
+       RunAlign},
+      {"blend",
+       [](Context& c) -> StatusOr<std::string> { return HashOf("blend", c.params.BlendJson(), {c.hashes["align"]}); },
+       RunBlend},
+      {"enhance",
+       [](Context& c) -> StatusOr<std::string> {
+         return HashOf("enhance", c.params.EnhanceJson(), {c.hashes["blend"]});
+       },
+       RunEnhance},
+      {"report",
+       [](Context& c) -> StatusOr<std::string> {
+         return HashOf("report", Json::object(), {c.hashes["calibrate"], c.hashes["ps"], c.hashes["align"],
+                                                  c.hashes["blend"], c.hashes["enhance"]});
+       },
+       RunReport},
+  };
+}
+
+// Moves `tmp` into place as `final`, keeping the old outputs until the new ones are there.
+Status CommitStep(const fs::path& tmp, const fs::path& final) {
+  std::error_code error;
+  const fs::path old = final.parent_path() / ("." + final.filename().string() + ".old-" + std::to_string(getpid()));
+  if (fs::exists(final)) {
+    fs::rename(final, old, error);
+    if (error) return IoError("cannot move " + final.string() + " aside: " + error.message());
+  }
+  fs::rename(tmp, final, error);
+  if (error) {
+    std::error_code ignored;
+    if (fs::exists(old)) fs::rename(old, final, ignored);
+    return IoError("cannot move " + tmp.string() + " into place: " + error.message());
+  }
+  fs::remove_all(old, error);
+  return SyncDirectory(final.parent_path());
+}
+
+}  // namespace
+
+const std::vector<std::string>& ProcessSteps() {
+  static const std::vector<std::string> steps = {"calibrate", "ps", "align", "blend", "enhance", "report"};
+  return steps;
+}
+
+Status ProcessOptions::Check() const {
+  if (session.empty()) return InvalidInput("process: give the session folder");
+  for (const std::string& s : steps) {
+    if (std::find(ProcessSteps().begin(), ProcessSteps().end(), s) == ProcessSteps().end()) {
+      return InvalidInput("process: --steps: unknown step '" + s + "' (expected calibrate, ps, align, blend, enhance, report)");
+    }
+  }
+  if (run.empty() || run.find('/') != std::string::npos || run == "." || run == ".." || run == "jobs") {
+    return InvalidInput("process: run: '" + run + "' is not a valid folder name");
+  }
+  if (!mesh.empty() && !fs::is_regular_file(mesh)) return NotFound("process: --mesh: no such file " + mesh.string());
+  if (!config.empty() && !fs::is_regular_file(config)) return NotFound("process: --config: no such file " + config.string());
+  return Status::Ok();
+}
+
+Json ProcessResult::ToJson() const {
+  Json list = Json::array();
+  for (const StepOutcome& s : steps) {
+    list.push_back({{"step", s.name}, {"state", s.state}, {"seconds", s.seconds}, {"message", s.message},
+                    {"hash", s.hash}, {"metrics", s.metrics}});
+  }
+  return {{"status", status.ok() ? "ok" : "failed"}, {"message", status.message()}, {"run_dir", run_dir.string()},
+          {"steps", list}, {"seconds", seconds}, {"metrics", metrics}};
+}
+
+std::string ProcessResult::Summary() const {
+  std::string out;
+  for (const StepOutcome& s : steps) {
+    char line[256];
+    std::snprintf(line, sizeof line, "%-10s %-8s %7.1f s  %s\n", s.name.c_str(), s.state.c_str(), s.seconds,
+                  s.message.c_str());
+    out += line;
+  }
+  out += status.ok() ? "done: " + run_dir.string() + "\n" : "failed: " + status.message() + "\n";
+  return out;
+}
+
+ProcessResult RunProcess(const ProcessOptions& options_in,
+                         const std::function<void(int, int, const std::string&)>& progress) {
+  auto log = GetLogger("process");
+  const auto start = std::chrono::steady_clock::now();
+  ProcessResult result;
+  ProcessOptions options = options_in;
+  Context c;
+  auto fail = [&](Status status) {
+    result.status = std::move(status);
+    result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return result;
+  };
+  if (Status s = ReadParameters(options.config, &c.params, &options.run); !s.ok()) return fail(s);
+  if (Status s = options.Check(); !s.ok()) return fail(s);
+  auto session = LoadSession(options.session);
+  if (!session.ok()) return fail(session.status());
+  if (session->status() != SessionStatus::kComplete) {
+    return fail(InvalidInput("process: " + options.session.string() + " is not complete (" +
+                             SessionStatusName(session->status()) + "); finish it with merge23d capture --resume"));
+  }
+  auto rig = LoadRigConfig(session->dir() / "rig.toml");
+  if (!rig.ok()) return fail(rig.status());
+  c.options = options;
+  c.session = std::move(*session);
+  c.rig = std::move(*rig);
+  c.run_dir = c.session.dir() / "processed" / options.run;
+  if (fs::exists(c.session.dir() / "truth" / "scene.json")) c.truth_dir = c.session.dir() / "truth";
+  result.run_dir = c.run_dir;
+  if (Status s = EnsureDirectory(c.run_dir); !s.ok()) return fail(s);
+  if (!options.config.empty()) {
+    auto text = ReadTextFile(options.config);
+    if (text.ok()) (void)WriteFileAtomic(c.run_dir / "config.toml", *text);
+  }
+
+  // Leftovers of a run that was killed: temporary step folders of processes no longer alive.
+  std::error_code list_error;
+  for (const auto& entry : fs::directory_iterator(c.run_dir, list_error)) {
+    const std::string name = entry.path().filename().string();
+    const size_t at = std::max(name.rfind(".tmp-"), name.rfind(".old-") == std::string::npos ? 0 : name.rfind(".old-"));
+    if (name.empty() || name[0] != '.' || at == std::string::npos || at == 0) continue;
+    const pid_t pid = static_cast<pid_t>(std::atol(name.c_str() + at + 5));
+    if (pid > 0 && pid != getpid() && kill(pid, 0) != 0) {
+      std::error_code ignored;
+      fs::remove_all(entry.path(), ignored);
+      log->info("removed {} left by an interrupted run", name);
+    }
+  }
+
+  const std::vector<StepDef> steps = Steps();
+  const int n = static_cast<int>(steps.size());
+  for (int i = 0; i < n; ++i) {
+    const StepDef& step = steps[i];
+    StepOutcome outcome;
+    outcome.name = step.name;
+    const bool chosen = options.steps.empty() ||
+                        std::find(options.steps.begin(), options.steps.end(), step.name) != options.steps.end();
+    auto hash = step.hash(c);
+    if (!hash.ok()) {
+      outcome.state = "failed";
+      outcome.message = hash.status().message();
+      result.steps.push_back(outcome);
+      return fail(hash.status());
+    }
+    outcome.hash = *hash;
+    c.hashes[step.name] = *hash;
+    const fs::path dir = c.run_dir / step.name;
+    auto stamp = ReadJsonFile(dir / "stamp.json");
+    const bool fresh = stamp.ok() && stamp->value("hash", "") == *hash;
+    if (fresh && !(chosen && options.force)) {
+      outcome.state = "skipped";
+      outcome.message = "up to date";
+      outcome.metrics = stamp->value("metrics", Json::object());
+      result.metrics[step.name] = outcome.metrics;
+      result.steps.push_back(outcome);
+      log->info("{}: up to date, skipped", step.name);
+      continue;
+    }
+    if (!chosen) {
+      outcome.state = "not run";
+      outcome.message = fresh ? "" : "stale: its inputs or parameters changed";
+      result.steps.push_back(outcome);
+      if (!fresh) {
+        // Later chosen steps would read outputs that do not match; stop here.
+        bool later_chosen = false;
+        for (int j = i + 1; j < n; ++j) {
+          later_chosen |= std::find(options.steps.begin(), options.steps.end(), steps[j].name) != options.steps.end();
+        }
+        if (later_chosen) {
+          return fail(InvalidInput("process: step " + step.name + " is not up to date; include it in --steps"));
+        }
+      }
+      continue;
+    }
+    if (options.stop && options.stop->load()) return fail(Cancelled("process: stopped before step " + step.name));
+    if (progress) progress(i + 1, n, step.name);
+    log->info("progress: step {} {}/{}", step.name, i + 1, n);
+    const fs::path tmp = c.run_dir / ("." + step.name + ".tmp-" + std::to_string(getpid()));
+    std::error_code ignored;
+    fs::remove_all(tmp, ignored);
+    const auto step_start = std::chrono::steady_clock::now();
+    Status made = EnsureDirectory(tmp);
+    StatusOr<Json> metrics = made.ok() ? step.run(c, tmp) : StatusOr<Json>(made);
+    outcome.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - step_start).count();
+    if (!metrics.ok()) {
+      fs::remove_all(tmp, ignored);
+      outcome.state = "failed";
+      outcome.message = metrics.status().message();
+      result.steps.push_back(outcome);
+      return fail(metrics.status());
+    }
+    const Json stamp_json = {{"step", step.name},     {"hash", *hash},
+                             {"version", M23_VERSION}, {"finished", UtcTimestampNow()},
+                             {"seconds", outcome.seconds}, {"metrics", *metrics}};
+    Status committed = WriteJsonFile(tmp / "stamp.json", stamp_json);
+    if (committed.ok()) committed = CommitStep(tmp, dir);
+    if (!committed.ok()) {
+      fs::remove_all(tmp, ignored);
+      outcome.state = "failed";
+      outcome.message = committed.message();
+      result.steps.push_back(outcome);
+      return fail(committed);
+    }
+    outcome.state = "done";
+    outcome.metrics = *metrics;
+    result.metrics[step.name] = *metrics;
+    result.steps.push_back(outcome);
+    log->info("{}: done in {:.1f} s", step.name, outcome.seconds);
+  }
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  (void)WriteJsonFile(c.run_dir / "metrics.json", result.ToJson());
+  return result;
+}
+
+}  // namespace m23
