@@ -41,7 +41,8 @@ std::string KeyMetrics(const Json& m) {
   if (m.contains("ps")) {
     for (const auto& [view, v] : m["ps"].items()) {
       if (v.contains("normal_error_mean_deg")) {
-        out += fmt::format("{}ps {} {:.1f} deg", out.empty() ? "" : ", ", view, v["normal_error_mean_deg"].get<double>());
+        out +=
+            fmt::format("{}ps {} {:.1f} deg", out.empty() ? "" : ", ", view, v["normal_error_mean_deg"].get<double>());
         break;
       }
     }
@@ -121,10 +122,12 @@ void RegisterProcess(CLI::App& app, Runner* run) {
   cmd->add_option("session", args->options.session, "the session folder");
   cmd->add_option("--all", args->all, "process every session under this folder instead");
   cmd->add_option("--jobs", args->jobs, "--all: sessions processed at once")->capture_default_str();
-  cmd->add_option("--mesh", args->options.mesh, "the coarse scan (PLY/OBJ); default for virtual sessions: the truth smoothed");
+  cmd->add_option("--mesh", args->options.mesh,
+                  "the coarse scan (PLY/OBJ); default for virtual sessions: the truth smoothed");
   cmd->add_option("--steps", args->steps, "comma-separated steps to run (default: all)");
   cmd->add_option("--config", args->options.config, "TOML with [ps], [align], [blend], [enhance], [process] run");
-  cmd->add_option("--run", args->options.run, "run name: outputs under SESSION/processed/<run>/")->capture_default_str();
+  cmd->add_option("--run", args->options.run, "run name: outputs under SESSION/processed/<run>/")
+      ->capture_default_str();
   cmd->add_flag("--force", args->options.force, "redo the chosen steps even when up to date");
   cmd->add_flag("--json", args->json, "print a JSON result on stdout");
   cmd->callback([run, args] {

@@ -6,14 +6,13 @@
 #include <chrono>
 #include <cmath>
 #include <map>
+#include <opencv2/imgproc.hpp>
 #include <optional>
 
 #include "capture/rig_config.h"
 #include "capture/session/session.h"
 #include "capture/session_calibration.h"
 #include "capture/virtual/scene.h"
-#include <opencv2/imgproc.hpp>
-
 #include "core/config.h"
 #include "core/file_util.h"
 #include "core/image_io.h"
@@ -38,7 +37,9 @@ namespace fs = std::filesystem;
 
 namespace {
 
-Eigen::Vector3d Vec3(const Json& j) { return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()}; }
+Eigen::Vector3d Vec3(const Json& j) {
+  return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()};
+}
 
 // The parameters of each step, read from the config (every field optional) and recorded in its stamp.
 struct Parameters {
@@ -51,23 +52,35 @@ struct Parameters {
   EnhancementOptions enhance;
 
   Json PsJson() const {
-    return {{"method", ps.method}, {"near_light", ps.near_light}, {"saturation_fraction", ps.saturation_fraction},
-            {"min_inliers", ps.min_inliers}, {"tukey_c", ps.tukey_c}, {"object_albedo_fraction", object_albedo_fraction},
+    return {{"method", ps.method},
+            {"near_light", ps.near_light},
+            {"saturation_fraction", ps.saturation_fraction},
+            {"min_inliers", ps.min_inliers},
+            {"tukey_c", ps.tukey_c},
+            {"object_albedo_fraction", object_albedo_fraction},
             {"sphere_margin", sphere_margin}};
   }
   Json AlignJson() const {
-    return {{"initial_rot_deg", align.initial_rot_deg}, {"initial_trans_frac", align.initial_trans_frac},
-            {"sigma_deg", align.sigma_deg}, {"finest_level", align.finest_level}, {"restarts", align.restarts},
-            {"max_evaluations", align.max_evaluations}, {"map_blur_edges", align.map_blur_edges},
+    return {{"initial_rot_deg", align.initial_rot_deg},
+            {"initial_trans_frac", align.initial_trans_frac},
+            {"sigma_deg", align.sigma_deg},
+            {"finest_level", align.finest_level},
+            {"restarts", align.restarts},
+            {"max_evaluations", align.max_evaluations},
+            {"map_blur_edges", align.map_blur_edges},
             {"init_poses", init_poses}};
   }
   Json BlendJson() const {
-    return {{"edge_weight", blend.edge_weight}, {"unseen_weight", blend.unseen_weight},
-            {"border_px", blend.border_px}, {"min_cosine", blend.min_cosine}};
+    return {{"edge_weight", blend.edge_weight},
+            {"unseen_weight", blend.unseen_weight},
+            {"border_px", blend.border_px},
+            {"min_cosine", blend.min_cosine}};
   }
   Json EnhanceJson() const {
-    return {{"position_weight", enhance.position_weight}, {"normal_weight", enhance.normal_weight},
-            {"normal_term", enhance.normal_term}, {"max_iterations", enhance.max_iterations}};
+    return {{"position_weight", enhance.position_weight},
+            {"normal_weight", enhance.normal_weight},
+            {"normal_term", enhance.normal_term},
+            {"max_iterations", enhance.max_iterations}};
   }
 };
 
@@ -106,7 +119,9 @@ Status ReadParameters(const fs::path& path, Parameters* p, std::string* run) {
   enhance.Read("max_iterations", &p->enhance.max_iterations);
   M23_RETURN_IF_ERROR(doc->Finish());
   const std::string where = path.string() + ": ";
-  if (Status s = p->ps.Check(); !s.ok()) return InvalidInput(where + "ps." + s.message());
+  PsOptions ps_check = p->ps;  // the camera and depth of near lights come from the rig, later
+  ps_check.near_light = false;
+  if (Status s = ps_check.Check(); !s.ok()) return InvalidInput(where + "ps." + s.message());
   if (!(p->object_albedo_fraction >= 0 && p->object_albedo_fraction < 1)) {
     return InvalidInput(where + "ps.object_albedo_fraction: expected in [0, 1)");
   }
@@ -124,7 +139,7 @@ struct Context {
   RigConfig rig;
   Parameters params;
   fs::path run_dir;
-  fs::path truth_dir;  // SESSION/truth when it exists
+  fs::path truth_dir;                         // SESSION/truth when it exists
   std::map<std::string, std::string> hashes;  // step -> input hash
 };
 
@@ -142,7 +157,8 @@ StatusOr<std::string> MeshDigest(const Context& c) {
     M23_ASSIGN_OR_RETURN(const std::string truth, Sha256OfFile(c.truth_dir / "object.ply"));
     return "simulated-from-truth:" + truth;
   }
-  return InvalidInput("process: align needs the coarse scan (--mesh FILE); this session has no truth to simulate one from");
+  return InvalidInput(
+      "process: align needs the coarse scan (--mesh FILE); this session has no truth to simulate one from");
 }
 
 // The coarse mesh: the given scan, or the virtual truth smoothed with sigma = 4 mean edge lengths.
@@ -183,7 +199,8 @@ StatusOr<std::optional<Rigid3d>> InitialPose(const Context& c, int view) {
     if (!poses.is_array() || view >= static_cast<int>(poses.size())) {
       return InvalidInput(c.params.init_poses + ": expected a list of one cam_from_world per view");
     }
-    M23_ASSIGN_OR_RETURN(Rigid3d pose, Rigid3dFromJson(poses[view], c.params.init_poses + "[" + std::to_string(view) + "]"));
+    M23_ASSIGN_OR_RETURN(Rigid3d pose,
+                         Rigid3dFromJson(poses[view], c.params.init_poses + "[" + std::to_string(view) + "]"));
     return std::optional<Rigid3d>(pose);
   }
   if (c.rig.is_virtual) {
@@ -195,7 +212,8 @@ StatusOr<std::optional<Rigid3d>> InitialPose(const Context& c, int view) {
 
 StatusOr<Json> RunPs(Context& c, const fs::path& out) {
   auto log = GetLogger("process");
-  if (!c.rig.intrinsics) return InvalidInput("ps: the rig profile gives no [intrinsics] (needed for near lights and the merge)");
+  if (!c.rig.intrinsics)
+    return InvalidInput("ps: the rig profile gives no [intrinsics] (needed for near lights and the merge)");
   const CameraIntrinsics& k = *c.rig.intrinsics;
   const fs::path calib = c.run_dir / "calibrate";
   Json metrics = Json::object();
@@ -226,7 +244,9 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
       for (const FrameRecord* f : view_frames) {
         if (fs::path(f->files.front().path).filename() == image) match = f;
       }
-      if (!match) return InvalidInput(view_calib.string() + "/lights.json: image '" + image + "' is not a frame of view " + view.name);
+      if (!match)
+        return InvalidInput(view_calib.string() + "/lights.json: image '" + image + "' is not a frame of view " +
+                            view.name);
       files.push_back(c.session.PathOf(match->files.front()));
       channels.push_back(match->light);
     }
@@ -296,7 +316,8 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
     if (!c.truth_dir.empty()) {
       const fs::path truth_view = c.truth_dir / "views" / ViewDirName(view.index);
       M23_ASSIGN_OR_RETURN(const ViewCamera truth_camera, ReadViewCamera(truth_view / "camera.json"));
-      if (truth_camera.cam_from_world_true) camera["cam_from_world_true"] = Rigid3dToJson(*truth_camera.cam_from_world_true);
+      if (truth_camera.cam_from_world_true)
+        camera["cam_from_world_true"] = Rigid3dToJson(*truth_camera.cam_from_world_true);
       M23_ASSIGN_OR_RETURN(const NormalMap truth, ReadNormalMap(truth_view / "normals.exr", truth_view / "mask.png"));
       const AngularErrorStats errors = CompareNormalMaps(result.normals, truth);
       view_metrics["normal_error_mean_deg"] = errors.mean_deg;
@@ -400,7 +421,7 @@ StatusOr<Json> RunReport(Context& c, const fs::path& out) {
   inputs.rig_name = c.rig.name;
   for (const ViewInfo& v : c.session.views()) inputs.views.push_back(v.name);
   M23_RETURN_IF_ERROR(WriteReport(inputs, out));
-  return Json{{"report", (out / "report.html").string()}};
+  return Json{{"report", (c.run_dir / "report" / "report.html").string()}};
 }
 
 struct StepDef {
@@ -446,8 +467,9 @@ std::vector<StepDef> Steps() {
        RunEnhance},
       {"report",
        [](Context& c) -> StatusOr<std::string> {
-         return HashOf("report", Json::object(), {c.hashes["calibrate"], c.hashes["ps"], c.hashes["align"],
-                                                  c.hashes["blend"], c.hashes["enhance"]});
+         return HashOf(
+             "report", Json::object(),
+             {c.hashes["calibrate"], c.hashes["ps"], c.hashes["align"], c.hashes["blend"], c.hashes["enhance"]});
        },
        RunReport},
   };
@@ -482,25 +504,35 @@ Status ProcessOptions::Check() const {
   if (session.empty()) return InvalidInput("process: give the session folder");
   for (const std::string& s : steps) {
     if (std::find(ProcessSteps().begin(), ProcessSteps().end(), s) == ProcessSteps().end()) {
-      return InvalidInput("process: --steps: unknown step '" + s + "' (expected calibrate, ps, align, blend, enhance, report)");
+      return InvalidInput("process: --steps: unknown step '" + s +
+                          "' (expected calibrate, ps, align, blend, enhance, report)");
     }
   }
   if (run.empty() || run.find('/') != std::string::npos || run == "." || run == ".." || run == "jobs") {
     return InvalidInput("process: run: '" + run + "' is not a valid folder name");
   }
   if (!mesh.empty() && !fs::is_regular_file(mesh)) return NotFound("process: --mesh: no such file " + mesh.string());
-  if (!config.empty() && !fs::is_regular_file(config)) return NotFound("process: --config: no such file " + config.string());
+  if (!config.empty() && !fs::is_regular_file(config))
+    return NotFound("process: --config: no such file " + config.string());
   return Status::Ok();
 }
 
 Json ProcessResult::ToJson() const {
   Json list = Json::array();
   for (const StepOutcome& s : steps) {
-    list.push_back({{"step", s.name}, {"state", s.state}, {"seconds", s.seconds}, {"message", s.message},
-                    {"hash", s.hash}, {"metrics", s.metrics}});
+    list.push_back({{"step", s.name},
+                    {"state", s.state},
+                    {"seconds", s.seconds},
+                    {"message", s.message},
+                    {"hash", s.hash},
+                    {"metrics", s.metrics}});
   }
-  return {{"status", status.ok() ? "ok" : "failed"}, {"message", status.message()}, {"run_dir", run_dir.string()},
-          {"steps", list}, {"seconds", seconds}, {"metrics", metrics}};
+  return {{"status", status.ok() ? "ok" : "failed"},
+          {"message", status.message()},
+          {"run_dir", run_dir.string()},
+          {"steps", list},
+          {"seconds", seconds},
+          {"metrics", metrics}};
 }
 
 std::string ProcessResult::Summary() const {
@@ -553,7 +585,8 @@ ProcessResult RunProcess(const ProcessOptions& options_in,
   std::error_code list_error;
   for (const auto& entry : fs::directory_iterator(c.run_dir, list_error)) {
     const std::string name = entry.path().filename().string();
-    const size_t at = std::max(name.rfind(".tmp-"), name.rfind(".old-") == std::string::npos ? 0 : name.rfind(".old-"));
+    size_t at = name.rfind(".tmp-");
+    if (at == std::string::npos) at = name.rfind(".old-");
     if (name.empty() || name[0] != '.' || at == std::string::npos || at == 0) continue;
     const pid_t pid = static_cast<pid_t>(std::atol(name.c_str() + at + 5));
     if (pid > 0 && pid != getpid() && kill(pid, 0) != 0) {
@@ -625,8 +658,8 @@ ProcessResult RunProcess(const ProcessOptions& options_in,
       result.steps.push_back(outcome);
       return fail(metrics.status());
     }
-    const Json stamp_json = {{"step", step.name},     {"hash", *hash},
-                             {"version", M23_VERSION}, {"finished", UtcTimestampNow()},
+    const Json stamp_json = {{"step", step.name},          {"hash", *hash},
+                             {"version", M23_VERSION},     {"finished", UtcTimestampNow()},
                              {"seconds", outcome.seconds}, {"metrics", *metrics}};
     Status committed = WriteJsonFile(tmp / "stamp.json", stamp_json);
     if (committed.ok()) committed = CommitStep(tmp, dir);

@@ -33,8 +33,8 @@ struct ProcessOptions {
   /// TOML with [ps], [align], [blend], [enhance] tables (the option structs' fields) and
   /// [process] run = "name". Its effective values are recorded in each stamp.
   std::filesystem::path config;
-  bool force = false;            ///< Redo the chosen steps even when their stamps match.
-  std::string run = "default";   ///< SESSION/processed/<run>/ (a folder name).
+  bool force = false;           ///< Redo the chosen steps even when their stamps match.
+  std::string run = "default";  ///< SESSION/processed/<run>/ (a folder name).
   /// Set from outside to stop between steps (the step in progress finishes or is abandoned whole).
   const std::atomic<bool>* stop = nullptr;
 
@@ -56,7 +56,7 @@ struct ProcessResult {
   std::vector<StepOutcome> steps;
   Status status;  ///< Ok when every chosen step is done or skipped.
   double seconds = 0;
-  Json metrics;   ///< Key numbers of the run (calibration, ps, alignment, enhancement errors).
+  Json metrics;  ///< Key numbers of the run (calibration, ps, alignment, enhancement errors).
   Json ToJson() const;
   std::string Summary() const;
 };

@@ -42,9 +42,9 @@ cv::Mat NormalsPicture(const cv::Mat& normals, const cv::Mat& mask) {
     for (int x = 0; x < normals.cols; ++x) {
       if (!mask.at<uint8_t>(y, x)) continue;
       const cv::Vec3f n = normals.at<cv::Vec3f>(y, x);
-      out.at<cv::Vec3b>(y, x) = cv::Vec3b(cv::saturate_cast<uint8_t>(127.5 * (n[2] + 1)),
-                                          cv::saturate_cast<uint8_t>(127.5 * (-n[1] + 1)),
-                                          cv::saturate_cast<uint8_t>(127.5 * (n[0] + 1)));
+      out.at<cv::Vec3b>(y, x) =
+          cv::Vec3b(cv::saturate_cast<uint8_t>(127.5 * (n[2] + 1)), cv::saturate_cast<uint8_t>(127.5 * (-n[1] + 1)),
+                    cv::saturate_cast<uint8_t>(127.5 * (n[0] + 1)));
     }
   }
   return out;
@@ -144,8 +144,8 @@ Status WriteReport(const ReportInputs& in, const fs::path& out) {
               if (enhanced.ok()) {
                 auto enhanced_caster = RayCaster::Create(*enhanced);
                 if (enhanced_caster.ok()) {
-                  M23_RETURN_IF_ERROR(
-                      WriteImage(img / "enhanced_shaded.png", Shaded((*enhanced_caster)->Render(*intrinsics, *pose))(crop)));
+                  M23_RETURN_IF_ERROR(WriteImage(img / "enhanced_shaded.png",
+                                                 Shaded((*enhanced_caster)->Render(*intrinsics, *pose))(crop)));
                 }
               }
             }

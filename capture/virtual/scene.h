@@ -66,6 +66,7 @@ struct VirtualSceneOptions {
   /// The object: a procedural scene name ("bumpy", "sphere", "cube") or a mesh file (PLY/OBJ),
   /// resolved by ResolveSceneName.
   std::string object = "bumpy";
+  int object_level = 6;            ///< Subdivision level of a procedural object (1..8; 6: 81,920 faces).
   double object_radius_m = 0.05;   ///< The object is scaled to this bounding-sphere radius, m.
   double object_distance_m = 0.6;  ///< Camera centre to object centre (on the optical axis), m.
   int views = 2;                   ///< Turntable positions, evenly spaced (>= 1).

@@ -1,0 +1,6 @@
+# merge23d process on a small virtual-rig session: end to end against the truth, skipping, a
+# changed parameter, kill -9 mid-step and resume.
+m23_add_test(NAME pipeline/process SRCS process_test.cc
+  LINK_LIBS m23::pipeline m23::capture LABELS virtual-rig TIMEOUT 900)
+target_compile_definitions(pipeline_process PRIVATE M23_MERGE23D="$<TARGET_FILE:merge23d>")
+add_dependencies(pipeline_process merge23d)

@@ -1,0 +1,171 @@
+// merge23d process on a small virtual-rig session (captured through the real drivers): the whole
+// chain against the scene's truth, every step skipped on a second run, only the affected steps
+// redone after a parameter change, a failing run that leaves good outputs alone, and kill -9 in
+// the middle of a step followed by a resume.
+#include "pipeline/process.h"
+
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <thread>
+
+#include "capture/capture_job.h"
+#include "core/file_util.h"
+#include "tests/testing/testing.h"
+
+namespace m23 {
+namespace {
+
+namespace fs = std::filesystem;
+
+const char* kRig = R"([rig]
+name = "small virtual rig"
+virtual = true
+[camera.settings]
+iso = "100"
+shutter = "1/30"
+image_format = "RAW"
+[lights]
+channels = [0, 3, 6, 9, 12, 15, 18, 21]
+[lights.controller]
+kind = "serial"
+banner_timeout_ms = 0
+reply_timeout_ms = 300
+[[lights.ring]]
+count = 12
+first_channel = 0
+radius_m = 0.25
+z_m = 0.1
+[[lights.ring]]
+count = 12
+first_channel = 12
+radius_m = 0.45
+z_m = 0.3
+phase_deg = 15
+[capture]
+views = 2
+[spheres]
+mirror_radius_m = 0.0125
+matte_radius_m = 0.0125
+min_radius_px = 10
+max_radius_px = 40
+[virtual]
+object = "bumpy"
+object_level = 4
+width_px = 480
+height_px = 360
+focal_px = 1125
+samples_per_pixel = 2
+)";
+
+class ProcessTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(testing::MakeTempDir("process"));
+    ASSERT_TRUE(WriteFileAtomic(*dir_ / "rig.toml", kRig).ok());
+    CaptureJobOptions job;
+    job.rig_file = *dir_ / "rig.toml";
+    job.session_dir = *dir_ / "session";
+    job.render_executable = M23_MERGE23D;
+    job.install_signals = false;
+    const CaptureSessionResult capture = RunCaptureJob(job);
+    ASSERT_TRUE(capture.usable()) << capture.message;
+  }
+  static fs::path Session() { return *dir_ / "session"; }
+  static const StepOutcome& Step(const ProcessResult& r, const std::string& name) {
+    for (const StepOutcome& s : r.steps) {
+      if (s.name == name) return s;
+    }
+    static StepOutcome none;
+    return none;
+  }
+  static fs::path* dir_;
+};
+fs::path* ProcessTest::dir_ = nullptr;
+
+TEST_F(ProcessTest, WholeChainAgainstTheTruthThenSkipsThenRedoesOnlyWhatChanged) {
+  ProcessOptions options;
+  options.session = Session();
+  const ProcessResult first = RunProcess(options);
+  ASSERT_TRUE(first.status.ok()) << first.status.message() << "\n" << first.Summary();
+  for (const StepOutcome& s : first.steps) EXPECT_EQ(s.state, "done") << s.name;
+  const Json& m = first.metrics;
+  std::printf("measured: %s\n", m.dump().c_str());
+  // Calibration on 16-pixel balls: directions within a degree, intensities within 3%.
+  EXPECT_LT(m["calibrate"]["v00"]["direction_error_mean_deg"].get<double>(), 1.0);
+  EXPECT_LT(m["calibrate"]["v00"]["intensity_error_mean"].get<double>(), 0.03);
+  // Photometric normals against the rendered truth (8 near LEDs, shadows, specular lobe).
+  EXPECT_LT(m["ps"]["v00"]["normal_error_mean_deg"].get<double>(), 5.0);
+  EXPECT_LT(m["ps"]["v01"]["normal_error_mean_deg"].get<double>(), 5.0);
+  // The enhanced mesh's normals are closer to the truth than the coarse mesh's. (Its positions are
+  // not, on this small rig: alignment drifts ~1 degree and ~7% of the size in depth from the exact
+  // turntable pose, and the enhanced surface follows the misplaced maps; measured rms ratio 1.3.
+  // At the default 1024 x 768 it is 0.50: see the closing note of issue 5.)
+  EXPECT_LT(m["enhance"]["normal_ratio"].get<double>(), 0.85);
+  EXPECT_TRUE(fs::exists(first.run_dir / "report" / "report.html"));
+  EXPECT_TRUE(fs::exists(first.run_dir / "enhance" / "enhanced.ply"));
+
+  const ProcessResult again = RunProcess(options);
+  ASSERT_TRUE(again.status.ok()) << again.status.message();
+  for (const StepOutcome& s : again.steps) EXPECT_EQ(s.state, "skipped") << s.name;
+
+  // One enhancement parameter changes: only enhance and report are redone.
+  const fs::path config = *dir_ / "enhance.toml";
+  ASSERT_TRUE(WriteFileAtomic(config, "[enhance]\nposition_weight = 0.05\n").ok());
+  options.config = config;
+  const ProcessResult changed = RunProcess(options);
+  ASSERT_TRUE(changed.status.ok()) << changed.status.message();
+  for (const char* s : {"calibrate", "ps", "align", "blend"}) EXPECT_EQ(Step(changed, s).state, "skipped") << s;
+  EXPECT_EQ(Step(changed, "enhance").state, "done");
+  EXPECT_EQ(Step(changed, "report").state, "done");
+
+  // A run that fails at align leaves the good align outputs as they were.
+  const std::string align_stamp = *ReadTextFile(first.run_dir / "align" / "stamp.json");
+  ASSERT_TRUE(WriteFileAtomic(config, "[align]\nmax_evaluations = 10\n").ok());  // below the minimum of 50
+  const ProcessResult bad = RunProcess(options);
+  EXPECT_FALSE(bad.status.ok());
+  EXPECT_NE(bad.status.message().find("max_evaluations"), std::string::npos) << bad.status.message();
+  EXPECT_EQ(*ReadTextFile(first.run_dir / "align" / "stamp.json"), align_stamp);
+}
+
+TEST_F(ProcessTest, KillNineMidStepThenResume) {
+  const fs::path run = Session() / "processed" / "killed";
+  const pid_t pid = fork();
+  if (pid == 0) {
+    const std::string session = Session().string();
+    execl(M23_MERGE23D, M23_MERGE23D, "--log-level", "off", "process", session.c_str(), "--run", "killed",
+          static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  // Once ps is done, kill it in the middle of align.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(300);
+  while (!fs::exists(run / "ps" / "stamp.json") && std::chrono::steady_clock::now() < deadline) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  int status = 0;
+  ASSERT_TRUE(fs::exists(run / "ps" / "stamp.json")) << "ps did not finish in time";
+  ASSERT_EQ(waitpid(pid, &status, WNOHANG), 0) << "the run ended before it could be killed";
+  kill(pid, SIGKILL);
+  waitpid(pid, &status, 0);
+  EXPECT_FALSE(fs::exists(run / "enhance" / "stamp.json"));
+
+  ProcessOptions options;
+  options.session = Session();
+  options.run = "killed";
+  const ProcessResult resumed = RunProcess(options);
+  ASSERT_TRUE(resumed.status.ok()) << resumed.status.message();
+  EXPECT_EQ(Step(resumed, "calibrate").state, "skipped");
+  EXPECT_EQ(Step(resumed, "ps").state, "skipped");
+  EXPECT_EQ(Step(resumed, "align").state, "done");
+  EXPECT_EQ(Step(resumed, "enhance").state, "done");
+  for (const auto& entry : fs::directory_iterator(run)) {
+    EXPECT_EQ(entry.path().filename().string().find(".tmp-"), std::string::npos) << entry.path();
+  }
+}
+
+}  // namespace
+}  // namespace m23
