@@ -20,6 +20,7 @@
 #include "core/file_util.h"
 #include "drivers/camera/image_decode.h"
 #include "tests/testing/testing.h"
+#include "tests/testing/virtual_rig.h"
 
 namespace m23 {
 namespace {
@@ -28,44 +29,8 @@ namespace fs = std::filesystem;
 
 // A small virtual rig: 2 views x 4 LEDs at 320 x 240, so a session takes seconds.
 std::string SmallRig(int views) {
-  return R"([rig]
-name = "small virtual rig"
-virtual = true
-[camera]
-capture_timeout_ms = 60000
-[camera.settings]
-iso = "100"
-shutter = "1/30"
-image_format = "RAW"
-[lights]
-mode = "led"
-channels = [0, 3, 12, 18]
-[lights.controller]
-kind = "serial"
-banner_timeout_ms = 0
-reply_timeout_ms = 300
-[[lights.ring]]
-count = 12
-first_channel = 0
-radius_m = 0.25
-z_m = 0.1
-[[lights.ring]]
-count = 12
-first_channel = 12
-radius_m = 0.45
-z_m = 0.3
-phase_deg = 15
-[capture]
-views = )" +
-         std::to_string(views) +
-         R"(
-[virtual]
-object = "sphere"
-width_px = 320
-height_px = 240
-focal_px = 750
-samples_per_pixel = 1
-)";
+  return testing::SmallVirtualRig("[0, 3, 12, 18]", views,
+                                  "object = \"sphere\"\nwidth_px = 320\nheight_px = 240\nfocal_px = 750\nsamples_per_pixel = 1\n");
 }
 
 fs::path WriteRig(const fs::path& dir, int views) {

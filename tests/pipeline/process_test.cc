@@ -15,51 +15,17 @@
 #include "capture/capture_job.h"
 #include "core/file_util.h"
 #include "tests/testing/testing.h"
+#include "tests/testing/virtual_rig.h"
 
 namespace m23 {
 namespace {
 
 namespace fs = std::filesystem;
 
-const char* kRig = R"([rig]
-name = "small virtual rig"
-virtual = true
-[camera.settings]
-iso = "100"
-shutter = "1/30"
-image_format = "RAW"
-[lights]
-channels = [0, 3, 6, 9, 12, 15, 18, 21]
-[lights.controller]
-kind = "serial"
-banner_timeout_ms = 0
-reply_timeout_ms = 300
-[[lights.ring]]
-count = 12
-first_channel = 0
-radius_m = 0.25
-z_m = 0.1
-[[lights.ring]]
-count = 12
-first_channel = 12
-radius_m = 0.45
-z_m = 0.3
-phase_deg = 15
-[capture]
-views = 2
-[spheres]
-mirror_radius_m = 0.0125
-matte_radius_m = 0.0125
-min_radius_px = 10
-max_radius_px = 40
-[virtual]
-object = "bumpy"
-object_level = 4
-width_px = 480
-height_px = 360
-focal_px = 1125
-samples_per_pixel = 2
-)";
+const std::string kRig = testing::SmallVirtualRig(
+    "[0, 3, 6, 9, 12, 15, 18, 21]", 2,
+    "object = \"bumpy\"\nobject_level = 4\nwidth_px = 480\nheight_px = 360\nfocal_px = 1125\nsamples_per_pixel = 2\n",
+    "[spheres]\nmirror_radius_m = 0.0125\nmatte_radius_m = 0.0125\nmin_radius_px = 10\nmax_radius_px = 40\n");
 
 class ProcessTest : public ::testing::Test {
  protected:
