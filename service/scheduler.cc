@@ -1,0 +1,180 @@
+#include "service/scheduler.h"
+
+#include <signal.h>
+
+#include "capture/session/session.h"  // UtcTimestampNow
+#include "core/file_util.h"
+#include "core/logging.h"
+#include "service/paths.h"
+#include "service/processor.h"
+
+namespace m23 {
+namespace fs = std::filesystem;
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+// The run folder the processor reported, canonical, if it lies inside the session folder.
+StatusOr<std::string> ReportedRunDir(const Json& result, const std::string& session_dir) {
+  if (!result.is_object() || !result.contains("run_dir") || !result["run_dir"].is_string()) {
+    return InvalidInput("the processor reported no run_dir");
+  }
+  const std::string reported = result["run_dir"].get<std::string>();
+  std::error_code ec;
+  const fs::path run_dir = fs::canonical(reported, ec);
+  if (ec || !IsWithin(run_dir, session_dir)) {
+    return InvalidInput("the processor's run_dir " + reported + " is not a folder inside the session");
+  }
+  return run_dir.string();
+}
+
+}  // namespace
+
+fs::path JobFilesDir(const fs::path& jobs_dir, int64_t id) {
+  return jobs_dir / std::to_string(id);
+}
+
+Scheduler::Scheduler(JobStore* store, SchedulerOptions options) : store_(store), options_(std::move(options)) {
+  for (int i = 0; i < options_.workers; ++i) workers_.emplace_back([this] { WorkerLoop(); });
+}
+
+Scheduler::~Scheduler() {
+  Stop();
+}
+
+void Scheduler::Notify() {
+  wake_.notify_all();
+}
+
+void Scheduler::Cancel(int64_t id) {
+  std::lock_guard lock(mutex_);
+  cancel_ids_.insert(id);
+}
+
+void Scheduler::Stop() {
+  {
+    std::lock_guard lock(mutex_);
+    stopping_ = true;
+    stop_requested_ = true;
+  }
+  wake_.notify_all();
+  for (std::thread& worker : workers_) {
+    if (worker.joinable()) worker.join();
+  }
+  workers_.clear();
+}
+
+void Scheduler::WorkerLoop() {
+  std::unique_lock lock(mutex_);
+  while (!stopping_) {
+    StatusOr<std::optional<Job>> claimed = store_->ClaimNext(busy_sessions_);
+    if (!claimed.ok()) {
+      GetLogger("service")->error("cannot take a job from the queue: {}", claimed.status().ToString());
+      wake_.wait_for(lock, std::chrono::seconds(1));
+      continue;
+    }
+    if (!claimed->has_value()) {
+      // Woken by Notify() or a finished job; the timeout is only a safety net.
+      wake_.wait_for(lock, std::chrono::seconds(1));
+      continue;
+    }
+    const Job job = std::move(**claimed);
+    busy_sessions_.insert(job.session_dir);
+    lock.unlock();
+    RunJob(job);
+    lock.lock();
+    busy_sessions_.erase(job.session_dir);
+    cancel_ids_.erase(job.id);
+    wake_.notify_all();  // a job of the same session may wait
+  }
+}
+
+void Scheduler::RunJob(const Job& job) {
+  auto log = GetLogger("service");
+  const fs::path dir = JobFilesDir(options_.jobs_dir, job.id);
+  ProcessorCommand command{options_.processor, job.session_dir, job.steps, {}, dir / "log.txt"};
+  auto fail = [&](const Status& status) {
+    log->error("job {} ({}): {}", job.id, job.session, status.ToString());
+    const Status recorded = store_->Finish(job.id, JobState::kFailed, status.message(), std::nullopt, Json());
+    if (!recorded.ok()) log->error("job {}: {}", job.id, recorded.ToString());
+  };
+  if (const Status made = EnsureDirectory(dir); !made.ok()) return fail(made);
+  if (!job.params.empty()) {
+    StatusOr<std::string> toml = ParamsToToml(job.params);
+    if (!toml.ok()) return fail(toml.status());
+    command.config_file = dir / "config.toml";
+    if (const Status written = WriteFileAtomic(command.config_file, *toml); !written.ok()) return fail(written);
+  }
+  {  // a header line in the log for each attempt
+    std::string header = "[merge23d serve] " + UtcTimestampNow() + " job " + std::to_string(job.id) + " attempt " +
+                         std::to_string(job.attempts) + ":";
+    for (const std::string& arg : command.Argv()) header += " " + arg;
+    FILE* file = std::fopen(command.log_file.c_str(), "a");
+    if (file) {
+      std::fprintf(file, "%s\n", header.c_str());
+      std::fclose(file);
+    }
+  }
+
+  StatusOr<std::unique_ptr<ProcessorRun>> started = ProcessorRun::Start(command);
+  if (!started.ok()) return fail(started.status());
+  ProcessorRun& run = **started;
+  log->info("job {} ({}): attempt {} started, pid {}", job.id, job.session, job.attempts, run.pid());
+  const Clock::time_point start_time = Clock::now();
+
+  std::optional<Clock::time_point> terminated_at;
+  bool killed = false, cancelled = false, interrupted = false;
+  const auto on_log_line = [&](const std::string& line) {
+    if (const std::optional<JobProgress> progress = ParseProgressLine(line)) {
+      if (const Status set = store_->SetProgress(job.id, *progress); !set.ok()) log->warn("{}", set.ToString());
+    }
+  };
+  while (!run.Poll(std::chrono::milliseconds(options_.poll_interval_ms), on_log_line)) {
+    if (!terminated_at) {
+      {
+        std::lock_guard lock(mutex_);
+        cancelled = cancel_ids_.contains(job.id);
+      }
+      interrupted = !cancelled && stop_requested_;
+      if (cancelled || interrupted) {
+        log->info("job {}: stopping the processor ({})", job.id, cancelled ? "cancelled" : "the service stops");
+        run.SignalGroup(SIGTERM);
+        terminated_at = Clock::now();
+      }
+    } else if (!killed && Clock::now() - *terminated_at > std::chrono::milliseconds(options_.cancel_grace_ms)) {
+      log->warn("job {}: the processor ignored SIGTERM for {} ms; SIGKILL", job.id, options_.cancel_grace_ms);
+      run.SignalGroup(SIGKILL);
+      killed = true;
+    }
+  }
+  const ProcessorOutcome& outcome = run.outcome();
+  const double seconds = std::chrono::duration<double>(Clock::now() - start_time).count();
+
+  StatusOr<std::string> run_dir = ReportedRunDir(outcome.result, job.session_dir);
+  if (run_dir.ok()) {
+    if (const Status set = store_->SetRunDir(job.id, *run_dir); !set.ok()) log->warn("{}", set.ToString());
+  }
+  JobState state = JobState::kFailed;
+  std::string message;
+  if (cancelled) {
+    state = JobState::kCancelled;
+    message = "cancelled while running (" + outcome.Describe() + ")";
+  } else if (interrupted) {
+    state = JobState::kQueued;
+    message = "queued again: the service stopped while it ran";
+  } else if (!outcome.succeeded()) {
+    message = outcome.Describe();
+  } else if (!run_dir.ok()) {
+    message = run_dir.status().message();
+  } else {
+    state = JobState::kSucceeded;
+  }
+  log->info("job {} ({}): {} after {:.2f} s{}{}", job.id, job.session, JobStateName(state), seconds,
+            message.empty() ? "" : ": ", message);
+  if (const Status recorded = store_->Finish(job.id, state, message, outcome.exit_code, outcome.result);
+      !recorded.ok()) {
+    log->error("job {}: {}", job.id, recorded.ToString());
+  }
+}
+
+}  // namespace m23
