@@ -1,0 +1,472 @@
+// `merge23d serve` against a real server on a loopback port the OS chooses, with a fake
+// processor (fake_processor.cc) that obeys the processor contract: submit and poll, artifacts,
+// cancel (running, running and deaf to SIGTERM, queued), restarts (graceful and kill -9), one job
+// per session, the bounded pool, and the bad requests with their statuses.
+#include <gtest/gtest.h>
+#include <httplib.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <thread>
+
+#include "core/file_util.h"
+#include "core/json.h"
+#include "core/logging.h"
+#include "service/service.h"
+#include "tests/testing/testing.h"
+
+namespace m23 {
+namespace {
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+class ServerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    base_ = fs::canonical(testing::MakeTempDir("service-server"));
+    root_ = base_ / "sessions";
+    for (const char* name : {"lab/s1", "lab/s2", "lab/s3", "lab/s4"}) MakeSession(root_ / name);
+    fs::create_directories(root_ / "lab" / "empty");
+    fs::create_directories(base_ / "outside");
+    std::ofstream(base_ / "outside" / "session.json") << "{}";
+    fs::create_directory_symlink(base_ / "outside", root_ / "escape");
+  }
+  void TearDown() override { service_.reset(); }
+
+  static void MakeSession(const fs::path& dir) {
+    fs::create_directories(dir / "frames");
+    std::ofstream(dir / "session.json") << R"({"schema_version": 1})";
+  }
+
+  ServiceOptions Options() const {
+    ServiceOptions options;
+    options.root = root_;
+    options.listen = "127.0.0.1:0";
+    options.processor = M23_FAKE_PROCESSOR;
+    options.cancel_grace_ms = 2000;
+    options.poll_interval_ms = 10;
+    return options;
+  }
+
+  void StartService(ServiceOptions options) {
+    StatusOr<std::unique_ptr<ProcessingService>> started = ProcessingService::Start(std::move(options));
+    ASSERT_TRUE(started.ok()) << started.status().ToString();
+    service_ = std::move(*started);
+    Connect(service_->port());
+  }
+  void Connect(int port) {
+    client_ = std::make_unique<httplib::Client>("127.0.0.1", port);
+    client_->set_read_timeout(10, 0);
+    if (!token_.empty()) client_->set_bearer_token_auth(token_.c_str());
+  }
+
+  // POST /jobs; the status and the parsed answer.
+  std::pair<int, Json> Submit(const Json& body) { return Submit(body.dump()); }
+  std::pair<int, Json> Submit(const std::string& body) {
+    httplib::Result res = client_->Post("/jobs", body, "application/json");
+    EXPECT_TRUE(res) << "POST /jobs: " << httplib::to_string(res.error());
+    if (!res) return {0, Json()};
+    return {res->status, Json::parse(res->body, nullptr, false)};
+  }
+  int64_t SubmitOk(const Json& body) {
+    const auto [status, json] = Submit(body);
+    EXPECT_EQ(status, 201) << json.dump();
+    EXPECT_EQ(json.value("state", ""), "queued") << json.dump();
+    return json.value("id", int64_t{-1});
+  }
+  std::pair<int, Json> GetJson(const std::string& path) {
+    httplib::Result res = client_->Get(path.c_str());
+    EXPECT_TRUE(res) << "GET " << path;
+    if (!res) return {0, Json()};
+    return {res->status, Json::parse(res->body, nullptr, false)};
+  }
+  Json GetJob(int64_t id) {
+    const auto [status, json] = GetJson("/jobs/" + std::to_string(id));
+    EXPECT_EQ(status, 200) << json.dump();
+    return json;
+  }
+  // Polls GET /jobs/{id} until `done` holds (or fails the test after `timeout_s`).
+  template <typename Pred>
+  Json WaitFor(int64_t id, Pred done, double timeout_s = 10) {
+    const Clock::time_point start = Clock::now();
+    Json job;
+    while (SecondsSince(start) < timeout_s) {
+      job = GetJob(id);
+      if (done(job)) return job;
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    ADD_FAILURE() << "timed out waiting on job " << id << ": " << job.dump(2);
+    return job;
+  }
+  Json WaitForState(int64_t id, const std::string& state, double timeout_s = 10) {
+    return WaitFor(
+        id, [&](const Json& j) { return j["state"] == state; }, timeout_s);
+  }
+  // The fake processor's pid, from the log tail.
+  static pid_t ProcessorPid(const Json& job) {
+    pid_t pid = 0;
+    for (const Json& line : job["log_tail"]) {
+      std::sscanf(line.get<std::string>().c_str(), "fake processor pid %d", &pid);
+    }
+    return pid;
+  }
+  // No such process, or a zombie (an orphan waits for its new parent, init, to reap it).
+  static bool ProcessGone(pid_t pid) {
+    if (::kill(pid, 0) != 0 && errno == ESRCH) return true;
+    std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
+    std::string text((std::istreambuf_iterator<char>(stat)), std::istreambuf_iterator<char>());
+    const size_t paren = text.rfind(')');
+    return paren != std::string::npos && paren + 2 < text.size() && text[paren + 2] == 'Z';
+  }
+  // "begin"/"end" lines of a session's runs.txt: (pid, begin ms, end ms; end 0 if none).
+  std::vector<std::array<int64_t, 3>> Runs(const std::string& session) const {
+    std::ifstream in(root_ / session / "processed" / "default" / "runs.txt");
+    std::map<int64_t, std::array<int64_t, 3>> runs;
+    std::string kind;
+    int64_t pid, ms;
+    while (in >> kind >> pid >> ms) {
+      auto& run = runs.try_emplace(pid, std::array<int64_t, 3>{pid, 0, 0}).first->second;
+      run[kind == "begin" ? 1 : 2] = ms;
+    }
+    std::vector<std::array<int64_t, 3>> list;
+    for (const auto& [p, run] : runs) list.push_back(run);
+    return list;
+  }
+  static Json Params(int step_ms, Json extra = Json::object()) {
+    extra["step_ms"] = step_ms;
+    return {{"fake", extra}};
+  }
+
+  fs::path base_, root_;
+  std::string token_;
+  std::unique_ptr<ProcessingService> service_;
+  std::unique_ptr<httplib::Client> client_;
+};
+
+TEST_F(ServerTest, SubmitPollAndDownloadArtifacts) {
+  StartService(Options());
+  const Clock::time_point start = Clock::now();
+  const int64_t id = SubmitOk({{"session", "lab/s1"}, {"steps", {"calibrate", "ps"}}, {"params", Params(50)}});
+  const Json job = WaitForState(id, "succeeded");
+  std::printf("submit -> succeeded: %.3f s (2 steps of 50 ms)\n", SecondsSince(start));
+  EXPECT_EQ(job["session"], "lab/s1");
+  EXPECT_EQ(job["attempts"], 1);
+  EXPECT_EQ(job["exit_code"], 0);
+  EXPECT_EQ(job["metrics"]["steps_run"], 2);
+  EXPECT_EQ(job["metrics"]["steps_skipped"], 0);
+  EXPECT_EQ(job["progress"]["step"], "ps");
+  EXPECT_EQ(job["progress"]["index"], 2);
+  EXPECT_EQ(job["progress"]["count"], 2);
+  EXPECT_DOUBLE_EQ(job["progress"]["fraction"].get<double>(), 1.0);
+  const fs::path run_dir = root_ / "lab" / "s1" / "processed" / "default";
+  EXPECT_EQ(job["run_dir"], run_dir.string());
+  const std::string log = job["log_tail"].dump();
+  EXPECT_NE(log.find("progress: step ps 2/2"), std::string::npos) << log;
+  EXPECT_NE(log.find("--steps calibrate,ps --config"), std::string::npos) << log;
+
+  const auto [status, listing] = GetJson("/jobs/" + std::to_string(id) + "/artifacts");
+  ASSERT_EQ(status, 200);
+  std::map<std::string, uint64_t> files;
+  for (const Json& f : listing["artifacts"]) files[f["path"]] = f["size_bytes"];
+  EXPECT_TRUE(files.contains("calibrate.txt") && files.contains("ps.txt") && files.contains("metrics.json") &&
+              files.contains("steps/ps.done"))
+      << listing.dump();
+  httplib::Result res = client_->Get(("/jobs/" + std::to_string(id) + "/artifacts/ps.txt").c_str());
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+  StatusOr<std::string> expected = ReadTextFile(run_dir / "ps.txt");
+  ASSERT_TRUE(expected.ok());
+  EXPECT_EQ(res->body, *expected);
+  EXPECT_EQ(res->body, "output of ps for s1\n");
+  EXPECT_EQ(res->body.size(), files["ps.txt"]);
+  res = client_->Get(("/jobs/" + std::to_string(id) + "/artifacts/steps/ps.done").c_str());
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->body, "done\n");
+
+  // The list, the sessions and the status page.
+  const auto [list_status, list] = GetJson("/jobs");
+  EXPECT_EQ(list_status, 200);
+  ASSERT_EQ(list["jobs"].size(), 1u);
+  EXPECT_EQ(list["jobs"][0]["id"], id);
+  const auto [sessions_status, sessions] = GetJson("/sessions");
+  EXPECT_EQ(sessions_status, 200);
+  EXPECT_EQ(sessions["sessions"], Json({"lab/s1", "lab/s2", "lab/s3", "lab/s4"})) << sessions.dump();
+  res = client_->Get("/");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+  EXPECT_NE(res->body.find("<td>lab/s1</td><td>succeeded</td>"), std::string::npos) << res->body;
+  EXPECT_NE(res->body.find("http-equiv=\"refresh\""), std::string::npos);
+}
+
+TEST_F(ServerTest, FailingProcessorFailsTheJob) {
+  StartService(Options());
+  const int64_t id = SubmitOk({{"session", "lab/s1"}, {"params", Params(20, {{"fail_step", "ps"}})}});
+  const Json job = WaitForState(id, "failed");
+  EXPECT_EQ(job["exit_code"], 1);
+  EXPECT_NE(job["message"].get<std::string>().find("exited with status 1"), std::string::npos) << job.dump();
+  EXPECT_NE(job["message"].get<std::string>().find("step ps failed"), std::string::npos) << job.dump();
+  EXPECT_NE(job["log_tail"].dump().find("failed (as the config asked)"), std::string::npos);
+  // Finished jobs cannot be cancelled.
+  httplib::Result res = client_->Delete(("/jobs/" + std::to_string(id)).c_str());
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 409);
+}
+
+TEST_F(ServerTest, CancelRunningJob) {
+  StartService(Options());
+  const int64_t id = SubmitOk({{"session", "lab/s1"}, {"steps", {"long"}}, {"params", Params(20000)}});
+  const Json running = WaitFor(id, [](const Json& j) { return j["state"] == "running" && ProcessorPid(j) > 0; });
+  const pid_t pid = ProcessorPid(running);
+  ASSERT_GT(pid, 0);
+  EXPECT_FALSE(ProcessGone(pid));
+  const Clock::time_point start = Clock::now();
+  httplib::Result res = client_->Delete(("/jobs/" + std::to_string(id)).c_str());
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 202) << res->body;
+  const Json job = WaitForState(id, "cancelled");
+  std::printf("cancel of a running job: %.3f s to cancelled\n", SecondsSince(start));
+  EXPECT_LT(SecondsSince(start), 1.5);  // SIGTERM did it, not the 2 s grace's SIGKILL
+  EXPECT_TRUE(ProcessGone(pid));
+  EXPECT_NE(job["message"].get<std::string>().find("signal 15"), std::string::npos) << job.dump();
+  EXPECT_EQ(job["cancel_requested"], false);
+}
+
+TEST_F(ServerTest, CancelEscalatesToSigkill) {
+  ServiceOptions options = Options();
+  options.cancel_grace_ms = 300;
+  StartService(options);
+  const int64_t id =
+      SubmitOk({{"session", "lab/s1"}, {"steps", {"long"}}, {"params", Params(20000, {{"ignore_sigterm", true}})}});
+  const pid_t pid = ProcessorPid(WaitFor(id, [](const Json& j) { return ProcessorPid(j) > 0; }));
+  const Clock::time_point start = Clock::now();
+  ASSERT_TRUE(client_->Delete(("/jobs/" + std::to_string(id)).c_str()));
+  const Json job = WaitForState(id, "cancelled");
+  const double seconds = SecondsSince(start);
+  std::printf("cancel of a job that ignores SIGTERM: %.3f s (grace 0.3 s)\n", seconds);
+  EXPECT_GE(seconds, 0.3);
+  EXPECT_LT(seconds, 2.0);
+  EXPECT_TRUE(ProcessGone(pid));
+  EXPECT_NE(job["message"].get<std::string>().find("signal 9"), std::string::npos) << job.dump();
+}
+
+TEST_F(ServerTest, CancelQueuedJobNeverRuns) {
+  StartService(Options());  // one worker
+  const int64_t first = SubmitOk({{"session", "lab/s1"}, {"steps", {"long"}}, {"params", Params(20000)}});
+  const int64_t second = SubmitOk({{"session", "lab/s2"}, {"params", Params(20)}});
+  WaitForState(first, "running");
+  httplib::Result res = client_->Delete(("/jobs/" + std::to_string(second)).c_str());
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+  EXPECT_EQ(Json::parse(res->body)["state"], "cancelled");
+  ASSERT_TRUE(client_->Delete(("/jobs/" + std::to_string(first)).c_str()));
+  WaitForState(first, "cancelled");
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));  // a worker is free now
+  const Json job = GetJob(second);
+  EXPECT_EQ(job["state"], "cancelled");
+  EXPECT_EQ(job["attempts"], 0);
+  EXPECT_TRUE(Runs("lab/s2").empty());
+}
+
+TEST_F(ServerTest, GracefulRestartRerunsTheRunningJob) {
+  StartService(Options());
+  const Json steps = {"a", "b", "c"};
+  const int64_t first = SubmitOk({{"session", "lab/s1"}, {"steps", steps}, {"params", Params(150)}});
+  const int64_t second = SubmitOk({{"session", "lab/s2"}, {"steps", steps}, {"params", Params(50)}});
+  // Stop during step b of the first job, the second still queued.
+  WaitFor(first, [](const Json& j) { return j["progress"]["index"] == 2; });
+  EXPECT_EQ(GetJob(second)["state"], "queued");
+  const Clock::time_point start = Clock::now();
+  service_->Stop();
+  service_.reset();
+  std::printf("graceful stop with a job running: %.3f s\n", SecondsSince(start));
+
+  StartService(Options());
+  const Json a = WaitForState(first, "succeeded");
+  const Json b = WaitForState(second, "succeeded");
+  std::printf("restart -> both succeeded: %.3f s\n", SecondsSince(start));
+  EXPECT_EQ(a["attempts"], 2);
+  EXPECT_EQ(a["metrics"]["steps_skipped"], 1);  // step a was done before the stop
+  EXPECT_EQ(a["metrics"]["steps_run"], 2);
+  EXPECT_NE(a["log_tail"].dump().find("step a already done, skipped"), std::string::npos);
+  EXPECT_EQ(b["attempts"], 1);
+  EXPECT_EQ(Runs("lab/s1").size(), 2u);
+  EXPECT_EQ(Runs("lab/s2").size(), 1u);
+}
+
+TEST_F(ServerTest, KilledServiceLosesNoJob) {
+  // The first service runs in a child process that is killed with SIGKILL mid-job.
+  int port_pipe[2];
+  ASSERT_EQ(::pipe(port_pipe), 0);
+  const pid_t server = ::fork();
+  ASSERT_GE(server, 0);
+  if (server == 0) {
+    ::close(port_pipe[0]);
+    StatusOr<std::unique_ptr<ProcessingService>> started = ProcessingService::Start(Options());
+    const int port = started.ok() ? (*started)->port() : -1;
+    (void)!::write(port_pipe[1], &port, sizeof port);
+    while (true) ::pause();
+  }
+  ::close(port_pipe[1]);
+  int port = -1;
+  ASSERT_EQ(::read(port_pipe[0], &port, sizeof port), static_cast<ssize_t>(sizeof port));
+  ::close(port_pipe[0]);
+  ASSERT_GT(port, 0);
+  Connect(port);
+  const Json steps = {"a", "b", "c"};
+  const int64_t first = SubmitOk({{"session", "lab/s1"}, {"steps", steps}, {"params", Params(150)}});
+  const int64_t second = SubmitOk({{"session", "lab/s2"}, {"steps", steps}, {"params", Params(50)}});
+  const Json running = WaitFor(first, [](const Json& j) { return j["progress"]["index"] == 2; });
+  const pid_t processor = ProcessorPid(running);
+  ASSERT_GT(processor, 0);
+  const Clock::time_point start = Clock::now();
+  ASSERT_EQ(::kill(server, SIGKILL), 0);
+  int status = 0;
+  ASSERT_EQ(::waitpid(server, &status, 0), server);
+  // The orphaned processor gets SIGTERM (PR_SET_PDEATHSIG) and is gone before a new service runs.
+  while (!ProcessGone(processor) && SecondsSince(start) < 2) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  EXPECT_TRUE(ProcessGone(processor));
+  std::printf("kill -9 of the service: its processor gone after %.3f s\n", SecondsSince(start));
+
+  StartService(Options());
+  const Json a = WaitForState(first, "succeeded");
+  const Json b = WaitForState(second, "succeeded");
+  std::printf("restart after kill -9 -> both succeeded: %.3f s\n", SecondsSince(start));
+  EXPECT_EQ(a["attempts"], 2);
+  EXPECT_EQ(a["metrics"]["steps_skipped"], 1);
+  EXPECT_EQ(b["attempts"], 1);
+  EXPECT_EQ(Runs("lab/s1").size(), 2u);
+}
+
+TEST_F(ServerTest, OneJobPerSessionAndABoundedPool) {
+  ServiceOptions options = Options();
+  options.workers = 2;
+  StartService(options);
+  const Json steps = {"a", "b"};
+  std::vector<int64_t> ids;
+  const Clock::time_point start = Clock::now();
+  // Two jobs of s1, then one each of s2, s3, s4: five jobs, two workers.
+  for (const char* session : {"lab/s1", "lab/s1", "lab/s2", "lab/s3", "lab/s4"}) {
+    ids.push_back(SubmitOk({{"session", session}, {"steps", steps}, {"params", Params(100)}}));
+  }
+  for (const int64_t id : ids) WaitForState(id, "succeeded");
+  std::printf("5 jobs of 2 x 100 ms on 2 workers: %.3f s\n", SecondsSince(start));
+  // The two s1 jobs never overlapped (the second found steps done: it resumed, as a re-run does).
+  const auto s1 = Runs("lab/s1");
+  ASSERT_EQ(s1.size(), 2u);
+  const auto& [p1, begin1, end1] = s1[0];
+  const auto& [p2, begin2, end2] = s1[1];
+  EXPECT_TRUE(end1 <= begin2 || end2 <= begin1) << begin1 << "-" << end1 << " vs " << begin2 << "-" << end2;
+  // At most two processors at any moment, and two at some moment.
+  std::vector<std::pair<int64_t, int>> events;
+  for (const char* session : {"lab/s1", "lab/s2", "lab/s3", "lab/s4"}) {
+    for (const auto& [pid, begin, end] : Runs(session)) {
+      events.push_back({begin, +1});
+      events.push_back({end, -1});
+    }
+  }
+  std::sort(events.begin(), events.end());  // an end before a begin at the same ms
+  int running = 0, most = 0;
+  for (const auto& [ms, change] : events) most = std::max(most, running += change);
+  EXPECT_EQ(most, 2);
+}
+
+TEST_F(ServerTest, BadRequestsGetTheirStatus) {
+  StartService(Options());
+  const std::vector<std::tuple<std::string, int, std::string>> cases = {
+      {R"({"session": "/etc"})", 400, "absolute"},
+      {R"({"session": "../outside"})", 400, "(..)"},
+      {R"({"session": "lab/../lab/s1"})", 400, "(..)"},
+      {R"({"session": "escape"})", 403, "symlink"},
+      {R"({"session": "lab/empty"})", 404, "not a session"},
+      {R"({"session": "lab/none"})", 404, "no session folder"},
+      {R"({"session": "lab/s1", "priority": 1})", 400, "unknown field 'priority'"},
+      {R"({"session": "lab/s1", "steps": "ps"})", 400, "steps"},
+      {R"({"session": "lab/s1", "params": {"a": null}})", 400, "params.a"},
+      {"{not json", 400, "not valid JSON"},
+      {"", 400, "not valid JSON"},
+      {R"({"session": "lab/s1", "params": {"x": ")" + std::string(70 * 1024, 'a') + "\"}}", 413, "larger than 65536"},
+  };
+  for (const auto& [body, status, message] : cases) {
+    const auto [got, json] = Submit(body);
+    EXPECT_EQ(got, status) << body.substr(0, 80) << " -> " << json.dump();
+    ASSERT_TRUE(json.is_object() && json.contains("error")) << body.substr(0, 80);
+    EXPECT_NE(json["error"].get<std::string>().find(message), std::string::npos) << json.dump();
+  }
+  const auto [list_status, list] = GetJson("/jobs");
+  EXPECT_EQ(list["jobs"].size(), 0u) << "a refused request queued a job";
+
+  for (const char* path : {"/jobs/999", "/jobs/abc", "/jobs/99999999999999999999", "/jobs/999/artifacts", "/nowhere"}) {
+    const auto [status, json] = GetJson(path);
+    EXPECT_EQ(status, 404) << path;
+    EXPECT_TRUE(json.contains("error")) << path;
+  }
+  httplib::Result res = client_->Delete("/jobs/999");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 404);
+
+  // Artifacts: nothing outside the job's run folder, by `..`, absolute path or symlink.
+  const int64_t id = SubmitOk({{"session", "lab/s1"}, {"steps", {"a"}}, {"params", Params(10)}});
+  WaitForState(id, "succeeded");
+  const fs::path run_dir = root_ / "lab" / "s1" / "processed" / "default";
+  fs::create_symlink(root_ / "lab" / "s1" / "session.json", run_dir / "leak.json");
+  fs::create_symlink(base_ / "outside", run_dir / "out");
+  const std::string prefix = "/jobs/" + std::to_string(id) + "/artifacts/";
+  for (const char* rel : {"../../session.json", "%2e%2e/%2e%2e/session.json", "a/../../x", "/etc/passwd", "leak.json",
+                          "out/session.json"}) {
+    const auto [status, json] = GetJson(prefix + rel);
+    EXPECT_TRUE(status == 403 || status == 404) << rel << " -> " << status;
+    EXPECT_TRUE(json.contains("error")) << rel;
+  }
+  EXPECT_EQ(GetJson(prefix + "leak.json").first, 403);
+  EXPECT_EQ(GetJson(prefix + "none.txt").first, 404);
+  res = client_->Get((prefix + "a.txt").c_str());
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+}
+
+TEST_F(ServerTest, TokenIsRequiredWhenConfigured) {
+  ServiceOptions options = Options();
+  options.token = "s3cret-token";
+  StartService(options);  // client_ without a token
+  for (const char* path : {"/jobs", "/sessions", "/", "/jobs/1"}) {
+    httplib::Result res = client_->Get(path);
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 401) << path;
+  }
+  const auto [status, json] = Submit(Json{{"session", "lab/s1"}});
+  EXPECT_EQ(status, 401);
+  EXPECT_TRUE(json.contains("error"));
+  client_->set_bearer_token_auth("wrong-token!");
+  EXPECT_EQ(client_->Get("/jobs")->status, 401);
+  client_->set_bearer_token_auth("s3cret-token");
+  EXPECT_EQ(client_->Get("/jobs")->status, 200);
+  EXPECT_EQ(Submit(Json{{"session", "lab/s1"}, {"params", Params(10)}}).first, 201);
+}
+
+TEST_F(ServerTest, NonLoopbackNeedsAToken) {
+  ServiceOptions options = Options();
+  options.listen = "0.0.0.0:0";
+  StatusOr<std::unique_ptr<ProcessingService>> refused = ProcessingService::Start(options);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_EQ(refused.status().code(), StatusCode::kInvalidInput);
+  EXPECT_NE(refused.status().message().find("token: required"), std::string::npos) << refused.status().message();
+}
+
+TEST_F(ServerTest, OneServicePerDatabase) {
+  StartService(Options());
+  StatusOr<std::unique_ptr<ProcessingService>> second = ProcessingService::Start(Options());
+  ASSERT_FALSE(second.ok());
+  EXPECT_EQ(second.status().code(), StatusCode::kBusy) << second.status().ToString();
+}
+
+}  // namespace
+}  // namespace m23
