@@ -8,14 +8,17 @@ namespace {
 
 constexpr const char* kManifestName = "session.json";
 
-// A client's relative path: not empty, not absolute, no `..`. `what` names it in messages.
-Status CheckRelative(const std::string& relative, const std::string& what, StatusCode escape_code) {
+// A client's relative path: not empty, not absolute, no `..`. `what` names it in messages, `base`
+// the folder it is relative to.
+Status CheckRelative(const std::string& relative, const std::string& what, const std::string& base,
+                     StatusCode escape_code) {
   if (relative.empty()) return InvalidInput(what + ": empty path");
   if (relative.find('\0') != std::string::npos) return InvalidInput(what + ": path holds a NUL byte");
   const fs::path path(relative);
-  if (path.is_absolute()) return {escape_code, what + " " + relative + " is absolute (give it relative to its folder)"};
+  if (path.is_absolute())
+    return {escape_code, what + " " + relative + " is absolute (give it relative to " + base + ")"};
   for (const fs::path& part : path) {
-    if (part == "..") return {escape_code, what + " " + relative + " leaves its folder (..)"};
+    if (part == "..") return {escape_code, what + " " + relative + " leaves " + base + " (..)"};
   }
   return Status::Ok();
 }
@@ -29,7 +32,7 @@ bool IsWithin(const fs::path& path, const fs::path& base) {
 }
 
 StatusOr<fs::path> ResolveSessionDir(const fs::path& root, const std::string& relative) {
-  M23_RETURN_IF_ERROR(CheckRelative(relative, "session", StatusCode::kInvalidInput));
+  M23_RETURN_IF_ERROR(CheckRelative(relative, "session", "the root", StatusCode::kInvalidInput));
   std::error_code ec;
   const fs::path candidate = root / fs::path(relative).lexically_normal();
   if (!fs::exists(candidate, ec)) return NotFound("no session folder " + relative + " under the root");
@@ -79,7 +82,7 @@ std::vector<Artifact> ListArtifacts(const fs::path& run_dir) {
 }
 
 StatusOr<fs::path> ResolveArtifact(const fs::path& run_dir, const std::string& relative) {
-  M23_RETURN_IF_ERROR(CheckRelative(relative, "artifact", StatusCode::kPermission));
+  M23_RETURN_IF_ERROR(CheckRelative(relative, "artifact", "the job's folder", StatusCode::kPermission));
   std::error_code ec;
   const fs::path base = fs::canonical(run_dir, ec);
   if (ec) return NotFound("no artifacts yet (no run folder)");

@@ -66,7 +66,8 @@ std::vector<std::string> ProcessorCommand::Argv() const {
 }
 
 bool ProcessorOutcome::succeeded() const {
-  return exit_code == 0 && result.is_object() && result.value("status", "") == "ok";
+  // A processor's output is not trusted to have the right types: no get<> that could throw.
+  return exit_code == 0 && result.is_object() && result.contains("status") && result["status"] == "ok";
 }
 
 std::string ProcessorOutcome::Describe() const {

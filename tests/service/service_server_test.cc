@@ -146,6 +146,32 @@ class ServerTest : public ::testing::Test {
     return {{"fake", extra}};
   }
 
+  // Two jobs of three steps on one worker: the first (150 ms steps, s1) under way in step b, the
+  // second (s2) queued behind it. Returns their ids and the first one's processor pid.
+  std::tuple<int64_t, int64_t, pid_t> SubmitRunningAndQueued() {
+    const Json steps = {"a", "b", "c"};
+    const int64_t first = SubmitOk({{"session", "lab/s1"}, {"steps", steps}, {"params", Params(150)}});
+    const int64_t second = SubmitOk({{"session", "lab/s2"}, {"steps", steps}, {"params", Params(50)}});
+    const Json running = WaitFor(first, [](const Json& j) { return j["progress"]["index"] == 2; });
+    EXPECT_EQ(GetJob(second)["state"], "queued");
+    return {first, second, ProcessorPid(running)};
+  }
+  // After the service running those two jobs stopped: a new service on the same database runs
+  // both to completion, the first one again (resuming: step a is skipped).
+  void ExpectBothCompleteAfterRestart(int64_t first, int64_t second, Clock::time_point stop_time) {
+    StartService(Options());
+    const Json a = WaitForState(first, "succeeded");
+    const Json b = WaitForState(second, "succeeded");
+    std::printf("restart -> both succeeded %.3f s after the stop\n", SecondsSince(stop_time));
+    EXPECT_EQ(a["attempts"], 2);
+    EXPECT_EQ(a["metrics"]["steps_skipped"], 1);  // step a was done before the stop
+    EXPECT_EQ(a["metrics"]["steps_run"], 2);
+    EXPECT_NE(a["log_tail"].dump().find("step a already done, skipped"), std::string::npos);
+    EXPECT_EQ(b["attempts"], 1);
+    EXPECT_EQ(Runs("lab/s1").size(), 2u);
+    EXPECT_EQ(Runs("lab/s2").size(), 1u);
+  }
+
   fs::path base_, root_;
   std::string token_;
   std::unique_ptr<ProcessingService> service_;
@@ -278,28 +304,13 @@ TEST_F(ServerTest, CancelQueuedJobNeverRuns) {
 
 TEST_F(ServerTest, GracefulRestartRerunsTheRunningJob) {
   StartService(Options());
-  const Json steps = {"a", "b", "c"};
-  const int64_t first = SubmitOk({{"session", "lab/s1"}, {"steps", steps}, {"params", Params(150)}});
-  const int64_t second = SubmitOk({{"session", "lab/s2"}, {"steps", steps}, {"params", Params(50)}});
-  // Stop during step b of the first job, the second still queued.
-  WaitFor(first, [](const Json& j) { return j["progress"]["index"] == 2; });
-  EXPECT_EQ(GetJob(second)["state"], "queued");
+  const auto [first, second, processor] = SubmitRunningAndQueued();
   const Clock::time_point start = Clock::now();
   service_->Stop();
   service_.reset();
   std::printf("graceful stop with a job running: %.3f s\n", SecondsSince(start));
-
-  StartService(Options());
-  const Json a = WaitForState(first, "succeeded");
-  const Json b = WaitForState(second, "succeeded");
-  std::printf("restart -> both succeeded: %.3f s\n", SecondsSince(start));
-  EXPECT_EQ(a["attempts"], 2);
-  EXPECT_EQ(a["metrics"]["steps_skipped"], 1);  // step a was done before the stop
-  EXPECT_EQ(a["metrics"]["steps_run"], 2);
-  EXPECT_NE(a["log_tail"].dump().find("step a already done, skipped"), std::string::npos);
-  EXPECT_EQ(b["attempts"], 1);
-  EXPECT_EQ(Runs("lab/s1").size(), 2u);
-  EXPECT_EQ(Runs("lab/s2").size(), 1u);
+  EXPECT_TRUE(ProcessGone(processor));
+  ExpectBothCompleteAfterRestart(first, second, start);
 }
 
 TEST_F(ServerTest, KilledServiceLosesNoJob) {
@@ -321,11 +332,7 @@ TEST_F(ServerTest, KilledServiceLosesNoJob) {
   ::close(port_pipe[0]);
   ASSERT_GT(port, 0);
   Connect(port);
-  const Json steps = {"a", "b", "c"};
-  const int64_t first = SubmitOk({{"session", "lab/s1"}, {"steps", steps}, {"params", Params(150)}});
-  const int64_t second = SubmitOk({{"session", "lab/s2"}, {"steps", steps}, {"params", Params(50)}});
-  const Json running = WaitFor(first, [](const Json& j) { return j["progress"]["index"] == 2; });
-  const pid_t processor = ProcessorPid(running);
+  const auto [first, second, processor] = SubmitRunningAndQueued();
   ASSERT_GT(processor, 0);
   const Clock::time_point start = Clock::now();
   ASSERT_EQ(::kill(server, SIGKILL), 0);
@@ -335,15 +342,7 @@ TEST_F(ServerTest, KilledServiceLosesNoJob) {
   while (!ProcessGone(processor) && SecondsSince(start) < 2) std::this_thread::sleep_for(std::chrono::milliseconds(5));
   EXPECT_TRUE(ProcessGone(processor));
   std::printf("kill -9 of the service: its processor gone after %.3f s\n", SecondsSince(start));
-
-  StartService(Options());
-  const Json a = WaitForState(first, "succeeded");
-  const Json b = WaitForState(second, "succeeded");
-  std::printf("restart after kill -9 -> both succeeded: %.3f s\n", SecondsSince(start));
-  EXPECT_EQ(a["attempts"], 2);
-  EXPECT_EQ(a["metrics"]["steps_skipped"], 1);
-  EXPECT_EQ(b["attempts"], 1);
-  EXPECT_EQ(Runs("lab/s1").size(), 2u);
+  ExpectBothCompleteAfterRestart(first, second, start);
 }
 
 TEST_F(ServerTest, OneJobPerSessionAndABoundedPool) {
