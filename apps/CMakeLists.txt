@@ -10,6 +10,7 @@ m23_add_executable(NAME merge23d
     capture_command.cc
     calibrate_command.cc
     rig_command.cc
+    serve_command.cc
     simulate_command.cc
   LINK_LIBS
     m23::core
@@ -20,6 +21,7 @@ m23_add_executable(NAME merge23d
     m23::light
     m23::camera
     m23::capture
+    m23::service
     CLI11::CLI11
 )
 target_compile_definitions(merge23d PRIVATE M23_VERSION="${PROJECT_VERSION}")

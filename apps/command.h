@@ -25,6 +25,7 @@ void RegisterMerge(CLI::App& app, Runner* run);
 void RegisterPs(CLI::App& app, Runner* run);
 void RegisterCapture(CLI::App& app, Runner* run);
 void RegisterCalibrate(CLI::App& app, Runner* run);
+void RegisterServe(CLI::App& app, Runner* run);
 
 /// Prints a JSON value on stdout (one line), for `--json`.
 void PrintJson(const std::string& json_text);
