@@ -11,6 +11,7 @@ m23_add_executable(NAME merge23d
     calibrate_command.cc
     process_command.cc
     rig_command.cc
+    serve_command.cc
     simulate_command.cc
   LINK_LIBS
     m23::core
@@ -22,6 +23,7 @@ m23_add_executable(NAME merge23d
     m23::camera
     m23::capture
     m23::pipeline
+    m23::service
     CLI11::CLI11
 )
 target_compile_definitions(merge23d PRIVATE M23_VERSION="${PROJECT_VERSION}")

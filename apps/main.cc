@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
   m23::apps::RegisterProcess(app, &run);
   m23::apps::RegisterMerge(app, &run);
   m23::apps::RegisterRig(app, &run);
+  m23::apps::RegisterServe(app, &run);
 
   try {
     app.parse(argc, argv);
