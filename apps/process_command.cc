@@ -8,7 +8,6 @@
 #include <thread>
 
 #include "apps/command.h"
-#include "capture/session/sequencer.h"
 #include "pipeline/process.h"
 
 namespace m23::apps {
@@ -132,8 +131,10 @@ void RegisterProcess(CLI::App& app, Runner* run) {
   cmd->add_flag("--json", args->json, "print a JSON result on stdout");
   cmd->callback([run, args] {
     *run = [args]() -> Status {
+      // No signal handler: SIGTERM and Ctrl-C end the process at once. That is safe by design (a
+      // step is committed by one rename; the next run removes the abandoned temporary folder and
+      // resumes), and it lets the service cancel a job, or its death stop an orphan, promptly.
       std::atomic<bool> stop{false};
-      const auto signals = InstallStopSignals(&stop);
       if (!args->all.empty()) return RunAll(*args, &stop);
       if (args->options.session.empty()) return InvalidInput("process: give a session folder or --all ROOT");
       return RunOne(*args, &stop);
