@@ -15,3 +15,9 @@ m23_add_test(NAME capture/virtual_session SRCS virtual_session_test.cc
 target_compile_definitions(capture_virtual_session PRIVATE
   M23_MERGE23D="$<TARGET_FILE:merge23d>" M23_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(capture_virtual_session merge23d)
+
+m23_add_test(NAME capture/rig_doctor SRCS doctor_test.cc
+  LINK_LIBS m23::capture LABELS virtual-rig camera-virtual firmware-sim TIMEOUT 120)
+target_compile_definitions(capture_rig_doctor PRIVATE
+  M23_MERGE23D="$<TARGET_FILE:merge23d>" M23_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(capture_rig_doctor merge23d)
