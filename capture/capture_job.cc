@@ -1,5 +1,9 @@
 #include "capture/capture_job.h"
 
+#include <signal.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <iostream>
 
 #include "capture/virtual/scene.h"
@@ -129,7 +133,19 @@ CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
   CameraOptions camera_options = rig.camera;
   LightControllerOptions controller_options = rig.controller;
   if (rig.is_virtual) {
-    auto dir = TempDir::Make("merge23d-virtual-rig-");
+    // Working folders of virtual rigs whose capture was killed (-9): their pid is gone.
+    std::error_code list_error;
+    for (const auto& entry : fs::directory_iterator(fs::temp_directory_path(), list_error)) {
+      const std::string name = entry.path().filename().string();
+      const std::string prefix = "merge23d-virtual-rig-";
+      if (name.rfind(prefix, 0) != 0) continue;
+      const pid_t pid = static_cast<pid_t>(std::atol(name.c_str() + prefix.size()));
+      if (pid > 0 && pid != getpid() && kill(pid, 0) != 0 && errno == ESRCH) {
+        std::error_code ignored;
+        fs::remove_all(entry.path(), ignored);
+      }
+    }
+    auto dir = TempDir::Make("merge23d-virtual-rig-" + std::to_string(getpid()) + "-");
     if (!dir.ok()) return Failed(dir.status(), options.session_dir);
     work.emplace(std::move(*dir));
     virtual_rig::VirtualRigOptions v;

@@ -29,8 +29,9 @@ namespace fs = std::filesystem;
 
 // A small virtual rig: 2 views x 4 LEDs at 320 x 240, so a session takes seconds.
 std::string SmallRig(int views) {
-  return testing::SmallVirtualRig("[0, 3, 12, 18]", views,
-                                  "object = \"sphere\"\nwidth_px = 320\nheight_px = 240\nfocal_px = 750\nsamples_per_pixel = 1\n");
+  return testing::SmallVirtualRig(
+      "[0, 3, 12, 18]", views,
+      "object = \"sphere\"\nwidth_px = 320\nheight_px = 240\nfocal_px = 750\nsamples_per_pixel = 1\n");
 }
 
 fs::path WriteRig(const fs::path& dir, int views) {
@@ -181,6 +182,15 @@ TEST(VirtualSession, KillNineThenResumeCompletesWithoutLossOrDuplicates) {
     for (int channel : {0, 3, 12, 18}) EXPECT_NE(loaded->FindFrame(view, channel), nullptr);
   }
   EXPECT_TRUE(loaded->unreferenced_files().empty());
+  // The killed captures' virtual-rig folders were cleaned up by the runs after them.
+  int left = 0;
+  for (const auto& entry : fs::directory_iterator(fs::temp_directory_path())) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind("merge23d-virtual-rig-", 0) != 0) continue;
+    const pid_t owner = static_cast<pid_t>(std::atol(name.c_str() + std::string("merge23d-virtual-rig-").size()));
+    if (owner > 0 && kill(owner, 0) != 0) ++left;
+  }
+  EXPECT_EQ(left, 0) << "virtual-rig folders of dead captures left in " << fs::temp_directory_path();
 }
 
 }  // namespace

@@ -97,6 +97,18 @@ TEST_F(ProcessTest, WholeChainAgainstTheTruthThenSkipsThenRedoesOnlyWhatChanged)
   EXPECT_EQ(*ReadTextFile(first.run_dir / "align" / "stamp.json"), align_stamp);
 }
 
+// process --all over a folder holding the session: the summary table names it, "ok", with its
+// key metrics (every step is up to date after the test above, or done now).
+TEST_F(ProcessTest, AllSessionsUnderAFolderWithASummaryTable) {
+  const std::string command = std::string(M23_MERGE23D) + " --log-level off process --all " + dir_->string() +
+                              " --jobs 2 > " + (*dir_ / "all.txt").string() + " 2>&1";
+  ASSERT_EQ(std::system(command.c_str()), 0) << *ReadTextFile(*dir_ / "all.txt");
+  const std::string table = *ReadTextFile(*dir_ / "all.txt");
+  EXPECT_NE(table.find(Session().string()), std::string::npos) << table;
+  EXPECT_NE(table.find(" ok"), std::string::npos) << table;
+  EXPECT_NE(table.find("normals x"), std::string::npos) << table;
+}
+
 TEST_F(ProcessTest, KillNineMidStepThenResume) {
   const fs::path run = Session() / "processed" / "killed";
   const pid_t pid = fork();
