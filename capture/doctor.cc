@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "capture/rig_config.h"
+#include "capture/virtual/shot.h"
 #include "capture/virtual/virtual_rig.h"
 #include "drivers/camera/camera.h"
 #include "drivers/light/light_controller.h"
@@ -245,9 +246,12 @@ DoctorReport RunRigDoctor(const DoctorOptions& options) {
         }
         if (lit.ok() && virtual_rig) {  // the pin itself
           const std::string line = virtual_rig->StateLine();
-          const size_t at = line.find("mask=");
-          const uint64_t mask = at == std::string::npos ? 0 : std::stoull(line.substr(at + 5), nullptr, 16);
-          if (!((mask >> light.channel) & 1u)) lit = DeviceError("the simulated pin stayed low: " + line, 0);
+          auto mask = virtual_rig::ParseLitMask(line);
+          if (!mask.ok()) {
+            lit = mask.status();
+          } else if (!((*mask >> light.channel) & 1u)) {
+            lit = DeviceError("the simulated pin stayed low: " + line, 0);
+          }
           detail = "pin high";
         }
         (void)(*controller)->AllOff();

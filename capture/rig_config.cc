@@ -250,23 +250,20 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
     return rig;
   }
   if (handheld_count != 0) return InvalidInput(source + ": lights.count: only for mode = \"handheld\"");
-  std::map<int, Eigen::Vector3d> nominal;    // channel -> direction from the object centre
-  std::map<int, Eigen::Vector3d> positions;  // channel -> LED position
+  std::map<int, Eigen::Vector3d> positions;  // channel -> LED position (ring geometry)
   for (size_t i = 0; i < rings.size(); ++i) {
     M23_RETURN_IF_ERROR(InFile(source, rings[i].Check("lights.ring[" + std::to_string(i) + "]")));
     for (int k = 0; k < rings[i].count; ++k) {
       const double a = (rings[i].phase_deg + 360.0 * k / rings[i].count) * std::numbers::pi / 180;
       const Eigen::Vector3d led(rings[i].radius_m * std::cos(a), rings[i].radius_m * std::sin(a), rings[i].z_m);
-      positions[rings[i].first_channel + k] = led;
-      if (!nominal.emplace(rings[i].first_channel + k, (led - Eigen::Vector3d(0, 0, object_distance_m)).normalized())
-               .second) {
+      if (!positions.emplace(rings[i].first_channel + k, led).second) {
         return InvalidInput(source + ": lights.ring[" + std::to_string(i) + "]: channel " +
                             std::to_string(rings[i].first_channel + k) + " is on two rings");
       }
     }
   }
   if (channels.empty()) {
-    for (const auto& [channel, direction] : nominal) channels.push_back(channel);
+    for (const auto& [channel, position] : positions) channels.push_back(channel);
   }
   if (channels.empty()) {
     return InvalidInput(source +
@@ -281,9 +278,9 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
       return InvalidInput(source + ": lights.channels: channel " + std::to_string(channel) + " appears twice");
     }
     RigLight light{channel, "led" + TwoDigits(channel), rig.light_mode, {}, {}};
-    if (auto it = nominal.find(channel); it != nominal.end()) {
-      light.nominal_direction = it->second;
-      light.nominal_position = positions.at(channel);
+    if (auto it = positions.find(channel); it != positions.end()) {
+      light.nominal_position = it->second;
+      light.nominal_direction = (it->second - Eigen::Vector3d(0, 0, object_distance_m)).normalized();
     }
     rig.lights.push_back(light);
   }

@@ -65,9 +65,9 @@ struct RigConfig {
   /// `[camera.settings]`, sorted by name (the order they are applied in): logical names (iso, shutter, aperture,
   /// image_format, capture_target) or widget names, with the values to set before the first frame.
   std::vector<std::pair<std::string, std::string>> camera_settings;
-  std::string light_mode = "led";                  ///< `[lights] mode`: "led", "xsync" or "handheld".
+  std::string light_mode = "led";  ///< `[lights] mode`: "led", "xsync" or "handheld".
   double object_distance_m = 0.6;  ///< `[lights] object_distance_m` (virtual: the scene's): lens to object centre, m.
-  bool use_controller = true;                      ///< False in hand-held mode without `[lights.controller]`.
+  bool use_controller = true;      ///< False in hand-held mode without `[lights.controller]`.
   LightControllerOptions controller;               ///< `[lights.controller]`.
   std::vector<RigLight> lights;                    ///< In capture order.
   CaptureSettings capture;                         ///< `[capture]`.

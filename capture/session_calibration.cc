@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "core/file_util.h"
+#include "core/geometry.h"
 #include "core/logging.h"
 #include "drivers/camera/image_decode.h"
 
@@ -12,10 +13,6 @@ namespace m23 {
 namespace fs = std::filesystem;
 
 namespace {
-
-double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  return std::atan2(a.cross(b).norm(), a.dot(b)) * 180.0 / M_PI;
-}
 
 Eigen::Vector3d Vec3(const Json& j) {
   return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()};
@@ -97,7 +94,8 @@ StatusOr<Json> CompareWithTruth(const LightCalibrationResult& result, const fs::
       if (it == truth.end()) continue;
       Json entry = {{"channel", light.channel}};
       if (mirror >= 0 && light.usable) {
-        const double error = AngleDeg(light.direction, Vec3(it->second->at("at_spheres").at(mirror).at("direction")));
+        const double error =
+            AngleBetweenDeg(light.direction, Vec3(it->second->at("at_spheres").at(mirror).at("direction")));
         entry["direction_error_deg"] = error;
         sum_dir += error;
         max_dir = std::max(max_dir, error);
@@ -156,7 +154,7 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
       M23_ASSIGN_OR_RETURN(ambient, decode(*ambient_frame));
     }
     LightCalibrationOptions options = base;
-    (void)load(0);  // learn the saturation level from a frame
+    if (!ambient_frame) (void)load(0);  // learn the saturation level (decoding the ambient taught it)
     options.highlight.saturation_level = saturation;
     log->info("view {}: calibrating {} lights", view.name, lit.size());
     M23_ASSIGN_OR_RETURN(LightCalibrationResult result,
@@ -216,10 +214,11 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
     for (const CalibratedLight& a : out.views[v].result.lights) {
       for (const CalibratedLight& b : out.views[0].result.lights) {
         if (a.channel == b.channel && a.usable && b.usable &&
-            AngleDeg(a.direction, b.direction) > rig.spheres.disagreement_warn_deg) {
+            AngleBetweenDeg(a.direction, b.direction) > rig.spheres.disagreement_warn_deg) {
           out.warnings.push_back("light " + std::to_string(a.channel) + ": views " + out.views[0].view + " and " +
                                  out.views[v].view + " disagree by " +
-                                 std::to_string(AngleDeg(a.direction, b.direction)) + " degrees (did a sphere move?)");
+                                 std::to_string(AngleBetweenDeg(a.direction, b.direction)) +
+                                 " degrees (did a sphere move?)");
         }
       }
     }

@@ -203,10 +203,7 @@ StatusOr<std::optional<Rigid3d>> InitialPose(const Context& c, int view) {
                          Rigid3dFromJson(poses[view], c.params.init_poses + "[" + std::to_string(view) + "]"));
     return std::optional<Rigid3d>(pose);
   }
-  if (c.rig.is_virtual) {
-    M23_ASSIGN_OR_RETURN(auto scene, virtual_rig::VirtualScene::Create(c.rig.virtual_scene));
-    return std::optional<Rigid3d>(scene->ObjectPose(view));
-  }
+  if (c.rig.is_virtual) return std::optional<Rigid3d>(virtual_rig::TurntablePose(c.rig.virtual_scene, view));
   return std::optional<Rigid3d>();
 }
 

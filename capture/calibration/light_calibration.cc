@@ -10,6 +10,7 @@
 #include "capture/calibration/sphere_fit.h"
 #include "core/conventions.h"
 #include "core/file_util.h"
+#include "core/geometry.h"
 #include "core/logging.h"
 #include "reconstruct/photometric/lights.h"
 
@@ -19,10 +20,6 @@ namespace {
 
 std::shared_ptr<spdlog::logger> Log() {
   return GetLogger("calibration");
-}
-
-double AngleDeg(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  return std::atan2(a.cross(b).norm(), a.dot(b)) * 180.0 / M_PI;
 }
 
 Json Vec(const Eigen::Vector3d& v) {
@@ -431,13 +428,13 @@ StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<Ca
       double worst = 0;
       if (light.position_in_cam) {
         for (size_t k = 0; k < origins.size(); ++k) {
-          worst = std::max(worst, AngleDeg(*light.position_in_cam - origins[k], directions[k]));
+          worst = std::max(worst, AngleBetweenDeg(*light.position_in_cam - origins[k], directions[k]));
         }
       } else {
         for (size_t a = 0; a < light.mirrors.size(); ++a) {
           for (size_t b = a + 1; b < light.mirrors.size(); ++b) {
             if (light.mirrors[a].valid && light.mirrors[b].valid) {
-              worst = std::max(worst, AngleDeg(light.mirrors[a].direction, light.mirrors[b].direction));
+              worst = std::max(worst, AngleBetweenDeg(light.mirrors[a].direction, light.mirrors[b].direction));
             }
           }
         }
@@ -467,7 +464,7 @@ StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<Ca
         light.matte_pixels = fit.pixels;
         if (options.refine_direction_on_matte || !light.usable) {
           light.matte_direction = fit.direction;
-          light.matte_mirror_angle_deg = light.usable ? AngleDeg(fit.direction, seed) : 0;
+          light.matte_mirror_angle_deg = light.usable ? AngleBetweenDeg(fit.direction, seed) : 0;
         }
         if (!light.usable) {
           light.direction = fit.direction;
@@ -479,7 +476,7 @@ StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<Ca
       }
     }
     if (!options.nominal_directions.empty() && light.usable) {
-      const double angle = AngleDeg(light.direction, options.nominal_directions[i].normalized());
+      const double angle = AngleBetweenDeg(light.direction, options.nominal_directions[i].normalized());
       if (angle > options.max_nominal_deviation_deg) {
         light.flags.push_back("off_nominal");
         char buffer[200];

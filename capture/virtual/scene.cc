@@ -284,15 +284,19 @@ StatusOr<std::unique_ptr<VirtualScene>> VirtualScene::Create(const VirtualSceneO
   return scene;
 }
 
-Rigid3d VirtualScene::ObjectPose(int view) const {
-  M23_CHECK(view >= 0 && view < options_.views);
+Rigid3d TurntablePose(const VirtualSceneOptions& options, int view) {
+  M23_CHECK(view >= 0 && view < options.views);
   // The object's files are y up, z toward the viewer; the camera is y down, z forward: a half
   // turn about x puts the object upright, facing the camera. The turntable then turns it about
   // its own vertical axis.
   const Eigen::Quaterniond upright(Eigen::AngleAxisd(kPi, Vector3d::UnitX()));
-  const double angle = 2 * kPi * view / options_.views;
+  const double angle = 2 * kPi * view / options.views;
   const Eigen::Quaterniond turn(Eigen::AngleAxisd(angle, Vector3d::UnitY()));
-  return Rigid3d(upright * turn, Vector3d(0, 0, options_.object_distance_m));
+  return Rigid3d(upright * turn, Vector3d(0, 0, options.object_distance_m));
+}
+
+Rigid3d VirtualScene::ObjectPose(int view) const {
+  return TurntablePose(options_, view);
 }
 
 const VirtualLed* VirtualScene::Led(int channel) const {
@@ -350,9 +354,9 @@ cv::Mat VirtualScene::RenderRadiance(int view, uint64_t lit_mask) const {
     return false;
   };
 
-  // The segment from a surface point toward an LED along which an occluder casts a shadow.
-  auto ShadowSegment = [&](const Hit&, const Vector3d& p, const VirtualLed& led) -> Vector3d {
-    return led.position_in_cam - p;
+  // Mirror hits show only the ambient; their highlights are added in closed form after the bands.
+  auto is_mirror = [&](const Hit& hit) {
+    return hit.surface == Surface::kSphere && spheres[hit.sphere].kind == "mirror";
   };
 
   // Rows in bands, so that the rays of a band fit in memory at any size.
@@ -414,14 +418,15 @@ cv::Mat VirtualScene::RenderRadiance(int view, uint64_t lit_mask) const {
     });
 
     // Shadow rays toward each lit LED, against the object (batched through Embree) and the
-    // spheres (analytic). A mirror's "shadow" ray is its reflected ray toward the LED.
+    // spheres (analytic); none for misses and mirrors.
     std::vector<Vector3d> shadow_origins(count * lit.size()), shadow_dirs(count * lit.size());
     for (size_t l = 0; l < lit.size(); ++l) {
       for (int i = 0; i < count; ++i) {
         const size_t k = l * count + i;
         const Vector3d p = hits[i].point + 1e-6 * hits[i].normal;
-        const Vector3d segment =
-            hits[i].surface == Surface::kNone ? Vector3d::Zero() : ShadowSegment(hits[i], p, *lit[l]);
+        const Vector3d segment = hits[i].surface == Surface::kNone || is_mirror(hits[i])
+                                     ? Vector3d::Zero()
+                                     : Vector3d(lit[l]->position_in_cam - p);
         if (segment.squaredNorm() == 0) {  // nothing to test: a ray far away, pointing away
           shadow_origins[k] = object_from_cam * Vector3d(0, 0, -1e3);
           shadow_dirs[k] = cam_to_object * Vector3d(0, 0, -1);
@@ -441,17 +446,18 @@ cv::Mat VirtualScene::RenderRadiance(int view, uint64_t lit_mask) const {
         if (hit.surface == Surface::kNone) continue;
         Vector3d rgb = Vector3d::Zero();
         const Vector3d view_dir = -hit.point.normalized();
-        const bool mirror = hit.surface == Surface::kSphere && spheres[hit.sphere].kind == "mirror";
-        if (mirror) continue;  // shaded below (its highlights), or ambient only
         const double albedo = hit.surface == Surface::kObject     ? options_.object_albedo
                               : hit.surface == Surface::kBackdrop ? options_.backdrop_albedo
                                                                   : spheres[hit.sphere].reflectance;
         rgb += Vector3d::Constant(ambient * albedo);
+        if (is_mirror(hit)) {  // highlights come in closed form after the bands
+          colour[i] = rgb;
+          continue;
+        }
         const Vector3d p = hit.point + 1e-6 * hit.normal;
         for (size_t l = 0; l < lit.size(); ++l) {
           const VirtualLed& led = *lit[l];
           const Vector3d to_led = led.position_in_cam - p;
-          if (mirror) continue;  // its highlights are added analytically below
           const double dist2 = to_led.squaredNorm();
           const Vector3d l_dir = to_led / std::sqrt(dist2);
           const double cosine = hit.normal.dot(l_dir);

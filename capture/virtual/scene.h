@@ -101,6 +101,11 @@ struct VirtualSceneOptions {
 /// by name, `[[virtual.spheres]]`, `[[virtual.rings]]`. Check() is not called.
 Status ReadVirtualSceneOptions(ConfigSection section, VirtualSceneOptions* options);
 
+/// cam_from_object of turntable position `view` (0-based, < options.views): the object upright
+/// (a half turn about x: files are y up, z toward the viewer) at (0, 0, object_distance_m), turned
+/// about its vertical axis by view * 360 / views degrees. Needs no scene.
+Rigid3d TurntablePose(const VirtualSceneOptions& options, int view);
+
 /// What one sphere looks like from the camera, for tests of the detector.
 struct SphereImage {
   Eigen::Vector2d center_px;  ///< Projection of the sphere's centre.

@@ -26,6 +26,17 @@ std::string Field(const std::string& line, const std::string& key) {
 
 }  // namespace
 
+StatusOr<uint64_t> ParseLitMask(const std::string& state_line) {
+  const std::string mask = Field(state_line, "mask");
+  try {
+    size_t used = 0;
+    const uint64_t value = std::stoull(mask, &used, 16);
+    if (used == mask.size()) return value;
+  } catch (const std::exception&) {
+  }
+  return InvalidInput("expected 'mask=0x...' in the simulator's state line, got '" + state_line + "'");
+}
+
 StatusOr<RigState> ReadRigState(const fs::path& dir) {
   RigState state;
   const fs::path lights = dir / "lights.state";
@@ -34,14 +45,9 @@ StatusOr<RigState> ReadRigState(const fs::path& dir) {
     return NotFound("virtual rig: cannot read " + lights.string() +
                     " (is the firmware simulator running?): " + text.status().message());
   }
-  const std::string mask = Field(*text, "mask");
-  try {
-    size_t used = 0;
-    state.lit_mask = std::stoull(mask, &used, 16);
-    if (used != mask.size()) throw std::invalid_argument(mask);
-  } catch (const std::exception&) {
-    return InvalidInput(lights.string() + ": expected 'mask=0x...' in the simulator's state line, got '" + *text + "'");
-  }
+  auto mask = ParseLitMask(*text);
+  if (!mask.ok()) return InvalidInput(lights.string() + ": " + mask.status().message());
+  state.lit_mask = *mask;
   const fs::path stage = dir / "stage.state";
   if (fs::exists(stage)) {
     M23_ASSIGN_OR_RETURN(const std::string stage_text, ReadTextFile(stage));

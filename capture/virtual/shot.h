@@ -23,6 +23,10 @@ struct RigState {
   uint64_t lit_mask = 0;  ///< LEDs lit now (bit i = channel i).
 };
 
+/// The lit channels of a firmware simulator's state line ("led=5 mask=0x20 ..."): its mask field.
+/// InvalidInput quoting the line when there is none.
+StatusOr<uint64_t> ParseLitMask(const std::string& state_line);
+
 /// Reads `dir`/lights.state and `dir`/stage.state. A missing stage.state is view 0; a missing or
 /// unreadable lights.state is an error (the firmware simulator is not running).
 StatusOr<RigState> ReadRigState(const std::filesystem::path& dir);
