@@ -180,11 +180,7 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   std::vector<virtual_rig::LedRing> rings;
   for (ConfigSection r : lights.Sections("ring")) {
     virtual_rig::LedRing ring;
-    r.Read("count", &ring.count);
-    r.Read("first_channel", &ring.first_channel);
-    r.Read("radius_m", &ring.radius_m);
-    r.Read("z_m", &ring.z_m);
-    r.Read("phase_deg", &ring.phase_deg);
+    ring.ReadConfig(r);
     rings.push_back(ring);
   }
 
@@ -254,9 +250,7 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   for (size_t i = 0; i < rings.size(); ++i) {
     M23_RETURN_IF_ERROR(InFile(source, rings[i].Check("lights.ring[" + std::to_string(i) + "]")));
     for (int k = 0; k < rings[i].count; ++k) {
-      const double a = (rings[i].phase_deg + 360.0 * k / rings[i].count) * std::numbers::pi / 180;
-      const Eigen::Vector3d led(rings[i].radius_m * std::cos(a), rings[i].radius_m * std::sin(a), rings[i].z_m);
-      if (!positions.emplace(rings[i].first_channel + k, led).second) {
+      if (!positions.emplace(rings[i].first_channel + k, rings[i].Position(k)).second) {
         return InvalidInput(source + ": lights.ring[" + std::to_string(i) + "]: channel " +
                             std::to_string(rings[i].first_channel + k) + " is on two rings");
       }

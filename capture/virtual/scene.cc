@@ -69,6 +69,19 @@ Status SphereTarget::Check(const std::string& field) const {
   return Status::Ok();
 }
 
+Eigen::Vector3d LedRing::Position(int k) const {
+  const double angle = (phase_deg + 360.0 * k / count) * kPi / 180.0;
+  return Vector3d(radius_m * std::cos(angle), radius_m * std::sin(angle), z_m);
+}
+
+void LedRing::ReadConfig(ConfigSection s) {
+  s.Read("count", &count);
+  s.Read("first_channel", &first_channel);
+  s.Read("radius_m", &radius_m);
+  s.Read("z_m", &z_m);
+  s.Read("phase_deg", &phase_deg);
+}
+
 Status LedRing::Check(const std::string& field) const {
   if (count <= 0) return InvalidInput(field + ".count: expected > 0, got " + std::to_string(count));
   if (first_channel < 0 || first_channel + count > 64) {
@@ -226,11 +239,7 @@ Status ReadVirtualSceneOptions(ConfigSection section, VirtualSceneOptions* optio
     o.rings.clear();
     for (ConfigSection s : section.Sections("rings")) {
       LedRing ring;
-      s.Read("count", &ring.count);
-      s.Read("first_channel", &ring.first_channel);
-      s.Read("radius_m", &ring.radius_m);
-      s.Read("z_m", &ring.z_m);
-      s.Read("phase_deg", &ring.phase_deg);
+      ring.ReadConfig(s);
       o.rings.push_back(ring);
     }
   }
@@ -271,10 +280,9 @@ StatusOr<std::unique_ptr<VirtualScene>> VirtualScene::Create(const VirtualSceneO
   int index = 0;
   for (const LedRing& ring : options.rings) {
     for (int k = 0; k < ring.count; ++k, ++index) {
-      const double angle = (ring.phase_deg + 360.0 * k / ring.count) * kPi / 180.0;
       VirtualLed led;
       led.channel = ring.first_channel + k;
-      led.position_in_cam = Vector3d(ring.radius_m * std::cos(angle), ring.radius_m * std::sin(angle), ring.z_m);
+      led.position_in_cam = ring.Position(k);
       led.intensity = options.led_intensities.empty() ? 1.0 : options.led_intensities[index];
       scene->leds_.push_back(led);
     }

@@ -59,6 +59,11 @@ struct LedRing {
   double z_m = 0.15;       ///< Ring plane's z in the camera frame (>= 0: in front of the lens), m.
   double phase_deg = 0;    ///< Angle of the first LED from +x toward +y (image down), degrees.
 
+  /// Position of LED `k` (0-based) of the ring in the camera frame, m.
+  Eigen::Vector3d Position(int k) const;
+  /// Reads the fields above from one `[[...ring]]` table (Check() is not called).
+  void ReadConfig(ConfigSection section);
+
   Status Check(const std::string& field) const;
 };
 
