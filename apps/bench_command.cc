@@ -40,6 +40,15 @@ void RegisterBench(CLI::App& app, Runner* run) {
   align_cmd->add_option("--width", align->width, "map width")->capture_default_str();
   align_cmd->add_option("--height", align->height, "map height")->capture_default_str();
   align_cmd->add_option("--finest-level", align->alignment.finest_level, "finest pyramid level")->capture_default_str();
+  align_cmd->add_option("--blur-edges", align->alignment.map_blur_edges, "map low-pass, mean edge lengths")
+      ->capture_default_str();
+  align_cmd->add_option("--sigma-deg", align->alignment.sigma_deg, "robust loss width")->capture_default_str();
+  align_cmd->add_option("--depth-prior", align->alignment.depth_prior_weight, "weight of the depth prior")
+      ->capture_default_str();
+  align_cmd->add_option("--rounds", align->rounds, "align-blend-enhance passes; errors of the last")
+      ->capture_default_str();
+  align_cmd->add_flag("--from-truth", align->from_truth,
+                      "start at the true poses: the floor the energy sets, whatever the optimiser");
   align_cmd->callback([run, align] {
     *run = [align]() -> Status {
       M23_ASSIGN_OR_RETURN(const Json result, bench::RunAlignBench(*align));
@@ -61,6 +70,14 @@ void RegisterBench(CLI::App& app, Runner* run) {
   paper_cmd->add_option("--report", paper->report_dir, "write index.html, heatmaps and renders here");
   paper_cmd->add_flag("--exact-normals", paper->exact_normals,
                       "calibration: the truth's normals at the coarse mesh's vertices, no maps, no alignment");
+  paper_cmd->add_option("--normal-term", paper->ours.normal_term, "ours: enhancement normal term (face or edge)")
+      ->capture_default_str();
+  paper_cmd->add_option("--position-weight", paper->ours.position_weight, "ours: enhancement position weight")
+      ->capture_default_str();
+  paper_cmd->add_option("--vertex-weight", paper->ours.vertex_weight, "ours: enhancement vertex-normal weight")
+      ->capture_default_str();
+  paper_cmd->add_option("--iterations", paper->ours.max_iterations, "ours: enhancement iterations")
+      ->capture_default_str();
   paper_cmd->add_flag("--json", *paper_json, "print the JSON on one line (default: indented)");
   paper_cmd->callback([run, paper, paper_json] {
     *run = [paper, paper_json]() -> Status {

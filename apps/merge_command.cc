@@ -1,48 +1,185 @@
-// merge23d merge: align, blend and enhance (the Merge2-3D pipeline).
+// merge23d merge: align, blend and enhance (the Merge2-3D pipeline); and each step alone as
+// merge23d align, merge23d blend, merge23d enhance, exchanging files:
+//   align   --mesh COARSE --views DIR [--init POSES | --init-points POINTS] --out POSES.json
+//   blend   --mesh COARSE --views DIR --poses POSES.json --out BLENDED.ply (normals = the blend)
+//   enhance --mesh BLENDED.ply --out OUT.ply (the mesh's vertex normals are the targets)
 #include <iostream>
 
 #include "apps/command.h"
 #include "core/logging.h"
 #include "core/mesh_io.h"
 #include "reconstruct/merge.h"
+#include "reconstruct/pose_init.h"
 
 namespace m23::apps {
 namespace {
 
-struct MergeArgs {
-  std::string mesh, views, init, out;
-  bool json = false;
+struct ViewArgs {
+  std::string mesh, views, init, init_points;
   bool true_poses = false;
-  MergeOptions options;
 };
 
-Status RunMergeCommand(const MergeArgs& args) {
-  M23_ASSIGN_OR_RETURN(Mesh coarse, ReadMesh(args.mesh));
-  if (!coarse.has_normals()) ComputeVertexNormals(&coarse);
-  M23_ASSIGN_OR_RETURN(std::vector<ViewInput> views, ReadViews(args.views));
-  if (!args.init.empty()) {
-    // {"000": {"rotation": ..., "translation": ...}, ...}: initial poses by view name.
-    M23_ASSIGN_OR_RETURN(const Json poses, ReadJsonFile(args.init));
-    for (auto& view : views) {
-      if (!poses.contains(view.name)) return InvalidInput(args.init + ": no pose for view '" + view.name + "'");
-      M23_ASSIGN_OR_RETURN(view.camera.cam_from_world_init,
-                           Rigid3dFromJson(poses[view.name], args.init + " view " + view.name));
+void AddViewOptions(CLI::App* cmd, ViewArgs* args, bool initial_poses) {
+  cmd->add_option("--mesh", args->mesh, "coarse mesh (.ply/.obj)")->required();
+  cmd->add_option("--views", args->views, "directory of views NNN/ (normals.exr, mask.png, camera.json)")->required();
+  if (!initial_poses) return;
+  auto* init =
+      cmd->add_option("--init", args->init,
+                      "JSON {view name: {rotation, translation}} of initial poses (default: each camera.json's "
+                      "init; `merge23d align` writes this form)");
+  cmd->add_option("--init-points", args->init_points,
+                  "JSON {view name: [{pixel: [u, v], point: [x, y, z]}, ...]}: initial poses by solvePnP from 4 or "
+                  "more picked 2D-3D correspondences")
+      ->excludes(init);
+  cmd->add_flag("--true-poses", args->true_poses, "use the views' true poses (simulated scenes), no alignment");
+}
+
+struct Inputs {
+  Mesh mesh;
+  std::vector<ViewInput> views;
+};
+
+StatusOr<Inputs> LoadInputs(const ViewArgs& args) {
+  Inputs in;
+  M23_ASSIGN_OR_RETURN(in.mesh, ReadMesh(args.mesh));
+  if (!in.mesh.has_normals()) ComputeVertexNormals(&in.mesh);
+  M23_ASSIGN_OR_RETURN(in.views, ReadViews(args.views));
+  if (!args.init.empty()) M23_RETURN_IF_ERROR(ReadInitialPoses(args.init, &in.views));
+  if (!args.init_points.empty()) {
+    M23_ASSIGN_OR_RETURN(const auto points, ReadPointCorrespondences(args.init_points));
+    auto log = GetLogger("reconstruct");
+    for (auto& view : in.views) {
+      const auto it = points.find(view.name);
+      if (it == points.end())
+        return InvalidInput(args.init_points + ": no correspondences for view '" + view.name + "'");
+      auto pose = SolvePoseFromPoints(it->second, view.camera.intrinsics);
+      if (!pose.ok()) return pose.status().WithContext(args.init_points + " view " + view.name);
+      log->info("view {}: initial pose from {} points, reprojection rms {:.2f} px (max {:.2f})", view.name,
+                it->second.size(), pose->rms_reprojection_px, pose->max_reprojection_px);
+      view.camera.cam_from_world_init = pose->cam_from_world;
     }
   }
-  MergeOptions options = args.options;
   if (args.true_poses) {
-    // Isolates blending and enhancement from alignment (simulated views only).
-    for (auto& view : views) {
+    for (auto& view : in.views) {
       if (!view.camera.cam_from_world_true)
         return InvalidInput("--true-poses: view " + view.name + " has no true pose");
       view.camera.cam_from_world_init = *view.camera.cam_from_world_true;
     }
-    options.skip_alignment = true;
   }
-  M23_ASSIGN_OR_RETURN(const MergeResult result, RunMerge(coarse, views, options));
+  return in;
+}
+
+void AddAlignmentOptions(CLI::App* cmd, AlignmentOptions* options) {
+  cmd->add_option("--init-rot-deg", options->initial_rot_deg, "expected initial rotation error")->capture_default_str();
+  cmd->add_option("--init-trans-frac", options->initial_trans_frac,
+                  "expected initial translation error (fraction of the size)")
+      ->capture_default_str();
+  cmd->add_option("--finest-level", options->finest_level, "finest pyramid level aligned (0 = full)")
+      ->capture_default_str();
+  cmd->add_option("--blur-edges", options->map_blur_edges, "map low-pass, mean edge lengths of the mesh")
+      ->capture_default_str();
+  cmd->add_option("--depth-prior", options->depth_prior_weight, "weight of the prior on the initial pose's depth")
+      ->capture_default_str();
+}
+
+void AddBlendingOptions(CLI::App* cmd, BlendingOptions* options) {
+  cmd->add_option("--edge-weight", options->edge_weight, "blending gradient-term weight")->capture_default_str();
+}
+
+void AddEnhancementOptions(CLI::App* cmd, EnhancementOptions* options) {
+  cmd->add_option("--position-weight", options->position_weight, "enhancement position weight")->capture_default_str();
+  cmd->add_option("--normal-term", options->normal_term, "enhancement normal term: face or edge")
+      ->capture_default_str();
+  cmd->add_option("--vertex-weight", options->vertex_weight, "enhancement vertex-normal term weight (0: none)")
+      ->capture_default_str();
+  cmd->add_option("--iterations", options->max_iterations, "enhancement iterations")->capture_default_str();
+}
+
+struct MergeArgs {
+  ViewArgs in;
+  std::string out;
+  bool json = false;
+  MergeOptions options;
+};
+
+Status RunMergeCommand(const MergeArgs& args) {
+  M23_ASSIGN_OR_RETURN(const Inputs in, LoadInputs(args.in));
+  MergeOptions options = args.options;
+  options.skip_alignment |= args.in.true_poses;  // isolates blending and enhancement from alignment
+  M23_ASSIGN_OR_RETURN(const MergeResult result, RunMerge(in.mesh, in.views, options));
   M23_RETURN_IF_ERROR(WriteMeshPly(args.out, result.enhancement.mesh));
   if (args.json) {
-    Json j = result.ToJson(views);
+    Json j = result.ToJson(in.views);
+    j["output"] = args.out;
+    PrintJson(j.dump());
+  } else {
+    std::cout << "enhanced mesh: " << args.out << "\n";
+  }
+  return Status::Ok();
+}
+
+struct AlignArgs {
+  ViewArgs in;
+  std::string out;
+  bool json = false;
+  AlignmentOptions options;
+};
+
+Status RunAlignCommand(const AlignArgs& args) {
+  M23_ASSIGN_OR_RETURN(const Inputs in, LoadInputs(args.in));
+  M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(in.mesh));
+  M23_ASSIGN_OR_RETURN(const ViewsAlignment result, AlignViews(*caster, in.views, args.options, args.in.true_poses));
+  M23_RETURN_IF_ERROR(WriteJsonFile(args.out, result.PosesJson(in.views)));
+  if (args.json) {
+    PrintJson(Json{{"views", result.ToJson(in.views)}, {"seconds", result.seconds}, {"output", args.out}}.dump());
+  } else {
+    std::cout << "poses: " << args.out << "\n";
+  }
+  return Status::Ok();
+}
+
+struct BlendArgs {
+  ViewArgs in;
+  std::string poses, out;
+  bool json = false;
+  BlendingOptions options;
+};
+
+Status RunBlendCommand(const BlendArgs& args) {
+  M23_ASSIGN_OR_RETURN(Inputs in, LoadInputs(args.in));
+  M23_RETURN_IF_ERROR(ReadInitialPoses(args.poses, &in.views));
+  M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(in.mesh));
+  AlignmentOptions unused;
+  M23_ASSIGN_OR_RETURN(const ViewsAlignment poses, AlignViews(*caster, in.views, unused, /*skip_alignment=*/true));
+  M23_ASSIGN_OR_RETURN(const BlendResult blend, BlendNormals(*caster, ToAlignedViews(in.views, poses), args.options));
+  Mesh blended = caster->mesh();
+  blended.normals = blend.normals;
+  M23_RETURN_IF_ERROR(WriteMeshPly(args.out, blended));
+  if (args.json) {
+    Json j = blend.ToJson();
+    j["output"] = args.out;
+    PrintJson(j.dump());
+  } else {
+    std::cout << "blended normals: " << args.out << "\n";
+  }
+  return Status::Ok();
+}
+
+struct EnhanceArgs {
+  std::string mesh, out;
+  bool json = false;
+  EnhancementOptions options;
+};
+
+Status RunEnhanceCommand(const EnhanceArgs& args) {
+  M23_ASSIGN_OR_RETURN(const Mesh mesh, ReadMesh(args.mesh));
+  if (!mesh.has_normals()) {
+    return InvalidInput(args.mesh + ": no vertex normals (the targets): give the output of `merge23d blend`");
+  }
+  M23_ASSIGN_OR_RETURN(const EnhancementResult result, EnhanceGeometry(mesh, mesh.normals, args.options));
+  M23_RETURN_IF_ERROR(WriteMeshPly(args.out, result.mesh));
+  if (args.json) {
+    Json j = result.ToJson();
     j["output"] = args.out;
     PrintJson(j.dump());
   } else {
@@ -54,31 +191,45 @@ Status RunMergeCommand(const MergeArgs& args) {
 }  // namespace
 
 void RegisterMerge(CLI::App& app, Runner* run) {
-  auto args = std::make_shared<MergeArgs>();
+  auto merge = std::make_shared<MergeArgs>();
   CLI::App* cmd = app.add_subcommand("merge", "Align normal maps to a coarse mesh, blend them, enhance the geometry");
-  cmd->add_option("--mesh", args->mesh, "coarse mesh (.ply/.obj)")->required();
-  cmd->add_option("--views", args->views, "directory of views NNN/ (normals.exr, mask.png, camera.json)")->required();
-  cmd->add_option("--init", args->init, "JSON of initial poses by view name (default: each camera.json's init)");
-  cmd->add_option("--out", args->out, "enhanced mesh (.ply)")->required();
-  cmd->add_flag("--json", args->json, "print per-view alignment, errors against true poses, timings");
-  cmd->add_option("--init-rot-deg", args->options.alignment.initial_rot_deg, "expected initial rotation error")
+  AddViewOptions(cmd, &merge->in, true);
+  cmd->add_option("--out", merge->out, "enhanced mesh (.ply)")->required();
+  cmd->add_flag("--json", merge->json, "print per-view alignment, errors against true poses, timings");
+  cmd->add_flag("--skip-alignment", merge->options.skip_alignment, "use the initial poses as they are");
+  cmd->add_option("--rounds", merge->options.rounds,
+                  "align-blend-enhance passes, each on the previous pass's enhanced mesh")
       ->capture_default_str();
-  cmd->add_option("--init-trans-frac", args->options.alignment.initial_trans_frac,
-                  "expected initial translation error (fraction of the size)")
-      ->capture_default_str();
-  cmd->add_option("--finest-level", args->options.alignment.finest_level, "finest pyramid level aligned (0 = full)")
-      ->capture_default_str();
-  cmd->add_flag("--skip-alignment", args->options.skip_alignment, "use the initial poses as they are");
-  cmd->add_flag("--true-poses", args->true_poses, "use the views' true poses (simulated scenes), no alignment");
-  cmd->add_option("--position-weight", args->options.enhancement.position_weight, "enhancement position weight")
-      ->capture_default_str();
-  cmd->add_option("--normal-term", args->options.enhancement.normal_term, "enhancement normal term: face or edge")
-      ->capture_default_str();
-  cmd->add_option("--iterations", args->options.enhancement.max_iterations, "enhancement iterations")
-      ->capture_default_str();
-  cmd->add_option("--edge-weight", args->options.blending.edge_weight, "blending gradient-term weight")
-      ->capture_default_str();
-  cmd->callback([run, args] { *run = [args] { return RunMergeCommand(*args); }; });
+  AddAlignmentOptions(cmd, &merge->options.alignment);
+  AddBlendingOptions(cmd, &merge->options.blending);
+  AddEnhancementOptions(cmd, &merge->options.enhancement);
+  cmd->callback([run, merge] { *run = [merge] { return RunMergeCommand(*merge); }; });
+
+  auto align = std::make_shared<AlignArgs>();
+  cmd = app.add_subcommand("align", "Align each normal map to the coarse mesh; write the poses");
+  AddViewOptions(cmd, &align->in, true);
+  cmd->add_option("--out", align->out, "poses JSON {view name: {rotation, translation}}")->required();
+  cmd->add_flag("--json", align->json, "print per-view energy, overlap, evaluations, errors against true poses");
+  AddAlignmentOptions(cmd, &align->options);
+  cmd->callback([run, align] { *run = [align] { return RunAlignCommand(*align); }; });
+
+  auto blend = std::make_shared<BlendArgs>();
+  cmd = app.add_subcommand("blend", "Blend the aligned normal maps on the mesh; write the mesh with them as normals");
+  AddViewOptions(cmd, &blend->in, false);
+  cmd->add_option("--poses", blend->poses, "poses JSON, as `merge23d align` writes it")->required();
+  cmd->add_option("--out", blend->out, "the mesh with the blended normals (.ply)")->required();
+  cmd->add_flag("--json", blend->json, "print how many vertices the maps saw, timing");
+  AddBlendingOptions(cmd, &blend->options);
+  cmd->callback([run, blend] { *run = [blend] { return RunBlendCommand(*blend); }; });
+
+  auto enhance = std::make_shared<EnhanceArgs>();
+  cmd = app.add_subcommand("enhance", "Move the vertices so the surface carries the mesh's vertex normals");
+  cmd->add_option("--mesh", enhance->mesh, "mesh whose vertex normals are the targets (`merge23d blend`'s output)")
+      ->required();
+  cmd->add_option("--out", enhance->out, "enhanced mesh (.ply)")->required();
+  cmd->add_flag("--json", enhance->json, "print the solver's costs, iterations, timing");
+  AddEnhancementOptions(cmd, &enhance->options);
+  cmd->callback([run, enhance] { *run = [enhance] { return RunEnhanceCommand(*enhance); }; });
 }
 
 }  // namespace m23::apps

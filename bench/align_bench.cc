@@ -14,6 +14,7 @@ Status AlignBenchOptions::Check() const {
   if (seeds < 1) return InvalidInput("seeds: must be at least 1");
   if (views < 1) return InvalidInput("views: must be at least 1");
   if (!(max_rot_deg > 0) || !(max_trans_frac > 0)) return InvalidInput("max_rot_deg, max_trans_frac: must be > 0");
+  if (rounds < 1) return InvalidInput("rounds: must be at least 1");
   return Status::Ok();
 }
 
@@ -25,8 +26,8 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
   simulate.views = options.views;
   simulate.width = options.width;
   simulate.height = options.height;
-  simulate.init_rot_deg = options.init_rot_deg;
-  simulate.init_trans_frac = options.init_trans_frac;
+  simulate.init_rot_deg = options.from_truth ? 0.0 : options.init_rot_deg;
+  simulate.init_trans_frac = options.from_truth ? 0.0 : options.init_trans_frac;
   AlignmentOptions alignment = options.alignment;
   alignment.initial_rot_deg = options.init_rot_deg;
   alignment.initial_trans_frac = options.init_trans_frac;
@@ -36,13 +37,33 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
   for (int seed = 1; seed <= options.seeds; ++seed) {
     simulate.seed = static_cast<uint64_t>(seed);
     M23_ASSIGN_OR_RETURN(const SyntheticScene scene, Simulate(simulate));
-    M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(scene.coarse));
     const auto start = std::chrono::steady_clock::now();
+    std::vector<ViewInput> inputs;
+    for (size_t i = 0; i < scene.views.size(); ++i) {
+      const SyntheticView& v = scene.views[i];
+      inputs.push_back({ViewDirName(static_cast<int>(i)), v.normal_map,
+                        ViewCamera{v.intrinsics, v.cam_from_world_init, v.cam_from_world_true}});
+    }
+    MergeOptions merge;
+    merge.alignment = alignment;
+    merge.rounds = options.rounds;
+    ViewsAlignment aligned;
+    if (options.rounds == 1) {
+      M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(scene.coarse));
+      M23_ASSIGN_OR_RETURN(aligned, AlignViews(*caster, inputs, alignment));
+    } else {
+      M23_ASSIGN_OR_RETURN(const MergeResult merged, RunMerge(scene.coarse, inputs, merge));
+      aligned = merged.alignment;
+    }
     double worst_rot = 0, worst_trans = 0;
-    for (const SyntheticView& view : scene.views) {
-      M23_ASSIGN_OR_RETURN(const AlignmentResult result,
-                           AlignView(*caster, view.normal_map, view.intrinsics, view.cam_from_world_init, alignment));
-      const PoseError error = ComparePoses(result.cam_from_world, view.cam_from_world_true, scene.bounding_sphere);
+    Json views = Json::array();
+    for (size_t i = 0; i < inputs.size(); ++i) {
+      // Against the truth's bounding sphere (AlignViews reports against the mesh's).
+      const PoseError error =
+          ComparePoses(aligned.alignments[i].cam_from_world, scene.views[i].cam_from_world_true, scene.bounding_sphere);
+      views.push_back({{"rotation_error_deg", error.rotation_deg},
+                       {"translation_error_frac", error.translation_frac},
+                       {"evaluations", aligned.alignments[i].evaluations}});
       worst_rot = std::max(worst_rot, error.rotation_deg);
       worst_trans = std::max(worst_trans, error.translation_frac);
     }
@@ -55,12 +76,19 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
                      {"worst_rotation_error_deg", worst_rot},
                      {"worst_translation_error_frac", worst_trans},
                      {"converged", converged},
+                     {"views", views},
                      {"seconds", seconds}});
   }
   return Json{
       {"benchmark", "align"},
       {"scene", options.scene},
       {"views", options.views},
+      {"from_truth", options.from_truth},
+      {"rounds", options.rounds},
+      {"alignment",
+       {{"map_blur_edges", options.alignment.map_blur_edges},
+        {"finest_level", options.alignment.finest_level},
+        {"sigma_deg", options.alignment.sigma_deg}}},
       {"criterion", {{"max_rotation_deg", options.max_rot_deg}, {"max_translation_frac", options.max_trans_frac}}},
       {"seeds", seeds},
       {"converged_seeds", converged_seeds},

@@ -19,6 +19,11 @@ struct AlignBenchOptions {
   double init_trans_frac = 0.05;    ///< Initial translation error, fraction of the size.
   double max_rot_deg = 0.1;         ///< A view converged below both thresholds.
   double max_trans_frac = 0.001;
+  /// Start every view at its true pose (the simplex still sized by init_*): where the optimiser
+  /// settles then is the floor the energy itself sets, whatever the start.
+  bool from_truth = false;
+  /// Passes of align-blend-enhance (merge23d merge's --rounds): the errors are the last pass's.
+  int rounds = 1;
   AlignmentOptions alignment;  ///< initial_* are set from the fields above.
 
   Status Check() const;

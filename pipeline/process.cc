@@ -50,6 +50,7 @@ struct Parameters {
   std::string init_poses;  ///< align: JSON list of cam_from_world per view (non-virtual rigs).
   BlendingOptions blend;
   EnhancementOptions enhance;
+  int enhance_rounds = MergeOptions().rounds;  ///< enhance: passes, the later ones as RefineMerge.
 
   Json PsJson() const {
     return {{"method", ps.method},
@@ -68,6 +69,7 @@ struct Parameters {
             {"restarts", align.restarts},
             {"max_evaluations", align.max_evaluations},
             {"map_blur_edges", align.map_blur_edges},
+            {"depth_prior_weight", align.depth_prior_weight},
             {"init_poses", init_poses}};
   }
   Json BlendJson() const {
@@ -80,7 +82,10 @@ struct Parameters {
     return {{"position_weight", enhance.position_weight},
             {"normal_weight", enhance.normal_weight},
             {"normal_term", enhance.normal_term},
-            {"max_iterations", enhance.max_iterations}};
+            {"vertex_weight", enhance.vertex_weight},
+            {"linear_solver", enhance.linear_solver},
+            {"max_iterations", enhance.max_iterations},
+            {"rounds", enhance_rounds}};
   }
 };
 
@@ -106,6 +111,7 @@ Status ReadParameters(const fs::path& path, Parameters* p, std::string* run) {
   align.Read("restarts", &p->align.restarts);
   align.Read("max_evaluations", &p->align.max_evaluations);
   align.Read("map_blur_edges", &p->align.map_blur_edges);
+  align.Read("depth_prior_weight", &p->align.depth_prior_weight);
   align.Read("init_poses", &p->init_poses);
   ConfigSection blend = root.Section("blend");
   blend.Read("edge_weight", &p->blend.edge_weight);
@@ -116,7 +122,10 @@ Status ReadParameters(const fs::path& path, Parameters* p, std::string* run) {
   enhance.Read("position_weight", &p->enhance.position_weight);
   enhance.Read("normal_weight", &p->enhance.normal_weight);
   enhance.Read("normal_term", &p->enhance.normal_term);
+  enhance.Read("vertex_weight", &p->enhance.vertex_weight);
+  enhance.Read("linear_solver", &p->enhance.linear_solver);
   enhance.Read("max_iterations", &p->enhance.max_iterations);
+  enhance.Read("rounds", &p->enhance_rounds);
   M23_RETURN_IF_ERROR(doc->Finish());
   const std::string where = path.string() + ": ";
   PsOptions ps_check = p->ps;  // the camera and depth of near lights come from the rig, later
@@ -129,6 +138,7 @@ Status ReadParameters(const fs::path& path, Parameters* p, std::string* run) {
   if (Status s = p->align.Check(); !s.ok()) return InvalidInput(where + "align." + s.message());
   if (Status s = p->blend.Check(); !s.ok()) return InvalidInput(where + "blend." + s.message());
   if (Status s = p->enhance.Check(); !s.ok()) return InvalidInput(where + "enhance." + s.message());
+  if (p->enhance_rounds < 1) return InvalidInput(where + "enhance.rounds: expected at least 1");
   return Status::Ok();
 }
 
@@ -393,9 +403,33 @@ StatusOr<Json> RunEnhance(Context& c, const fs::path& out) {
   Mesh coarse = blended;
   coarse.normals.clear();
   ComputeVertexNormals(&coarse);
-  M23_ASSIGN_OR_RETURN(const EnhancementResult enhanced, EnhanceGeometry(coarse, blended.normals, c.params.enhance));
+  M23_ASSIGN_OR_RETURN(EnhancementResult enhanced, EnhanceGeometry(coarse, blended.normals, c.params.enhance));
+  Json refinement;
+  if (c.params.enhance_rounds > 1) {
+    // The later passes (reconstruct/merge.h): re-align every view on the enhanced mesh from its
+    // aligned pose, re-blend, re-enhance.
+    M23_ASSIGN_OR_RETURN(std::vector<ViewInput> views, ReadViews(c.run_dir / "ps" / "views"));
+    M23_ASSIGN_OR_RETURN(const Json poses, ReadJsonFile(c.run_dir / "align" / "poses.json"));
+    if (poses.size() != views.size()) return InvalidInput("align/poses.json: one pose per view expected");
+    for (size_t i = 0; i < views.size(); ++i) {
+      M23_ASSIGN_OR_RETURN(views[i].camera.cam_from_world_init,
+                           Rigid3dFromJson(poses[i].at("cam_from_world"), "align/poses.json"));
+    }
+    MergeOptions merge;
+    merge.alignment = c.params.align;
+    merge.blending = c.params.blend;
+    merge.enhancement = c.params.enhance;
+    M23_ASSIGN_OR_RETURN(const MergeResult refined,
+                         RefineMerge(enhanced.mesh, views, merge, c.params.enhance_rounds - 1));
+    enhanced = refined.enhancement;
+    Json rounds = Json::array();
+    for (const MergeRound& r : refined.rounds) rounds.push_back(r.ToJson());
+    refinement = {{"rounds", rounds}, {"views", refined.alignment.ToJson(views)}};
+    M23_RETURN_IF_ERROR(WriteJsonFile(out / "poses.json", refined.alignment.PosesJson(views)));
+  }
   M23_RETURN_IF_ERROR(WriteMeshPly(out / "enhanced.ply", enhanced.mesh));
-  Json metrics = enhanced.ToJson();
+  Json metrics = enhanced.ToJson();  // of the last pass
+  if (!refinement.is_null()) metrics["refinement"] = refinement;
   if (!c.truth_dir.empty()) {
     M23_ASSIGN_OR_RETURN(const Mesh truth, ReadMesh(c.truth_dir / "object.ply"));
     EvaluationOptions eval;

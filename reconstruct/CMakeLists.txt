@@ -7,11 +7,13 @@ m23_add_library(NAME reconstruct
     enhancement.cc
     evaluation.cc
     merge.cc
+    pose_init.cc
     synthetic.cc
   PUBLIC_LINK_LIBS
     m23::core
   PRIVATE_LINK_LIBS
     opencv_imgproc
+    opencv_calib3d
     Ceres::ceres
     ${CHOLMOD_LIBRARY}
 )

@@ -19,6 +19,7 @@ Status AlignmentOptions::Check() const {
   if (restarts < 0) return InvalidInput("restarts: must be >= 0");
   if (max_evaluations < 50) return InvalidInput("max_evaluations: must be at least 50");
   if (!(map_blur_edges >= 0)) return InvalidInput("map_blur_edges: must be >= 0");
+  if (!(depth_prior_weight >= 0)) return InvalidInput("depth_prior_weight: must be >= 0");
   if (!(min_initial_overlap > 0 && min_initial_overlap < 1))
     return InvalidInput("min_initial_overlap: must be in (0, 1)");
   return Status::Ok();
@@ -113,20 +114,27 @@ namespace {
 // unit step comparable in every coordinate.
 class PoseEnergy : public cv::MinProblemSolver::Function {
  public:
+  // The depth prior: weight ((z - z0) / depth_sigma)^2, z the centre's camera-frame depth.
+  struct DepthPrior {
+    double weight = 0, z0 = 0, sigma = 1;
+  };
   PoseEnergy(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics, const Rigid3d& base,
-             const Eigen::Vector3d& center, double size, double sigma_deg)
+             const Eigen::Vector3d& center, double size, double sigma_deg, const DepthPrior& prior)
       : caster_(caster),
         map_(map),
         intrinsics_(intrinsics),
         base_(base),
         center_(center),
         size_(size),
-        sigma_deg_(sigma_deg) {}
+        sigma_deg_(sigma_deg),
+        prior_(prior) {}
 
   int getDims() const override { return 6; }
   double calc(const double* x) const override {
     ++evaluations_;
-    return AlignmentEnergy(caster_, map_, intrinsics_, Pose(x), sigma_deg_);
+    const Rigid3d pose = Pose(x);
+    const double dz = ((pose * center_).z() - prior_.z0) / prior_.sigma;
+    return AlignmentEnergy(caster_, map_, intrinsics_, pose, sigma_deg_) + prior_.weight * dz * dz;
   }
 
   Rigid3d Pose(const double* x) const {
@@ -143,6 +151,7 @@ class PoseEnergy : public cv::MinProblemSolver::Function {
   Rigid3d base_;
   Eigen::Vector3d center_;
   double size_, sigma_deg_;
+  DepthPrior prior_;
   mutable int evaluations_ = 0;
 };
 
@@ -188,11 +197,13 @@ StatusOr<AlignmentResult> AlignView(const RayCaster& caster, const NormalMap& ma
   }
 
   Rigid3d best = cam_from_world_init;
+  const PoseEnergy::DepthPrior prior{options.depth_prior_weight, (cam_from_world_init * sphere.center).z(),
+                                     options.initial_trans_frac * size};
   // Step sizes: the expected error at the coarsest level, shrinking by half per level.
   double rot_step = options.initial_rot_deg, trans_step = options.initial_trans_frac;
   for (int level = static_cast<int>(maps.size()) - 1; level >= finest; --level) {
-    cv::Ptr<PoseEnergy> energy =
-        cv::makePtr<PoseEnergy>(caster, maps[level], cameras[level], best, sphere.center, size, options.sigma_deg);
+    cv::Ptr<PoseEnergy> energy = cv::makePtr<PoseEnergy>(caster, maps[level], cameras[level], best, sphere.center, size,
+                                                         options.sigma_deg, prior);
     cv::Ptr<cv::DownhillSolver> solver = cv::DownhillSolver::create();
     solver->setFunction(energy);
     solver->setTermCriteria(

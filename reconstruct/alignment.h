@@ -43,6 +43,12 @@ struct AlignmentOptions {
   /// mesh, projected at the object's distance): a coarse mesh cannot show detail finer than a few
   /// of its edges, and comparing it with detail it lacks only adds noise to the energy (>= 0).
   double map_blur_edges = 4.0;
+  /// Weight of a prior on the object's depth (>= 0; 0: none): w ((z - z0) / (initial_trans_frac
+  /// size))^2 is added to E, z the camera-frame depth of the object's centre, z0 at the initial
+  /// pose. A normal map constrains depth only through perspective (the object's apparent size);
+  /// with a long lens E is nearly flat along it and the optimiser wanders, so the initial pose's
+  /// depth, trusted to within the expected initial error, decides where the data do not.
+  double depth_prior_weight = 0.0;
   /// Minimum fraction of the map's pixels the mesh must cover at the start (in (0, 1)).
   double min_initial_overlap = 0.2;
 

@@ -14,6 +14,10 @@ Status EnhancementOptions::Check() const {
   if (normal_term != "face" && normal_term != "edge") {
     return InvalidInput("normal_term: must be face or edge, got '" + normal_term + "'");
   }
+  if (!(vertex_weight >= 0)) return InvalidInput("vertex_weight: must be >= 0");
+  if (linear_solver != "cgnr" && linear_solver != "cholesky") {
+    return InvalidInput("linear_solver: must be cgnr or cholesky, got '" + linear_solver + "'");
+  }
   if (max_iterations < 1) return InvalidInput("max_iterations: must be at least 1");
   if (threads < 0) return InvalidInput("threads: must be >= 0 (0: all cores)");
   return Status::Ok();
@@ -26,6 +30,29 @@ Json EnhancementResult::ToJson() const {
           {"seconds", seconds},
           {"usable", usable}};
 }
+
+namespace {
+
+// One VertexNormalCost per vertex over its one-ring, weighted by the vertex's area.
+void AddVertexNormalCosts(const Mesh& mesh, const std::vector<Eigen::Vector3d>& targets,
+                          const std::vector<double>& vertex_areas, double mean_face_area, double weight,
+                          std::vector<double>& x, ceres::Problem* problem) {
+  std::vector<std::vector<std::pair<int, int>>> incident(mesh.vertices.size());  // (b, c) vertex ids
+  for (const auto& face : mesh.faces)
+    for (int k = 0; k < 3; ++k) incident[face[k]].emplace_back(face[(k + 1) % 3], face[(k + 2) % 3]);
+  for (size_t i = 0; i < mesh.vertices.size(); ++i) {
+    if (incident[i].empty() || vertex_areas[i] <= 0) continue;
+    costs::VertexFan fan = costs::MakeVertexFan(static_cast<int>(i), incident[i]);
+    std::vector<double*> parameters;
+    for (int v : fan.vertices) parameters.push_back(&x[3 * static_cast<size_t>(v)]);
+    const int blocks = static_cast<int>(fan.vertices.size());
+    problem->AddResidualBlock(costs::VertexNormalCost::Create(targets[i], weight * vertex_areas[i] / mean_face_area,
+                                                              std::move(fan.faces), blocks),
+                              nullptr, parameters);
+  }
+}
+
+}  // namespace
 
 StatusOr<EnhancementResult> EnhanceGeometry(const Mesh& input, const std::vector<Eigen::Vector3d>& targets,
                                             const EnhancementOptions& options) {
@@ -59,6 +86,8 @@ StatusOr<EnhancementResult> EnhanceGeometry(const Mesh& input, const std::vector
                                     scale),
         nullptr, &x[3 * i]);
   }
+  if (options.vertex_weight > 0)
+    AddVertexNormalCosts(input, targets, vertex_areas, mean_face_area, options.vertex_weight, x, &problem);
   for (size_t f = 0; f < input.faces.size(); ++f) {
     const auto& face = input.faces[f];
     if (face_areas[f] <= 0) continue;
@@ -76,8 +105,20 @@ StatusOr<EnhancementResult> EnhanceGeometry(const Mesh& input, const std::vector
     }
   }
   ceres::Solver::Options solver;
-  solver.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-  solver.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  if (options.linear_solver == "cholesky") {
+    solver.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+    solver.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  } else {
+    // Steps by Jacobi-preconditioned conjugate gradients, without the factorisation's fill-in
+    // (the vertex term couples each vertex's two-ring). Solved to a relative residual of 1e-3
+    // (Ceres's default 0.1 leaves the armadillo 0.8 degree short of the factorisation's minimum;
+    // at 1e-3 it is within 0.05 degree, in half the time for the face term and a sixth with
+    // the vertex term).
+    solver.linear_solver_type = ceres::CGNR;
+    solver.preconditioner_type = ceres::JACOBI;
+    solver.eta = 1e-3;
+    solver.max_linear_solver_iterations = 2000;
+  }
   solver.max_num_iterations = options.max_iterations;
   solver.num_threads = options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
   solver.minimizer_progress_to_stdout = false;
@@ -94,7 +135,9 @@ StatusOr<EnhancementResult> EnhanceGeometry(const Mesh& input, const std::vector
   result.report = summary.BriefReport();
   result.usable = summary.IsSolutionUsable() && summary.final_cost <= summary.initial_cost;
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  GetLogger("reconstruct")->info("enhance: {} ({:.1f} s)", result.report, result.seconds);
+  auto log = GetLogger("reconstruct");
+  log->info("enhance: {} ({:.1f} s)", result.report, result.seconds);
+  log->debug("enhance: {}", summary.FullReport());
   return result;
 }
 

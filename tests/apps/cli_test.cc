@@ -6,6 +6,8 @@
 #include <string>
 
 #include "core/json.h"
+#include "core/mesh_io.h"
+#include "reconstruct/synthetic.h"
 #include "tests/testing/testing.h"
 
 namespace m23 {
@@ -33,9 +35,10 @@ CommandResult RunMerge23d(const std::string& args, bool merge_stderr = true) {
 }
 
 TEST(Cli, HelpOnEverySubcommand) {
-  for (const char* cmd : {"--help", "simulate --help", "eval --help", "merge --help", "ps --help", "bench --help",
-                          "bench render --help", "bench align --help", "bench paper --help", "bench ps --help",
-                          "rig --help", "rig lights --help", "rig camera --help"}) {
+  for (const char* cmd :
+       {"--help", "simulate --help", "eval --help", "merge --help", "align --help", "blend --help", "enhance --help",
+        "ps --help", "bench --help", "bench render --help", "bench align --help", "bench paper --help",
+        "bench ps --help", "rig --help", "rig lights --help", "rig camera --help"}) {
     const CommandResult run = RunMerge23d(cmd);
     EXPECT_EQ(run.exit_code, 0) << cmd;
     EXPECT_NE(run.out.find("Usage:"), std::string::npos) << cmd;
@@ -90,6 +93,81 @@ TEST(Cli, SimulateThenEvalJson) {
     EXPECT_GT(json[key].get<double>(), 0) << key;
   }
   EXPECT_LT(json["rms_over_radius"].get<double>(), json["hausdorff_over_radius"].get<double>());
+}
+
+// merge23d align, blend and enhance one after the other, exchanging files; and align started from
+// picked 2D-3D points (solvePnP) instead of the initial poses. The poses are aligned on the truth
+// mesh, whose pose the optimiser recovers on this small relief (the coarse one barely shows it;
+// tests/reconstruct/alignment_test.cc covers the coarse armadillo); the blend and the enhancement
+// run on the coarse mesh, in the same frame.
+TEST(Cli, AlignBlendEnhanceChain) {
+  const auto dir = testing::MakeTempDir("cli_chain");
+  const std::string scene = (dir / "scene").string(), views = scene + "/views";
+  CommandResult run = RunMerge23d(
+      "--log-level warn simulate --scene bumpy --level 5 --views 2 --resolution 240x180 --init-rot-deg 3 "
+      "--init-trans-frac 0.02 --seed 5 --out " +
+      scene);
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  const std::string mesh = " --mesh " + scene + "/coarse.ply --views " + views;
+  const std::string truth_mesh = " --mesh " + scene + "/truth.ply --views " + views + " --blur-edges 0";
+  run = RunMerge23d("--log-level warn align" + truth_mesh + " --init-rot-deg 3 --init-trans-frac 0.02 --out " +
+                        (dir / "poses.json").string() + " --json",
+                    /*merge_stderr=*/false);
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  Json json = Json::parse(run.out);
+  ASSERT_EQ(json["views"].size(), 2u);
+  for (const auto& view : json["views"]) {
+    // From 3 degrees and 0.02 of the size.
+    EXPECT_LT(view["rotation_error_deg"].get<double>(), 0.3) << view.dump();
+    EXPECT_LT(view["translation_error_frac"].get<double>(), 0.005) << view.dump();
+  }
+  run = RunMerge23d("--log-level warn blend" + mesh + " --poses " + (dir / "poses.json").string() + " --out " +
+                    (dir / "blended.ply").string());
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  run = RunMerge23d("--log-level warn enhance --mesh " + (dir / "blended.ply").string() + " --out " +
+                    (dir / "enhanced.ply").string());
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  double rms[2];
+  const char* meshes[2] = {"/coarse.ply", "/../enhanced.ply"};
+  for (int k = 0; k < 2; ++k) {
+    run = RunMerge23d("eval --mesh " + scene + meshes[k] + " --truth " + scene + "/truth.ply --json", false);
+    ASSERT_EQ(run.exit_code, 0) << run.out;
+    rms[k] = Json::parse(run.out)["rms_over_radius"].get<double>();
+  }
+  std::cout << "chain: rms " << rms[0] << " -> " << rms[1] << " of the radius\n";
+  EXPECT_LT(rms[1], 0.9 * rms[0]);
+
+  // A poses file without one of the views: exit 2, naming the file and the view.
+  ASSERT_TRUE(WriteJsonFile(dir / "one.json", Json{{"000", json["views"][0]["cam_from_world"]}}).ok());
+  run = RunMerge23d("blend" + mesh + " --poses " + (dir / "one.json").string() + " --out " + (dir / "x.ply").string());
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.out.find("one.json: no pose for view '001'"), std::string::npos) << run.out;
+
+  // Eight truth points per view, "picked" at their true pixels: the pose solvePnP gives is then
+  // refined by the alignment as from any start.
+  auto truth = ReadMesh(scene + "/truth.ply");
+  ASSERT_TRUE(truth.ok());
+  Json points = Json::object();
+  for (const char* name : {"000", "001"}) {
+    auto camera = ReadViewCamera(views + "/" + name + "/camera.json");
+    ASSERT_TRUE(camera.ok());
+    Json list = Json::array();
+    for (int k = 0; k < 8; ++k) {
+      const Eigen::Vector3d x = truth->vertices[k * truth->vertices.size() / 8];
+      const Eigen::Vector2d px = camera->intrinsics.Project(*camera->cam_from_world_true * x);
+      list.push_back({{"pixel", {px.x(), px.y()}}, {"point", {x.x(), x.y(), x.z()}}});
+    }
+    points[name] = list;
+  }
+  ASSERT_TRUE(WriteJsonFile(dir / "points.json", points).ok());
+  run = RunMerge23d("--log-level warn align" + truth_mesh + " --init-points " + (dir / "points.json").string() +
+                        " --out " + (dir / "poses2.json").string() + " --json",
+                    false);
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  for (const auto& view : Json::parse(run.out)["views"]) {
+    EXPECT_LT(view["rotation_error_deg"].get<double>(), 0.3) << view.dump();
+    EXPECT_LT(view["translation_error_frac"].get<double>(), 0.005) << view.dump();
+  }
 }
 
 }  // namespace

@@ -49,6 +49,40 @@ TEST(Alignment, RecoversThePoseOfTheTruthMesh) {
   }
 }
 
+// A long lens (8-degree field of view) nearly removes perspective, the only cue a normal map gives
+// to depth: from an initial pose with the right depth and 3 degrees of rotation error, the depth
+// drifts without the prior (measured 0.007 and 0.017 of the size) and stays with it (0.0001).
+TEST(Alignment, DepthPriorHoldsTheDepthUnderALongLens) {
+  SimulateOptions o = Scene();
+  o.fov_x_deg = 8;
+  o.init_trans_frac = 0;
+  auto scene = Simulate(o);
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  auto caster = RayCaster::Create(scene->truth);
+  ASSERT_TRUE(caster.ok());
+  AlignmentOptions options;
+  options.initial_rot_deg = 3.0;
+  options.initial_trans_frac = 0.02;
+  options.map_blur_edges = 0;
+  double worst[2] = {0, 0};
+  for (int with_prior = 0; with_prior < 2; ++with_prior) {
+    options.depth_prior_weight = with_prior ? 0.01 : 0.0;
+    for (const SyntheticView& view : scene->views) {
+      const auto result = AlignView(**caster, view.normal_map, view.intrinsics, view.cam_from_world_init, options);
+      ASSERT_TRUE(result.ok()) << result.status().ToString();
+      const PoseError error = ComparePoses(result->cam_from_world, view.cam_from_world_true, scene->bounding_sphere);
+      std::cout << "long lens, depth prior " << options.depth_prior_weight << ": rotation " << error.rotation_deg
+                << " deg, translation " << error.translation_frac << " of the size\n";
+      worst[with_prior] = std::max(worst[with_prior], error.translation_frac);
+      if (with_prior) {
+        EXPECT_LT(error.rotation_deg, 0.2);
+      }
+    }
+  }
+  EXPECT_LT(worst[1], 0.001);
+  EXPECT_LT(worst[1], 0.5 * worst[0]);
+}
+
 // The coarse armadillo (the paper's setting): the pose error shrinks to a fraction of the
 // initial one. Measured over the two views: see the expectations.
 TEST(Alignment, CoarseArmadilloReducesThePoseError) {
