@@ -143,12 +143,21 @@ struct BlendArgs {
   std::string poses, out;
   bool json = false;
   BlendingOptions options;
+  SubdivisionOptions subdivision;
 };
 
 Status RunBlendCommand(const BlendArgs& args) {
   M23_ASSIGN_OR_RETURN(Inputs in, LoadInputs(args.in));
   M23_RETURN_IF_ERROR(ReadInitialPoses(args.poses, &in.views));
   M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(in.mesh));
+  if (args.subdivision.max_edge_px > 0) {
+    // The poses first, to know how long each edge looks; then the blend on the finer mesh.
+    AlignmentOptions none;
+    M23_ASSIGN_OR_RETURN(const ViewsAlignment given, AlignViews(*caster, in.views, none, /*skip_alignment=*/true));
+    M23_ASSIGN_OR_RETURN(const SubdivisionResult finer,
+                         SubdivideForViews(in.mesh, ToAlignedViews(in.views, given), args.options, args.subdivision));
+    M23_ASSIGN_OR_RETURN(caster, RayCaster::Create(finer.mesh));
+  }
   AlignmentOptions unused;
   M23_ASSIGN_OR_RETURN(const ViewsAlignment poses, AlignViews(*caster, in.views, unused, /*skip_alignment=*/true));
   M23_ASSIGN_OR_RETURN(const BlendResult blend, BlendNormals(*caster, ToAlignedViews(in.views, poses), args.options));
@@ -197,6 +206,9 @@ void RegisterMerge(CLI::App& app, Runner* run) {
   cmd->add_option("--out", merge->out, "enhanced mesh (.ply)")->required();
   cmd->add_flag("--json", merge->json, "print per-view alignment, errors against true poses, timings");
   cmd->add_flag("--skip-alignment", merge->options.skip_alignment, "use the initial poses as they are");
+  cmd->add_option("--subdivide-px", merge->options.subdivision.max_edge_px,
+                  "split edges longer than this in a view before blending (0: off)")
+      ->capture_default_str();
   cmd->add_option("--rounds", merge->options.rounds,
                   "align-blend-enhance passes, each on the previous pass's enhanced mesh")
       ->capture_default_str();
@@ -220,6 +232,9 @@ void RegisterMerge(CLI::App& app, Runner* run) {
   cmd->add_option("--out", blend->out, "the mesh with the blended normals (.ply)")->required();
   cmd->add_flag("--json", blend->json, "print how many vertices the maps saw, timing");
   AddBlendingOptions(cmd, &blend->options);
+  cmd->add_option("--subdivide-px", blend->subdivision.max_edge_px,
+                  "split edges longer than this in a view before blending (0: off)")
+      ->capture_default_str();
   cmd->callback([run, blend] { *run = [blend] { return RunBlendCommand(*blend); }; });
 
   auto enhance = std::make_shared<EnhanceArgs>();

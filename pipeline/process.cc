@@ -49,6 +49,7 @@ struct Parameters {
   AlignmentOptions align;
   std::string init_poses;  ///< align: JSON list of cam_from_world per view (non-virtual rigs).
   BlendingOptions blend;
+  SubdivisionOptions subdivision;  ///< blend: split long edges first (max_edge_px 0: off).
   EnhancementOptions enhance;
   int enhance_rounds = MergeOptions().rounds;  ///< enhance: passes, the later ones as RefineMerge.
 
@@ -76,7 +77,8 @@ struct Parameters {
     return {{"edge_weight", blend.edge_weight},
             {"unseen_weight", blend.unseen_weight},
             {"border_px", blend.border_px},
-            {"min_cosine", blend.min_cosine}};
+            {"min_cosine", blend.min_cosine},
+            {"max_edge_px", subdivision.max_edge_px}};
   }
   Json EnhanceJson() const {
     return {{"position_weight", enhance.position_weight},
@@ -118,6 +120,7 @@ Status ReadParameters(const fs::path& path, Parameters* p, std::string* run) {
   blend.Read("unseen_weight", &p->blend.unseen_weight);
   blend.Read("border_px", &p->blend.border_px);
   blend.Read("min_cosine", &p->blend.min_cosine);
+  blend.Read("max_edge_px", &p->subdivision.max_edge_px);
   ConfigSection enhance = root.Section("enhance");
   enhance.Read("position_weight", &p->enhance.position_weight);
   enhance.Read("normal_weight", &p->enhance.normal_weight);
@@ -137,6 +140,7 @@ Status ReadParameters(const fs::path& path, Parameters* p, std::string* run) {
   if (!(p->sphere_margin >= 1)) return InvalidInput(where + "ps.sphere_margin: expected >= 1");
   if (Status s = p->align.Check(); !s.ok()) return InvalidInput(where + "align." + s.message());
   if (Status s = p->blend.Check(); !s.ok()) return InvalidInput(where + "blend." + s.message());
+  if (Status s = p->subdivision.Check(); !s.ok()) return InvalidInput(where + "blend." + s.message());
   if (Status s = p->enhance.Check(); !s.ok()) return InvalidInput(where + "enhance." + s.message());
   if (p->enhance_rounds < 1) return InvalidInput(where + "enhance.rounds: expected at least 1");
   return Status::Ok();
@@ -390,6 +394,9 @@ StatusOr<std::vector<AlignedView>> AlignedViews(const Context& c) {
 StatusOr<Json> RunBlend(Context& c, const fs::path& out) {
   M23_ASSIGN_OR_RETURN(Mesh coarse, ReadMesh(c.run_dir / "align" / "coarse.ply"));
   M23_ASSIGN_OR_RETURN(const std::vector<AlignedView> views, AlignedViews(c));
+  M23_ASSIGN_OR_RETURN(const SubdivisionResult finer,
+                       SubdivideForViews(coarse, views, c.params.blend, c.params.subdivision));
+  coarse = finer.mesh;
   M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(coarse));
   M23_ASSIGN_OR_RETURN(const BlendResult blend, BlendNormals(*caster, views, c.params.blend));
   coarse.normals = blend.normals;

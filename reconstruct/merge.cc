@@ -47,6 +47,7 @@ StatusOr<std::vector<ViewInput>> ReadViews(const fs::path& views_dir) {
 Status MergeOptions::Check() const {
   M23_RETURN_IF_ERROR(alignment.Check().WithContext("alignment"));
   M23_RETURN_IF_ERROR(blending.Check().WithContext("blending"));
+  M23_RETURN_IF_ERROR(subdivision.Check().WithContext("subdivision"));
   if (rounds < 1) return InvalidInput("rounds: must be at least 1");
   if (!(refine_blur_edges >= 0)) return InvalidInput("refine_blur_edges: must be >= 0");
   if (!(refine_rot_deg > 0)) return InvalidInput("refine_rot_deg: must be > 0 degrees");
@@ -87,6 +88,7 @@ Json MergeRound::ToJson() const {
   return {{"worst_rotation_error_deg", worst_rotation_error_deg},
           {"worst_translation_error_frac", worst_translation_error_frac},
           {"enhancement_final_cost", enhancement_final_cost},
+          {"vertices", vertices},
           {"seconds", {{"align", align_seconds}, {"blend", blend_seconds}, {"enhance", enhance_seconds}}}};
 }
 
@@ -167,8 +169,16 @@ Status MergePass(const Mesh& mesh, const std::vector<ViewInput>& views, const Al
     pass.worst_translation_error_frac = std::max(pass.worst_translation_error_frac, error->translation_frac);
   }
   auto t1 = std::chrono::steady_clock::now();
-  M23_ASSIGN_OR_RETURN(result->blend,
-                       BlendNormals(*caster, ToAlignedViews(views, result->alignment), options.blending));
+  const std::vector<AlignedView> aligned = ToAlignedViews(views, result->alignment);
+  if (options.subdivision.max_edge_px > 0) {
+    M23_ASSIGN_OR_RETURN(const SubdivisionResult finer,
+                         SubdivideForViews(caster->mesh(), aligned, options.blending, options.subdivision));
+    if (finer.split_edges > 0) {
+      M23_ASSIGN_OR_RETURN(caster, RayCaster::Create(finer.mesh));
+    }
+  }
+  pass.vertices = static_cast<int>(caster->mesh().vertices.size());
+  M23_ASSIGN_OR_RETURN(result->blend, BlendNormals(*caster, aligned, options.blending));
   auto t2 = std::chrono::steady_clock::now();
   M23_ASSIGN_OR_RETURN(result->enhancement,
                        EnhanceGeometry(caster->mesh(), result->blend.normals, options.enhancement));

@@ -11,6 +11,7 @@
 #include "reconstruct/alignment.h"
 #include "reconstruct/blending.h"
 #include "reconstruct/enhancement.h"
+#include "reconstruct/subdivision.h"
 #include "reconstruct/synthetic.h"
 
 namespace m23 {
@@ -29,6 +30,8 @@ StatusOr<std::vector<ViewInput>> ReadViews(const std::filesystem::path& views_di
 
 struct MergeOptions {
   AlignmentOptions alignment;
+  /// Applied to the aligned mesh before each blend (off by default).
+  SubdivisionOptions subdivision;
   BlendingOptions blending;
   EnhancementOptions enhancement;
   /// Skip alignment and use each view's initial pose as it is.
@@ -84,6 +87,7 @@ struct MergeRound {
   double worst_rotation_error_deg = 0, worst_translation_error_frac = 0;  ///< Where true poses are known.
   double align_seconds = 0, blend_seconds = 0, enhance_seconds = 0;
   double enhancement_final_cost = 0;
+  int vertices = 0;  ///< Of the mesh blended and enhanced (after any subdivision).
   Json ToJson() const;
 };
 
