@@ -191,9 +191,15 @@ Status MergePass(const Mesh& mesh, const std::vector<ViewInput>& views, const Al
   result->enhance_seconds += pass.enhance_seconds;
   result->rounds.push_back(pass);
   GetLogger("reconstruct")
-      ->info("merge pass {}: align {:.1f} s, blend {:.1f} s, enhance {:.1f} s", result->rounds.size(),
-             pass.align_seconds, pass.blend_seconds, pass.enhance_seconds);
+      ->info("merge pass: align {:.1f} s, blend {:.1f} s, enhance {:.1f} s, {} vertices", pass.align_seconds,
+             pass.blend_seconds, pass.enhance_seconds, pass.vertices);
   return Status::Ok();
+}
+
+// The next pass starts from this pass's poses.
+void AdvancePoses(const ViewsAlignment& alignment, std::vector<ViewInput>* views) {
+  for (size_t i = 0; i < views->size(); ++i)
+    (*views)[i].camera.cam_from_world_init = alignment.alignments[i].cam_from_world;
 }
 
 }  // namespace
@@ -211,8 +217,7 @@ StatusOr<MergeResult> RefineMerge(const Mesh& enhanced, std::vector<ViewInput> v
   for (int pass = 0; pass < passes; ++pass) {
     M23_RETURN_IF_ERROR(MergePass(mesh, views, alignment, options, &result));
     mesh = result.enhancement.mesh;
-    for (size_t i = 0; i < views.size(); ++i)
-      views[i].camera.cam_from_world_init = result.alignment.alignments[i].cam_from_world;
+    AdvancePoses(result.alignment, &views);
   }
   return result;
 }
@@ -225,8 +230,7 @@ StatusOr<MergeResult> RunMerge(const Mesh& coarse, const std::vector<ViewInput>&
   if (options.rounds == 1) return result;
   // The later passes start from these poses, on this mesh.
   std::vector<ViewInput> next = views;
-  for (size_t i = 0; i < next.size(); ++i)
-    next[i].camera.cam_from_world_init = result.alignment.alignments[i].cam_from_world;
+  AdvancePoses(result.alignment, &next);
   M23_ASSIGN_OR_RETURN(MergeResult refined, RefineMerge(result.enhancement.mesh, next, options, options.rounds - 1));
   refined.rounds.insert(refined.rounds.begin(), result.rounds.begin(), result.rounds.end());
   refined.align_seconds += result.align_seconds;
