@@ -51,7 +51,10 @@ struct Parameters {
   BlendingOptions blend;
   SubdivisionOptions subdivision;  ///< blend: split long edges first (max_edge_px 0: off).
   EnhancementOptions enhance;
-  int enhance_rounds = MergeOptions().rounds;  ///< enhance: passes, the later ones as RefineMerge.
+  /// enhance: passes, the later ones as RefineMerge. 1 by default: on the virtual rig's demo
+  /// session three passes left the rms at 0.64 of the coarse against 0.50 with one (on the
+  /// simulated armadillo they help: 0.54 against 0.63).
+  int enhance_rounds = 1;
 
   Json PsJson() const {
     return {{"method", ps.method},

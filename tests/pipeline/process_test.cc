@@ -66,12 +66,12 @@ TEST_F(ProcessTest, WholeChainAgainstTheTruthThenSkipsThenRedoesOnlyWhatChanged)
   // Photometric normals against the rendered truth (8 near LEDs, shadows, specular lobe).
   EXPECT_LT(m["ps"]["v00"]["normal_error_mean_deg"].get<double>(), 5.0);
   EXPECT_LT(m["ps"]["v01"]["normal_error_mean_deg"].get<double>(), 5.0);
-  // The enhanced mesh's normals are closer to the truth than the coarse mesh's (measured 0.77 with
-  // the default three passes). Its positions are not, on this small rig: alignment drifts ~1 degree
-  // and ~7% of the size in depth from the exact turntable pose (the camera's long lens leaves depth
-  // nearly unconstrained; `[align] depth_prior_weight = 0.01` holds it to ~2.6% and the rms ratio
-  // goes from 1.6 to 1.45), and the enhanced surface follows the misplaced maps. At the default
-  // 1024 x 768 the rms ratio is 0.50: see the closing note of issue 5.
+  // The enhanced mesh's normals are closer to the truth than the coarse mesh's (measured 0.74 with
+  // one pass, the default; 0.77 with three). Its positions are not, on this small rig: alignment
+  // drifts ~1 degree and ~7% of the size in depth from the exact turntable pose (the camera's long
+  // lens leaves depth nearly unconstrained; `[align] depth_prior_weight = 0.01` holds it to ~2.6%),
+  // and the enhanced surface follows the misplaced maps (rms ratio 1.3). At the default 1024 x 768
+  // the rms ratio is 0.50: see the closing note of issue 5.
   EXPECT_LT(m["enhance"]["normal_ratio"].get<double>(), 0.85);
   EXPECT_TRUE(fs::exists(first.run_dir / "report" / "report.html"));
   EXPECT_TRUE(fs::exists(first.run_dir / "enhance" / "enhanced.ply"));
