@@ -149,18 +149,12 @@ struct BlendArgs {
 Status RunBlendCommand(const BlendArgs& args) {
   M23_ASSIGN_OR_RETURN(Inputs in, LoadInputs(args.in));
   M23_RETURN_IF_ERROR(ReadInitialPoses(args.poses, &in.views));
-  M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(in.mesh));
-  if (args.subdivision.max_edge_px > 0) {
-    // The poses first, to know how long each edge looks; then the blend on the finer mesh.
-    AlignmentOptions none;
-    M23_ASSIGN_OR_RETURN(const ViewsAlignment given, AlignViews(*caster, in.views, none, /*skip_alignment=*/true));
-    M23_ASSIGN_OR_RETURN(const SubdivisionResult finer,
-                         SubdivideForViews(in.mesh, ToAlignedViews(in.views, given), args.options, args.subdivision));
-    M23_ASSIGN_OR_RETURN(caster, RayCaster::Create(finer.mesh));
-  }
-  AlignmentOptions unused;
-  M23_ASSIGN_OR_RETURN(const ViewsAlignment poses, AlignViews(*caster, in.views, unused, /*skip_alignment=*/true));
-  M23_ASSIGN_OR_RETURN(const BlendResult blend, BlendNormals(*caster, ToAlignedViews(in.views, poses), args.options));
+  const std::vector<AlignedView> views = ToAlignedViews(in.views);
+  // Subdivision (off unless --subdivide-px) returns the mesh as it is when nothing is long.
+  M23_ASSIGN_OR_RETURN(const SubdivisionResult finer,
+                       SubdivideForViews(in.mesh, views, args.options, args.subdivision));
+  M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(finer.mesh));
+  M23_ASSIGN_OR_RETURN(const BlendResult blend, BlendNormals(*caster, views, args.options));
   Mesh blended = caster->mesh();
   blended.normals = blend.normals;
   M23_RETURN_IF_ERROR(WriteMeshPly(args.out, blended));

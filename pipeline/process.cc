@@ -376,27 +376,22 @@ StatusOr<Json> RunAlign(Context& c, const fs::path& out) {
   return metrics;
 }
 
-// The views with their aligned poses and PS confidence.
-StatusOr<std::vector<AlignedView>> AlignedViews(const Context& c) {
-  M23_ASSIGN_OR_RETURN(const std::vector<ViewInput> views, ReadViews(c.run_dir / "ps" / "views"));
+// The PS views (with their confidence), each at its aligned pose as `cam_from_world_init`.
+StatusOr<std::vector<ViewInput>> AlignedViewInputs(const Context& c) {
+  M23_ASSIGN_OR_RETURN(std::vector<ViewInput> views, ReadViews(c.run_dir / "ps" / "views"));
   M23_ASSIGN_OR_RETURN(const Json poses, ReadJsonFile(c.run_dir / "align" / "poses.json"));
   if (poses.size() != views.size()) return InvalidInput("align/poses.json: one pose per view expected");
-  std::vector<AlignedView> aligned;
   for (size_t i = 0; i < views.size(); ++i) {
-    AlignedView v;
-    v.map = views[i].map;
-    v.intrinsics = views[i].camera.intrinsics;
-    M23_ASSIGN_OR_RETURN(v.cam_from_world, Rigid3dFromJson(poses[i].at("cam_from_world"), "align/poses.json"));
-    auto confidence = ReadFloatImage(c.run_dir / "ps" / "views" / views[i].name / "confidence.exr");
-    if (confidence.ok()) v.confidence = *confidence;
-    aligned.push_back(std::move(v));
+    M23_ASSIGN_OR_RETURN(views[i].camera.cam_from_world_init,
+                         Rigid3dFromJson(poses[i].at("cam_from_world"), "align/poses.json"));
   }
-  return aligned;
+  return views;
 }
 
 StatusOr<Json> RunBlend(Context& c, const fs::path& out) {
   M23_ASSIGN_OR_RETURN(Mesh coarse, ReadMesh(c.run_dir / "align" / "coarse.ply"));
-  M23_ASSIGN_OR_RETURN(const std::vector<AlignedView> views, AlignedViews(c));
+  M23_ASSIGN_OR_RETURN(const std::vector<ViewInput> inputs, AlignedViewInputs(c));
+  const std::vector<AlignedView> views = ToAlignedViews(inputs);
   M23_ASSIGN_OR_RETURN(const SubdivisionResult finer,
                        SubdivideForViews(coarse, views, c.params.blend, c.params.subdivision));
   coarse = finer.mesh;
@@ -418,13 +413,7 @@ StatusOr<Json> RunEnhance(Context& c, const fs::path& out) {
   if (c.params.enhance_rounds > 1) {
     // The later passes (reconstruct/merge.h): re-align every view on the enhanced mesh from its
     // aligned pose, re-blend, re-enhance.
-    M23_ASSIGN_OR_RETURN(std::vector<ViewInput> views, ReadViews(c.run_dir / "ps" / "views"));
-    M23_ASSIGN_OR_RETURN(const Json poses, ReadJsonFile(c.run_dir / "align" / "poses.json"));
-    if (poses.size() != views.size()) return InvalidInput("align/poses.json: one pose per view expected");
-    for (size_t i = 0; i < views.size(); ++i) {
-      M23_ASSIGN_OR_RETURN(views[i].camera.cam_from_world_init,
-                           Rigid3dFromJson(poses[i].at("cam_from_world"), "align/poses.json"));
-    }
+    M23_ASSIGN_OR_RETURN(const std::vector<ViewInput> views, AlignedViewInputs(c));
     MergeOptions merge;
     merge.alignment = c.params.align;
     merge.blending = c.params.blend;

@@ -204,6 +204,13 @@ void AdvancePoses(const ViewsAlignment& alignment, std::vector<ViewInput>* views
 
 }  // namespace
 
+std::vector<AlignedView> ToAlignedViews(const std::vector<ViewInput>& views) {
+  std::vector<AlignedView> aligned;
+  for (const ViewInput& v : views)
+    aligned.push_back({v.map, v.camera.intrinsics, v.camera.cam_from_world_init, v.confidence});
+  return aligned;
+}
+
 StatusOr<MergeResult> RefineMerge(const Mesh& enhanced, std::vector<ViewInput> views, const MergeOptions& options,
                                   int passes) {
   M23_RETURN_IF_ERROR(options.Check());

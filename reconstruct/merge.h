@@ -77,6 +77,8 @@ StatusOr<ViewsAlignment> AlignViews(const RayCaster& caster, const std::vector<V
 
 /// The views with their aligned poses, as BlendNormals takes them.
 std::vector<AlignedView> ToAlignedViews(const std::vector<ViewInput>& views, const ViewsAlignment& alignment);
+/// The views at their `cam_from_world_init` poses (poses already aligned, e.g. read from a file).
+std::vector<AlignedView> ToAlignedViews(const std::vector<ViewInput>& views);
 
 /// Sets each view's initial pose from a {name: cam_from_world} file (`--init`, or `merge23d
 /// align`'s output). Every view must have one; errors name the file and the view.

@@ -17,7 +17,6 @@ Status SubdivisionOptions::Check() const {
 Json SubdivisionResult::ToJson() const {
   return {{"rounds", rounds},
           {"split_edges", split_edges},
-          {"added_vertices", added_vertices},
           {"vertices", mesh.vertices.size()},
           {"faces", mesh.faces.size()}};
 }
@@ -87,14 +86,12 @@ StatusOr<SubdivisionResult> SubdivideForViews(const Mesh& input, const std::vect
       std::vector<Eigen::Vector3d> in_cam(result.mesh.vertices.size());
       for (size_t i = 0; i < in_cam.size(); ++i) in_cam[i] = views[v].cam_from_world * result.mesh.vertices[i];
       const std::vector<Eigen::Vector2d> pixels = views[v].intrinsics.ProjectMany(in_cam);
-      auto seen = [&](int i) {
-        return std::any_of(samples[i].begin(), samples[i].end(),
-                           [v](const VertexSample& s) { return s.view == static_cast<int>(v); });
-      };
+      std::vector<bool> seen(in_cam.size(), false);
+      for (size_t i = 0; i < samples.size(); ++i)
+        for (const VertexSample& s : samples[i]) seen[i] = seen[i] || s.view == static_cast<int>(v);
       for (size_t e = 0; e < edges.size(); ++e) {
-        if (split[e]) continue;
         const auto [a, b] = edges[e];
-        if ((pixels[a] - pixels[b]).norm() > options.max_edge_px && seen(a) && seen(b)) split[e] = true;
+        if (!split[e] && seen[a] && seen[b] && (pixels[a] - pixels[b]).norm() > options.max_edge_px) split[e] = true;
       }
     }
     const int count = static_cast<int>(std::count(split.begin(), split.end(), true));
@@ -104,7 +101,6 @@ StatusOr<SubdivisionResult> SubdivideForViews(const Mesh& input, const std::vect
     result.split_edges += count;
     ++result.rounds;
   }
-  result.added_vertices = result.split_edges;
   GetLogger("reconstruct")
       ->info("subdivision: {} edges split in {} rounds (longer than {} px in a view), {} vertices", result.split_edges,
              result.rounds, options.max_edge_px, result.mesh.vertices.size());

@@ -23,10 +23,9 @@ struct SubdivisionOptions {
 };
 
 struct SubdivisionResult {
-  Mesh mesh;               ///< With vertex normals (the split edges' normalised mean).
-  int rounds = 0;          ///< Rounds that split something.
-  int split_edges = 0;     ///< Over all rounds.
-  int added_vertices = 0;  ///< = split_edges.
+  Mesh mesh;            ///< With vertex normals (the split edges' normalised mean).
+  int rounds = 0;       ///< Rounds that split something.
+  int split_edges = 0;  ///< Over all rounds; one vertex added per split edge.
   Json ToJson() const;
 };
 
