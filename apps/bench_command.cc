@@ -4,6 +4,7 @@
 #include "apps/command.h"
 #include "bench/align_bench.h"
 #include "bench/render_bench.h"
+#include "core/config.h"
 #include "reconstruct/baselines/paper_bench.h"
 #include "reconstruct/photometric/ps_bench.h"
 
@@ -45,8 +46,7 @@ void RegisterBench(CLI::App& app, Runner* run) {
   align_cmd->add_option("--sigma-deg", align->alignment.sigma_deg, "robust loss width")->capture_default_str();
   align_cmd->add_option("--depth-prior", align->alignment.depth_prior_weight, "weight of the depth prior")
       ->capture_default_str();
-  align_cmd->add_option("--rounds", align->rounds, "align-blend-enhance passes; errors of the last")
-      ->capture_default_str();
+  align_cmd->add_option("--passes", align->passes, "merge pipeline passes; errors of the last")->capture_default_str();
   align_cmd->add_flag("--from-truth", align->from_truth,
                       "start at the true poses: the floor the energy sets, whatever the optimiser");
   align_cmd->callback([run, align] {
@@ -59,6 +59,7 @@ void RegisterBench(CLI::App& app, Runner* run) {
 
   auto paper = std::make_shared<PaperBenchOptions>();
   auto paper_json = std::make_shared<bool>(false);
+  auto paper_config = std::make_shared<std::string>();
   CLI::App* paper_cmd = bench->add_subcommand(
       "paper",
       "The paper's comparison: ours, iterated screened Poisson and iterated Nehab et al. 2005 on the same "
@@ -69,18 +70,30 @@ void RegisterBench(CLI::App& app, Runner* run) {
   paper_cmd->add_option("--seed", paper->seed, "seed")->capture_default_str();
   paper_cmd->add_option("--report", paper->report_dir, "write index.html, heatmaps and renders here");
   paper_cmd->add_flag("--exact-normals", paper->exact_normals,
-                      "calibration: the truth's normals at the coarse mesh's vertices, no maps, no alignment");
-  paper_cmd->add_option("--normal-term", paper->ours.normal_term, "ours: enhancement normal term (face or edge)")
+                      "calibration: the truth's exact face normals (ours) and vertex normals (all), no maps");
+  paper_cmd->add_option("--map-normals", paper->map_normals, "normals drawn into the maps: face or smooth")
       ->capture_default_str();
-  paper_cmd->add_option("--position-weight", paper->ours.position_weight, "ours: enhancement position weight")
-      ->capture_default_str();
-  paper_cmd->add_option("--vertex-weight", paper->ours.vertex_weight, "ours: enhancement vertex-normal weight")
-      ->capture_default_str();
-  paper_cmd->add_option("--iterations", paper->ours.max_iterations, "ours: enhancement iterations")
-      ->capture_default_str();
+  paper_cmd->add_option("--noise-deg", paper->noise_deg, "map noise, degrees per tangent axis")->capture_default_str();
+  CLI::Option* config = paper_cmd->add_option(
+      "--config", *paper_config,
+      "TOML with [align], [blend], [enhance], [snap], [merge] tables for ours (as process reads)");
+  paper_cmd->add_option("--passes", paper->ours.passes, "ours: passes (alignment, then blend-enhance steps)")
+      ->capture_default_str()
+      ->excludes(config);
+  paper_cmd->add_option("--iterations", paper->ours.enhancement.iterations, "ours: blend-enhance steps per pass")
+      ->capture_default_str()
+      ->excludes(config);
+  paper_cmd->add_flag("!--no-snap", paper->ours.snapping.enabled, "ours: no snapping")->excludes(config);
+  paper_cmd->add_flag("--true-poses", paper->ours.skip_alignment,
+                      "ours and the baselines at the true poses (no alignment): isolates the geometry step");
   paper_cmd->add_flag("--json", *paper_json, "print the JSON on one line (default: indented)");
-  paper_cmd->callback([run, paper, paper_json] {
-    *run = [paper, paper_json]() -> Status {
+  paper_cmd->callback([run, paper, paper_json, paper_config] {
+    *run = [paper, paper_json, paper_config]() -> Status {
+      if (!paper_config->empty()) {
+        M23_ASSIGN_OR_RETURN(auto doc, ConfigDocument::FromFile(*paper_config));
+        paper->ours.ReadConfig(doc->Root());
+        M23_RETURN_IF_ERROR(doc->Finish());
+      }
       M23_ASSIGN_OR_RETURN(const Json result, RunPaperBench(*paper));
       PrintJson(*paper_json ? result.dump() : result.dump(2));
       return Status::Ok();

@@ -1,8 +1,10 @@
-// merge23d merge: align, blend and enhance (the Merge2-3D pipeline); and each step alone as
-// merge23d align, merge23d blend, merge23d enhance, exchanging files:
+// merge23d merge: the Merge2-3D pipeline (RunMergePipeline: align, then blend and enhance with
+// the maps re-blended on each step's mesh); and the parts alone, exchanging files:
 //   align   --mesh COARSE --views DIR [--init POSES | --init-points POINTS] --out POSES.json
-//   blend   --mesh COARSE --views DIR --poses POSES.json --out BLENDED.ply (normals = the blend)
-//   enhance --mesh BLENDED.ply --out OUT.ply (the mesh's vertex normals are the targets)
+//   blend   --mesh COARSE --views DIR --poses POSES.json --out BLENDED.ply (vertex normals and
+//           face normals = the blend)
+//   enhance --mesh BLENDED.ply --out OUT.ply (the face normals, else the vertex normals, are
+//           fixed targets: no re-blending, which only `merge` can do)
 #include <iostream>
 
 #include "apps/command.h"
@@ -87,12 +89,19 @@ void AddBlendingOptions(CLI::App* cmd, BlendingOptions* options) {
 }
 
 void AddEnhancementOptions(CLI::App* cmd, EnhancementOptions* options) {
-  cmd->add_option("--position-weight", options->position_weight, "enhancement position weight")->capture_default_str();
-  cmd->add_option("--normal-term", options->normal_term, "enhancement normal term: face or edge")
+  cmd->add_option("--iterations", options->iterations, "enhancement steps (each re-blends the maps, in merge)")
       ->capture_default_str();
-  cmd->add_option("--vertex-weight", options->vertex_weight, "enhancement vertex-normal term weight (0: none)")
+  cmd->add_option("--position-weight", options->position_weight, "final position weight of the schedule")
       ->capture_default_str();
-  cmd->add_option("--iterations", options->max_iterations, "enhancement iterations")->capture_default_str();
+  cmd->add_option("--position-weight-start", options->position_weight_start, "first position weight (halves per step)")
+      ->capture_default_str();
+  cmd->add_option("--tangential-weight", options->tangential_weight, "weight keeping vertices from sliding")
+      ->capture_default_str();
+  cmd->add_option("--anchor-wavelength", options->anchor_wavelength_frac,
+                  "displacements longer than this (fraction of the object size) come from the coarse mesh (0: none)")
+      ->capture_default_str();
+  cmd->add_option("--motion", options->motion, "free (3 DoF per vertex) or normal (along the vertex normal)")
+      ->capture_default_str();
 }
 
 struct MergeArgs {
@@ -106,8 +115,8 @@ Status RunMergeCommand(const MergeArgs& args) {
   M23_ASSIGN_OR_RETURN(const Inputs in, LoadInputs(args.in));
   MergeOptions options = args.options;
   options.skip_alignment |= args.in.true_poses;  // isolates blending and enhancement from alignment
-  M23_ASSIGN_OR_RETURN(const MergeResult result, RunMerge(in.mesh, in.views, options));
-  M23_RETURN_IF_ERROR(WriteMeshPly(args.out, result.enhancement.mesh));
+  M23_ASSIGN_OR_RETURN(const MergeResult result, RunMergePipeline(in.mesh, in.views, options));
+  M23_RETURN_IF_ERROR(WriteMeshPly(args.out, result.mesh));
   if (args.json) {
     Json j = result.ToJson(in.views);
     j["output"] = args.out;
@@ -157,6 +166,7 @@ Status RunBlendCommand(const BlendArgs& args) {
   M23_ASSIGN_OR_RETURN(const BlendResult blend, BlendNormals(*caster, views, args.options));
   Mesh blended = caster->mesh();
   blended.normals = blend.normals;
+  blended.face_normals = blend.face_normals;
   M23_RETURN_IF_ERROR(WriteMeshPly(args.out, blended));
   if (args.json) {
     Json j = blend.ToJson();
@@ -175,11 +185,15 @@ struct EnhanceArgs {
 };
 
 Status RunEnhanceCommand(const EnhanceArgs& args) {
-  M23_ASSIGN_OR_RETURN(const Mesh mesh, ReadMesh(args.mesh));
-  if (!mesh.has_normals()) {
-    return InvalidInput(args.mesh + ": no vertex normals (the targets): give the output of `merge23d blend`");
+  M23_ASSIGN_OR_RETURN(Mesh mesh, ReadMesh(args.mesh));
+  if (!mesh.has_face_normals() && !mesh.has_normals()) {
+    return InvalidInput(args.mesh + ": no face or vertex normals (the targets): give the output of `merge23d blend`");
   }
-  M23_ASSIGN_OR_RETURN(const EnhancementResult result, EnhanceGeometry(mesh, mesh.normals, args.options));
+  const FaceTargets targets =
+      mesh.has_face_normals() ? FaceTargets{mesh.face_normals, {}} : FaceTargetsFromVertexNormals(mesh, mesh.normals);
+  mesh.normals.clear();  // the targets, not the geometry's normals
+  mesh.face_normals.clear();
+  M23_ASSIGN_OR_RETURN(const EnhancementResult result, EnhanceGeometry(mesh, targets, args.options));
   M23_RETURN_IF_ERROR(WriteMeshPly(args.out, result.mesh));
   if (args.json) {
     Json j = result.ToJson();
@@ -203,9 +217,10 @@ void RegisterMerge(CLI::App& app, Runner* run) {
   cmd->add_option("--subdivide-px", merge->options.subdivision.max_edge_px,
                   "split edges longer than this in a view before blending (0: off)")
       ->capture_default_str();
-  cmd->add_option("--rounds", merge->options.rounds,
-                  "align-blend-enhance passes, each on the previous pass's enhanced mesh")
+  cmd->add_option("--passes", merge->options.passes,
+                  "passes of alignment then blend-enhance steps, each pass aligning on the previous one's mesh")
       ->capture_default_str();
+  cmd->add_flag("!--no-snap", merge->options.snapping.enabled, "no snapping of vertices onto the maps' creases");
   AddAlignmentOptions(cmd, &merge->options.alignment);
   AddBlendingOptions(cmd, &merge->options.blending);
   AddEnhancementOptions(cmd, &merge->options.enhancement);
@@ -224,7 +239,7 @@ void RegisterMerge(CLI::App& app, Runner* run) {
   AddViewOptions(cmd, &blend->in, false);
   cmd->add_option("--poses", blend->poses, "poses JSON, as `merge23d align` writes it")->required();
   cmd->add_option("--out", blend->out, "the mesh with the blended normals (.ply)")->required();
-  cmd->add_flag("--json", blend->json, "print how many vertices the maps saw, timing");
+  cmd->add_flag("--json", blend->json, "print how many faces and vertices the maps saw, timing");
   AddBlendingOptions(cmd, &blend->options);
   cmd->add_option("--subdivide-px", blend->subdivision.max_edge_px,
                   "split edges longer than this in a view before blending (0: off)")
@@ -232,11 +247,13 @@ void RegisterMerge(CLI::App& app, Runner* run) {
   cmd->callback([run, blend] { *run = [blend] { return RunBlendCommand(*blend); }; });
 
   auto enhance = std::make_shared<EnhanceArgs>();
-  cmd = app.add_subcommand("enhance", "Move the vertices so the surface carries the mesh's vertex normals");
-  cmd->add_option("--mesh", enhance->mesh, "mesh whose vertex normals are the targets (`merge23d blend`'s output)")
+  cmd =
+      app.add_subcommand("enhance", "Move the vertices so the surface carries the mesh's face normals (fixed targets)");
+  cmd->add_option("--mesh", enhance->mesh,
+                  "mesh whose face normals (else vertex normals) are the targets (`merge23d blend`'s output)")
       ->required();
   cmd->add_option("--out", enhance->out, "enhanced mesh (.ply)")->required();
-  cmd->add_flag("--json", enhance->json, "print the solver's costs, iterations, timing");
+  cmd->add_flag("--json", enhance->json, "print each step's costs and timing");
   AddEnhancementOptions(cmd, &enhance->options);
   cmd->callback([run, enhance] { *run = [enhance] { return RunEnhanceCommand(*enhance); }; });
 }

@@ -33,9 +33,9 @@ std::vector<std::string> Split(const std::string& list) {
 // One short line of key numbers for the summary table.
 std::string KeyMetrics(const Json& m) {
   std::string out;
-  if (m.contains("enhance") && m["enhance"].contains("rms_ratio")) {
-    out += fmt::format("rms x{:.2f} normals x{:.2f}", m["enhance"]["rms_ratio"].get<double>(),
-                       m["enhance"]["normal_ratio"].get<double>());
+  if (m.contains("merge") && m["merge"].contains("rms_ratio")) {
+    out += fmt::format("rms x{:.2f} normals x{:.2f}", m["merge"]["rms_ratio"].get<double>(),
+                       m["merge"]["normal_ratio"].get<double>());
   }
   if (m.contains("ps")) {
     for (const auto& [view, v] : m["ps"].items()) {
@@ -117,14 +117,15 @@ Status RunAll(const ProcessArgs& args, const std::atomic<bool>* stop) {
 void RegisterProcess(CLI::App& app, Runner* run) {
   auto args = std::make_shared<ProcessArgs>();
   CLI::App* cmd = app.add_subcommand(
-      "process", "Reprocess a stored session: calibrate, ps, align, blend, enhance, report (unchanged steps skipped)");
+      "process", "Reprocess a stored session: calibrate, ps, align, merge, report (unchanged steps skipped)");
   cmd->add_option("session", args->options.session, "the session folder");
   cmd->add_option("--all", args->all, "process every session under this folder instead");
   cmd->add_option("--jobs", args->jobs, "--all: sessions processed at once")->capture_default_str();
   cmd->add_option("--mesh", args->options.mesh,
                   "the coarse scan (PLY/OBJ); default for virtual sessions: the truth smoothed");
   cmd->add_option("--steps", args->steps, "comma-separated steps to run (default: all)");
-  cmd->add_option("--config", args->options.config, "TOML with [ps], [align], [blend], [enhance], [process] run");
+  cmd->add_option("--config", args->options.config,
+                  "TOML with [ps], [align], [blend], [enhance], [snap], [merge] tables and [process] run");
   cmd->add_option("--run", args->options.run, "run name: outputs under SESSION/processed/<run>/")
       ->capture_default_str();
   cmd->add_flag("--force", args->options.force, "redo the chosen steps even when up to date");

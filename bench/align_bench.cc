@@ -14,7 +14,7 @@ Status AlignBenchOptions::Check() const {
   if (seeds < 1) return InvalidInput("seeds: must be at least 1");
   if (views < 1) return InvalidInput("views: must be at least 1");
   if (!(max_rot_deg > 0) || !(max_trans_frac > 0)) return InvalidInput("max_rot_deg, max_trans_frac: must be > 0");
-  if (rounds < 1) return InvalidInput("rounds: must be at least 1");
+  if (passes < 1) return InvalidInput("passes: must be at least 1");
   return Status::Ok();
 }
 
@@ -46,13 +46,13 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
     }
     MergeOptions merge;
     merge.alignment = alignment;
-    merge.rounds = options.rounds;
+    merge.passes = options.passes;
     ViewsAlignment aligned;
-    if (options.rounds == 1) {
+    if (options.passes == 1) {
       M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(scene.coarse));
       M23_ASSIGN_OR_RETURN(aligned, AlignViews(*caster, inputs, alignment));
     } else {
-      M23_ASSIGN_OR_RETURN(const MergeResult merged, RunMerge(scene.coarse, inputs, merge));
+      M23_ASSIGN_OR_RETURN(const MergeResult merged, RunMergePipeline(scene.coarse, inputs, merge));
       aligned = merged.alignment;
     }
     double worst_rot = 0, worst_trans = 0;
@@ -84,7 +84,7 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
       {"scene", options.scene},
       {"views", options.views},
       {"from_truth", options.from_truth},
-      {"rounds", options.rounds},
+      {"passes", options.passes},
       {"alignment",
        {{"map_blur_edges", options.alignment.map_blur_edges},
         {"finest_level", options.alignment.finest_level},

@@ -22,8 +22,8 @@ struct AlignBenchOptions {
   /// Start every view at its true pose (the simplex still sized by init_*): where the optimiser
   /// settles then is the floor the energy itself sets, whatever the start.
   bool from_truth = false;
-  /// Passes of align-blend-enhance (merge23d merge's --rounds): the errors are the last pass's.
-  int rounds = 1;
+  /// Passes of the merge pipeline (merge23d merge's --passes): the errors are the last pass's.
+  int passes = 1;
   AlignmentOptions alignment;  ///< initial_* are set from the fields above.
 
   Status Check() const;

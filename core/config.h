@@ -10,6 +10,16 @@
 //   s.Read("views", &options.views);
 //   s.Read("noise_deg", &options.noise_deg);
 //   M23_RETURN_IF_ERROR(doc.Finish());
+//
+// An option struct can list its fields once, and get its TOML reading and its JSON (what step
+// stamps hash and reports print) from that one list, so that no knob can be read but not hashed:
+//
+//   template <typename Self, typename Visit>
+//   static void Fields(Self& self, Visit&& visit) {
+//     visit("edge_weight", self.edge_weight);
+//     visit("border_px", self.border_px);
+//   }
+//   ... ReadOptionFields(section, &options); Json j = OptionFieldsToJson(options);
 #pragma once
 
 #include <filesystem>
@@ -17,6 +27,7 @@
 #include <string>
 #include <vector>
 
+#include "core/json.h"
 #include "core/status.h"
 
 namespace m23 {
@@ -93,5 +104,19 @@ class ConfigDocument {
   std::unique_ptr<Impl> impl_;
   std::string source_;
 };
+
+/// Reads every field `Options::Fields` lists from `section` (absent keys keep their defaults).
+template <typename Options>
+void ReadOptionFields(ConfigSection section, Options* options) {
+  Options::Fields(*options, [&section](const char* name, auto& value) { section.Read(name, &value); });
+}
+
+/// Every field `Options::Fields` lists, as a JSON object keyed by the same names.
+template <typename Options>
+Json OptionFieldsToJson(const Options& options) {
+  Json json = Json::object();
+  Options::Fields(options, [&json](const char* name, const auto& value) { json[name] = value; });
+  return json;
+}
 
 }  // namespace m23

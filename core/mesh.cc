@@ -2,6 +2,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <list>
 #include <map>
@@ -19,6 +20,15 @@ Status ValidateMesh(const Mesh& mesh, const std::string& context) {
   if (!mesh.colors.empty() && mesh.colors.size() != mesh.vertices.size()) {
     return InvalidInput(context + ": " + std::to_string(mesh.colors.size()) + " colours for " +
                         std::to_string(mesh.vertices.size()) + " vertices");
+  }
+  if (!mesh.face_normals.empty() && mesh.face_normals.size() != mesh.faces.size()) {
+    return InvalidInput(context + ": " + std::to_string(mesh.face_normals.size()) + " face normals for " +
+                        std::to_string(mesh.faces.size()) + " faces");
+  }
+  for (size_t f = 0; f < mesh.face_normals.size(); ++f) {
+    if (!mesh.face_normals[f].allFinite()) {
+      return InvalidInput(context + ": the normal of face " + std::to_string(f) + " is NaN or infinite");
+    }
   }
   for (size_t i = 0; i < mesh.vertices.size(); ++i) {
     if (!mesh.vertices[i].allFinite()) {
@@ -72,23 +82,51 @@ double SurfaceArea(const Mesh& mesh) {
   return total;
 }
 
-void ComputeVertexNormals(Mesh* mesh) {
-  std::vector<Eigen::Vector3d> sum(mesh->vertices.size(), Eigen::Vector3d::Zero());
-  const std::vector<Eigen::Vector3d> face_normals = FaceNormals(*mesh);
-  for (size_t f = 0; f < mesh->faces.size(); ++f) {
-    const auto& face = mesh->faces[f];
+std::vector<Eigen::Vector3d> VertexNormalsFromFaceNormals(const Mesh& mesh,
+                                                          const std::vector<Eigen::Vector3d>& face_normals) {
+  std::vector<Eigen::Vector3d> sum(mesh.vertices.size(), Eigen::Vector3d::Zero());
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    const auto& face = mesh.faces[f];
     for (int k = 0; k < 3; ++k) {
-      const Eigen::Vector3d a = mesh->vertices[face[(k + 1) % 3]] - mesh->vertices[face[k]];
-      const Eigen::Vector3d b = mesh->vertices[face[(k + 2) % 3]] - mesh->vertices[face[k]];
+      const Eigen::Vector3d a = mesh.vertices[face[(k + 1) % 3]] - mesh.vertices[face[k]];
+      const Eigen::Vector3d b = mesh.vertices[face[(k + 2) % 3]] - mesh.vertices[face[k]];
       const double angle = std::atan2(a.cross(b).norm(), a.dot(b));
       sum[face[k]] += angle * face_normals[f];
     }
   }
-  mesh->normals.resize(mesh->vertices.size());
-  for (size_t i = 0; i < sum.size(); ++i) {
-    const double len = sum[i].norm();
-    mesh->normals[i] = len > 0 ? Eigen::Vector3d(sum[i] / len) : Eigen::Vector3d::UnitZ();
+  for (auto& n : sum) {
+    const double len = n.norm();
+    n = len > 0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::UnitZ();
   }
+  return sum;
+}
+
+void ComputeVertexNormals(Mesh* mesh) {
+  mesh->normals = VertexNormalsFromFaceNormals(*mesh, FaceNormals(*mesh));
+}
+
+std::vector<std::pair<int, int>> AdjacentFacePairs(const Mesh& mesh) {
+  // (smaller vertex, larger vertex, face) per face edge, sorted: the faces of an edge are adjacent.
+  std::vector<std::array<int, 3>> half_edges;
+  half_edges.reserve(mesh.faces.size() * 3);
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    const auto& face = mesh.faces[f];
+    for (int k = 0; k < 3; ++k) {
+      const int a = face[k], b = face[(k + 1) % 3];
+      half_edges.push_back({std::min(a, b), std::max(a, b), static_cast<int>(f)});
+    }
+  }
+  std::sort(half_edges.begin(), half_edges.end());
+  std::vector<std::pair<int, int>> pairs;
+  pairs.reserve(half_edges.size() / 2);
+  for (size_t i = 0; i < half_edges.size();) {
+    size_t j = i + 1;
+    while (j < half_edges.size() && half_edges[j][0] == half_edges[i][0] && half_edges[j][1] == half_edges[i][1]) ++j;
+    if (j - i == 2 && half_edges[i][2] != half_edges[i + 1][2])
+      pairs.emplace_back(half_edges[i][2], half_edges[i + 1][2]);
+    i = j;
+  }
+  return pairs;
 }
 
 std::vector<std::pair<int, int>> UniqueEdges(const Mesh& mesh) {
@@ -135,10 +173,13 @@ int RemoveDegenerateFaces(Mesh* mesh, double min_area) {
   for (size_t f = 0; f < mesh->faces.size(); ++f) {
     const auto& face = mesh->faces[f];
     const bool repeated = face[0] == face[1] || face[1] == face[2] || face[0] == face[2];
-    if (!repeated && areas[f] > min_area) mesh->faces[kept++] = face;
+    if (repeated || !(areas[f] > min_area)) continue;
+    if (mesh->has_face_normals()) mesh->face_normals[kept] = mesh->face_normals[f];
+    mesh->faces[kept++] = face;
   }
   const int removed = static_cast<int>(mesh->faces.size() - kept);
   mesh->faces.resize(kept);
+  if (mesh->has_face_normals()) mesh->face_normals.resize(kept);
   return removed;
 }
 
@@ -319,12 +360,14 @@ Mesh SubdivideMidpoint(const Mesh& mesh) {
     return index;
   };
   out.faces.reserve(mesh.faces.size() * 4);
-  for (const auto& f : mesh.faces) {
+  for (size_t i = 0; i < mesh.faces.size(); ++i) {
+    const auto& f = mesh.faces[i];
     const int ab = mid(f[0], f[1]), bc = mid(f[1], f[2]), ca = mid(f[2], f[0]);
     out.faces.emplace_back(f[0], ab, ca);
     out.faces.emplace_back(ab, f[1], bc);
     out.faces.emplace_back(ca, bc, f[2]);
     out.faces.emplace_back(ab, bc, ca);
+    if (mesh.has_face_normals()) out.face_normals.insert(out.face_normals.end(), 4, mesh.face_normals[i]);
   }
   if (mesh.has_normals()) ComputeVertexNormals(&out);
   return out;

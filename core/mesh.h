@@ -11,18 +11,23 @@
 namespace m23 {
 
 /// An indexed triangle mesh. Faces are counter-clockwise seen from outside (their normals point
-/// out). `normals` and `colors` are either empty or hold one entry per vertex.
+/// out). `normals` and `colors` are either empty or hold one entry per vertex; `face_normals`
+/// is either empty or holds one entry per face.
 struct Mesh {
   std::vector<Eigen::Vector3d> vertices;
   std::vector<Eigen::Vector3i> faces;
   std::vector<Eigen::Vector3d> normals;  ///< Unit per-vertex normals, or empty.
   std::vector<Eigen::Vector3f> colors;   ///< Per-vertex RGB in [0, 1], or empty.
+  /// Unit per-face normals that are data, not geometry (the blended normal maps' normal of each
+  /// face, the enhancement's targets), or empty. Kept by the operations below that keep faces.
+  std::vector<Eigen::Vector3d> face_normals;
 
   bool empty() const { return vertices.empty() || faces.empty(); }
   bool has_normals() const { return !normals.empty(); }
+  bool has_face_normals() const { return !face_normals.empty(); }
 };
 
-/// Checks sizes, indices and finiteness: empty mesh, normals or colours of the wrong count,
+/// Checks sizes, indices and finiteness: empty mesh, normals, colours or face normals of the wrong count,
 /// a face index out of range, a NaN or infinite coordinate. `context` (a file name) leads the
 /// message, e.g. "bunny.ply: face 12 refers to vertex 40000 but there are 35947 vertices".
 Status ValidateMesh(const Mesh& mesh, const std::string& context);
@@ -35,6 +40,14 @@ double SurfaceArea(const Mesh& mesh);
 
 /// Sets per-vertex normals to the angle-weighted mean of the incident face normals.
 void ComputeVertexNormals(Mesh* mesh);
+/// The same definition for given per-face normals (e.g. blended targets): per vertex the
+/// angle-weighted mean of its faces' `face_normals`, normalised (+z where they cancel).
+std::vector<Eigen::Vector3d> VertexNormalsFromFaceNormals(const Mesh& mesh,
+                                                          const std::vector<Eigen::Vector3d>& face_normals);
+
+/// Pairs of faces sharing an edge (edges of exactly two faces; boundary and non-manifold edges
+/// give none), each pair once.
+std::vector<std::pair<int, int>> AdjacentFacePairs(const Mesh& mesh);
 
 /// Mean length of the mesh's edges (each undirected edge counted once).
 double MeanEdgeLength(const Mesh& mesh);
@@ -48,7 +61,8 @@ std::vector<std::vector<int>> VertexNeighbors(const Mesh& mesh);
 /// For every vertex, the faces around it.
 std::vector<std::vector<int>> VertexFaces(const Mesh& mesh);
 
-/// Removes faces whose area is below `min_area` (or that repeat a vertex). Returns how many.
+/// Removes faces whose area is below `min_area` (or that repeat a vertex), with their face
+/// normals. Returns how many.
 /// Query structures need this: Open3D 0.16 aborts on zero-area triangles.
 int RemoveDegenerateFaces(Mesh* mesh, double min_area = 0.0);
 
@@ -82,6 +96,7 @@ SurfaceSamples SampleSurface(const Mesh& mesh, int count, uint64_t seed);
 Eigen::Vector3d SurfaceNormalAt(const Mesh& mesh, int face, const Eigen::Vector2d& barycentric);
 
 /// Loop-style midpoint subdivision (each triangle into four), no smoothing: keeps the shape.
+/// Each new face inherits its parent's face normal.
 Mesh SubdivideMidpoint(const Mesh& mesh);
 
 }  // namespace m23

@@ -5,6 +5,9 @@
 #include <open3d/utility/Logging.h>
 
 #include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstring>
 #include <mutex>
 
 #include "core/file_util.h"
@@ -20,6 +23,53 @@ std::string LowerExtension(const fs::path& path) {
   std::string ext = path.extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
   return ext;
+}
+
+bool HasFaceNormals(const ply::Element& face) {
+  int found = 0;
+  for (const auto& p : face.properties) found += !p.is_list && (p.name == "nx" || p.name == "ny" || p.name == "nz");
+  return found == 3;
+}
+
+template <typename T>
+void Append(std::string* out, T value) {
+  char bytes[sizeof(T)];
+  std::memcpy(bytes, &value, sizeof(T));
+  out->append(bytes, sizeof(T));
+}
+
+// Binary little-endian PLY: x y z (double), nx ny nz (float), red green blue (uchar) when the
+// mesh has colours; faces as vertex_indices (uchar count, int), with nx ny nz (float) when the
+// mesh has face normals. Open3D 0.16 writes no face normals, hence this writer.
+std::string EncodePly(const Mesh& mesh) {
+  static_assert(std::endian::native == std::endian::little, "the PLY writer assumes a little-endian host");
+  const bool colors = !mesh.colors.empty(), face_normals = mesh.has_face_normals();
+  std::string out = "ply\nformat binary_little_endian 1.0\ncomment written by merge23d\n";
+  out += "element vertex " + std::to_string(mesh.vertices.size()) + "\n";
+  out += "property double x\nproperty double y\nproperty double z\n";
+  out += "property float nx\nproperty float ny\nproperty float nz\n";
+  if (colors) out += "property uchar red\nproperty uchar green\nproperty uchar blue\n";
+  out += "element face " + std::to_string(mesh.faces.size()) + "\n";
+  out += "property list uchar int vertex_indices\n";
+  if (face_normals) out += "property float nx\nproperty float ny\nproperty float nz\n";
+  out += "end_header\n";
+  out.reserve(out.size() + mesh.vertices.size() * (36 + (colors ? 3 : 0)) +
+              mesh.faces.size() * (13 + (face_normals ? 12 : 0)));
+  for (size_t i = 0; i < mesh.vertices.size(); ++i) {
+    for (int k = 0; k < 3; ++k) Append(&out, mesh.vertices[i][k]);
+    for (int k = 0; k < 3; ++k) Append(&out, static_cast<float>(mesh.normals[i][k]));
+    if (colors) {
+      for (int k = 0; k < 3; ++k)
+        Append(&out, static_cast<uint8_t>(std::lround(255 * std::clamp(mesh.colors[i][k], 0.f, 1.f))));
+    }
+  }
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    Append(&out, static_cast<uint8_t>(3));
+    for (int k = 0; k < 3; ++k) Append(&out, static_cast<int32_t>(mesh.faces[f][k]));
+    if (face_normals)
+      for (int k = 0; k < 3; ++k) Append(&out, static_cast<float>(mesh.face_normals[f][k]));
+  }
+  return out;
 }
 
 StatusOr<Mesh> ReadPly(const fs::path& path) {
@@ -47,6 +97,14 @@ StatusOr<Mesh> ReadPly(const fs::path& path) {
   if (strips) {
     M23_ASSIGN_OR_RETURN(auto triangles, ply::ReadTristrips(path, header));
     mesh.faces.insert(mesh.faces.end(), triangles.begin(), triangles.end());
+  } else if (face && HasFaceNormals(*face)) {
+    M23_ASSIGN_OR_RETURN(const auto values, ply::ReadScalarProperties(path, header, "face", {"nx", "ny", "nz"}));
+    if (values.size() != mesh.faces.size()) {
+      return InvalidInput(path.string() + ": " + std::to_string(values.size()) + " face normals for " +
+                          std::to_string(mesh.faces.size()) + " faces");
+    }
+    mesh.face_normals.reserve(values.size());
+    for (const auto& v : values) mesh.face_normals.emplace_back(v[0], v[1], v[2]);
   }
   return mesh;
 }
@@ -91,18 +149,12 @@ StatusOr<Mesh> ReadMesh(const fs::path& path) {
 
 Status WriteMeshPly(const fs::path& path, const Mesh& mesh) {
   M23_RETURN_IF_ERROR(ValidateMesh(mesh, path.string()));
-  InitOpen3dLogging();
-  Mesh with_normals = mesh;
-  if (!with_normals.has_normals()) ComputeVertexNormals(&with_normals);
-  const open3d::geometry::TriangleMesh o3d_mesh = ToOpen3d(with_normals);
-  return WriteAtomically(path, [&](const fs::path& temp) -> Status {
-    if (!open3d::io::WriteTriangleMesh(temp.string(), o3d_mesh, /*write_ascii=*/false, /*compressed=*/false,
-                                       /*write_vertex_normals=*/true, /*write_vertex_colors=*/!mesh.colors.empty(),
-                                       /*write_triangle_uvs=*/false, /*print_progress=*/false)) {
-      return IoError(path.string() + ": writing the PLY failed");
-    }
-    return Status::Ok();
-  });
+  if (!mesh.has_normals()) {
+    Mesh with_normals = mesh;
+    ComputeVertexNormals(&with_normals);
+    return WriteFileAtomic(path, EncodePly(with_normals));
+  }
+  return WriteFileAtomic(path, EncodePly(mesh));
 }
 
 }  // namespace m23

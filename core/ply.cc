@@ -107,10 +107,14 @@ class BodyReader {
   Format format_;
 };
 
-// Calls `on_list(values)` for property `list_name` of element `element_name` (when given) and
-// checks the structure of every entry of every element.
+// Calls `on_list(values)` for property `list_name` of element `element_name` (when given), and
+// `on_scalars(values)` once per entry of that element with the values of its scalar properties
+// named in `scalar_names`, in that order (when given); checks the structure of every entry of
+// every element.
 Status WalkBody(const std::filesystem::path& path, const Header& header, const std::string& element_name,
-                const std::string& list_name, const std::function<Status(const std::vector<double>&)>& on_list) {
+                const std::string& list_name, const std::function<Status(const std::vector<double>&)>& on_list,
+                const std::vector<std::string>& scalar_names = {},
+                const std::function<Status(const std::vector<double>&)>& on_scalars = nullptr) {
   std::ifstream in(path, std::ios::binary);
   if (!in) return IoError(path.string() + ": cannot open for reading");
   in.seekg(header.body_offset);
@@ -118,8 +122,18 @@ Status WalkBody(const std::filesystem::path& path, const Header& header, const s
   std::vector<double> items;
   for (const Element& element : header.elements) {
     const bool wanted_element = element.name == element_name;
+    // Where each property's value goes in `scalars` (-1: not asked for).
+    std::vector<int> slot(element.properties.size(), -1);
+    if (wanted_element && on_scalars) {
+      for (size_t p = 0; p < element.properties.size(); ++p)
+        for (size_t k = 0; k < scalar_names.size(); ++k)
+          if (!element.properties[p].is_list && element.properties[p].name == scalar_names[k])
+            slot[p] = static_cast<int>(k);
+    }
+    std::vector<double> scalars(scalar_names.size(), 0.0);
     for (int64_t entry = 0; entry < element.count; ++entry) {
-      for (const Property& property : element.properties) {
+      for (size_t p = 0; p < element.properties.size(); ++p) {
+        const Property& property = element.properties[p];
         auto where = [&] {
           return path.string() + ": element '" + element.name + "' entry " + std::to_string(entry) + " of " +
                  std::to_string(element.count) + ", property '" + property.name + "'";
@@ -127,6 +141,7 @@ Status WalkBody(const std::filesystem::path& path, const Header& header, const s
         double value = 0;
         if (!property.is_list) {
           if (!reader.Read(property.type, &value)) return InvalidInput(where() + ": file truncated or value malformed");
+          if (slot[p] >= 0) scalars[slot[p]] = value;
           continue;
         }
         if (!reader.Read(property.count_type, &value)) {
@@ -147,6 +162,7 @@ Status WalkBody(const std::filesystem::path& path, const Header& header, const s
         }
         if (wanted) M23_RETURN_IF_ERROR(on_list(items));
       }
+      if (wanted_element && on_scalars) M23_RETURN_IF_ERROR(on_scalars(scalars));
     }
   }
   return Status::Ok();
@@ -280,6 +296,26 @@ StatusOr<std::vector<Eigen::Vector3i>> ReadTristrips(const std::filesystem::path
     return Status::Ok();
   }));
   return triangles;
+}
+
+StatusOr<std::vector<std::vector<double>>> ReadScalarProperties(const std::filesystem::path& path, const Header& header,
+                                                                const std::string& element_name,
+                                                                const std::vector<std::string>& names) {
+  const Element* element = header.Find(element_name);
+  if (!element) return InvalidInput(path.string() + ": no '" + element_name + "' element");
+  for (const std::string& name : names) {
+    bool found = false;
+    for (const Property& p : element->properties) found |= !p.is_list && p.name == name;
+    if (!found)
+      return InvalidInput(path.string() + ": element '" + element_name + "' has no scalar property '" + name + "'");
+  }
+  std::vector<std::vector<double>> values;
+  values.reserve(static_cast<size_t>(element->count));
+  M23_RETURN_IF_ERROR(WalkBody(path, header, element_name, "", nullptr, names, [&](const std::vector<double>& v) {
+    values.push_back(v);
+    return Status::Ok();
+  }));
+  return values;
 }
 
 }  // namespace m23::ply

@@ -1,6 +1,7 @@
 // What no PLY library in Debian does for us: the header as data, a structural walk of the body
-// that says exactly where a file is truncated or inconsistent, and `tristrips` elements (strips
-// of triangles with -1 restarts, as in the Stanford scans). Values of ordinary files are read by
+// that says exactly where a file is truncated or inconsistent, `tristrips` elements (strips
+// of triangles with -1 restarts, as in the Stanford scans), and per-face properties such as face
+// normals (Open3D 0.16 neither reads nor writes them). Values of ordinary files are read by
 // Open3D (core/mesh_io.cc); this is used for tristrips and to diagnose files Open3D rejects.
 #pragma once
 
@@ -57,5 +58,12 @@ StatusOr<std::vector<Eigen::Vector3i>> ReadTristrips(const std::filesystem::path
 
 /// Converts strips (a flat index list with -1 restarts) to triangles, as ReadTristrips does.
 std::vector<Eigen::Vector3i> TrianglesFromStrips(const std::vector<int64_t>& strip_indices);
+
+/// The values of the scalar properties `names` (in that order) of every entry of element
+/// `element_name`, e.g. a face element's `nx`, `ny`, `nz`. Errors name the file and say which
+/// element or property is missing, or where the body goes wrong.
+StatusOr<std::vector<std::vector<double>>> ReadScalarProperties(const std::filesystem::path& path, const Header& header,
+                                                                const std::string& element_name,
+                                                                const std::vector<std::string>& names);
 
 }  // namespace m23::ply

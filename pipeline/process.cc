@@ -41,20 +41,14 @@ Eigen::Vector3d Vec3(const Json& j) {
   return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()};
 }
 
-// The parameters of each step, read from the config (every field optional) and recorded in its stamp.
+// The parameters of each step, read from the config (every field optional) and recorded in its
+// stamp. The merge pipeline's knobs live in MergeOptions (ReadConfig, ToJson): one place each.
 struct Parameters {
   PsOptions ps;
   double object_albedo_fraction = 0.25;  ///< ps: object pixels have albedo above this fraction of the 95th percentile.
   double sphere_margin = 1.15;           ///< ps: sphere discs (times this) are left out of the object.
-  AlignmentOptions align;
-  std::string init_poses;  ///< align: JSON list of cam_from_world per view (non-virtual rigs).
-  BlendingOptions blend;
-  SubdivisionOptions subdivision;  ///< blend: split long edges first (max_edge_px 0: off).
-  EnhancementOptions enhance;
-  /// enhance: passes, the later ones as RefineMerge. 1 by default: on the virtual rig's demo
-  /// session three passes left the rms at 0.64 of the coarse against 0.50 with one (on the
-  /// simulated armadillo they help: 0.54 against 0.63).
-  int enhance_rounds = 1;
+  MergeOptions merge;
+  std::string init_poses;  ///< align: {view: cam_from_world} file of initial poses (non-virtual rigs).
 
   Json PsJson() const {
     return {{"method", ps.method},
@@ -66,32 +60,11 @@ struct Parameters {
             {"sphere_margin", sphere_margin}};
   }
   Json AlignJson() const {
-    return {{"initial_rot_deg", align.initial_rot_deg},
-            {"initial_trans_frac", align.initial_trans_frac},
-            {"sigma_deg", align.sigma_deg},
-            {"finest_level", align.finest_level},
-            {"restarts", align.restarts},
-            {"max_evaluations", align.max_evaluations},
-            {"map_blur_edges", align.map_blur_edges},
-            {"depth_prior_weight", align.depth_prior_weight},
+    return {{"align", OptionFieldsToJson(merge.alignment)},
+            {"skip_alignment", merge.skip_alignment},
             {"init_poses", init_poses}};
   }
-  Json BlendJson() const {
-    return {{"edge_weight", blend.edge_weight},
-            {"unseen_weight", blend.unseen_weight},
-            {"border_px", blend.border_px},
-            {"min_cosine", blend.min_cosine},
-            {"max_edge_px", subdivision.max_edge_px}};
-  }
-  Json EnhanceJson() const {
-    return {{"position_weight", enhance.position_weight},
-            {"normal_weight", enhance.normal_weight},
-            {"normal_term", enhance.normal_term},
-            {"vertex_weight", enhance.vertex_weight},
-            {"linear_solver", enhance.linear_solver},
-            {"max_iterations", enhance.max_iterations},
-            {"rounds", enhance_rounds}};
-  }
+  Json MergeJson() const { return merge.ToJson(); }
 };
 
 Status ReadParameters(const fs::path& path, Parameters* p, std::string* run) {
@@ -108,30 +81,8 @@ Status ReadParameters(const fs::path& path, Parameters* p, std::string* run) {
   ps.Read("tukey_c", &p->ps.tukey_c);
   ps.Read("object_albedo_fraction", &p->object_albedo_fraction);
   ps.Read("sphere_margin", &p->sphere_margin);
-  ConfigSection align = root.Section("align");
-  align.Read("initial_rot_deg", &p->align.initial_rot_deg);
-  align.Read("initial_trans_frac", &p->align.initial_trans_frac);
-  align.Read("sigma_deg", &p->align.sigma_deg);
-  align.Read("finest_level", &p->align.finest_level);
-  align.Read("restarts", &p->align.restarts);
-  align.Read("max_evaluations", &p->align.max_evaluations);
-  align.Read("map_blur_edges", &p->align.map_blur_edges);
-  align.Read("depth_prior_weight", &p->align.depth_prior_weight);
-  align.Read("init_poses", &p->init_poses);
-  ConfigSection blend = root.Section("blend");
-  blend.Read("edge_weight", &p->blend.edge_weight);
-  blend.Read("unseen_weight", &p->blend.unseen_weight);
-  blend.Read("border_px", &p->blend.border_px);
-  blend.Read("min_cosine", &p->blend.min_cosine);
-  blend.Read("max_edge_px", &p->subdivision.max_edge_px);
-  ConfigSection enhance = root.Section("enhance");
-  enhance.Read("position_weight", &p->enhance.position_weight);
-  enhance.Read("normal_weight", &p->enhance.normal_weight);
-  enhance.Read("normal_term", &p->enhance.normal_term);
-  enhance.Read("vertex_weight", &p->enhance.vertex_weight);
-  enhance.Read("linear_solver", &p->enhance.linear_solver);
-  enhance.Read("max_iterations", &p->enhance.max_iterations);
-  enhance.Read("rounds", &p->enhance_rounds);
+  p->merge.ReadConfig(root);
+  root.Section("align").Read("init_poses", &p->init_poses);
   M23_RETURN_IF_ERROR(doc->Finish());
   const std::string where = path.string() + ": ";
   PsOptions ps_check = p->ps;  // the camera and depth of near lights come from the rig, later
@@ -140,12 +91,10 @@ Status ReadParameters(const fs::path& path, Parameters* p, std::string* run) {
   if (!(p->object_albedo_fraction >= 0 && p->object_albedo_fraction < 1)) {
     return InvalidInput(where + "ps.object_albedo_fraction: expected in [0, 1)");
   }
-  if (!(p->sphere_margin >= 1)) return InvalidInput(where + "ps.sphere_margin: expected >= 1");
-  if (Status s = p->align.Check(); !s.ok()) return InvalidInput(where + "align." + s.message());
-  if (Status s = p->blend.Check(); !s.ok()) return InvalidInput(where + "blend." + s.message());
-  if (Status s = p->subdivision.Check(); !s.ok()) return InvalidInput(where + "blend." + s.message());
-  if (Status s = p->enhance.Check(); !s.ok()) return InvalidInput(where + "enhance." + s.message());
-  if (p->enhance_rounds < 1) return InvalidInput(where + "enhance.rounds: expected at least 1");
+  if (!(p->sphere_margin >= 1 && p->sphere_margin <= 10)) {
+    return InvalidInput(where + "ps.sphere_margin: expected in [1, 10]");
+  }
+  if (Status s = p->merge.Check(); !s.ok()) return InvalidInput(where + s.message());
   return Status::Ok();
 }
 
@@ -212,12 +161,14 @@ StatusOr<Json> RunCalibrate(Context& c, const fs::path& out) {
 // The initial pose of a view: the virtual turntable's, or the init_poses file's.
 StatusOr<std::optional<Rigid3d>> InitialPose(const Context& c, int view) {
   if (!c.params.init_poses.empty()) {
+    // The one pose-file form, {view name: cam_from_world}, keyed by the views' folder names.
     M23_ASSIGN_OR_RETURN(const Json poses, ReadJsonFile(c.params.init_poses));
-    if (!poses.is_array() || view >= static_cast<int>(poses.size())) {
-      return InvalidInput(c.params.init_poses + ": expected a list of one cam_from_world per view");
+    const std::string name = ViewDirName(view);
+    if (!poses.is_object() || !poses.contains(name)) {
+      return InvalidInput(c.params.init_poses + ": expected an object {view name: cam_from_world} with view '" + name +
+                          "'");
     }
-    M23_ASSIGN_OR_RETURN(Rigid3d pose,
-                         Rigid3dFromJson(poses[view], c.params.init_poses + "[" + std::to_string(view) + "]"));
+    M23_ASSIGN_OR_RETURN(Rigid3d pose, Rigid3dFromJson(poses[name], c.params.init_poses + " view " + name));
     return std::optional<Rigid3d>(pose);
   }
   if (c.rig.is_virtual) return std::optional<Rigid3d>(virtual_rig::TurntablePose(c.rig.virtual_scene, view));
@@ -348,92 +299,88 @@ StatusOr<Json> RunAlign(Context& c, const fs::path& out) {
   M23_ASSIGN_OR_RETURN(const Mesh coarse, CoarseMesh(c));
   M23_RETURN_IF_ERROR(WriteMeshPly(out / "coarse.ply", coarse));
   M23_ASSIGN_OR_RETURN(const std::vector<ViewInput> views, ReadViews(c.run_dir / "ps" / "views"));
-  M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(coarse));
-  const Sphere sphere = BoundingSphere(coarse.vertices);
-  Json poses = Json::array();
-  Json metrics = Json::object();
-  for (size_t i = 0; i < views.size(); ++i) {
-    M23_ASSIGN_OR_RETURN(const Json camera, ReadJsonFile(c.run_dir / "ps" / "views" / views[i].name / "camera.json"));
+  for (const ViewInput& view : views) {
+    M23_ASSIGN_OR_RETURN(const Json camera, ReadJsonFile(c.run_dir / "ps" / "views" / view.name / "camera.json"));
     if (!camera.value("init_known", true)) {
-      return InvalidInput("align: view " + views[i].name +
+      return InvalidInput("align: view " + view.name +
                           " has no initial pose: give [align] init_poses = \"poses.json\" in the --config file");
     }
-    M23_ASSIGN_OR_RETURN(const AlignmentResult a, AlignView(*caster, views[i].map, views[i].camera.intrinsics,
-                                                            views[i].camera.cam_from_world_init, c.params.align));
-    Json entry = a.ToJson();
-    entry["view"] = views[i].name;
-    entry["cam_from_world"] = Rigid3dToJson(a.cam_from_world);
-    Json m = {{"energy", a.energy}, {"overlap", a.overlap}, {"evaluations", a.evaluations}, {"seconds", a.seconds}};
-    if (views[i].camera.cam_from_world_true) {
-      const PoseError e = ComparePoses(a.cam_from_world, *views[i].camera.cam_from_world_true, sphere);
-      entry["rotation_error_deg"] = m["rotation_error_deg"] = e.rotation_deg;
-      entry["translation_error_frac"] = m["translation_error_frac"] = e.translation_frac;
-    }
-    poses.push_back(entry);
-    metrics[views[i].name] = m;
   }
-  M23_RETURN_IF_ERROR(WriteJsonFile(out / "poses.json", poses));
+  M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(coarse));
+  // The merge pipeline's first pass, stamped apart because it is the slow part and depends on
+  // nothing the later steps tune.
+  M23_ASSIGN_OR_RETURN(const ViewsAlignment aligned,
+                       AlignViews(*caster, views, c.params.merge.alignment, c.params.merge.skip_alignment));
+  M23_RETURN_IF_ERROR(WriteJsonFile(out / "poses.json", aligned.PosesJson(views)));
+  const Json per_view = aligned.ToJson(views);
+  M23_RETURN_IF_ERROR(WriteJsonFile(out / "alignment.json", per_view));
+  Json metrics = Json::object();
+  for (const Json& v : per_view) {
+    Json m = {{"energy", v["energy"]},
+              {"overlap", v["overlap"]},
+              {"evaluations", v["evaluations"]},
+              {"seconds", v["seconds"]},
+              {"usable", v["usable"]}};
+    if (v.contains("rotation_error_deg")) {
+      m["rotation_error_deg"] = v["rotation_error_deg"];
+      m["translation_error_frac"] = v["translation_error_frac"];
+    }
+    metrics[v["name"].get<std::string>()] = m;
+  }
   return metrics;
 }
 
-// The PS views (with their confidence), each at its aligned pose as `cam_from_world_init`.
-StatusOr<std::vector<ViewInput>> AlignedViewInputs(const Context& c) {
-  M23_ASSIGN_OR_RETURN(std::vector<ViewInput> views, ReadViews(c.run_dir / "ps" / "views"));
-  M23_ASSIGN_OR_RETURN(const Json poses, ReadJsonFile(c.run_dir / "align" / "poses.json"));
-  if (poses.size() != views.size()) return InvalidInput("align/poses.json: one pose per view expected");
+// The align step's output as the pipeline's first-pass alignment.
+StatusOr<ViewsAlignment> ReadAlignment(const Context& c, const std::vector<ViewInput>& views, const Mesh& coarse) {
+  const fs::path dir = c.run_dir / "align";
+  M23_ASSIGN_OR_RETURN(const std::vector<Rigid3d> poses, ReadPoseFile(dir / "poses.json", views));
+  M23_ASSIGN_OR_RETURN(const Json per_view, ReadJsonFile(dir / "alignment.json"));
+  if (!per_view.is_array() || per_view.size() != views.size()) {
+    return InvalidInput((dir / "alignment.json").string() + ": expected one entry per view");
+  }
+  const Sphere sphere = BoundingSphere(coarse.vertices);
+  ViewsAlignment aligned;
   for (size_t i = 0; i < views.size(); ++i) {
-    M23_ASSIGN_OR_RETURN(views[i].camera.cam_from_world_init,
-                         Rigid3dFromJson(poses[i].at("cam_from_world"), "align/poses.json"));
+    AlignmentResult a;
+    a.cam_from_world = poses[i];
+    const Json& v = per_view[i];
+    if (!v.is_object()) return InvalidInput((dir / "alignment.json").string() + ": entry is not an object");
+    a.energy = v.value("energy", 0.0);
+    a.initial_energy = v.value("initial_energy", 0.0);
+    a.overlap = v.value("overlap", 0.0);
+    a.evaluations = v.value("evaluations", 0);
+    a.seconds = v.value("seconds", 0.0);
+    a.usable = v.value("usable", false);
+    aligned.alignments.push_back(a);
+    std::optional<PoseError> error;
+    if (views[i].camera.cam_from_world_true)
+      error = ComparePoses(poses[i], *views[i].camera.cam_from_world_true, sphere);
+    aligned.pose_errors.push_back(error);
   }
-  return views;
+  return aligned;
 }
 
-StatusOr<Json> RunBlend(Context& c, const fs::path& out) {
-  M23_ASSIGN_OR_RETURN(Mesh coarse, ReadMesh(c.run_dir / "align" / "coarse.ply"));
-  M23_ASSIGN_OR_RETURN(const std::vector<ViewInput> inputs, AlignedViewInputs(c));
-  const std::vector<AlignedView> views = ToAlignedViews(inputs);
-  M23_ASSIGN_OR_RETURN(const SubdivisionResult finer,
-                       SubdivideForViews(coarse, views, c.params.blend, c.params.subdivision));
-  coarse = finer.mesh;
-  M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(coarse));
-  M23_ASSIGN_OR_RETURN(const BlendResult blend, BlendNormals(*caster, views, c.params.blend));
-  coarse.normals = blend.normals;
-  M23_RETURN_IF_ERROR(WriteMeshPly(out / "blended.ply", coarse));
-  return blend.ToJson();
-}
-
-StatusOr<Json> RunEnhance(Context& c, const fs::path& out) {
-  M23_ASSIGN_OR_RETURN(const Mesh blended, ReadMesh(c.run_dir / "blend" / "blended.ply"));
-  if (blended.normals.size() != blended.vertices.size()) return InvalidInput("blend/blended.ply: no vertex normals");
-  Mesh coarse = blended;
-  coarse.normals.clear();
-  ComputeVertexNormals(&coarse);
-  M23_ASSIGN_OR_RETURN(EnhancementResult enhanced, EnhanceGeometry(coarse, blended.normals, c.params.enhance));
-  Json refinement;
-  if (c.params.enhance_rounds > 1) {
-    // The later passes (reconstruct/merge.h): re-align every view on the enhanced mesh from its
-    // aligned pose, re-blend, re-enhance.
-    M23_ASSIGN_OR_RETURN(const std::vector<ViewInput> views, AlignedViewInputs(c));
-    MergeOptions merge;
-    merge.alignment = c.params.align;
-    merge.blending = c.params.blend;
-    merge.enhancement = c.params.enhance;
-    M23_ASSIGN_OR_RETURN(const MergeResult refined,
-                         RefineMerge(enhanced.mesh, views, merge, c.params.enhance_rounds - 1));
-    enhanced = refined.enhancement;
-    Json rounds = Json::array();
-    for (const MergeRound& r : refined.rounds) rounds.push_back(r.ToJson());
-    refinement = {{"rounds", rounds}, {"views", refined.alignment.ToJson(views)}};
-    M23_RETURN_IF_ERROR(WriteJsonFile(out / "poses.json", refined.alignment.PosesJson(views)));
-  }
-  M23_RETURN_IF_ERROR(WriteMeshPly(out / "enhanced.ply", enhanced.mesh));
-  Json metrics = enhanced.ToJson();  // of the last pass
-  if (!refinement.is_null()) metrics["refinement"] = refinement;
+StatusOr<Json> RunMerge(Context& c, const fs::path& out) {
+  M23_ASSIGN_OR_RETURN(const Mesh coarse, ReadMesh(c.run_dir / "align" / "coarse.ply"));
+  M23_ASSIGN_OR_RETURN(const std::vector<ViewInput> views, ReadViews(c.run_dir / "ps" / "views"));
+  M23_ASSIGN_OR_RETURN(const ViewsAlignment first, ReadAlignment(c, views, coarse));
+  auto log = GetLogger("process");
+  const MergeProgress progress = [&log](int done, int total, const std::string& what) {
+    log->info("merge: {}/{} {}", done, total, what);
+  };
+  M23_ASSIGN_OR_RETURN(const MergeResult merged, RunMergePipeline(coarse, views, c.params.merge, &first, progress));
+  Mesh blended = merged.first_mesh;
+  blended.normals = merged.first_blend.normals;
+  blended.face_normals = merged.first_blend.face_normals;
+  M23_RETURN_IF_ERROR(WriteMeshPly(out / "blended.ply", blended));
+  M23_RETURN_IF_ERROR(WriteMeshPly(out / "enhanced.ply", merged.mesh));
+  M23_RETURN_IF_ERROR(WriteJsonFile(out / "poses.json", merged.alignment.PosesJson(views)));
+  Json metrics = merged.ToJson(views);
   if (!c.truth_dir.empty()) {
     M23_ASSIGN_OR_RETURN(const Mesh truth, ReadMesh(c.truth_dir / "object.ply"));
     EvaluationOptions eval;
     M23_ASSIGN_OR_RETURN(const EvaluationResult before, EvaluateMesh(coarse, truth, eval));
-    M23_ASSIGN_OR_RETURN(const EvaluationResult after, EvaluateMesh(enhanced.mesh, truth, eval));
+    M23_ASSIGN_OR_RETURN(const EvaluationResult after, EvaluateMesh(merged.mesh, truth, eval));
     metrics["coarse"] = before.ToJson();
     metrics["enhanced"] = after.ToJson();
     metrics["rms_ratio"] = after.rms_over_radius / before.rms_over_radius;
@@ -487,19 +434,13 @@ std::vector<StepDef> Steps() {
          return HashOf("align", c.params.AlignJson(), {c.hashes["ps"], mesh, init});
        },
        RunAlign},
-      {"blend",
-       [](Context& c) -> StatusOr<std::string> { return HashOf("blend", c.params.BlendJson(), {c.hashes["align"]}); },
-       RunBlend},
-      {"enhance",
-       [](Context& c) -> StatusOr<std::string> {
-         return HashOf("enhance", c.params.EnhanceJson(), {c.hashes["blend"]});
-       },
-       RunEnhance},
+      {"merge",
+       [](Context& c) -> StatusOr<std::string> { return HashOf("merge", c.params.MergeJson(), {c.hashes["align"]}); },
+       RunMerge},
       {"report",
        [](Context& c) -> StatusOr<std::string> {
-         return HashOf(
-             "report", Json::object(),
-             {c.hashes["calibrate"], c.hashes["ps"], c.hashes["align"], c.hashes["blend"], c.hashes["enhance"]});
+         return HashOf("report", Json::object(),
+                       {c.hashes["calibrate"], c.hashes["ps"], c.hashes["align"], c.hashes["merge"]});
        },
        RunReport},
   };
@@ -526,7 +467,7 @@ Status CommitStep(const fs::path& tmp, const fs::path& final) {
 }  // namespace
 
 const std::vector<std::string>& ProcessSteps() {
-  static const std::vector<std::string> steps = {"calibrate", "ps", "align", "blend", "enhance", "report"};
+  static const std::vector<std::string> steps = {"calibrate", "ps", "align", "merge", "report"};
   return steps;
 }
 
@@ -534,8 +475,7 @@ Status ProcessOptions::Check() const {
   if (session.empty()) return InvalidInput("process: give the session folder");
   for (const std::string& s : steps) {
     if (std::find(ProcessSteps().begin(), ProcessSteps().end(), s) == ProcessSteps().end()) {
-      return InvalidInput("process: --steps: unknown step '" + s +
-                          "' (expected calibrate, ps, align, blend, enhance, report)");
+      return InvalidInput("process: --steps: unknown step '" + s + "' (expected calibrate, ps, align, merge, report)");
     }
   }
   if (run.empty() || run.find('/') != std::string::npos || run == "." || run == ".." || run == "jobs") {

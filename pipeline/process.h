@@ -2,8 +2,9 @@
 // (docs/processing.md).
 //
 // Steps, in order: calibrate (lights from the spheres), ps (normals, albedo, mask per view), align
-// (each view's pose on the coarse mesh), blend (one normal per vertex), enhance (the geometry),
-// report (report.html). Each writes SESSION/processed/<run>/<step>/ with a stamp.json: the hash of
+// (each view's pose on the coarse mesh: the merge pipeline's first pass, the slow part), merge
+// (RunMergePipeline from those poses: blend, enhance, later passes; the same code as `merge23d
+// merge`), report (report.html). Each writes SESSION/processed/<run>/<step>/ with a stamp.json: the hash of
 // its inputs (the previous steps' stamps, the frames, the coarse mesh) and parameters, the software
 // version, its metrics. A step whose stamp matches is skipped; a step runs into a temporary folder
 // renamed into place only on success, so a failing or interrupted run never replaces good outputs,
@@ -30,8 +31,8 @@ struct ProcessOptions {
   /// (sigma = 4 mean edge lengths); otherwise align needs it.
   std::filesystem::path mesh;
   std::vector<std::string> steps;  ///< Steps to run (empty: all); the others must be up to date.
-  /// TOML with [ps], [align], [blend], [enhance] tables (the option structs' fields) and
-  /// [process] run = "name". Its effective values are recorded in each stamp.
+  /// TOML with [ps], [align], [blend], [enhance], [snap], [merge] tables (the option structs'
+  /// fields) and [process] run = "name". Its effective values are recorded in each stamp.
   std::filesystem::path config;
   bool force = false;           ///< Redo the chosen steps even when their stamps match.
   std::string run = "default";  ///< SESSION/processed/<run>/ (a folder name).

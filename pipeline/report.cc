@@ -106,7 +106,7 @@ Status WriteReport(const ReportInputs& in, const fs::path& out) {
 
   // Mesh before and after, seen from view 0's aligned pose.
   auto coarse = ReadMesh(in.run_dir / "align" / "coarse.ply");
-  auto enhanced = ReadMesh(in.run_dir / "enhance" / "enhanced.ply");
+  auto enhanced = ReadMesh(in.run_dir / "merge" / "enhanced.ply");
   auto poses = ReadJsonFile(in.run_dir / "align" / "poses.json");
 
   for (size_t v = 0; v < in.views.size(); ++v) {
@@ -124,8 +124,9 @@ Status WriteReport(const ReportInputs& in, const fs::path& out) {
         M23_RETURN_IF_ERROR(WriteImage(img / (name + "_albedo.png"), albedo(crop)));
         html << "<img src='img/" << name << "_albedo.png' title='albedo'>";
       }
-      if (coarse.ok() && poses.ok() && v < poses->size()) {
-        auto pose = Rigid3dFromJson((*poses)[v].at("cam_from_world"), "poses.json");
+      const std::string pose_key = ViewDirName(static_cast<int>(v));
+      if (coarse.ok() && poses.ok() && poses->is_object() && poses->contains(pose_key)) {
+        auto pose = Rigid3dFromJson((*poses)[pose_key], "poses.json");
         auto camera = ReadJsonFile(ps / "camera.json");
         if (pose.ok() && camera.ok()) {
           auto intrinsics = CameraIntrinsicsFromJson(camera->at("intrinsics"), "camera.json");
@@ -176,7 +177,7 @@ Status WriteReport(const ReportInputs& in, const fs::path& out) {
     }
   }
   html << "<h2>metrics</h2>";
-  for (const char* step : {"calibrate", "ps", "align", "blend", "enhance"}) {
+  for (const char* step : {"calibrate", "ps", "align", "merge"}) {
     html << "<h3>" << step << "</h3><pre>" << Escape(StampMetrics(in.run_dir, step).dump(2)) << "</pre>";
   }
   html << "</body></html>\n";

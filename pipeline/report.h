@@ -14,7 +14,7 @@ namespace m23 {
 
 struct ReportInputs {
   std::filesystem::path session;
-  std::filesystem::path run_dir;    ///< SESSION/processed/<run>: calibrate/, ps/, align/, blend/, enhance/.
+  std::filesystem::path run_dir;    ///< SESSION/processed/<run>: calibrate/, ps/, align/, merge/.
   std::filesystem::path truth_dir;  ///< SESSION/truth, or empty.
   std::string session_id;
   std::string rig_name;

@@ -8,6 +8,7 @@ m23_add_library(NAME reconstruct
     evaluation.cc
     merge.cc
     pose_init.cc
+    snapping.cc
     subdivision.cc
     synthetic.cc
   PUBLIC_LINK_LIBS

@@ -11,17 +11,29 @@
 namespace m23 {
 
 Status AlignmentOptions::Check() const {
-  if (!(initial_rot_deg > 0)) return InvalidInput("initial_rot_deg: must be > 0 degrees");
-  if (!(initial_trans_frac > 0)) return InvalidInput("initial_trans_frac: must be > 0");
+  if (!(initial_rot_deg > 0 && initial_rot_deg <= 90))
+    return InvalidInput("initial_rot_deg: must be in (0, 90] degrees");
+  if (!(initial_trans_frac > 0 && initial_trans_frac <= 1)) {
+    return InvalidInput("initial_trans_frac: must be in (0, 1] object sizes");
+  }
   if (!(sigma_deg > 0 && sigma_deg < 90)) return InvalidInput("sigma_deg: must be in (0, 90) degrees");
-  if (coarsest_width < 32) return InvalidInput("coarsest_width: must be at least 32 pixels");
-  if (finest_level < 0) return InvalidInput("finest_level: must be >= 0");
-  if (restarts < 0) return InvalidInput("restarts: must be >= 0");
-  if (max_evaluations < 50) return InvalidInput("max_evaluations: must be at least 50");
-  if (!(map_blur_edges >= 0)) return InvalidInput("map_blur_edges: must be >= 0");
-  if (!(depth_prior_weight >= 0)) return InvalidInput("depth_prior_weight: must be >= 0");
+  if (coarsest_width < 32 || coarsest_width > 8192) {
+    return InvalidInput("coarsest_width: must be in [32, 8192] pixels");
+  }
+  if (finest_level < 0 || finest_level > 16) return InvalidInput("finest_level: must be in [0, 16]");
+  if (restarts < 0 || restarts > 100) return InvalidInput("restarts: must be in [0, 100]");
+  if (max_evaluations < 50 || max_evaluations > 1000000) {
+    return InvalidInput("max_evaluations: must be in [50, 1000000]");
+  }
+  if (!(map_blur_edges >= 0 && map_blur_edges <= 100)) return InvalidInput("map_blur_edges: must be in [0, 100]");
+  if (!(depth_prior_weight >= 0) || !std::isfinite(depth_prior_weight)) {
+    return InvalidInput("depth_prior_weight: must be >= 0 and finite");
+  }
   if (!(min_initial_overlap > 0 && min_initial_overlap < 1))
     return InvalidInput("min_initial_overlap: must be in (0, 1)");
+  if (mesh_normals != "smooth" && mesh_normals != "face") {
+    return InvalidInput("mesh_normals: must be smooth or face, got '" + mesh_normals + "'");
+  }
   return Status::Ok();
 }
 
@@ -82,8 +94,9 @@ NormalMap DownsampleNormalMap(const NormalMap& map) {
 }
 
 double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
-                       const Rigid3d& cam_from_world, double sigma_deg, double* overlap) {
+                       const Rigid3d& cam_from_world, double sigma_deg, double* overlap, bool face_normals) {
   const RenderedView view = caster.Render(intrinsics, cam_from_world);
+  const cv::Mat& rendered = face_normals ? view.geometric_normals : view.normals;
   const double s = 1 - std::cos(sigma_deg * M_PI / 180);
   double cost = 0;
   int64_t both = 0, either = 0, map_pixels = 0;
@@ -91,7 +104,7 @@ double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const Came
     const uint8_t* m = map.mask.ptr<uint8_t>(y);
     const uint8_t* r = view.mask.ptr<uint8_t>(y);
     const cv::Vec3f* a = map.normals.ptr<cv::Vec3f>(y);
-    const cv::Vec3f* b = view.normals.ptr<cv::Vec3f>(y);
+    const cv::Vec3f* b = rendered.ptr<cv::Vec3f>(y);
     for (int x = 0; x < map.normals.cols; ++x) {
       map_pixels += m[x] != 0;
       if (!m[x] && !r[x]) continue;
@@ -119,7 +132,7 @@ class PoseEnergy : public cv::MinProblemSolver::Function {
     double weight = 0, z0 = 0, sigma = 1;
   };
   PoseEnergy(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics, const Rigid3d& base,
-             const Eigen::Vector3d& center, double size, double sigma_deg, const DepthPrior& prior)
+             const Eigen::Vector3d& center, double size, double sigma_deg, const DepthPrior& prior, bool face_normals)
       : caster_(caster),
         map_(map),
         intrinsics_(intrinsics),
@@ -127,14 +140,16 @@ class PoseEnergy : public cv::MinProblemSolver::Function {
         center_(center),
         size_(size),
         sigma_deg_(sigma_deg),
-        prior_(prior) {}
+        prior_(prior),
+        face_normals_(face_normals) {}
 
   int getDims() const override { return 6; }
   double calc(const double* x) const override {
     ++evaluations_;
     const Rigid3d pose = Pose(x);
     const double dz = ((pose * center_).z() - prior_.z0) / prior_.sigma;
-    return AlignmentEnergy(caster_, map_, intrinsics_, pose, sigma_deg_) + prior_.weight * dz * dz;
+    return AlignmentEnergy(caster_, map_, intrinsics_, pose, sigma_deg_, nullptr, face_normals_) +
+           prior_.weight * dz * dz;
   }
 
   Rigid3d Pose(const double* x) const {
@@ -152,6 +167,7 @@ class PoseEnergy : public cv::MinProblemSolver::Function {
   Eigen::Vector3d center_;
   double size_, sigma_deg_;
   DepthPrior prior_;
+  bool face_normals_;
   mutable int evaluations_ = 0;
 };
 
@@ -188,8 +204,9 @@ StatusOr<AlignmentResult> AlignView(const RayCaster& caster, const NormalMap& ma
 
   AlignmentResult result;
   double overlap = 0;
+  const bool face = options.mesh_normals == "face";
   result.initial_energy =
-      AlignmentEnergy(caster, maps[finest], cameras[finest], cam_from_world_init, options.sigma_deg, &overlap);
+      AlignmentEnergy(caster, maps[finest], cameras[finest], cam_from_world_init, options.sigma_deg, &overlap, face);
   if (overlap < options.min_initial_overlap) {
     return InvalidInput("alignment: at the initial pose the mesh covers " + std::to_string(overlap * 100) +
                         "% of the map's pixels (at least " + std::to_string(options.min_initial_overlap * 100) +
@@ -203,7 +220,7 @@ StatusOr<AlignmentResult> AlignView(const RayCaster& caster, const NormalMap& ma
   double rot_step = options.initial_rot_deg, trans_step = options.initial_trans_frac;
   for (int level = static_cast<int>(maps.size()) - 1; level >= finest; --level) {
     cv::Ptr<PoseEnergy> energy = cv::makePtr<PoseEnergy>(caster, maps[level], cameras[level], best, sphere.center, size,
-                                                         options.sigma_deg, prior);
+                                                         options.sigma_deg, prior, face);
     cv::Ptr<cv::DownhillSolver> solver = cv::DownhillSolver::create();
     solver->setFunction(energy);
     solver->setTermCriteria(
@@ -231,7 +248,8 @@ StatusOr<AlignmentResult> AlignView(const RayCaster& caster, const NormalMap& ma
     trans_step = std::max(0.5 * trans_step, 2e-4);
   }
   result.cam_from_world = best;
-  result.energy = AlignmentEnergy(caster, maps[finest], cameras[finest], best, options.sigma_deg, &result.overlap);
+  result.energy =
+      AlignmentEnergy(caster, maps[finest], cameras[finest], best, options.sigma_deg, &result.overlap, face);
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   result.usable = result.energy <= result.initial_energy && result.overlap >= options.min_initial_overlap;
   return result;

@@ -13,9 +13,11 @@
 // over an image pyramid, with restarts around the best point at each level.
 #pragma once
 
+#include <string>
 #include <vector>
 
 #include "core/camera.h"
+#include "core/config.h"
 #include "core/geometry.h"
 #include "core/image_io.h"
 #include "core/json.h"
@@ -51,8 +53,27 @@ struct AlignmentOptions {
   double depth_prior_weight = 0.0;
   /// Minimum fraction of the map's pixels the mesh must cover at the start (in (0, 1)).
   double min_initial_overlap = 0.2;
+  /// Normals of the rendered mesh compared with the map: `smooth` (interpolated vertex normals, for
+  /// a coarse mesh against a low-passed map) or `face` (each face's own normal, for a mesh whose
+  /// faces were fitted to the maps, as the later passes of the merge pipeline align on).
+  std::string mesh_normals = "smooth";
 
   Status Check() const;
+  /// The fields, once, for ReadOptionFields (an `[align]` table) and OptionFieldsToJson.
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("initial_rot_deg", self.initial_rot_deg);
+    visit("initial_trans_frac", self.initial_trans_frac);
+    visit("sigma_deg", self.sigma_deg);
+    visit("coarsest_width", self.coarsest_width);
+    visit("finest_level", self.finest_level);
+    visit("restarts", self.restarts);
+    visit("max_evaluations", self.max_evaluations);
+    visit("map_blur_edges", self.map_blur_edges);
+    visit("depth_prior_weight", self.depth_prior_weight);
+    visit("min_initial_overlap", self.min_initial_overlap);
+    visit("mesh_normals", self.mesh_normals);
+  }
 };
 
 struct AlignmentResult {
@@ -74,7 +95,8 @@ StatusOr<AlignmentResult> AlignView(const RayCaster& caster, const NormalMap& ma
 
 /// The alignment energy of one pose (for tests and diagnostics).
 double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
-                       const Rigid3d& cam_from_world, double sigma_deg, double* overlap = nullptr);
+                       const Rigid3d& cam_from_world, double sigma_deg, double* overlap = nullptr,
+                       bool face_normals = false);
 
 /// Masked Gaussian blur of a normal map (normals renormalised; the mask unchanged).
 NormalMap BlurNormalMap(const NormalMap& map, double sigma_px);

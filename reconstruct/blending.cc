@@ -5,23 +5,55 @@
 #include <chrono>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
+#include <utility>
 
 #include "core/logging.h"
 
 namespace m23 {
 
 Status BlendingOptions::Check() const {
-  if (!(edge_weight >= 0)) return InvalidInput("edge_weight: must be >= 0");
-  if (!(unseen_weight > 0)) return InvalidInput("unseen_weight: must be > 0");
-  if (!(regularization > 0)) return InvalidInput("regularization: must be > 0");
-  if (!(visibility_tolerance > 0)) return InvalidInput("visibility_tolerance: must be > 0 edge lengths");
-  if (!(border_px >= 0)) return InvalidInput("border_px: must be >= 0 pixels");
+  auto finite = [](double v) { return std::isfinite(v); };
+  if (!(edge_weight >= 0) || !finite(edge_weight)) return InvalidInput("edge_weight: must be >= 0 and finite");
+  if (!(unseen_weight > 0) || !finite(unseen_weight)) return InvalidInput("unseen_weight: must be > 0 and finite");
+  if (!(regularization > 0) || !finite(regularization)) {
+    return InvalidInput("regularization: must be > 0 and finite");
+  }
+  if (!(visibility_tolerance > 0) || !finite(visibility_tolerance)) {
+    return InvalidInput("visibility_tolerance: must be > 0 edge lengths and finite");
+  }
+  if (!(border_px >= 0) || !finite(border_px)) return InvalidInput("border_px: must be >= 0 pixels and finite");
   if (!(min_cosine >= 0 && min_cosine < 1)) return InvalidInput("min_cosine: must be in [0, 1)");
+  if (!(occlusion_margin_px >= 0 && occlusion_margin_px <= 1000)) {
+    return InvalidInput("occlusion_margin_px: must be in [0, 1000] pixels");
+  }
+  if (!(full_weight_pixels >= 1) || !finite(full_weight_pixels)) {
+    return InvalidInput("full_weight_pixels: must be >= 1 and finite");
+  }
   return Status::Ok();
 }
 
 Json BlendResult::ToJson() const {
-  return {{"vertices", normals.size()}, {"seen_vertices", seen_vertices}, {"seconds", seconds}};
+  return {{"faces", face_normals.size()},
+          {"seen_faces", seen_faces},
+          {"vertices", normals.size()},
+          {"seen_vertices", seen_vertices},
+          {"seconds", seconds}};
+}
+
+Status CheckAlignedViews(const std::vector<AlignedView>& views) {
+  for (size_t v = 0; v < views.size(); ++v) {
+    const AlignedView& view = views[v];
+    if (view.map.normals.cols != view.intrinsics.width || view.map.normals.rows != view.intrinsics.height) {
+      return InvalidInput("view " + std::to_string(v) + ": normal map and camera sizes differ");
+    }
+    if (view.map.mask.size() != view.map.normals.size()) {
+      return InvalidInput("view " + std::to_string(v) + ": mask and normal map sizes differ");
+    }
+    if (!view.confidence.empty() && view.confidence.size() != view.map.normals.size()) {
+      return InvalidInput("view " + std::to_string(v) + ": confidence and normal map sizes differ");
+    }
+  }
+  return Status::Ok();
 }
 
 StatusOr<std::vector<std::vector<VertexSample>>> MapNormalsToVertices(const RayCaster& caster,
@@ -29,16 +61,11 @@ StatusOr<std::vector<std::vector<VertexSample>>> MapNormalsToVertices(const RayC
                                                                       const BlendingOptions& options) {
   M23_RETURN_IF_ERROR(options.Check());
   const Mesh& mesh = caster.mesh();
+  M23_RETURN_IF_ERROR(CheckAlignedViews(views));
   const double tolerance = options.visibility_tolerance * MeanEdgeLength(mesh);
   std::vector<std::vector<VertexSample>> samples(mesh.vertices.size());
   for (size_t v = 0; v < views.size(); ++v) {
     const AlignedView& view = views[v];
-    if (view.map.normals.cols != view.intrinsics.width || view.map.normals.rows != view.intrinsics.height) {
-      return InvalidInput("view " + std::to_string(v) + ": normal map and camera sizes differ");
-    }
-    if (!view.confidence.empty() && view.confidence.size() != view.map.normals.size()) {
-      return InvalidInput("view " + std::to_string(v) + ": confidence and normal map sizes differ");
-    }
     const RenderedView render = caster.Render(view.intrinsics, view.cam_from_world);
     cv::Mat border;
     cv::distanceTransform(view.map.mask, border, cv::DIST_L2, 3);
@@ -82,55 +109,209 @@ StatusOr<std::vector<std::vector<VertexSample>>> MapNormalsToVertices(const RayC
   return samples;
 }
 
+namespace {
+
+// Distance of every pixel to the nearest depth discontinuity of the render (a pixel with no hit,
+// or whose 8-neighbour lies more than `step` deeper or shallower, or has no hit); 0 there.
+cv::Mat DistanceToDiscontinuity(const cv::Mat& depth, double step) {
+  cv::Mat smooth(depth.size(), CV_8U, cv::Scalar(255));
+  for (int y = 0; y < depth.rows; ++y) {
+    for (int x = 0; x < depth.cols; ++x) {
+      const float d = depth.at<float>(y, x);
+      bool edge = !std::isfinite(d);
+      for (int dy = -1; dy <= 1 && !edge; ++dy) {
+        for (int dx = -1; dx <= 1 && !edge; ++dx) {
+          const int yy = y + dy, xx = x + dx;
+          if (yy < 0 || xx < 0 || yy >= depth.rows || xx >= depth.cols) continue;
+          const float e = depth.at<float>(yy, xx);
+          edge = !std::isfinite(e) || std::abs(e - d) > step;
+        }
+      }
+      if (edge) smooth.at<uint8_t>(y, x) = 0;
+    }
+  }
+  cv::Mat distance;
+  cv::distanceTransform(smooth, distance, cv::DIST_L2, 3);
+  return distance;
+}
+
+// A usable stand-in for the normal of a face that has none (zero area): its corners' mean.
+std::vector<Eigen::Vector3d> OwnFaceNormals(const Mesh& mesh) {
+  std::vector<Eigen::Vector3d> own = FaceNormals(mesh);
+  for (size_t f = 0; f < own.size(); ++f) {
+    if (own[f].norm() > 0.5) continue;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+    if (mesh.has_normals())
+      for (int k = 0; k < 3; ++k) sum += mesh.normals[mesh.faces[f][k]];
+    own[f] = sum.norm() > 1e-9 ? Eigen::Vector3d(sum.normalized()) : Eigen::Vector3d::UnitZ();
+  }
+  return own;
+}
+
+}  // namespace
+
+StatusOr<FacePixels> CollectFacePixels(const RayCaster& caster, const AlignedView& view, const BlendingOptions& options,
+                                       int max_per_face) {
+  M23_RETURN_IF_ERROR(options.Check());
+  M23_RETURN_IF_ERROR(CheckAlignedViews({view}));
+  const Mesh& mesh = caster.mesh();
+  const size_t nf = mesh.faces.size();
+  const RenderedView render = caster.Render(view.intrinsics, view.cam_from_world);
+  cv::Mat border, occlusion;
+  if (options.border_px > 0) cv::distanceTransform(view.map.mask, border, cv::DIST_L2, 3);
+  if (options.occlusion_margin_px > 0) {
+    occlusion = DistanceToDiscontinuity(render.depth, options.visibility_tolerance * MeanEdgeLength(mesh));
+  }
+  const int width = render.triangle_id.cols, height = render.triangle_id.rows;
+  // The weight of each pixel (0: not used), then the faces' rows.
+  cv::Mat weights(height, width, CV_32F, cv::Scalar(0));
+  FacePixels out;
+  out.offsets.assign(nf + 1, 0);
+  for (int y = 0; y < height; ++y) {
+    for (int x = 0; x < width; ++x) {
+      const int f = render.triangle_id.at<int>(y, x);
+      if (f < 0 || !view.map.mask.at<uint8_t>(y, x)) continue;
+      if (options.occlusion_margin_px > 0 && occlusion.at<float>(y, x) <= options.occlusion_margin_px) continue;
+      double w = 1;
+      if (options.border_px > 0) w *= std::min(1.0, border.at<float>(y, x) / options.border_px);
+      if (!view.confidence.empty()) w *= std::clamp<double>(view.confidence.at<float>(y, x), 0.0, 1.0);
+      if (!(w > 0)) continue;
+      weights.at<float>(y, x) = static_cast<float>(w);
+      ++out.offsets[f + 1];
+    }
+  }
+  // Keep every k-th pixel of a face that has more than max_per_face.
+  std::vector<int> stride(nf, 1), seen(nf, 0);
+  for (size_t f = 0; f < nf; ++f) {
+    const size_t count = out.offsets[f + 1];
+    if (max_per_face > 0 && count > static_cast<size_t>(max_per_face)) {
+      stride[f] = static_cast<int>((count + max_per_face - 1) / max_per_face);
+      out.offsets[f + 1] = (count + stride[f] - 1) / stride[f];
+    }
+  }
+  for (size_t f = 0; f < nf; ++f) out.offsets[f + 1] += out.offsets[f];
+  const size_t total = out.offsets[nf];
+  out.pixel.resize(total);
+  out.normal.resize(total);
+  out.weight.resize(total);
+  std::vector<size_t> next(out.offsets.begin(), out.offsets.end() - 1);
+  const Eigen::Matrix3f world_from_cam = view.cam_from_world.RotationMatrix().transpose().cast<float>();
+  for (int y = 0; y < height; ++y) {
+    for (int x = 0; x < width; ++x) {
+      const float w = weights.at<float>(y, x);
+      if (!(w > 0)) continue;
+      const int f = render.triangle_id.at<int>(y, x);
+      if (seen[f]++ % stride[f] != 0) continue;
+      const size_t i = next[f]++;
+      const cv::Vec3f m = view.map.normals.at<cv::Vec3f>(y, x);
+      out.pixel[i] = Eigen::Vector2f(static_cast<float>(x), static_cast<float>(y));
+      out.normal[i] = world_from_cam * Eigen::Vector3f(m[0], m[1], m[2]);
+      out.weight[i] = w;
+    }
+  }
+  const std::vector<Eigen::Vector3d> face_normals = FaceNormals(mesh);
+  const Eigen::Matrix3d rotation = view.cam_from_world.RotationMatrix();
+  out.face_cosine.resize(nf);
+  for (size_t f = 0; f < nf; ++f) {
+    const auto& face = mesh.faces[f];
+    const Eigen::Vector3d centroid =
+        view.cam_from_world * ((mesh.vertices[face[0]] + mesh.vertices[face[1]] + mesh.vertices[face[2]]) / 3);
+    out.face_cosine[f] = static_cast<float>(-centroid.normalized().dot(rotation * face_normals[f]));
+  }
+  return out;
+}
+
+StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::vector<AlignedView>& views,
+                                            const BlendingOptions& options) {
+  M23_RETURN_IF_ERROR(options.Check());
+  M23_RETURN_IF_ERROR(CheckAlignedViews(views));
+  const size_t nf = caster.mesh().faces.size();
+  std::vector<std::pair<int, FaceSample>> found;
+  for (size_t v = 0; v < views.size(); ++v) {
+    M23_ASSIGN_OR_RETURN(const FacePixels pixels, CollectFacePixels(caster, views[v], options));
+    for (size_t f = 0; f < nf; ++f) {
+      const size_t begin = pixels.offsets[f], end = pixels.offsets[f + 1];
+      if (begin == end || !(pixels.face_cosine[f] >= options.min_cosine)) continue;
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      double weight_sum = 0;
+      for (size_t i = begin; i < end; ++i) {
+        sum += pixels.weight[i] * pixels.normal[i].cast<double>();
+        weight_sum += pixels.weight[i];
+      }
+      if (sum.norm() < 1e-12) continue;
+      const auto count = static_cast<int>(end - begin);
+      FaceSample sample;
+      sample.view = static_cast<int>(v);
+      sample.normal = sum.normalized();
+      sample.pixels = count;
+      sample.weight = pixels.face_cosine[f] * (weight_sum / count) * std::min(1.0, count / options.full_weight_pixels);
+      found.emplace_back(static_cast<int>(f), sample);
+    }
+  }
+  // Counting sort by face; within a face the views stay in order.
+  FaceSampleTable table;
+  table.offsets.assign(nf + 1, 0);
+  for (const auto& [f, s] : found) ++table.offsets[f + 1];
+  for (size_t f = 0; f < nf; ++f) table.offsets[f + 1] += table.offsets[f];
+  table.samples.resize(found.size());
+  std::vector<size_t> next(table.offsets.begin(), table.offsets.end() - 1);
+  for (const auto& [f, s] : found) table.samples[next[f]++] = s;
+  return table;
+}
+
 StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<AlignedView>& views,
                                    const BlendingOptions& options) {
   const auto start = std::chrono::steady_clock::now();
-  M23_ASSIGN_OR_RETURN(const auto samples, MapNormalsToVertices(caster, views, options));
+  M23_ASSIGN_OR_RETURN(const FaceSampleTable table, MapNormalsToFaces(caster, views, options));
   const Mesh& mesh = caster.mesh();
-  const int n = static_cast<int>(mesh.vertices.size());
+  const int n = static_cast<int>(mesh.faces.size());
+  const std::vector<Eigen::Vector3d> own = OwnFaceNormals(mesh);
   std::vector<Eigen::Triplet<double>> triplets;
+  triplets.reserve(static_cast<size_t>(n) * 7);
   Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, 3);
   BlendResult result;
-  result.views_per_vertex.assign(n, 0);
-  for (int i = 0; i < n; ++i) {
+  result.views_per_face.assign(n, 0);
+  for (int f = 0; f < n; ++f) {
     double w_total = options.regularization;
-    Eigen::Vector3d b = options.regularization * mesh.normals[i];
-    for (const VertexSample& s : samples[i]) {
-      w_total += s.weight;
-      b += s.weight * s.normal;
+    Eigen::Vector3d b = options.regularization * own[f];
+    for (size_t k = table.Begin(f); k < table.End(f); ++k) {
+      w_total += table.samples[k].weight;
+      b += table.samples[k].weight * table.samples[k].normal;
     }
-    if (samples[i].empty()) {
+    result.views_per_face[f] = static_cast<int>(table.End(f) - table.Begin(f));
+    if (result.views_per_face[f] == 0) {
       w_total += options.unseen_weight;
-      b += options.unseen_weight * mesh.normals[i];
+      b += options.unseen_weight * own[f];
     } else {
-      ++result.seen_vertices;
+      ++result.seen_faces;
     }
-    result.views_per_vertex[i] = static_cast<int>(samples[i].size());
-    triplets.emplace_back(i, i, w_total);
-    rhs.row(i) += b.transpose();
+    triplets.emplace_back(f, f, w_total);
+    rhs.row(f) += b.transpose();
   }
-  // Edge terms: per view that sees both ends, its own difference; the mesh's where none does.
-  for (const auto& [i, j] : UniqueEdges(mesh)) {
+  // Gradient terms: per view that sees both faces, its own difference; the mesh's where none does.
+  for (const auto& [f, g] : AdjacentFacePairs(mesh)) {
     double w_sum = 0;
-    Eigen::Vector3d g = Eigen::Vector3d::Zero();
-    for (const VertexSample& a : samples[i]) {
-      for (const VertexSample& b : samples[j]) {
+    Eigen::Vector3d d = Eigen::Vector3d::Zero();
+    for (size_t i = table.Begin(f); i < table.End(f); ++i) {
+      for (size_t j = table.Begin(g); j < table.End(g); ++j) {
+        const FaceSample& a = table.samples[i];
+        const FaceSample& b = table.samples[j];
         if (a.view != b.view) continue;
         const double w = options.edge_weight * std::min(a.weight, b.weight);
         w_sum += w;
-        g += w * (a.normal - b.normal);
+        d += w * (a.normal - b.normal);
       }
     }
     if (w_sum == 0) {
       w_sum = options.unseen_weight;
-      g = options.unseen_weight * (mesh.normals[i] - mesh.normals[j]);
+      d = options.unseen_weight * (own[f] - own[g]);
     }
-    triplets.emplace_back(i, i, w_sum);
-    triplets.emplace_back(j, j, w_sum);
-    triplets.emplace_back(i, j, -w_sum);
-    triplets.emplace_back(j, i, -w_sum);
-    rhs.row(i) += g.transpose();
-    rhs.row(j) -= g.transpose();
+    triplets.emplace_back(f, f, w_sum);
+    triplets.emplace_back(g, g, w_sum);
+    triplets.emplace_back(f, g, -w_sum);
+    triplets.emplace_back(g, f, -w_sum);
+    rhs.row(f) += d.transpose();
+    rhs.row(g) -= d.transpose();
   }
   Eigen::SparseMatrix<double> a(n, n);
   a.setFromTriplets(triplets.begin(), triplets.end());
@@ -139,15 +320,22 @@ StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<Al
   if (solver.info() != Eigen::Success) return Failed("blending: the sparse Cholesky factorisation failed");
   const Eigen::MatrixXd x = solver.solve(rhs);
   if (solver.info() != Eigen::Success) return Failed("blending: the sparse solve failed");
-  result.normals.resize(n);
-  for (int i = 0; i < n; ++i) {
-    const Eigen::Vector3d v = x.row(i).transpose();
-    result.normals[i] = v.norm() > 1e-12 ? Eigen::Vector3d(v.normalized()) : mesh.normals[i];
+  result.face_normals.resize(n);
+  for (int f = 0; f < n; ++f) {
+    const Eigen::Vector3d v = x.row(f).transpose();
+    result.face_normals[f] = v.norm() > 1e-12 ? Eigen::Vector3d(v.normalized()) : own[f];
   }
+  result.normals = VertexNormalsFromFaceNormals(mesh, result.face_normals);
+  result.views_per_vertex.assign(mesh.vertices.size(), 0);
+  for (int f = 0; f < n; ++f)
+    for (int k = 0; k < 3; ++k) {
+      int& views_seen = result.views_per_vertex[mesh.faces[f][k]];
+      views_seen = std::max(views_seen, result.views_per_face[f]);
+    }
+  for (int c : result.views_per_vertex) result.seen_vertices += c > 0;
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   GetLogger("reconstruct")
-      ->info("blend: {} of {} vertices seen by {} views, {:.2f} s", result.seen_vertices, n, views.size(),
-             result.seconds);
+      ->info("blend: {} of {} faces seen by {} views, {:.2f} s", result.seen_faces, n, views.size(), result.seconds);
   return result;
 }
 

@@ -1,28 +1,35 @@
-// Mapping normal maps onto a mesh and blending them into one normal per vertex
-// (Merge2-3D, Berkiten et al., section 3.2).
+// Mapping normal maps onto a mesh and blending them into one normal per face (Merge2-3D,
+// Berkiten et al., section 3.2, with faces in place of vertices).
 //
-// Each vertex is projected into each aligned view; it is seen when it is in front of the camera,
-// inside the image, where the mesh rendered at that pose has the same depth (within
-// `visibility_tolerance` mean edge lengths) and the map is valid. Each sample is rotated into the
-// mesh frame and weighted by the cosine between the view ray and the vertex normal, the distance
-// to the mask border (ramping to 1 at `border_px` pixels) and the map's confidence.
+// Each aligned view renders the mesh; every pixel where the map is valid and a face is hit gives
+// that face a sample of the map, rotated into the mesh frame and weighted by the cosine between
+// the view ray and the face, the distance to the mask border (ramping to 1 at `border_px`) and
+// the map's confidence. Pixels within `occlusion_margin_px` of a depth discontinuity of the
+// render (or of its silhouette) are left out: there the map may show another part of the object
+// than the mesh does. A face's sample in a view is the weighted mean of its pixels: the mean
+// normal over a surface patch is its vector area, the normal of the flat face through the patch's
+// corners, so this is the target a flat face can meet exactly (bilinear samples at the vertices
+// would average three such normals again).
 //
-// The blend minimises over the per-vertex normals N (docs/algorithms.md):
-//   sum_i sum_v w_iv |N_i - n_iv|^2
-//   + edge_weight sum_(i,j) sum_v min(w_iv, w_jv) |(N_i - N_j) - (n_iv - n_jv)|^2
-//   + unseen_weight sum_(i unseen) |N_i - m_i|^2 + unseen_weight sum_(i,j unseen by all) |(N_i - N_j) - (m_i - m_j)|^2
-//   + regularization sum_i |N_i - m_i|^2,
-// where m is the mesh's own normal: a vertex term pulling each normal to the weighted consensus of
-// its samples, and an edge term keeping the differences between neighbours that each single map
-// saw (gradient domain, as in Poisson image editing), so that a map biased against another leaves
-// no seam. One sparse Cholesky factorisation (CHOLMOD) serves the three coordinates; the result
-// is renormalised.
+// The blend minimises over the per-face normals N (docs/algorithms.md):
+//   sum_f sum_v w_fv |N_f - n_fv|^2
+//   + edge_weight sum_(f,g adjacent) sum_v min(w_fv, w_gv) |(N_f - N_g) - (n_fv - n_gv)|^2
+//   + unseen_weight sum_(f unseen) |N_f - m_f|^2 + unseen_weight sum_(f,g seen by no common view) |(N_f - N_g) - (m_f -
+//   m_g)|^2
+//   + regularization sum_f |N_f - m_f|^2,
+// where m is the mesh's own face normal: a data term pulling each normal to the weighted
+// consensus of its samples, and a gradient term keeping the differences between neighbours that
+// each single map saw (gradient domain, as in Poisson image editing), so that a map biased
+// against another leaves no seam. One sparse Cholesky factorisation (CHOLMOD) serves the three
+// coordinates; the result is renormalised. Per-vertex normals are the angle-weighted mean of the
+// blended face normals (ComputeVertexNormals' definition).
 #pragma once
 
 #include <opencv2/core.hpp>
 #include <vector>
 
 #include "core/camera.h"
+#include "core/config.h"
 #include "core/geometry.h"
 #include "core/image_io.h"
 #include "core/json.h"
@@ -41,26 +48,64 @@ struct AlignedView {
 };
 
 struct BlendingOptions {
-  double edge_weight = 3.0;           ///< Weight of the gradient (edge) term (>= 0).
-  double unseen_weight = 0.01;        ///< Weight of the mesh's own normal where no map sees (> 0).
-  double regularization = 1e-6;       ///< Pull of every normal to the mesh's (> 0; keeps it definite).
-  double visibility_tolerance = 1.5;  ///< Depth test tolerance, mean edge lengths (> 0).
-  double border_px = 5.0;             ///< Distance to the mask border where weights reach 1 (>= 0).
-  double min_cosine = 0.1;            ///< Samples seen more obliquely are dropped (in [0, 1)).
+  double edge_weight = 3.0;      ///< Weight of the gradient (edge) term (>= 0).
+  double unseen_weight = 0.01;   ///< Weight of the mesh's own normal where no map sees (> 0).
+  double regularization = 1e-6;  ///< Pull of every normal to the mesh's (> 0; keeps it definite).
+  /// Depth tolerance, mean edge lengths (> 0): a vertex sample's depth test, and the depth step
+  /// between neighbouring pixels of a render that counts as a discontinuity.
+  double visibility_tolerance = 1.5;
+  double border_px = 5.0;            ///< Distance to the mask border where weights reach 1 (>= 0).
+  double min_cosine = 0.3;           ///< Samples seen more obliquely are dropped (in [0, 1)).
+  double occlusion_margin_px = 2.0;  ///< Pixels this close to a depth discontinuity are dropped (>= 0).
+  /// A face's sample in a view reaches full weight with this many pixels (>= 1); fewer pixels
+  /// (a face cut by a silhouette or seen edge-on) weigh proportionally less.
+  double full_weight_pixels = 3.0;
 
   Status Check() const;
+  /// The fields, once, for ReadOptionFields (a `[blend]` table) and OptionFieldsToJson.
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("edge_weight", self.edge_weight);
+    visit("unseen_weight", self.unseen_weight);
+    visit("regularization", self.regularization);
+    visit("visibility_tolerance", self.visibility_tolerance);
+    visit("border_px", self.border_px);
+    visit("min_cosine", self.min_cosine);
+    visit("occlusion_margin_px", self.occlusion_margin_px);
+    visit("full_weight_pixels", self.full_weight_pixels);
+  }
 };
 
-/// Per-vertex samples of one view.
+/// Per-vertex samples of one view (used to decide where to subdivide).
 struct VertexSample {
   int view = 0;
   Eigen::Vector3d normal;  ///< In the mesh (world) frame.
   double weight = 0;
 };
 
+/// One view's sample of one face: the weighted mean of the map over the pixels the face covers.
+struct FaceSample {
+  int view = 0;
+  Eigen::Vector3d normal;  ///< Unit, in the mesh (world) frame.
+  double weight = 0;       ///< Mean pixel weight times min(1, pixels / full_weight_pixels).
+  int pixels = 0;
+};
+
+/// Every face's samples, in compressed rows: face f's are samples[offsets[f]] to
+/// samples[offsets[f + 1] - 1], in view order.
+struct FaceSampleTable {
+  std::vector<size_t> offsets;  ///< faces + 1 entries.
+  std::vector<FaceSample> samples;
+  size_t Begin(size_t face) const { return offsets[face]; }
+  size_t End(size_t face) const { return offsets[face + 1]; }
+};
+
 struct BlendResult {
-  std::vector<Eigen::Vector3d> normals;  ///< One unit normal per vertex.
-  std::vector<int> views_per_vertex;     ///< How many maps saw each vertex.
+  std::vector<Eigen::Vector3d> face_normals;  ///< One unit normal per face: the enhancement's targets.
+  std::vector<int> views_per_face;            ///< How many maps saw each face.
+  std::vector<Eigen::Vector3d> normals;       ///< One unit normal per vertex, from the face normals.
+  std::vector<int> views_per_vertex;          ///< How many maps saw some face of each vertex.
+  int seen_faces = 0;
   int seen_vertices = 0;
   double seconds = 0;
   Json ToJson() const;
@@ -71,8 +116,32 @@ StatusOr<std::vector<std::vector<VertexSample>>> MapNormalsToVertices(const RayC
                                                                       const std::vector<AlignedView>& views,
                                                                       const BlendingOptions& options);
 
-/// Blends the views' normals on the caster's mesh.
+/// The map pixels that the render of a mesh puts on each of its faces, in one view, by the
+/// blend's rules (valid in the mask, not within occlusion_margin_px of a discontinuity, positive
+/// weight), in compressed rows: face f's are entries offsets[f] to offsets[f + 1] - 1.
+struct FacePixels {
+  std::vector<size_t> offsets;          ///< faces + 1 entries.
+  std::vector<Eigen::Vector2f> pixel;   ///< Image coordinates (pixel centres are integers).
+  std::vector<Eigen::Vector3f> normal;  ///< The map's normal, mesh (world) frame.
+  std::vector<float> weight;            ///< Border ramp times confidence, in (0, 1].
+  /// Cosine between the view ray to each face's centroid and its normal (< 0: facing away).
+  std::vector<float> face_cosine;
+};
+
+/// The pixels of `view` on each face of the caster's mesh. `max_per_face` > 0 keeps at most that
+/// many per face (evenly spread over the face's pixels).
+StatusOr<FacePixels> CollectFacePixels(const RayCaster& caster, const AlignedView& view, const BlendingOptions& options,
+                                       int max_per_face = 0);
+
+/// The samples of every face in every view (visibility by the render's face ids).
+StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::vector<AlignedView>& views,
+                                            const BlendingOptions& options);
+
+/// Blends the views' normals on the caster's mesh. Errors name the view that does not match.
 StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<AlignedView>& views,
                                    const BlendingOptions& options);
+
+/// The views' masks and confidences checked against their maps and cameras.
+Status CheckAlignedViews(const std::vector<AlignedView>& views);
 
 }  // namespace m23

@@ -1,6 +1,9 @@
 #include "reconstruct/enhancement.h"
 
+#include <Eigen/CholmodSupport>
+#include <Eigen/SparseCore>
 #include <chrono>
+#include <cmath>
 #include <thread>
 
 #include "core/logging.h"
@@ -9,136 +12,251 @@
 namespace m23 {
 
 Status EnhancementOptions::Check() const {
+  if (iterations < 1) return InvalidInput("iterations: must be at least 1");
+  if (!(position_weight_start > 0)) return InvalidInput("position_weight_start: must be > 0");
   if (!(position_weight > 0)) return InvalidInput("position_weight: must be > 0");
-  if (!(normal_weight > 0)) return InvalidInput("normal_weight: must be > 0");
-  if (normal_term != "face" && normal_term != "edge") {
-    return InvalidInput("normal_term: must be face or edge, got '" + normal_term + "'");
+  if (position_weight > position_weight_start) {
+    return InvalidInput("position_weight: must be at most position_weight_start");
   }
-  if (!(vertex_weight >= 0)) return InvalidInput("vertex_weight: must be >= 0");
+  if (!(tangential_weight >= 0) || !std::isfinite(tangential_weight)) {
+    return InvalidInput("tangential_weight: must be >= 0 and finite");
+  }
+  if (!(anchor_wavelength_frac >= 0 && anchor_wavelength_frac <= 10)) {
+    return InvalidInput("anchor_wavelength_frac: must be in [0, 10] object sizes");
+  }
+  if (motion != "free" && motion != "normal") {
+    return InvalidInput("motion: must be free or normal, got '" + motion + "'");
+  }
   if (linear_solver != "cgnr" && linear_solver != "cholesky") {
-    return InvalidInput("linear_solver: must be cgnr or cholesky, got '" + linear_solver + "'");
+    return InvalidInput("linear_solver: must be cholesky or cgnr, got '" + linear_solver + "'");
   }
-  if (max_iterations < 1) return InvalidInput("max_iterations: must be at least 1");
-  if (threads < 0) return InvalidInput("threads: must be >= 0 (0: all cores)");
+  if (threads < 0 || threads > 1024) return InvalidInput("threads: must be in [0, 1024] (0: all cores)");
   return Status::Ok();
 }
 
-Json EnhancementResult::ToJson() const {
-  return {{"initial_cost", initial_cost},
+double EnhancementOptions::PositionWeightAt(int step) const {
+  return std::max(position_weight, position_weight_start * std::pow(0.5, step));
+}
+
+Json EnhancementStep::ToJson() const {
+  return {{"position_weight", position_weight},
+          {"initial_cost", initial_cost},
           {"final_cost", final_cost},
-          {"iterations", iterations},
           {"seconds", seconds},
           {"usable", usable}};
 }
 
-namespace {
-
-// One VertexNormalCost per vertex over its one-ring, weighted by the vertex's area.
-void AddVertexNormalCosts(const Mesh& mesh, const std::vector<Eigen::Vector3d>& targets,
-                          const std::vector<double>& vertex_areas, double mean_face_area, double weight,
-                          std::vector<double>& x, ceres::Problem* problem) {
-  std::vector<std::vector<std::pair<int, int>>> incident(mesh.vertices.size());  // (b, c) vertex ids
-  for (const auto& face : mesh.faces)
-    for (int k = 0; k < 3; ++k) incident[face[k]].emplace_back(face[(k + 1) % 3], face[(k + 2) % 3]);
-  for (size_t i = 0; i < mesh.vertices.size(); ++i) {
-    if (incident[i].empty() || vertex_areas[i] <= 0) continue;
-    costs::VertexFan fan = costs::MakeVertexFan(static_cast<int>(i), incident[i]);
-    std::vector<double*> parameters;
-    for (int v : fan.vertices) parameters.push_back(&x[3 * static_cast<size_t>(v)]);
-    const int blocks = static_cast<int>(fan.vertices.size());
-    problem->AddResidualBlock(costs::VertexNormalCost::Create(targets[i], weight * vertex_areas[i] / mean_face_area,
-                                                              std::move(fan.faces), blocks),
-                              nullptr, parameters);
-  }
+Json EnhancementResult::ToJson() const {
+  Json steps_json = Json::array();
+  for (const EnhancementStep& s : steps) steps_json.push_back(s.ToJson());
+  return {{"steps", steps_json},
+          {"final_cost", steps.empty() ? 0.0 : steps.back().final_cost},
+          {"seconds", seconds},
+          {"usable", usable}};
 }
 
-}  // namespace
+// ---- the low-band projection ------------------------------------------------------------------
 
-StatusOr<EnhancementResult> EnhanceGeometry(const Mesh& input, const std::vector<Eigen::Vector3d>& targets,
-                                            const EnhancementOptions& options) {
+struct DisplacementHighPass::Impl {
+  bool active = false;
+  size_t vertices = 0;
+  Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>> solver;
+};
+
+DisplacementHighPass::DisplacementHighPass() : impl_(std::make_unique<Impl>()) {}
+DisplacementHighPass::DisplacementHighPass(DisplacementHighPass&&) noexcept = default;
+DisplacementHighPass& DisplacementHighPass::operator=(DisplacementHighPass&&) noexcept = default;
+DisplacementHighPass::~DisplacementHighPass() = default;
+
+StatusOr<DisplacementHighPass> DisplacementHighPass::Create(const Mesh& mesh, double wavelength_frac) {
+  DisplacementHighPass filter;
+  filter.impl_->vertices = mesh.vertices.size();
+  if (!(wavelength_frac > 0)) return filter;
+  const double edge = MeanEdgeLength(mesh);
+  if (!(edge > 0)) return InvalidInput("enhancement: the mesh has no edge length");
+  const double wavelength_edges = wavelength_frac * 2 * BoundingSphere(mesh.vertices).radius / edge;
+  // On a regular triangulation of spacing h the umbrella operator is about -1.5 h^2 times the
+  // Laplacian, so a wave of wavelength lambda (in edges) has eigenvalue 1.5 (2 pi / lambda)^2:
+  // (I + t L)^-1 halves it where t = lambda^2 / (1.5 (2 pi)^2).
+  const double t = wavelength_edges * wavelength_edges / (1.5 * 4 * M_PI * M_PI);
+  const auto neighbors = VertexNeighbors(mesh);
+  std::vector<Eigen::Triplet<double>> triplets;
+  for (size_t i = 0; i < neighbors.size(); ++i) {
+    const int row = static_cast<int>(i);
+    triplets.emplace_back(row, row, 1 + t * static_cast<double>(neighbors[i].size()));
+    for (int j : neighbors[i]) triplets.emplace_back(row, j, -t);
+  }
+  const auto n = static_cast<Eigen::Index>(mesh.vertices.size());
+  Eigen::SparseMatrix<double> a(n, n);
+  a.setFromTriplets(triplets.begin(), triplets.end());
+  filter.impl_->solver.compute(a);
+  if (filter.impl_->solver.info() != Eigen::Success) {
+    return Failed("enhancement: the factorisation of the low-band filter failed");
+  }
+  filter.impl_->active = true;
+  return filter;
+}
+
+Status DisplacementHighPass::Apply(const std::vector<Eigen::Vector3d>& anchor,
+                                   std::vector<Eigen::Vector3d>* vertices) const {
+  if (!impl_->active) return Status::Ok();
+  const size_t n = impl_->vertices;
+  if (anchor.size() != n || vertices->size() != n) {
+    return InvalidInput("enhancement: the low-band filter was made for " + std::to_string(n) + " vertices");
+  }
+  Eigen::MatrixXd d(static_cast<Eigen::Index>(n), 3);
+  for (size_t i = 0; i < n; ++i) d.row(static_cast<Eigen::Index>(i)) = ((*vertices)[i] - anchor[i]).transpose();
+  const Eigen::MatrixXd low = impl_->solver.solve(d);
+  if (impl_->solver.info() != Eigen::Success) return Failed("enhancement: the low-band solve failed");
+  for (size_t i = 0; i < n; ++i) (*vertices)[i] -= low.row(static_cast<Eigen::Index>(i)).transpose();
+  return Status::Ok();
+}
+
+// ---- one step ---------------------------------------------------------------------------------
+
+StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eigen::Vector3d>& anchor,
+                                      const FaceTargets& targets, double position_weight,
+                                      const EnhancementOptions& options, const DisplacementHighPass* high_pass,
+                                      Mesh* out) {
   M23_RETURN_IF_ERROR(options.Check());
-  M23_RETURN_IF_ERROR(ValidateMesh(input, "enhancement"));
-  if (targets.size() != input.vertices.size()) {
-    return InvalidInput("enhancement: " + std::to_string(targets.size()) + " target normals for " +
-                        std::to_string(input.vertices.size()) + " vertices");
+  M23_RETURN_IF_ERROR(ValidateMesh(current, "enhancement"));
+  const size_t nv = current.vertices.size(), nf = current.faces.size();
+  if (anchor.size() != nv) {
+    return InvalidInput("enhancement: " + std::to_string(anchor.size()) + " anchor positions for " +
+                        std::to_string(nv) + " vertices");
   }
-  const auto start = std::chrono::steady_clock::now();
-  const int nv = static_cast<int>(input.vertices.size());
-  const double scale = MeanEdgeLength(input);
-  const std::vector<double> face_areas = FaceAreas(input);
-  double mean_face_area = 0;
-  for (double a : face_areas) mean_face_area += a;
-  mean_face_area /= static_cast<double>(face_areas.size());
-  std::vector<double> vertex_areas(nv, 0.0);
-  for (size_t f = 0; f < input.faces.size(); ++f)
-    for (int k = 0; k < 3; ++k) vertex_areas[input.faces[f][k]] += face_areas[f] / 3;
-
-  EnhancementResult result;
-  result.mesh = input;
-  std::vector<double> x(3 * static_cast<size_t>(nv));
-  for (int i = 0; i < nv; ++i)
-    for (int k = 0; k < 3; ++k) x[3 * i + k] = input.vertices[i][k];
-
-  ceres::Problem problem;
-  for (int i = 0; i < nv; ++i) {
-    problem.AddResidualBlock(
-        costs::PositionCost::Create(input.vertices[i], options.position_weight * vertex_areas[i] / mean_face_area * 2,
-                                    scale),
-        nullptr, &x[3 * i]);
+  if (targets.normals.size() != nf) {
+    return InvalidInput("enhancement: " + std::to_string(targets.normals.size()) + " target normals for " +
+                        std::to_string(nf) + " faces");
   }
-  if (options.vertex_weight > 0)
-    AddVertexNormalCosts(input, targets, vertex_areas, mean_face_area, options.vertex_weight, x, &problem);
-  for (size_t f = 0; f < input.faces.size(); ++f) {
-    const auto& face = input.faces[f];
-    if (face_areas[f] <= 0) continue;
-    const double w = options.normal_weight * face_areas[f] / mean_face_area;
-    if (options.normal_term == "face") {
-      const Eigen::Vector3d target = (targets[face[0]] + targets[face[1]] + targets[face[2]]).normalized();
-      problem.AddResidualBlock(costs::FaceNormalCost::Create(target, w), nullptr, &x[3 * face[0]], &x[3 * face[1]],
-                               &x[3 * face[2]]);
-    } else {
-      for (int k = 0; k < 3; ++k) {
-        const int a = face[k], b = face[(k + 1) % 3];
-        const Eigen::Vector3d n = (targets[a] + targets[b]).normalized();
-        problem.AddResidualBlock(costs::EdgeOrthogonalityCost::Create(n, w, scale), nullptr, &x[3 * a], &x[3 * b]);
-      }
+  if (!targets.weights.empty() && targets.weights.size() != nf) {
+    return InvalidInput("enhancement: " + std::to_string(targets.weights.size()) + " target weights for " +
+                        std::to_string(nf) + " faces");
+  }
+  for (size_t f = 0; f < nf; ++f) {
+    if (!targets.normals[f].allFinite() || std::abs(targets.normals[f].norm() - 1) > 1e-3) {
+      return InvalidInput("enhancement: the target normal of face " + std::to_string(f) + " is not a unit vector");
+    }
+    if (!targets.weights.empty() && !(targets.weights[f] >= 0 && std::isfinite(targets.weights[f]))) {
+      return InvalidInput("enhancement: the target weight of face " + std::to_string(f) + " is not >= 0");
     }
   }
+  if (!(position_weight > 0) || !std::isfinite(position_weight)) {
+    return InvalidInput("enhancement: the position weight must be > 0");
+  }
+  const auto start = std::chrono::steady_clock::now();
+  Mesh mesh = current;
+  if (!mesh.has_normals()) ComputeVertexNormals(&mesh);
+  const double scale = MeanEdgeLength(mesh);
+  const std::vector<double> face_areas = FaceAreas(mesh);
+  double mean_face_area = 0;
+  for (double a : face_areas) mean_face_area += a;
+  mean_face_area /= static_cast<double>(nf);
+  if (!(scale > 0) || !(mean_face_area > 0)) return InvalidInput("enhancement: the mesh has no area");
+  std::vector<double> vertex_areas(nv, 0.0);
+  for (size_t f = 0; f < nf; ++f)
+    for (int k = 0; k < 3; ++k) vertex_areas[mesh.faces[f][k]] += face_areas[f] / 3;
+
+  std::vector<double> x(3 * nv);
+  for (size_t i = 0; i < nv; ++i)
+    for (int k = 0; k < 3; ++k) x[3 * i + k] = mesh.vertices[i][k];
+
+  ceres::Problem problem;
+  for (size_t f = 0; f < nf; ++f) {
+    const double w = (targets.weights.empty() ? 1.0 : targets.weights[f]) * face_areas[f] / mean_face_area;
+    if (!(w > 0)) continue;
+    const auto& face = mesh.faces[f];
+    problem.AddResidualBlock(costs::FaceEdgesCost::Create(targets.normals[f], w, scale), nullptr, &x[3 * face[0]],
+                             &x[3 * face[1]], &x[3 * face[2]]);
+  }
+  for (size_t i = 0; i < nv; ++i) {
+    if (!(vertex_areas[i] > 0)) continue;
+    const double a = 2 * vertex_areas[i] / mean_face_area;
+    problem.AddResidualBlock(costs::AnchorCost::Create(anchor[i], mesh.vertices[i], mesh.normals[i],
+                                                       position_weight * a, options.tangential_weight * a, scale),
+                             nullptr, &x[3 * i]);
+    if (options.motion == "normal") problem.SetManifold(&x[3 * i], new costs::LineManifold(mesh.normals[i]));
+  }
+
   ceres::Solver::Options solver;
   if (options.linear_solver == "cholesky") {
     solver.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
     solver.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
   } else {
-    // Steps by Jacobi-preconditioned conjugate gradients, without the factorisation's fill-in
-    // (the vertex term couples each vertex's two-ring). Solved to a relative residual of 1e-3
-    // (Ceres's default 0.1 leaves the armadillo 0.8 degree short of the factorisation's minimum;
-    // at 1e-3 it is within 0.05 degree, in half the time for the face term and a sixth with
-    // the vertex term).
     solver.linear_solver_type = ceres::CGNR;
     solver.preconditioner_type = ceres::JACOBI;
-    solver.eta = 1e-3;
-    solver.max_linear_solver_iterations = 2000;
+    solver.eta = 1e-4;
+    solver.max_linear_solver_iterations = 5000;
   }
-  solver.max_num_iterations = options.max_iterations;
+  // The problem is linear: a negligible damping makes the first step the exact solution and the
+  // second confirms it.
+  solver.initial_trust_region_radius = 1e10;
+  solver.max_num_iterations = 2;
   solver.num_threads = options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
-  solver.minimizer_progress_to_stdout = false;
   solver.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;
   ceres::Solve(solver, &problem, &summary);
 
-  for (int i = 0; i < nv; ++i) result.mesh.vertices[i] = {x[3 * i], x[3 * i + 1], x[3 * i + 2]};
-  result.mesh.normals.clear();
-  ComputeVertexNormals(&result.mesh);
-  result.initial_cost = summary.initial_cost;
-  result.final_cost = summary.final_cost;
-  result.iterations = static_cast<int>(summary.iterations.size());
-  result.report = summary.BriefReport();
-  result.usable = summary.IsSolutionUsable() && summary.final_cost <= summary.initial_cost;
+  EnhancementStep step;
+  step.position_weight = position_weight;
+  step.initial_cost = summary.initial_cost;
+  step.final_cost = summary.final_cost;
+  step.usable = summary.IsSolutionUsable() && summary.final_cost <= summary.initial_cost;
+  if (!step.usable) return Failed("enhancement: the solve failed: " + summary.BriefReport());
+  for (size_t i = 0; i < nv; ++i) mesh.vertices[i] = {x[3 * i], x[3 * i + 1], x[3 * i + 2]};
+  if (high_pass) M23_RETURN_IF_ERROR(high_pass->Apply(anchor, &mesh.vertices));
+  mesh.normals.clear();
+  mesh.face_normals.clear();
+  ComputeVertexNormals(&mesh);
+  *out = std::move(mesh);
+  step.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  GetLogger("reconstruct")
+      ->debug("enhance step: position weight {:.3g}, cost {:.4g} -> {:.4g}, {:.1f} s", position_weight,
+              step.initial_cost, step.final_cost, step.seconds);
+  return step;
+}
+
+StatusOr<EnhancementResult> EnhanceGeometry(const Mesh& input, const FaceTargets& targets,
+                                            const EnhancementOptions& options) {
+  M23_RETURN_IF_ERROR(options.Check());
+  M23_RETURN_IF_ERROR(ValidateMesh(input, "enhancement"));
+  const auto start = std::chrono::steady_clock::now();
+  M23_ASSIGN_OR_RETURN(const DisplacementHighPass high_pass,
+                       DisplacementHighPass::Create(input, options.anchor_wavelength_frac));
+  EnhancementResult result;
+  result.mesh = input;
+  result.mesh.face_normals.clear();
+  if (!result.mesh.has_normals()) ComputeVertexNormals(&result.mesh);
+  for (int k = 0; k < options.iterations; ++k) {
+    Mesh next;
+    M23_ASSIGN_OR_RETURN(EnhancementStep step, EnhanceStep(result.mesh, input.vertices, targets,
+                                                           options.PositionWeightAt(k), options, &high_pass, &next));
+    result.mesh = std::move(next);
+    result.steps.push_back(step);
+  }
+  result.usable = true;
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  auto log = GetLogger("reconstruct");
-  log->info("enhance: {} ({:.1f} s)", result.report, result.seconds);
-  log->debug("enhance: {}", summary.FullReport());
+  result.report =
+      "steps " + std::to_string(result.steps.size()) + ", final cost " + std::to_string(result.steps.back().final_cost);
+  GetLogger("reconstruct")->info("enhance: {} steps, {:.1f} s", result.steps.size(), result.seconds);
   return result;
+}
+
+FaceTargets FaceTargetsFromVertexNormals(const Mesh& mesh, const std::vector<Eigen::Vector3d>& vertex_normals) {
+  FaceTargets targets;
+  targets.normals.reserve(mesh.faces.size());
+  targets.weights.assign(mesh.faces.size(), 1.0);
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    const auto& face = mesh.faces[f];
+    const Eigen::Vector3d sum = vertex_normals[face[0]] + vertex_normals[face[1]] + vertex_normals[face[2]];
+    if (sum.norm() > 1e-12) {
+      targets.normals.push_back(sum.normalized());
+    } else {
+      targets.normals.push_back(Eigen::Vector3d::UnitZ());  // no direction: the face gets no weight
+      targets.weights[f] = 0;
+    }
+  }
+  return targets;
 }
 
 }  // namespace m23

@@ -1,19 +1,33 @@
 // Geometry enhancement: moves the mesh's vertices so that the surface carries the blended
-// normals' detail (Merge2-3D, Berkiten et al., section 3.3), by nonlinear least squares (Ceres).
+// normals' detail (Merge2-3D, Berkiten et al., section 3.3), by a sequence of linear least-squares
+// solves (Ceres, sparse Cholesky on SuiteSparse).
 //
-// Energy over the vertex positions x (docs/algorithms.md), with l the mean edge length:
-//   position_weight sum_i a_i |x_i - x_i^0|^2 / l^2
-//   + normal_weight sum_f A_f |n_f(x) - N_f|^2        (normal_term = face)
-//   or normal_weight sum_f A_f sum_(a,b in f) ((N_a + N_b)/|N_a + N_b| . (x_b - x_a))^2 / l^2  (edge)
-//   + vertex_weight sum_i a_i |n_i(x) - N_i|^2  (n_i the angle-weighted vertex normal)
-// where a_i and A_f are vertex and face areas over their means, n_f(x) the unit normal of face f
-// and N_f the normalised mean of the blended normals at its corners. The face term is nonlinear,
-// so it keeps working when the surface tilts far from the input; the position term keeps the
-// low frequencies of the input (the coarse scan is metrically right, the maps are not).
+// Step k minimises over the vertex positions x (docs/algorithms.md), with l the mean edge
+// length, A_f and a_i face and vertex areas over the mean face area, x0 the coarse mesh and xk
+// the previous step's positions with their vertex normals n_i:
+//   sum_f w_f A_f sum_(edges (a, b) of f) (N_f . (x_b - x_a))^2 / l^2            normal term
+//   + w_p,k sum_i 2 a_i |x_i - x0_i|^2 / l^2                                        position term
+//   + w_t sum_i 2 a_i |(I - n_i n_i^T)(x_i - xk_i)|^2 / l^2                         tangential term
+// N_f is the target normal of face f (the maps' normal integrated over the pixels the face
+// covers, BlendNormals), w_f its confidence. Then the low band of the displacement is replaced
+// by the coarse mesh's: x <- x0 + (I - S)(x - x0), S = (I + t L)^-1 with L the umbrella
+// Laplacian, t set by `anchor_wavelength_frac`. The position weight halves at each step, from
+// `position_weight_start` down to `position_weight`.
+//
+// Why each term: the normal term is linear (one factorisation per step) and exact for the
+// integrated normal of a flat face (the mean normal over a surface patch is its vector area, the
+// normal of the triangle through the patch's corners). The maps say where the surface bends, not
+// where along the surface a vertex sits, so the tangential term keeps vertices from sliding:
+// without it the mesh drifts sideways and its faces straddle the maps' creases (measured: 10.7
+// against 6.1 degrees). The coarse scan is metrically right at large scales and the maps are
+// not (integrating their small biases drifts the surface), hence the position term and the
+// low-band projection.
 #pragma once
 
+#include <string>
 #include <vector>
 
+#include "core/config.h"
 #include "core/json.h"
 #include "core/mesh.h"
 #include "core/status.h"
@@ -21,35 +35,101 @@
 namespace m23 {
 
 struct EnhancementOptions {
-  double position_weight = 0.02;     ///< Weight of the position term (> 0).
-  double normal_weight = 1.0;        ///< Weight of the normal term (> 0).
-  std::string normal_term = "face";  ///< `face` (unit face normals match) or `edge` (edges orthogonal).
-  /// Weight of the vertex-normal term (>= 0; 0 leaves it out): each vertex's angle-weighted
-  /// normal matches its target, as the maps show interpolated vertex normals.
-  double vertex_weight = 0.0;
-  int max_iterations = 30;  ///< Levenberg-Marquardt iterations (>= 1).
-  /// `cgnr` (Jacobi-preconditioned conjugate gradients on the normal equations) or `cholesky`
-  /// (sparse normal Cholesky on SuiteSparse). On the armadillo cgnr ends within 0.05 degree of
-  /// cholesky's minimum in half its time with the face term, a sixth with the vertex term.
-  std::string linear_solver = "cgnr";
+  /// Steps of EnhanceGeometry with fixed targets (>= 1). The merge pipeline instead runs one
+  /// step per refinement, re-blending the maps on each step's mesh.
+  int iterations = 5;
+  /// Position weight of the first step (> 0); it halves at every step...
+  double position_weight_start = 0.01;
+  /// ... down to this floor (> 0, at most position_weight_start).
+  double position_weight = 0.000625;
+  /// Weight of the tangential term (>= 0; 0 lets vertices slide freely, as fixed per-face targets
+  /// tied to the faces, e.g. a truth's exact face normals, want).
+  double tangential_weight = 0.1;
+  /// Displacements longer than this wavelength, as a fraction of the object's size (the bounding
+  /// sphere's diameter), come from the coarse mesh (>= 0; 0 keeps the whole displacement). 0.33
+  /// is 60 mean edge lengths on the armadillo.
+  double anchor_wavelength_frac = 0.33;
+  /// `free`: three coordinates per vertex; `normal`: each vertex moves along its current normal
+  /// only (a third of the unknowns and a much sparser factor, for very large meshes).
+  std::string motion = "free";
+  /// `cholesky` (sparse normal Cholesky, SuiteSparse) or `cgnr` (Jacobi-preconditioned conjugate
+  /// gradients on the normal equations, no factor in memory).
+  std::string linear_solver = "cholesky";
   int threads = 0;  ///< Solver threads; 0: all cores.
 
   Status Check() const;
+  /// The position weight of step `step` (0-based).
+  double PositionWeightAt(int step) const;
+  /// The fields, once, for ReadOptionFields (an `[enhance]` table) and OptionFieldsToJson.
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("iterations", self.iterations);
+    visit("position_weight_start", self.position_weight_start);
+    visit("position_weight", self.position_weight);
+    visit("tangential_weight", self.tangential_weight);
+    visit("anchor_wavelength_frac", self.anchor_wavelength_frac);
+    visit("motion", self.motion);
+    visit("linear_solver", self.linear_solver);
+  }
 };
 
-struct EnhancementResult {
-  Mesh mesh;  ///< The enhanced mesh (normals recomputed).
-  double initial_cost = 0;
-  double final_cost = 0;
-  int iterations = 0;
+/// The per-face targets: one unit normal per face of the mesh, and optionally one confidence
+/// (>= 0) per face (empty: 1 everywhere).
+struct FaceTargets {
+  std::vector<Eigen::Vector3d> normals;
+  std::vector<double> weights;
+};
+
+/// One linearised step.
+struct EnhancementStep {
+  double position_weight = 0;
+  double initial_cost = 0, final_cost = 0;
   double seconds = 0;
-  bool usable = false;  ///< Ceres says the solution is usable and the cost went down.
-  std::string report;   ///< Ceres's brief report.
+  bool usable = false;  ///< Ceres says the solution is usable.
   Json ToJson() const;
 };
 
-/// `target_normals` has one unit normal per vertex of `mesh` (e.g. BlendNormals' output).
-StatusOr<EnhancementResult> EnhanceGeometry(const Mesh& mesh, const std::vector<Eigen::Vector3d>& target_normals,
+struct EnhancementResult {
+  Mesh mesh;  ///< The enhanced mesh (vertex normals recomputed, no face normals).
+  std::vector<EnhancementStep> steps;
+  double seconds = 0;
+  bool usable = false;  ///< Every step usable.
+  std::string report;   ///< The last step's Ceres brief report.
+  Json ToJson() const;
+};
+
+/// The low-band projection x <- x0 + (I - S)(x - x0) of the header, for one mesh connectivity.
+/// The factorisation of I + t L is made once and reused for every step.
+class DisplacementHighPass {
+ public:
+  /// `wavelength_frac` (of the mesh's bounding-sphere diameter) <= 0 makes Apply a no-op.
+  static StatusOr<DisplacementHighPass> Create(const Mesh& mesh, double wavelength_frac);
+  DisplacementHighPass(DisplacementHighPass&&) noexcept;
+  DisplacementHighPass& operator=(DisplacementHighPass&&) noexcept;
+  ~DisplacementHighPass();
+  /// Replaces the low band of `vertices` - `anchor` by zero (both of the mesh's vertex count).
+  Status Apply(const std::vector<Eigen::Vector3d>& anchor, std::vector<Eigen::Vector3d>* vertices) const;
+
+ private:
+  DisplacementHighPass();
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// One step from `current` (its vertex normals give the tangent planes), anchored to `anchor`
+/// (the coarse positions, one per vertex), toward `targets`, with position weight
+/// `position_weight`; then `high_pass` (may be null). Errors name what does not match.
+StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eigen::Vector3d>& anchor,
+                                      const FaceTargets& targets, double position_weight,
+                                      const EnhancementOptions& options, const DisplacementHighPass* high_pass,
+                                      Mesh* out);
+
+/// `options.iterations` steps from `mesh` toward fixed `targets`, anchored to `mesh` itself.
+StatusOr<EnhancementResult> EnhanceGeometry(const Mesh& mesh, const FaceTargets& targets,
                                             const EnhancementOptions& options);
+
+/// Face targets from per-vertex normals (e.g. a file's vertex normals): the normalised mean of
+/// each face's corners. They smooth the detail a second time; prefer the blend's face normals.
+FaceTargets FaceTargetsFromVertexNormals(const Mesh& mesh, const std::vector<Eigen::Vector3d>& vertex_normals);
 
 }  // namespace m23

@@ -45,14 +45,43 @@ StatusOr<std::vector<ViewInput>> ReadViews(const fs::path& views_dir) {
 }
 
 Status MergeOptions::Check() const {
-  M23_RETURN_IF_ERROR(alignment.Check().WithContext("alignment"));
-  M23_RETURN_IF_ERROR(blending.Check().WithContext("blending"));
-  M23_RETURN_IF_ERROR(subdivision.Check().WithContext("subdivision"));
-  if (rounds < 1) return InvalidInput("rounds: must be at least 1");
-  if (!(refine_blur_edges >= 0)) return InvalidInput("refine_blur_edges: must be >= 0");
-  if (!(refine_rot_deg > 0)) return InvalidInput("refine_rot_deg: must be > 0 degrees");
-  if (!(refine_trans_frac > 0)) return InvalidInput("refine_trans_frac: must be > 0");
-  return enhancement.Check().WithContext("enhancement");
+  M23_RETURN_IF_ERROR(alignment.Check().WithContext("align"));
+  M23_RETURN_IF_ERROR(blending.Check().WithContext("blend"));
+  M23_RETURN_IF_ERROR(subdivision.Check().WithContext("blend"));
+  M23_RETURN_IF_ERROR(enhancement.Check().WithContext("enhance"));
+  M23_RETURN_IF_ERROR(snapping.Check().WithContext("snap"));
+  if (passes < 1 || passes > 20) return InvalidInput("merge.passes: must be in [1, 20]");
+  if (!(refine_blur_edges >= 0 && refine_blur_edges <= 100)) {
+    return InvalidInput("merge.refine_blur_edges: must be in [0, 100]");
+  }
+  if (!(refine_rot_deg > 0 && refine_rot_deg <= 90)) return InvalidInput("merge.refine_rot_deg: must be in (0, 90]");
+  if (!(refine_trans_frac > 0 && refine_trans_frac <= 1)) {
+    return InvalidInput("merge.refine_trans_frac: must be in (0, 1]");
+  }
+  if (refine_mesh_normals != "smooth" && refine_mesh_normals != "face") {
+    return InvalidInput("merge.refine_mesh_normals: must be smooth or face, got '" + refine_mesh_normals + "'");
+  }
+  return Status::Ok();
+}
+
+void MergeOptions::ReadConfig(ConfigSection root) {
+  ReadOptionFields(root.Section("align"), &alignment);
+  ConfigSection blend = root.Section("blend");
+  ReadOptionFields(blend, &blending);
+  ReadOptionFields(blend, &subdivision);
+  ReadOptionFields(root.Section("enhance"), &enhancement);
+  ReadOptionFields(root.Section("snap"), &snapping);
+  ReadOptionFields(root.Section("merge"), this);
+}
+
+Json MergeOptions::ToJson() const {
+  Json blend = OptionFieldsToJson(blending);
+  blend.update(OptionFieldsToJson(subdivision));
+  return {{"align", OptionFieldsToJson(alignment)},
+          {"blend", blend},
+          {"enhance", OptionFieldsToJson(enhancement)},
+          {"snap", OptionFieldsToJson(snapping)},
+          {"merge", OptionFieldsToJson(*this)}};
 }
 
 PoseError ComparePoses(const Rigid3d& estimate, const Rigid3d& truth, const Sphere& sphere) {
@@ -84,32 +113,60 @@ Json ViewsAlignment::PosesJson(const std::vector<ViewInput>& views) const {
   return poses;
 }
 
-Json MergeRound::ToJson() const {
+PoseError ViewsAlignment::Worst() const {
+  PoseError worst;
+  for (const auto& error : pose_errors) {
+    if (!error) continue;
+    worst.rotation_deg = std::max(worst.rotation_deg, error->rotation_deg);
+    worst.translation_frac = std::max(worst.translation_frac, error->translation_frac);
+  }
+  return worst;
+}
+
+Json MergePass::ToJson() const {
+  Json steps_json = Json::array(), snaps_json = Json::array();
+  for (const auto& s : steps) steps_json.push_back(s.ToJson());
+  for (const auto& s : snaps) snaps_json.push_back(s.ToJson());
   return {{"worst_rotation_error_deg", worst_rotation_error_deg},
           {"worst_translation_error_frac", worst_translation_error_frac},
-          {"enhancement_final_cost", enhancement_final_cost},
           {"vertices", vertices},
-          {"seconds", {{"align", align_seconds}, {"blend", blend_seconds}, {"enhance", enhance_seconds}}}};
+          {"steps", steps_json},
+          {"snaps", snaps_json},
+          {"seconds",
+           {{"align", align_seconds}, {"blend", blend_seconds}, {"enhance", enhance_seconds}, {"snap", snap_seconds}}}};
 }
 
 Json MergeResult::ToJson(const std::vector<ViewInput>& views) const {
-  Json per_round = Json::array();
-  for (const MergeRound& r : rounds) per_round.push_back(r.ToJson());
+  Json per_pass = Json::array();
+  for (const MergePass& p : passes) per_pass.push_back(p.ToJson());
   return {{"views", alignment.ToJson(views)},
-          {"blend", blend.ToJson()},
-          {"enhancement", enhancement.ToJson()},
-          {"rounds", per_round},
-          {"seconds", {{"align", align_seconds}, {"blend", blend_seconds}, {"enhance", enhance_seconds}}}};
+          {"first_blend", first_blend.ToJson()},
+          {"vertices", mesh.vertices.size()},
+          {"passes", per_pass},
+          {"seconds",
+           {{"align", align_seconds}, {"blend", blend_seconds}, {"enhance", enhance_seconds}, {"snap", snap_seconds}}}};
+}
+
+StatusOr<std::vector<Rigid3d>> ReadPoseFile(const fs::path& path, const std::vector<ViewInput>& views) {
+  M23_ASSIGN_OR_RETURN(const Json poses, ReadJsonFile(path));
+  if (!poses.is_object()) return InvalidInput(path.string() + ": expected an object {view name: pose}");
+  std::vector<Rigid3d> out;
+  for (const auto& view : views) {
+    if (!poses.contains(view.name)) return InvalidInput(path.string() + ": no pose for view '" + view.name + "'");
+    M23_ASSIGN_OR_RETURN(Rigid3d pose, Rigid3dFromJson(poses[view.name], path.string() + " view " + view.name));
+    out.push_back(pose);
+  }
+  for (const auto& [name, value] : poses.items()) {
+    bool known = false;
+    for (const auto& view : views) known |= view.name == name;
+    if (!known) return InvalidInput(path.string() + ": pose for view '" + name + "', which is not one of the views");
+  }
+  return out;
 }
 
 Status ReadInitialPoses(const fs::path& path, std::vector<ViewInput>* views) {
-  M23_ASSIGN_OR_RETURN(const Json poses, ReadJsonFile(path));
-  if (!poses.is_object()) return InvalidInput(path.string() + ": expected an object {view name: pose}");
-  for (auto& view : *views) {
-    if (!poses.contains(view.name)) return InvalidInput(path.string() + ": no pose for view '" + view.name + "'");
-    M23_ASSIGN_OR_RETURN(view.camera.cam_from_world_init,
-                         Rigid3dFromJson(poses[view.name], path.string() + " view " + view.name));
-  }
+  M23_ASSIGN_OR_RETURN(const std::vector<Rigid3d> poses, ReadPoseFile(path, *views));
+  for (size_t i = 0; i < views->size(); ++i) (*views)[i].camera.cam_from_world_init = poses[i];
   return Status::Ok();
 }
 
@@ -154,56 +211,6 @@ std::vector<AlignedView> ToAlignedViews(const std::vector<ViewInput>& views, con
   return aligned;
 }
 
-namespace {
-
-// One align-blend-enhance pass on `mesh` from each view's initial pose; appends to `result`.
-Status MergePass(const Mesh& mesh, const std::vector<ViewInput>& views, const AlignmentOptions& alignment,
-                 const MergeOptions& options, MergeResult* result) {
-  M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(mesh));
-  MergeRound pass;
-  M23_ASSIGN_OR_RETURN(result->alignment, AlignViews(*caster, views, alignment, options.skip_alignment));
-  pass.align_seconds = result->alignment.seconds;
-  for (const auto& error : result->alignment.pose_errors) {
-    if (!error) continue;
-    pass.worst_rotation_error_deg = std::max(pass.worst_rotation_error_deg, error->rotation_deg);
-    pass.worst_translation_error_frac = std::max(pass.worst_translation_error_frac, error->translation_frac);
-  }
-  auto t1 = std::chrono::steady_clock::now();
-  const std::vector<AlignedView> aligned = ToAlignedViews(views, result->alignment);
-  if (options.subdivision.max_edge_px > 0) {
-    M23_ASSIGN_OR_RETURN(const SubdivisionResult finer,
-                         SubdivideForViews(caster->mesh(), aligned, options.blending, options.subdivision));
-    if (finer.split_edges > 0) {
-      M23_ASSIGN_OR_RETURN(caster, RayCaster::Create(finer.mesh));
-    }
-  }
-  pass.vertices = static_cast<int>(caster->mesh().vertices.size());
-  M23_ASSIGN_OR_RETURN(result->blend, BlendNormals(*caster, aligned, options.blending));
-  auto t2 = std::chrono::steady_clock::now();
-  M23_ASSIGN_OR_RETURN(result->enhancement,
-                       EnhanceGeometry(caster->mesh(), result->blend.normals, options.enhancement));
-  auto t3 = std::chrono::steady_clock::now();
-  pass.blend_seconds = std::chrono::duration<double>(t2 - t1).count();
-  pass.enhance_seconds = std::chrono::duration<double>(t3 - t2).count();
-  pass.enhancement_final_cost = result->enhancement.final_cost;
-  result->align_seconds += pass.align_seconds;
-  result->blend_seconds += pass.blend_seconds;
-  result->enhance_seconds += pass.enhance_seconds;
-  result->rounds.push_back(pass);
-  GetLogger("reconstruct")
-      ->info("merge pass: align {:.1f} s, blend {:.1f} s, enhance {:.1f} s, {} vertices", pass.align_seconds,
-             pass.blend_seconds, pass.enhance_seconds, pass.vertices);
-  return Status::Ok();
-}
-
-// The next pass starts from this pass's poses.
-void AdvancePoses(const ViewsAlignment& alignment, std::vector<ViewInput>* views) {
-  for (size_t i = 0; i < views->size(); ++i)
-    (*views)[i].camera.cam_from_world_init = alignment.alignments[i].cam_from_world;
-}
-
-}  // namespace
-
 std::vector<AlignedView> ToAlignedViews(const std::vector<ViewInput>& views) {
   std::vector<AlignedView> aligned;
   for (const ViewInput& v : views)
@@ -211,39 +218,123 @@ std::vector<AlignedView> ToAlignedViews(const std::vector<ViewInput>& views) {
   return aligned;
 }
 
-StatusOr<MergeResult> RefineMerge(const Mesh& enhanced, std::vector<ViewInput> views, const MergeOptions& options,
-                                  int passes) {
-  M23_RETURN_IF_ERROR(options.Check());
-  if (views.empty()) return InvalidInput("merge: no views");
-  AlignmentOptions alignment = options.alignment;
-  alignment.map_blur_edges = options.refine_blur_edges;
-  alignment.initial_rot_deg = options.refine_rot_deg;
-  alignment.initial_trans_frac = options.refine_trans_frac;
-  MergeResult result;
-  Mesh mesh = enhanced;
-  for (int pass = 0; pass < passes; ++pass) {
-    M23_RETURN_IF_ERROR(MergePass(mesh, views, alignment, options, &result));
-    mesh = result.enhancement.mesh;
-    AdvancePoses(result.alignment, &views);
-  }
-  return result;
+std::vector<AlignedView> ToAlignedViews(const SyntheticScene& scene) {
+  std::vector<AlignedView> aligned;
+  for (const SyntheticView& v : scene.views) aligned.push_back({v.normal_map, v.intrinsics, v.cam_from_world_true, {}});
+  return aligned;
 }
 
-StatusOr<MergeResult> RunMerge(const Mesh& coarse, const std::vector<ViewInput>& views, const MergeOptions& options) {
+namespace {
+
+double SecondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+}  // namespace
+
+StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<ViewInput>& views_in,
+                                       const MergeOptions& options, const ViewsAlignment* first_alignment,
+                                       const MergeProgress& progress) {
   M23_RETURN_IF_ERROR(options.Check());
-  if (views.empty()) return InvalidInput("merge: no views");
+  M23_RETURN_IF_ERROR(ValidateMesh(coarse_in, "merge: the coarse mesh"));
+  if (views_in.empty()) return InvalidInput("merge: no views");
+  if (first_alignment && first_alignment->alignments.size() != views_in.size()) {
+    return InvalidInput("merge: the given alignment has " + std::to_string(first_alignment->alignments.size()) +
+                        " poses for " + std::to_string(views_in.size()) + " views");
+  }
+  auto log = GetLogger("reconstruct");
+  const int iterations = options.enhancement.iterations;
+  const int total = options.passes * (1 + iterations);
+  int done = 0;
+  auto tick = [&](const std::string& what) {
+    if (progress) progress(++done, total, what);
+  };
+  Mesh mesh = coarse_in;
+  mesh.normals.clear();
+  mesh.face_normals.clear();
+  ComputeVertexNormals(&mesh);
+  std::vector<ViewInput> views = views_in;
+  std::vector<Eigen::Vector3d> anchor = mesh.vertices;
+  std::optional<DisplacementHighPass> high_pass;
   MergeResult result;
-  M23_RETURN_IF_ERROR(MergePass(coarse, views, options.alignment, options, &result));
-  if (options.rounds == 1) return result;
-  // The later passes start from these poses, on this mesh.
-  std::vector<ViewInput> next = views;
-  AdvancePoses(result.alignment, &next);
-  M23_ASSIGN_OR_RETURN(MergeResult refined, RefineMerge(result.enhancement.mesh, next, options, options.rounds - 1));
-  refined.rounds.insert(refined.rounds.begin(), result.rounds.begin(), result.rounds.end());
-  refined.align_seconds += result.align_seconds;
-  refined.blend_seconds += result.blend_seconds;
-  refined.enhance_seconds += result.enhance_seconds;
-  return refined;
+  int step_index = 0;  // the position-weight schedule runs on across passes
+  for (int pass = 0; pass < options.passes; ++pass) {
+    MergePass stats;
+    // Alignment.
+    auto t0 = std::chrono::steady_clock::now();
+    M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(mesh));
+    if (pass == 0 && first_alignment) {
+      result.alignment = *first_alignment;
+    } else {
+      AlignmentOptions alignment = options.alignment;
+      if (pass > 0) {
+        alignment.map_blur_edges = options.refine_blur_edges;
+        alignment.initial_rot_deg = options.refine_rot_deg;
+        alignment.initial_trans_frac = options.refine_trans_frac;
+        alignment.mesh_normals = options.refine_mesh_normals;
+      }
+      M23_ASSIGN_OR_RETURN(result.alignment, AlignViews(*caster, views, alignment, options.skip_alignment));
+    }
+    stats.align_seconds = SecondsSince(t0);
+    const PoseError worst = result.alignment.Worst();
+    stats.worst_rotation_error_deg = worst.rotation_deg;
+    stats.worst_translation_error_frac = worst.translation_frac;
+    for (size_t i = 0; i < views.size(); ++i)
+      views[i].camera.cam_from_world_init = result.alignment.alignments[i].cam_from_world;
+    const std::vector<AlignedView> aligned = ToAlignedViews(views);
+    tick("pass " + std::to_string(pass + 1) + ": aligned");
+    // Subdivision, on the first pass only: the anchor is the subdivided coarse mesh.
+    if (pass == 0 && options.subdivision.max_edge_px > 0) {
+      M23_ASSIGN_OR_RETURN(const SubdivisionResult finer,
+                           SubdivideForViews(mesh, aligned, options.blending, options.subdivision));
+      if (finer.split_edges > 0) {
+        mesh = finer.mesh;
+        mesh.normals.clear();
+        ComputeVertexNormals(&mesh);
+        anchor = mesh.vertices;
+      }
+    }
+    if (pass == 0) {
+      M23_ASSIGN_OR_RETURN(high_pass, DisplacementHighPass::Create(mesh, options.enhancement.anchor_wavelength_frac));
+    }
+    stats.vertices = static_cast<int>(mesh.vertices.size());
+    for (int step = 0; step < iterations; ++step) {
+      auto t1 = std::chrono::steady_clock::now();
+      M23_ASSIGN_OR_RETURN(caster, RayCaster::Create(mesh));
+      M23_ASSIGN_OR_RETURN(BlendResult blend, BlendNormals(*caster, aligned, options.blending));
+      stats.blend_seconds += SecondsSince(t1);
+      if (pass == 0 && step == 0) {
+        result.first_mesh = mesh;
+        result.first_blend = blend;
+      }
+      auto t2 = std::chrono::steady_clock::now();
+      const FaceTargets targets{std::move(blend.face_normals), {}};
+      Mesh next;
+      M23_ASSIGN_OR_RETURN(const EnhancementStep enhanced,
+                           EnhanceStep(mesh, anchor, targets, options.enhancement.PositionWeightAt(step_index++),
+                                       options.enhancement, &*high_pass, &next));
+      mesh = std::move(next);
+      stats.steps.push_back(enhanced);
+      stats.enhance_seconds += SecondsSince(t2);
+      const bool last = pass + 1 == options.passes && step + 1 == iterations;
+      if (options.snapping.enabled && !last) {
+        auto t3 = std::chrono::steady_clock::now();
+        M23_ASSIGN_OR_RETURN(const SnappingResult snap, SnapToMaps(&mesh, aligned, options.blending, options.snapping));
+        stats.snaps.push_back(snap);
+        stats.snap_seconds += SecondsSince(t3);
+      }
+      tick("pass " + std::to_string(pass + 1) + ": step " + std::to_string(step + 1));
+    }
+    log->info("merge pass {}: align {:.1f} s, blend {:.1f} s, enhance {:.1f} s, snap {:.1f} s, {} vertices", pass + 1,
+              stats.align_seconds, stats.blend_seconds, stats.enhance_seconds, stats.snap_seconds, stats.vertices);
+    result.align_seconds += stats.align_seconds;
+    result.blend_seconds += stats.blend_seconds;
+    result.enhance_seconds += stats.enhance_seconds;
+    result.snap_seconds += stats.snap_seconds;
+    result.passes.push_back(std::move(stats));
+  }
+  result.mesh = std::move(mesh);
+  return result;
 }
 
 }  // namespace m23

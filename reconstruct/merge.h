@@ -1,16 +1,34 @@
-// The Merge2-3D pipeline: align every view, blend the maps on the surface, enhance the geometry.
+// The Merge2-3D pipeline: align every view, blend the maps on the surface, enhance the geometry,
+// re-blending the maps on each enhanced mesh. The one assembly of the method: `merge23d merge`,
+// `merge23d process` and `merge23d bench paper` all run RunMergePipeline.
+//
+//   for pass = 1 .. passes:
+//     align every view on the current mesh (pass 1: the coarse mesh from the initial poses, the
+//       maps low-passed; later passes: the enhanced mesh from the previous poses, unblurred)
+//     (pass 1 only) subdivide where the maps are denser than the mesh (off by default)
+//     for step = 1 .. enhancement.iterations:
+//       blend the maps on the current mesh (per-face targets, reconstruct/blending.h)
+//       one enhancement step toward them, anchored to the coarse mesh (reconstruct/enhancement.h)
+//       snap the vertices onto the maps' creases, except after the last step (reconstruct/snapping.h)
+//
+// Re-blending matters because the maps are sampled where the mesh is: on the coarse mesh a
+// pixel lands on the face its ray meets there, not on the face it shows, and the targets are
+// blurred accordingly; each step's mesh is nearer the truth, so its targets are sharper.
 #pragma once
 
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "core/config.h"
 #include "core/json.h"
 #include "core/mesh.h"
 #include "reconstruct/alignment.h"
 #include "reconstruct/blending.h"
 #include "reconstruct/enhancement.h"
+#include "reconstruct/snapping.h"
 #include "reconstruct/subdivision.h"
 #include "reconstruct/synthetic.h"
 
@@ -30,25 +48,41 @@ StatusOr<std::vector<ViewInput>> ReadViews(const std::filesystem::path& views_di
 
 struct MergeOptions {
   AlignmentOptions alignment;
-  /// Applied to the aligned mesh before each blend (off by default).
+  /// Applied to the first pass's mesh before its first blend (off by default).
   SubdivisionOptions subdivision;
   BlendingOptions blending;
   EnhancementOptions enhancement;
+  SnappingOptions snapping;
   /// Skip alignment and use each view's initial pose as it is.
   bool skip_alignment = false;
-  /// Passes of align, blend, enhance (>= 1). From the second on, each view is re-aligned on the
-  /// previous pass's enhanced mesh, from its previous pose, then the maps are blended and the
-  /// geometry enhanced again on that mesh: the enhanced mesh shows the detail the coarse one
-  /// lacks, which biases the first alignment, and its vertices sit nearer the true surface, so
-  /// the maps are sampled at the right places.
-  int rounds = 3;
+  /// Passes of align, then `enhancement.iterations` steps of blend and enhance (>= 1). From the
+  /// second on, each view is re-aligned on the previous pass's mesh, from its previous pose.
+  int passes = 1;
   /// Alignment of the later passes: the map's low-pass in mean edge lengths (>= 0), and the
   /// expected remaining error that sizes the simplex (> 0).
   double refine_blur_edges = 0.0;
   double refine_rot_deg = 1.0;
   double refine_trans_frac = 0.01;
+  /// ... and the normals rendered there (AlignmentOptions::mesh_normals): the enhanced mesh's
+  /// faces were fitted to the maps, so its face normals are what the maps show.
+  std::string refine_mesh_normals = "face";
 
   Status Check() const;
+  /// Reads `[align]`, `[blend]` (with `max_edge_px`, `max_subdivision_rounds`), `[enhance]`,
+  /// `[snap]` and `[merge]` (the fields below) of a TOML document.
+  void ReadConfig(ConfigSection root);
+  /// Every field, grouped as ReadConfig reads them: what a stamp hashes.
+  Json ToJson() const;
+  /// The `[merge]` table's fields, once.
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("passes", self.passes);
+    visit("skip_alignment", self.skip_alignment);
+    visit("refine_blur_edges", self.refine_blur_edges);
+    visit("refine_rot_deg", self.refine_rot_deg);
+    visit("refine_trans_frac", self.refine_trans_frac);
+    visit("refine_mesh_normals", self.refine_mesh_normals);
+  }
 };
 
 /// How far an estimated pose is from the truth, as an object motion about the centre.
@@ -66,8 +100,10 @@ struct ViewsAlignment {
   /// Per view: the alignment's fields, `name`, and `rotation_error_deg` and
   /// `translation_error_frac` where the true pose is known.
   Json ToJson(const std::vector<ViewInput>& views) const;
-  /// {name: cam_from_world}: the form `--init` and `--poses` read.
+  /// {name: cam_from_world}: the one pose-file form (`--init`, `--poses`, `[align] init_poses`).
   Json PosesJson(const std::vector<ViewInput>& views) const;
+  /// The worst rotation and translation errors over the views with a known true pose.
+  PoseError Worst() const;
 };
 
 /// Aligns every view from its `camera.cam_from_world_init` (or takes that pose as it is with
@@ -79,37 +115,46 @@ StatusOr<ViewsAlignment> AlignViews(const RayCaster& caster, const std::vector<V
 std::vector<AlignedView> ToAlignedViews(const std::vector<ViewInput>& views, const ViewsAlignment& alignment);
 /// The views at their `cam_from_world_init` poses (poses already aligned, e.g. read from a file).
 std::vector<AlignedView> ToAlignedViews(const std::vector<ViewInput>& views);
+/// A simulated scene's views at their true poses, with no confidence map.
+std::vector<AlignedView> ToAlignedViews(const SyntheticScene& scene);
 
-/// Sets each view's initial pose from a {name: cam_from_world} file (`--init`, or `merge23d
-/// align`'s output). Every view must have one; errors name the file and the view.
+/// Reads a {view name: cam_from_world} pose file; every view must have one (extra names are an
+/// error too, so a file for another session is not taken by mistake). Errors name the file and
+/// the view.
+StatusOr<std::vector<Rigid3d>> ReadPoseFile(const std::filesystem::path& path, const std::vector<ViewInput>& views);
+/// Sets each view's initial pose from such a file.
 Status ReadInitialPoses(const std::filesystem::path& path, std::vector<ViewInput>* views);
 
-/// One align-blend-enhance pass.
-struct MergeRound {
+/// One align, blend and enhance pass.
+struct MergePass {
   double worst_rotation_error_deg = 0, worst_translation_error_frac = 0;  ///< Where true poses are known.
-  double align_seconds = 0, blend_seconds = 0, enhance_seconds = 0;
-  double enhancement_final_cost = 0;
+  double align_seconds = 0, blend_seconds = 0, enhance_seconds = 0, snap_seconds = 0;
   int vertices = 0;  ///< Of the mesh blended and enhanced (after any subdivision).
+  std::vector<EnhancementStep> steps;
+  std::vector<SnappingResult> snaps;
   Json ToJson() const;
 };
 
 struct MergeResult {
+  Mesh mesh;                 ///< The enhanced mesh.
   ViewsAlignment alignment;  ///< Of the last pass.
-  BlendResult blend;         ///< Of the last pass.
-  EnhancementResult enhancement;
-  std::vector<MergeRound> rounds;
-  double align_seconds = 0, blend_seconds = 0, enhance_seconds = 0;  ///< Over all passes.
+  /// The first blend (on the first pass's mesh, at its aligned poses): what the baselines of
+  /// `bench paper` receive, and what `merge23d blend` writes.
+  BlendResult first_blend;
+  Mesh first_mesh;  ///< The mesh of that blend (the coarse mesh, subdivided when asked).
+  std::vector<MergePass> passes;
+  double align_seconds = 0, blend_seconds = 0, enhance_seconds = 0, snap_seconds = 0;  ///< Over all passes.
   Json ToJson(const std::vector<ViewInput>& views) const;
 };
 
-/// `options.rounds` passes of align, blend, enhance, the first on `coarse` from each view's initial
-/// pose, the later ones as RefineMerge.
-StatusOr<MergeResult> RunMerge(const Mesh& coarse, const std::vector<ViewInput>& views, const MergeOptions& options);
+/// Progress of a pipeline: (steps done, steps in all, what).
+using MergeProgress = std::function<void(int, int, const std::string&)>;
 
-/// `passes` refinement passes after a first one: each re-aligns every view on `enhanced` (the
-/// previous pass's mesh) from its `cam_from_world_init` (the previous pass's pose) with the
-/// `refine_*` alignment settings, blends the maps on that mesh and enhances it again.
-StatusOr<MergeResult> RefineMerge(const Mesh& enhanced, std::vector<ViewInput> views, const MergeOptions& options,
-                                  int passes);
+/// The pipeline of the header on `coarse` from each view's `cam_from_world_init`. When
+/// `first_alignment` is given it stands for the first pass's alignment (e.g. a process step that
+/// has it already): the result is the same as aligning here.
+StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse, const std::vector<ViewInput>& views,
+                                       const MergeOptions& options, const ViewsAlignment* first_alignment = nullptr,
+                                       const MergeProgress& progress = nullptr);
 
 }  // namespace m23

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <map>
 
 #include "core/logging.h"
@@ -9,8 +10,11 @@
 namespace m23 {
 
 Status SubdivisionOptions::Check() const {
-  if (!(max_edge_px >= 0)) return InvalidInput("max_edge_px: must be >= 0 pixels (0: off)");
-  if (max_rounds < 1) return InvalidInput("max_rounds: must be at least 1");
+  if (!(max_edge_px >= 0) || !std::isfinite(max_edge_px)) {
+    return InvalidInput("max_edge_px: must be >= 0 pixels (0: off) and finite");
+  }
+  if (max_edge_px > 0 && max_edge_px < 0.5) return InvalidInput("max_edge_px: must be 0 (off) or at least 0.5 pixels");
+  if (max_rounds < 1 || max_rounds > 8) return InvalidInput("max_rounds: must be in [1, 8]");
   return Status::Ok();
 }
 
@@ -38,7 +42,9 @@ Mesh SplitEdges(const Mesh& mesh, const std::vector<std::pair<int, int>>& edges,
     const auto it = midpoint.find({std::min(a, b), std::max(a, b)});
     return it == midpoint.end() ? -1 : it->second;
   };
-  for (const auto& face : mesh.faces) {
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    const auto& face = mesh.faces[f];
+    const size_t first_child = out.faces.size();
     std::array<int, 3> v = {face[0], face[1], face[2]};
     std::array<int, 3> m = {mid(v[0], v[1]), mid(v[1], v[2]), mid(v[2], v[0])};  // m[k] on edge (v[k], v[k+1])
     const int marks = (m[0] >= 0) + (m[1] >= 0) + (m[2] >= 0);
@@ -65,6 +71,9 @@ Mesh SplitEdges(const Mesh& mesh, const std::vector<std::pair<int, int>>& edges,
         out.faces.push_back({m[2], m[1], v[2]});
         out.faces.push_back({m[0], m[1], m[2]});
     }
+    // Children keep their parent's face normal.
+    if (mesh.has_face_normals())
+      out.face_normals.insert(out.face_normals.end(), out.faces.size() - first_child, mesh.face_normals[f]);
   }
   return out;
 }

@@ -5,6 +5,7 @@
 
 #include <vector>
 
+#include "core/config.h"
 #include "core/json.h"
 #include "core/mesh.h"
 #include "core/raycaster.h"
@@ -20,6 +21,12 @@ struct SubdivisionOptions {
   int max_rounds = 3;
 
   Status Check() const;
+  /// The fields, once (in `[blend]`, as max_edge_px and max_subdivision_rounds).
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("max_edge_px", self.max_edge_px);
+    visit("max_subdivision_rounds", self.max_rounds);
+  }
 };
 
 struct SubdivisionResult {

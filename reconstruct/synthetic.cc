@@ -61,8 +61,8 @@ Status SimulateOptions::Check() const {
     return InvalidInput("smooth_sigma_edges: must be in (0, 100] edge lengths, got " +
                         FormatDouble(smooth_sigma_edges));
   }
-  if (map_normals != "auto" && map_normals != "smooth" && map_normals != "face") {
-    return InvalidInput("map_normals: must be auto, smooth or face, got '" + map_normals + "'");
+  if (map_normals != "smooth" && map_normals != "face") {
+    return InvalidInput("map_normals: must be face or smooth, got '" + map_normals + "'");
   }
   if (level < 1 || level > 8) return InvalidInput("level: must be in [1, 8], got " + std::to_string(level));
   return Status::Ok();
@@ -194,7 +194,7 @@ StatusOr<SyntheticScene> Simulate(const SimulateOptions& options) {
   M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(scene.truth));
   const CameraIntrinsics intrinsics =
       CameraIntrinsics::FromFieldOfView(options.width, options.height, options.fov_x_deg);
-  const bool face_normals = options.map_normals == "face" || (options.map_normals == "auto" && options.scene == "cube");
+  const bool face_normals = options.map_normals == "face";
   const std::vector<Rigid3d> poses = PlaceCameras(options.views, scene.bounding_sphere, intrinsics);
   std::mt19937_64 rng(options.seed);
   const double size = 2 * scene.bounding_sphere.radius;

@@ -44,9 +44,12 @@ struct SimulateOptions {
   std::string smooth = "corrected";
   /// Smoothing width in mean edge lengths of the truth (> 0); the paper uses 4.
   double smooth_sigma_edges = 4.0;
-  /// Normals drawn into the maps: `smooth` (interpolated vertex normals), `face` (flat, for
-  /// objects with sharp edges) or `auto` (face for the cube, smooth otherwise).
-  std::string map_normals = "auto";
+  /// Normals drawn into the maps: `face` (each face's own normal: the normals of the surface the
+  /// evaluation measures, and the only choice that is the normal field of some surface) or
+  /// `smooth` (interpolated vertex normals, as smooth shading draws them; no surface has both the
+  /// truth's positions and these normals, so the truth's faces are not recoverable from them:
+  /// docs/algorithms.md).
+  std::string map_normals = "face";
   /// Subdivision level of the procedural scenes (cube cells = 2^level; sphere and bumpy are
   /// icospheres of 20 * 4^level faces), in [1, 8].
   int level = 6;

@@ -10,6 +10,7 @@
 #include <fstream>
 #include <map>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <sstream>
 
 #include "core/file_util.h"
@@ -34,9 +35,11 @@ Status PaperBenchOptions::Check() const {
       return InvalidInput("methods: unknown method '" + m + "' (expected ours, poisson or nehab)");
     }
   }
-  M23_RETURN_IF_ERROR(alignment.Check().WithContext("alignment"));
-  M23_RETURN_IF_ERROR(blending.Check().WithContext("blending"));
+  if (map_normals != "face" && map_normals != "smooth") {
+    return InvalidInput("map_normals: must be face or smooth, got '" + map_normals + "'");
+  }
   M23_RETURN_IF_ERROR(ours.Check().WithContext("ours"));
+  M23_RETURN_IF_ERROR(exact_ours.Check().WithContext("exact_ours"));
   M23_RETURN_IF_ERROR(poisson.Check().WithContext("poisson"));
   M23_RETURN_IF_ERROR(nehab.Check().WithContext("nehab"));
   return evaluation.Check().WithContext("evaluation");
@@ -190,7 +193,8 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
   const bool cube = options.scene == "cube";
   const bool exact = cube || options.exact_normals;
 
-  // The inputs shared by every method: one mesh and one target normal per vertex.
+  // The inputs shared by every method: the coarse mesh and the maps (or, in calibration mode,
+  // the exact normals).
   SimulateOptions sim;
   sim.scene = ResolveSceneName(options.scene);
   sim.views = exact ? 1 : options.views;
@@ -201,53 +205,73 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
   sim.init_trans_frac = options.init_trans_frac;
   sim.seed = options.seed;
   sim.level = options.level;
+  sim.map_normals = options.map_normals;
   Mesh truth, input;
-  std::vector<Eigen::Vector3d> targets;
+  std::vector<Eigen::Vector3d> vertex_targets;  // the baselines'
+  FaceTargets face_targets;                     // ours, calibration mode
+  FaceTargets face_targets_from_vertices;       // ours, calibration mode, from the vertex normals
+  std::optional<MergeResult> merged;            // ours, maps
+  std::vector<ViewInput> view_inputs;
   Json input_json;
+  double ours_seconds = 0, ours_peak_mb = 0;
+  bool ours_reset = true;
   if (cube) {
     M23_ASSIGN_OR_RETURN(truth, MakeSceneMesh(sim));
     // The cube's vertex normals: angle-weighted means of the faces around (along an edge, the
     // diagonal between its two faces; a corner's, between three).
     if (!truth.has_normals()) ComputeVertexNormals(&truth);
     input = truth;
-    targets = truth.normals;
-    input_json = {{"targets", "truth cube's own positions and vertex normals (no maps, no alignment)"}};
+    vertex_targets = truth.normals;
+    face_targets = {FaceNormals(truth), {}};
+    input_json = {
+        {"targets", "truth cube's own positions, face normals (ours) and vertex normals (no maps, no alignment)"}};
   } else {
     M23_ASSIGN_OR_RETURN(SyntheticScene scene, Simulate(sim));
     truth = std::move(scene.truth);
     input = std::move(scene.coarse);
+    input.normals.clear();
+    ComputeVertexNormals(&input);
     if (exact) {
-      M23_ASSIGN_OR_RETURN(targets, TransferVertexNormals(truth, truth.normals, input));
-      input_json = {{"targets", "exact truth normal at each coarse vertex (closest point; no maps, no alignment)"}};
-    } else {
-      M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(input));
-      const auto t0 = std::chrono::steady_clock::now();
-      std::vector<AlignedView> aligned;
-      Json views = Json::array();
-      for (size_t v = 0; v < scene.views.size(); ++v) {
-        const SyntheticView& view = scene.views[v];
-        auto alignment =
-            AlignView(*caster, view.normal_map, view.intrinsics, view.cam_from_world_init, options.alignment);
-        if (!alignment.ok()) return alignment.status().WithContext("view " + std::to_string(v));
-        Json j = alignment->ToJson();
-        const Rigid3d motion = view.cam_from_world_true.Inverse() * alignment->cam_from_world;
-        const Sphere& s = scene.bounding_sphere;
-        j["rotation_error_deg"] = RotationDifferenceDeg(Eigen::Quaterniond::Identity(), motion.rotation);
-        j["translation_error_frac"] = (motion * s.center - s.center).norm() / (2 * s.radius);
-        views.push_back(j);
-        aligned.push_back({view.normal_map, view.intrinsics, alignment->cam_from_world, {}});
+      const bool same_faces = truth.faces == input.faces;
+      if (same_faces) {
+        face_targets = {FaceNormals(truth), {}};
+        vertex_targets = truth.normals;
+      } else {
+        M23_ASSIGN_OR_RETURN(vertex_targets, TransferVertexNormals(truth, truth.normals, input));
+        face_targets = FaceTargetsFromVertexNormals(input, vertex_targets);
       }
-      const auto t1 = std::chrono::steady_clock::now();
-      M23_ASSIGN_OR_RETURN(BlendResult blend, BlendNormals(*caster, aligned, options.blending));
-      const auto t2 = std::chrono::steady_clock::now();
-      targets = blend.normals;
+      input_json = {{"targets", same_faces ? "the truth's exact face and vertex normals on the coarse mesh, which "
+                                             "shares the truth's faces (no maps, no alignment)"
+                                           : "the truth's normal at each coarse vertex's closest point"}};
+    } else {
+      for (size_t v = 0; v < scene.views.size(); ++v) {
+        ViewInput view;
+        view.name = ViewDirName(static_cast<int>(v));
+        view.map = scene.views[v].normal_map;
+        view.camera.intrinsics = scene.views[v].intrinsics;
+        // Without alignment (isolating the geometry step) every method gets the true poses.
+        view.camera.cam_from_world_init =
+            options.ours.skip_alignment ? scene.views[v].cam_from_world_true : scene.views[v].cam_from_world_init;
+        view.camera.cam_from_world_true = scene.views[v].cam_from_world_true;
+        view_inputs.push_back(std::move(view));
+      }
+      // Ours first: its first blend is the baselines' input.
+      ours_reset = ResetPeakRss();
+      const auto t0 = std::chrono::steady_clock::now();
+      M23_ASSIGN_OR_RETURN(MergeResult r, RunMergePipeline(input, view_inputs, options.ours));
+      ours_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      ours_peak_mb = PeakRssMb();
+      vertex_targets = r.first_blend.normals;
+      if (r.first_mesh.vertices.size() != input.vertices.size()) input = r.first_mesh;  // subdivided
       input_json = {{"targets", "aligned and blended normal maps"},
-                    {"views", views},
-                    {"blend", blend.ToJson()},
-                    {"align_seconds", std::chrono::duration<double>(t1 - t0).count()},
-                    {"blend_seconds", std::chrono::duration<double>(t2 - t1).count()}};
+                    {"map_normals", options.map_normals},
+                    {"views", r.alignment.ToJson(view_inputs)},
+                    {"first_blend", r.first_blend.ToJson()},
+                    {"align_seconds", r.align_seconds}};
+      merged = std::move(r);
     }
   }
+  if (exact) face_targets_from_vertices = FaceTargetsFromVertexNormals(input, vertex_targets);
   const Sphere sphere = BoundingSphere(truth.vertices);
   input_json["vertices"] = input.vertices.size();
   input_json["faces"] = input.faces.size();
@@ -255,28 +279,50 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
 
   std::vector<MethodRun> runs;
   for (const std::string& name : options.methods) {
-    MethodRun run;
-    run.name = name;
-    const bool reset = ResetPeakRss();
-    const auto start = std::chrono::steady_clock::now();
-    if (name == "ours") {
-      M23_ASSIGN_OR_RETURN(EnhancementResult r, EnhanceGeometry(input, targets, options.ours));
-      run.mesh = std::move(r.mesh);
-      run.details = r.ToJson();
-    } else if (name == "poisson") {
-      M23_ASSIGN_OR_RETURN(PoissonResult r, IteratedPoisson(input, targets, options.poisson));
-      run.details = r.ToJson();
-      run.mesh = std::move(r.mesh);
-    } else {
-      M23_ASSIGN_OR_RETURN(NehabResult r, IteratedNehab(input, targets, {}, options.nehab));
-      run.details = r.ToJson();
-      run.mesh = std::move(r.mesh);
+    if (name == "ours" && merged) {
+      MethodRun run;
+      run.name = name;
+      run.mesh = merged->mesh;
+      run.seconds = ours_seconds;
+      run.peak_rss_mb = ours_peak_mb;
+      run.details = merged->ToJson(view_inputs);
+      if (!ours_reset) run.details["peak_rss_note"] = "could not reset the peak: process peak so far";
+      runs.push_back(std::move(run));
+      continue;
     }
-    run.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    run.peak_rss_mb = PeakRssMb();
-    if (!reset) run.details["peak_rss_note"] = "could not reset the peak: process peak so far";
-    log->info("bench paper: {} done in {:.1f} s", name, run.seconds);
-    runs.push_back(std::move(run));
+    // Calibration mode runs ours twice: exact face normals, and targets from exact vertex normals.
+    const std::vector<std::string> variants =
+        name == "ours" ? std::vector<std::string>{"ours", "ours_vertex_targets"} : std::vector<std::string>{name};
+    for (const std::string& variant : variants) {
+      MethodRun run;
+      run.name = variant;
+      const bool reset = ResetPeakRss();
+      const auto start = std::chrono::steady_clock::now();
+      if (name == "ours") {
+        // Exact face normals are tied to their faces: the calibration settings. Targets made from
+        // vertex normals are not consistent with any surface (as maps are not): the pipeline's.
+        const bool faces = variant == "ours";
+        const EnhancementOptions& enhancement = faces ? options.exact_ours : options.ours.enhancement;
+        M23_ASSIGN_OR_RETURN(EnhancementResult r,
+                             EnhanceGeometry(input, faces ? face_targets : face_targets_from_vertices, enhancement));
+        run.mesh = std::move(r.mesh);
+        run.details = r.ToJson();
+        run.details["options"] = OptionFieldsToJson(enhancement);
+      } else if (name == "poisson") {
+        M23_ASSIGN_OR_RETURN(PoissonResult r, IteratedPoisson(input, vertex_targets, options.poisson));
+        run.details = r.ToJson();
+        run.mesh = std::move(r.mesh);
+      } else {
+        M23_ASSIGN_OR_RETURN(NehabResult r, IteratedNehab(input, vertex_targets, {}, options.nehab));
+        run.details = r.ToJson();
+        run.mesh = std::move(r.mesh);
+      }
+      run.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      run.peak_rss_mb = PeakRssMb();
+      if (!reset) run.details["peak_rss_note"] = "could not reset the peak: process peak so far";
+      log->info("bench paper: {} done in {:.1f} s", variant, run.seconds);
+      runs.push_back(std::move(run));
+    }
   }
 
   // Evaluation against the truth.
@@ -319,10 +365,17 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
   if (rms.count("ours") && rms.count("poisson")) ratios["ours_over_poisson_rms"] = Round(rms["ours"] / rms["poisson"]);
   if (rms.count("ours") && rms.count("nehab")) ratios["ours_over_nehab_rms"] = Round(rms["ours"] / rms["nehab"]);
 
-  Json out = {{"scene", options.scene}, {"scene_source", sim.scene}, {"views", exact ? 0 : options.views},
-              {"seed", options.seed},   {"exact_normals", exact},    {"radius", sphere.radius},
-              {"input", input_json},    {"coarse", coarse_json},     {"methods", methods},
-              {"ratios", ratios}};
+  Json out = {{"scene", options.scene},
+              {"scene_source", sim.scene},
+              {"views", exact ? 0 : options.views},
+              {"seed", options.seed},
+              {"exact_normals", exact},
+              {"radius", sphere.radius},
+              {"input", input_json},
+              {"coarse", coarse_json},
+              {"methods", methods},
+              {"ratios", ratios},
+              {"ours_options", exact ? OptionFieldsToJson(options.exact_ours) : options.ours.ToJson()}};
 
   if (!options.report_dir.empty()) {
     const fs::path dir = options.report_dir;

@@ -8,12 +8,10 @@
 
 #include "core/json.h"
 #include "core/status.h"
-#include "reconstruct/alignment.h"
 #include "reconstruct/baselines/nehab.h"
 #include "reconstruct/baselines/poisson.h"
-#include "reconstruct/blending.h"
-#include "reconstruct/enhancement.h"
 #include "reconstruct/evaluation.h"
+#include "reconstruct/merge.h"
 
 namespace m23 {
 
@@ -36,18 +34,34 @@ struct PaperBenchOptions {
   double init_trans_frac = 0.05;
   /// Procedural scene subdivision level (cube cells = 2^level), as SimulateOptions::level.
   int level = 6;
-  /// Calibration mode: the coarse mesh with the exact truth normal at each of its vertices (the
-  /// truth's interpolated normal at the closest point): no maps, no alignment. The cube always
-  /// runs this way on the truth itself (the paper's Figure 4).
+  /// Normals drawn into the maps (SimulateOptions::map_normals): `face` (the truth's flat faces,
+  /// the normals of the surface the evaluation measures) or `smooth` (interpolated vertex
+  /// normals, the normals of no surface: see docs/baselines.md).
+  std::string map_normals = "face";
+  /// Calibration mode: no maps, no alignment. Ours gets the truth's exact face normals as fixed
+  /// targets (the coarse mesh shares the truth's faces, so the truth is reachable; `exact_ours`
+  /// settings), and again targets made from the truth's exact vertex normals
+  /// (`ours_vertex_targets`, the pipeline's enhancement settings); the baselines get the exact
+  /// vertex normals. The cube always runs this way on the truth itself (the paper's
+  /// Figure 4).
   bool exact_normals = false;
+  /// Ours in calibration mode: fixed targets tied to the faces, so no tangential term, no low
+  /// band from the coarse mesh, and a position weight falling to 1e-5 over 12 steps.
+  EnhancementOptions exact_ours = [] {
+    EnhancementOptions o;
+    o.iterations = 12;
+    o.position_weight = 1e-5;
+    o.tangential_weight = 0;
+    o.anchor_wavelength_frac = 0;
+    return o;
+  }();
   /// Methods to run, in this order; each one of `ours`, `poisson`, `nehab`.
   std::vector<std::string> methods = {"ours", "poisson", "nehab"};
   /// When not empty: writes index.html, heatmaps and shaded renders there.
   std::string report_dir;
 
-  AlignmentOptions alignment;
-  BlendingOptions blending;
-  EnhancementOptions ours;
+  /// Ours: the whole pipeline (alignment, blending, enhancement, passes) as `merge` runs it.
+  MergeOptions ours;
   PoissonOptions poisson;
   NehabOptions nehab;
   EvaluationOptions evaluation;
@@ -55,7 +69,9 @@ struct PaperBenchOptions {
   Status Check() const;
 };
 
-/// Runs the comparison. The JSON holds `scene`, `input` (how the targets were made, alignment
+/// Runs the comparison. Ours runs RunMergePipeline; the baselines get the vertex normals of the
+/// pipeline's first blend (on the coarse mesh at the first pass's aligned poses), the same maps
+/// and confidence. The JSON holds `scene`, `input` (how the targets were made, alignment
 /// and blend statistics), `coarse` (the input mesh's errors), `methods` (per method `name`,
 /// `rms_over_radius`, `mean_over_radius`, `p95_over_radius`, `normal_mean_deg`, `seconds`,
 /// `peak_rss_mb`, `details`, and for the cube `edge_dihedral_error_deg`) and `ratios`

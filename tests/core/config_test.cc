@@ -26,6 +26,35 @@ Status Load(const std::string& text, Options* options) {
   return doc->Finish();
 }
 
+// An option struct that lists its fields once gets both its TOML reading and its JSON from it.
+struct Listed {
+  int views = 4;
+  double noise_deg = 1.0;
+  std::string scene = "bumpy";
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("views", self.views);
+    visit("noise_deg", self.noise_deg);
+    visit("scene", self.scene);
+  }
+};
+
+TEST(Config, OptionFieldsAreReadAndWrittenFromOneList) {
+  auto doc = ConfigDocument::FromString("[simulate]\nviews = 7\nscene = \"cube\"\n", "<test>");
+  ASSERT_TRUE(doc.ok());
+  Listed o;
+  ReadOptionFields((*doc)->Root().Section("simulate"), &o);
+  ASSERT_TRUE((*doc)->Finish().ok());
+  EXPECT_EQ(o.views, 7);
+  EXPECT_EQ(o.scene, "cube");
+  EXPECT_EQ(OptionFieldsToJson(o), (Json{{"views", 7}, {"noise_deg", 1.0}, {"scene", "cube"}}));
+  // A key the list does not name stays unread, so Finish() reports it.
+  auto typo = ConfigDocument::FromString("[simulate]\nnoise = 2\n", "<test>");
+  ASSERT_TRUE(typo.ok());
+  ReadOptionFields((*typo)->Root().Section("simulate"), &o);
+  EXPECT_NE((*typo)->Finish().message().find("simulate.noise"), std::string::npos);
+}
+
 TEST(Config, ReadsTypedFieldsAndKeepsDefaults) {
   Options o;
   ASSERT_TRUE(Load("[simulate]\nviews = 6\nnoise_deg = 2\nposition = [1, 2.5, -3]\n", &o).ok());

@@ -37,6 +37,34 @@ TEST(MeshIo, BinaryPlyRoundTripKeepsGeometryAndNormals) {
   EXPECT_NEAR(back->colors[0].y(), 0.4f, 1.0 / 255);
 }
 
+// Face normals (data such as the blend's targets) go out as face properties and come back; a
+// file without them reads none, and a face property of the wrong count is refused.
+TEST(MeshIo, FaceNormalsRoundTrip) {
+  const fs::path dir = testing::MakeTempDir("meshio_faces");
+  Mesh mesh = MakeSphere(2);
+  mesh.face_normals = FaceNormals(mesh);
+  for (auto& n : mesh.face_normals) n = (n + Eigen::Vector3d(0.1, 0, 0)).normalized();  // not the geometry's
+  ASSERT_TRUE(WriteMeshPly(dir / "f.ply", mesh).ok());
+  auto back = ReadMesh(dir / "f.ply");
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  ASSERT_EQ(back->face_normals.size(), mesh.faces.size());
+  double worst = 0;
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    EXPECT_EQ(back->faces[f], mesh.faces[f]);
+    worst = std::max(worst, (back->face_normals[f] - mesh.face_normals[f]).norm());
+  }
+  EXPECT_LT(worst, 1e-6);  // stored as float
+  Mesh plain = MakeSphere(2);
+  ASSERT_TRUE(WriteMeshPly(dir / "p.ply", plain).ok());
+  auto read = ReadMesh(dir / "p.ply");
+  ASSERT_TRUE(read.ok());
+  EXPECT_FALSE(read->has_face_normals());
+  Mesh wrong = MakeSphere(2);
+  wrong.face_normals.resize(3, Eigen::Vector3d::UnitZ());
+  EXPECT_EQ(WriteMeshPly(dir / "w.ply", wrong).message(),
+            (dir / "w.ply").string() + ": 3 face normals for " + std::to_string(wrong.faces.size()) + " faces");
+}
+
 TEST(MeshIo, AsciiPlyWithQuadsIsTriangulated) {
   const fs::path dir = testing::MakeTempDir("meshio");
   const auto mesh = ReadMesh(WriteText(dir / "q.ply",

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <Eigen/Geometry>
 #include <random>
 
 #include "core/shapes.h"
@@ -73,6 +74,49 @@ TEST(Mesh, RemoveDegenerateAndUnused) {
   EXPECT_EQ(RemoveUnusedVertices(&mesh), 1);
   EXPECT_EQ(mesh.vertices.size(), 8u);
   EXPECT_TRUE(ValidateMesh(mesh, "x").ok());
+}
+
+TEST(Mesh, AdjacentFacePairsOfAClosedMeshAndAnOpenOne) {
+  const Mesh sphere = MakeSphere(2);
+  const auto pairs = AdjacentFacePairs(sphere);
+  EXPECT_EQ(pairs.size(), UniqueEdges(sphere).size());  // closed: every edge has two faces
+  for (const auto& [f, g] : pairs) {
+    int shared = 0;
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) shared += sphere.faces[f][a] == sphere.faces[g][b];
+    EXPECT_EQ(shared, 2);
+  }
+  Mesh open = sphere;
+  open.faces.pop_back();  // three edges lose a face
+  EXPECT_EQ(AdjacentFacePairs(open).size(), pairs.size() - 3);
+}
+
+TEST(Mesh, VertexNormalsFromFaceNormalsIsComputeVertexNormalsDefinition) {
+  Mesh bumpy = MakeBumpy(2);
+  ComputeVertexNormals(&bumpy);
+  const auto from_faces = VertexNormalsFromFaceNormals(bumpy, FaceNormals(bumpy));
+  for (size_t i = 0; i < bumpy.vertices.size(); ++i) EXPECT_LT((from_faces[i] - bumpy.normals[i]).norm(), 1e-12);
+  // A face normal turned by 90 degrees turns its corners' normals toward it.
+  std::vector<Eigen::Vector3d> turned = FaceNormals(bumpy);
+  const Eigen::Vector3d n0 = bumpy.normals[bumpy.faces[0][0]];
+  turned[0] = n0.unitOrthogonal();
+  const auto changed = VertexNormalsFromFaceNormals(bumpy, turned);
+  EXPECT_GT(changed[bumpy.faces[0][0]].dot(turned[0]), n0.dot(turned[0]) + 0.05);
+}
+
+TEST(Mesh, FaceNormalsFollowTheirFaces) {
+  Mesh mesh = MakeSphere(1);
+  mesh.face_normals = FaceNormals(mesh);
+  const Mesh finer = SubdivideMidpoint(mesh);
+  ASSERT_EQ(finer.face_normals.size(), 4 * mesh.faces.size());
+  for (size_t f = 0; f < mesh.faces.size(); ++f)
+    for (int k = 0; k < 4; ++k) EXPECT_EQ(finer.face_normals[4 * f + k], mesh.face_normals[f]);
+  Mesh degenerate = mesh;
+  degenerate.faces[1] = {0, 0, 1};
+  const Eigen::Vector3d kept = degenerate.face_normals[2];
+  EXPECT_EQ(RemoveDegenerateFaces(&degenerate), 1);
+  ASSERT_EQ(degenerate.face_normals.size(), degenerate.faces.size());
+  EXPECT_EQ(degenerate.face_normals[1], kept);
 }
 
 TEST(Mesh, MidpointSubdivisionKeepsShapeAndQuadruplesFaces) {

@@ -14,6 +14,7 @@
 
 #include "capture/capture_job.h"
 #include "core/file_util.h"
+#include "core/mesh_io.h"
 #include "tests/testing/testing.h"
 #include "tests/testing/virtual_rig.h"
 
@@ -72,22 +73,22 @@ TEST_F(ProcessTest, WholeChainAgainstTheTruthThenSkipsThenRedoesOnlyWhatChanged)
   // lens leaves depth nearly unconstrained; `[align] depth_prior_weight = 0.01` holds it to ~2.6%),
   // and the enhanced surface follows the misplaced maps (rms ratio 1.3). At the default 1024 x 768
   // the rms ratio is 0.50: see the closing note of issue 5.
-  EXPECT_LT(m["enhance"]["normal_ratio"].get<double>(), 0.85);
+  EXPECT_LT(m["merge"]["normal_ratio"].get<double>(), 0.85);
   EXPECT_TRUE(fs::exists(first.run_dir / "report" / "report.html"));
-  EXPECT_TRUE(fs::exists(first.run_dir / "enhance" / "enhanced.ply"));
+  EXPECT_TRUE(fs::exists(first.run_dir / "merge" / "enhanced.ply"));
 
   const ProcessResult again = RunProcess(options);
   ASSERT_TRUE(again.status.ok()) << again.status.message();
   for (const StepOutcome& s : again.steps) EXPECT_EQ(s.state, "skipped") << s.name;
 
-  // One enhancement parameter changes: only enhance and report are redone.
+  // One enhancement parameter changes: only merge and report are redone.
   const fs::path config = *dir_ / "enhance.toml";
-  ASSERT_TRUE(WriteFileAtomic(config, "[enhance]\nposition_weight = 0.05\n").ok());
+  ASSERT_TRUE(WriteFileAtomic(config, "[enhance]\nposition_weight = 0.001\n").ok());
   options.config = config;
   const ProcessResult changed = RunProcess(options);
   ASSERT_TRUE(changed.status.ok()) << changed.status.message();
-  for (const char* s : {"calibrate", "ps", "align", "blend"}) EXPECT_EQ(Step(changed, s).state, "skipped") << s;
-  EXPECT_EQ(Step(changed, "enhance").state, "done");
+  for (const char* s : {"calibrate", "ps", "align"}) EXPECT_EQ(Step(changed, s).state, "skipped") << s;
+  EXPECT_EQ(Step(changed, "merge").state, "done");
   EXPECT_EQ(Step(changed, "report").state, "done");
 
   // A run that fails at align leaves the good align outputs as they were.
@@ -97,6 +98,29 @@ TEST_F(ProcessTest, WholeChainAgainstTheTruthThenSkipsThenRedoesOnlyWhatChanged)
   EXPECT_FALSE(bad.status.ok());
   EXPECT_NE(bad.status.message().find("max_evaluations"), std::string::npos) << bad.status.message();
   EXPECT_EQ(*ReadTextFile(first.run_dir / "align" / "stamp.json"), align_stamp);
+}
+
+// `merge23d merge` on what process's steps read (its coarse mesh, its photometric views with
+// their initial poses) gives process's mesh: one pipeline, the same defaults.
+TEST_F(ProcessTest, MergeCommandGivesProcessesMesh) {
+  ProcessOptions options;
+  options.session = Session();  // the default run: only what another test changed is redone
+  const ProcessResult processed = RunProcess(options);
+  ASSERT_TRUE(processed.status.ok()) << processed.status.message();
+  const fs::path out = *dir_ / "merged.ply";
+  const std::string command = std::string(M23_MERGE23D) + " --log-level off merge --mesh " +
+                              (processed.run_dir / "align" / "coarse.ply").string() + " --views " +
+                              (processed.run_dir / "ps" / "views").string() + " --out " + out.string();
+  ASSERT_EQ(std::system(command.c_str()), 0) << command;
+  const auto a = ReadMesh(processed.run_dir / "merge" / "enhanced.ply");
+  const auto b = ReadMesh(out);
+  ASSERT_TRUE(a.ok() && b.ok());
+  ASSERT_EQ(a->vertices.size(), b->vertices.size());
+  ASSERT_EQ(a->faces, b->faces);
+  const double radius = BoundingSphere(a->vertices).radius;
+  double worst = 0;
+  for (size_t i = 0; i < a->vertices.size(); ++i) worst = std::max(worst, (a->vertices[i] - b->vertices[i]).norm());
+  EXPECT_LT(worst, 1e-9 * radius) << "largest vertex difference " << worst / radius << " of the radius";
 }
 
 // process --all over a folder holding the session: the summary table names it, "ok", with its
@@ -131,7 +155,7 @@ TEST_F(ProcessTest, KillNineMidStepThenResume) {
   ASSERT_EQ(waitpid(pid, &status, WNOHANG), 0) << "the run ended before it could be killed";
   kill(pid, SIGKILL);
   waitpid(pid, &status, 0);
-  EXPECT_FALSE(fs::exists(run / "enhance" / "stamp.json"));
+  EXPECT_FALSE(fs::exists(run / "merge" / "stamp.json"));
 
   ProcessOptions options;
   options.session = Session();
@@ -141,7 +165,7 @@ TEST_F(ProcessTest, KillNineMidStepThenResume) {
   EXPECT_EQ(Step(resumed, "calibrate").state, "skipped");
   EXPECT_EQ(Step(resumed, "ps").state, "skipped");
   EXPECT_EQ(Step(resumed, "align").state, "done");
-  EXPECT_EQ(Step(resumed, "enhance").state, "done");
+  EXPECT_EQ(Step(resumed, "merge").state, "done");
   for (const auto& entry : fs::directory_iterator(run)) {
     EXPECT_EQ(entry.path().filename().string().find(".tmp-"), std::string::npos) << entry.path();
   }

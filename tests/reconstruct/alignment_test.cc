@@ -22,6 +22,7 @@ SimulateOptions Scene() {
   o.init_rot_deg = 3.0;
   o.init_trans_frac = 0.02;
   o.seed = 5;
+  o.map_normals = "smooth";  // what the alignment renders by default: the truth then meets its maps exactly
   return o;
 }
 

@@ -6,6 +6,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/shapes.h"
+#include "reconstruct/merge.h"
 #include "reconstruct/synthetic.h"
 
 namespace m23 {
@@ -25,7 +26,7 @@ TwoViews MakeTwoViews() {
   o.width = 320;
   o.height = 240;
   o.noise_deg = 0;
-  o.map_normals = "smooth";
+  o.map_normals = "face";  // the blend then meets the face normals exactly where unbiased
   auto scene = Simulate(o);
   EXPECT_TRUE(scene.ok());
   TwoViews out;
@@ -61,72 +62,60 @@ TwoViews MakeTwoViews() {
   return out;
 }
 
-// Mean |N_i - N_j| / |x_i - x_j| over edges crossing the border of the overlap, and inside it,
-// where the biased view sees the sphere head-on (the crop line, not its fading silhouette).
-void GradientsAtAndInsideBorder(const Mesh& mesh, const BlendResult& blend, const Rigid3d& cam_from_world,
-                                double* border, double* inside) {
+// Adjacent faces facing the biased view, on the border of the overlap (one seen by one view, the
+// other by two) and inside it (both seen by two).
+struct BorderPairs {
+  std::vector<std::pair<int, int>> border, inside;
+};
+
+BorderPairs FacePairs(const Mesh& mesh, const BlendResult& blend, const Rigid3d& cam_from_world) {
   const Eigen::Vector3d center = cam_from_world.Inverse().translation.normalized();
-  double sum_border = 0, sum_inside = 0;
-  int n_border = 0, n_inside = 0;
-  for (const auto& [i, j] : UniqueEdges(mesh)) {
-    if (mesh.vertices[i].dot(center) < 0.4 || mesh.vertices[j].dot(center) < 0.4) continue;
-    const int a = blend.views_per_vertex[i], b = blend.views_per_vertex[j];
-    const double g = (blend.normals[i] - blend.normals[j]).norm() / (mesh.vertices[i] - mesh.vertices[j]).norm();
-    if ((a == 1 && b == 2) || (a == 2 && b == 1)) {
-      sum_border += g;
-      ++n_border;
-    } else if (a == 2 && b == 2) {
-      sum_inside += g;
-      ++n_inside;
-    }
+  BorderPairs pairs;
+  for (const auto& [f, g] : AdjacentFacePairs(mesh)) {
+    const auto& a = mesh.faces[f];
+    const auto& b = mesh.faces[g];
+    if ((mesh.vertices[a[0]] + mesh.vertices[a[1]] + mesh.vertices[a[2]]).normalized().dot(center) < 0.4) continue;
+    if ((mesh.vertices[b[0]] + mesh.vertices[b[1]] + mesh.vertices[b[2]]).normalized().dot(center) < 0.4) continue;
+    const int va = blend.views_per_face[f], vb = blend.views_per_face[g];
+    if ((va == 1 && vb == 2) || (va == 2 && vb == 1)) pairs.border.emplace_back(f, g);
+    if (va == 2 && vb == 2) pairs.inside.emplace_back(f, g);
   }
-  ASSERT_GT(n_border, 20);
-  ASSERT_GT(n_inside, 100);
-  *border = sum_border / n_border;
-  *inside = sum_inside / n_inside;
+  return pairs;
 }
 
-// Mean jump, in degrees, of the error field (blended minus true normal) across border edges.
-double ErrorJumpAtBorderDeg(const Mesh& mesh, const BlendResult& blend, const Rigid3d& cam_from_world) {
-  const Eigen::Vector3d center = cam_from_world.Inverse().translation.normalized();
+// Mean jump, in degrees, of the error field (blended minus true face normal) across `pairs`.
+double ErrorJumpDeg(const Mesh& mesh, const BlendResult& blend, const std::vector<std::pair<int, int>>& pairs) {
+  const std::vector<Eigen::Vector3d> truth = FaceNormals(mesh);
   double sum = 0;
-  int n = 0;
-  for (const auto& [i, j] : UniqueEdges(mesh)) {
-    if (mesh.vertices[i].dot(center) < 0.4 || mesh.vertices[j].dot(center) < 0.4) continue;
-    const int a = blend.views_per_vertex[i], b = blend.views_per_vertex[j];
-    if (!((a == 1 && b == 2) || (a == 2 && b == 1))) continue;
-    // On the unit sphere the true normal is the position.
-    sum += ((blend.normals[i] - mesh.vertices[i]) - (blend.normals[j] - mesh.vertices[j])).norm() * 180 / M_PI;
-    ++n;
-  }
-  return n ? sum / n : 0;
+  for (const auto& [f, g] : pairs)
+    sum += ((blend.face_normals[f] - truth[f]) - (blend.face_normals[g] - truth[g])).norm() * 180 / M_PI;
+  return pairs.empty() ? 0 : sum / static_cast<double>(pairs.size());
 }
 
 TEST(Blending, BiasedMapLeavesNoSeam) {
   TwoViews t = MakeTwoViews();
   const auto blend = BlendNormals(*t.caster, t.views, {});
   ASSERT_TRUE(blend.ok()) << blend.status().ToString();
-  double border = 0, inside = 0;
-  GradientsAtAndInsideBorder(t.caster->mesh(), *blend, t.views[1].cam_from_world, &border, &inside);
-  // A unit sphere's normal field has gradient 1 everywhere; a seam would raise it at the border.
-  EXPECT_LT(border, 1.1 * inside) << "border " << border << " inside " << inside;
-
+  const Mesh& mesh = t.caster->mesh();
+  const BorderPairs pairs = FacePairs(mesh, *blend, t.views[1].cam_from_world);
+  ASSERT_GT(pairs.border.size(), 40u);
+  ASSERT_GT(pairs.inside.size(), 200u);
   // Without the gradient term the same inputs do leave a seam: the test can tell.
   BlendingOptions no_edges;
   no_edges.edge_weight = 0;
   no_edges.border_px = 0;
   const auto seam = BlendNormals(*t.caster, t.views, no_edges);
   ASSERT_TRUE(seam.ok());
-  double seam_border = 0, seam_inside = 0;
-  GradientsAtAndInsideBorder(t.caster->mesh(), *seam, t.views[1].cam_from_world, &seam_border, &seam_inside);
-  EXPECT_GT(seam_border, seam_border > 0 ? seam_inside : 1.0);
-  // The error field jumps across the border without the gradient term (by about a third of the
-  // 3-degree bias); the gradient term spreads the bias over the overlap instead (measured: 0.25
-  // against 1.04 degrees at edge_weight 3).
-  const double jump = ErrorJumpAtBorderDeg(t.caster->mesh(), *blend, t.views[1].cam_from_world);
-  const double seam_jump = ErrorJumpAtBorderDeg(t.caster->mesh(), *seam, t.views[1].cam_from_world);
+  const BorderPairs seam_pairs = FacePairs(mesh, *seam, t.views[1].cam_from_world);
+  ASSERT_GT(seam_pairs.border.size(), 40u);
+  // The error field jumps across the border without the gradient term (measured 0.63 degree of
+  // the 3-degree bias); the gradient term spreads the bias over the overlap instead (0.19,
+  // against 0.07 between neighbours inside the overlap).
+  const double jump = ErrorJumpDeg(mesh, *blend, pairs.border);
+  const double seam_jump = ErrorJumpDeg(mesh, *seam, seam_pairs.border);
+  const double inside = ErrorJumpDeg(mesh, *blend, pairs.inside);
   std::cout << "error jump at the overlap border: " << jump << " deg with the gradient term, " << seam_jump
-            << " deg without\n";
+            << " deg without; " << inside << " deg between faces inside the overlap\n";
   EXPECT_GT(seam_jump, 0.5) << "without the edge term";
   EXPECT_LT(jump, 0.4 * seam_jump) << "with the edge term: " << jump << " vs " << seam_jump;
 }
@@ -145,6 +134,62 @@ TEST(Blending, UnbiasedMapsReproduceTheTrueNormals) {
   }
   EXPECT_LT(sum_deg / seen, 0.2);  // interpolation of the rendered maps only
   EXPECT_GT(blend->seen_vertices, 1000);
+}
+
+// Maps drawn with the mesh's own face normals, at true poses, blend back to exactly those
+// normals: a face's target is the mean of the pixels it covers.
+TEST(Blending, FlatMapsOfTheMeshGiveItsFaceNormals) {
+  SimulateOptions o;
+  o.scene = "bumpy";
+  o.level = 4;
+  o.views = 3;
+  o.width = 320;
+  o.height = 240;
+  o.noise_deg = 0;
+  o.map_normals = "face";
+  auto scene = Simulate(o);
+  ASSERT_TRUE(scene.ok());
+  auto caster = RayCaster::Create(scene->truth);
+  ASSERT_TRUE(caster.ok());
+  const std::vector<AlignedView> views = ToAlignedViews(*scene);
+  const auto blend = BlendNormals(**caster, views, {});
+  ASSERT_TRUE(blend.ok()) << blend.status().ToString();
+  const std::vector<Eigen::Vector3d> truth = FaceNormals(scene->truth);
+  double worst = 0;
+  for (size_t f = 0; f < truth.size(); ++f)
+    if (blend->views_per_face[f] > 0) worst = std::max(worst, AngleBetweenDeg(blend->face_normals[f], truth[f]));
+  EXPECT_LT(worst, 0.01);
+  EXPECT_GT(blend->seen_faces, static_cast<int>(truth.size()) / 2);
+  // Unseen faces keep the mesh's own normal; vertex normals are the angle-weighted mean.
+  const std::vector<Eigen::Vector3d> vertex = VertexNormalsFromFaceNormals(scene->truth, blend->face_normals);
+  for (size_t i = 0; i < vertex.size(); i += 97) EXPECT_LT(AngleBetweenDeg(vertex[i], blend->normals[i]), 1e-9);
+}
+
+// Pixels near a depth discontinuity of the render are left out: there the map may show another
+// part of the object. On a sphere every face is seen away from discontinuities except at the rim.
+TEST(Blending, OcclusionMarginLeavesOutPixelsAtTheSilhouette) {
+  TwoViews t = MakeTwoViews();
+  t.views.resize(1);
+  BlendingOptions none;
+  none.occlusion_margin_px = 0;
+  BlendingOptions wide;
+  wide.occlusion_margin_px = 6;
+  const auto all = CollectFacePixels(*t.caster, t.views[0], none);
+  const auto kept = CollectFacePixels(*t.caster, t.views[0], wide);
+  ASSERT_TRUE(all.ok() && kept.ok());
+  const size_t n_all = all->pixel.size(), n_kept = kept->pixel.size();
+  EXPECT_LT(n_kept, n_all);
+  // The disc's rim of 6 pixels out of a radius of about 100: about an eighth of the pixels.
+  const double lost = 1.0 - static_cast<double>(n_kept) / n_all;
+  EXPECT_GT(lost, 0.05);
+  EXPECT_LT(lost, 0.25);
+  // No kept pixel lies within 6 pixels of the silhouette.
+  const RenderedView render = t.caster->Render(t.views[0].intrinsics, t.views[0].cam_from_world);
+  cv::Mat outside = render.mask == 0, distance;
+  cv::distanceTransform(~outside, distance, cv::DIST_L2, 3);
+  float nearest = 1e9;
+  for (const auto& p : kept->pixel) nearest = std::min(nearest, distance.at<float>(cvRound(p.y()), cvRound(p.x())));
+  EXPECT_GT(nearest, 6.0f);
 }
 
 TEST(Blending, MismatchedSizesAreRefused) {

@@ -3,7 +3,6 @@
 #include <ceres/gradient_checker.h>
 #include <gtest/gtest.h>
 
-#include <functional>
 #include <iostream>
 #include <random>
 
@@ -15,23 +14,15 @@
 namespace m23 {
 namespace {
 
-using Points = std::vector<std::vector<double>>;
-
-// Each cost functor's automatic derivatives against numeric ones at ten points drawn by `draw`
-// (default: every coordinate standard normal).
-void ExpectDerivativesMatch(ceres::CostFunction* cost, int blocks,
-                            std::function<Points(std::mt19937&)> draw = nullptr) {
+// A cost functor's automatic derivatives against numeric ones at ten random points.
+void ExpectDerivativesMatch(ceres::CostFunction* cost, int blocks) {
   std::unique_ptr<ceres::CostFunction> owned(cost);
   std::mt19937 rng(9);
   std::normal_distribution<double> g;
   for (int trial = 0; trial < 10; ++trial) {
-    Points values(blocks, std::vector<double>(3));
-    if (draw) {
-      values = draw(rng);
-    } else {
-      for (auto& v : values)
-        for (double& x : v) x = g(rng);
-    }
+    std::vector<std::vector<double>> values(blocks, std::vector<double>(3));
+    for (auto& v : values)
+      for (double& x : v) x = g(rng);
     std::vector<const double*> parameters;
     for (auto& v : values) parameters.push_back(v.data());
     ceres::NumericDiffOptions numeric;
@@ -44,108 +35,179 @@ void ExpectDerivativesMatch(ceres::CostFunction* cost, int blocks,
 }
 
 TEST(EnhancementCosts, AutomaticDerivativesMatchNumeric) {
-  ExpectDerivativesMatch(costs::PositionCost::Create({0.1, -0.2, 0.3}, 0.5, 0.7), 1);
-  ExpectDerivativesMatch(costs::FaceNormalCost::Create(Eigen::Vector3d(1, 2, -2).normalized(), 2.0), 3);
-  ExpectDerivativesMatch(costs::EdgeOrthogonalityCost::Create(Eigen::Vector3d(0, 0.6, 0.8), 1.5, 0.3), 2);
+  ExpectDerivativesMatch(costs::FaceEdgesCost::Create(Eigen::Vector3d(0, 0.6, 0.8), 1.5, 0.3), 3);
+  ExpectDerivativesMatch(costs::AnchorCost::Create({0.1, -0.2, 0.3}, {0.4, 0.1, -0.3},
+                                                   Eigen::Vector3d(1, 2, -2).normalized(), 0.5, 2.0, 0.7),
+                         1);
 }
 
-// The vertex-normal cost on fans of five faces (a mesh's one-ring, randomly perturbed: random
-// points everywhere would make faces with angles near 180 degrees, where a numeric derivative
-// itself is off).
-TEST(EnhancementCosts, VertexNormalDerivativesMatchNumeric) {
-  ExpectDerivativesMatch(
-      costs::VertexNormalCost::Create(Eigen::Vector3d(0, 0.6, 0.8), 1.5, {{1, 2}, {2, 3}, {3, 4}, {4, 5}, {5, 1}}, 6),
-      6, [](std::mt19937& rng) {
-        std::normal_distribution<double> g(0, 0.15);
-        Points values = {{g(rng), g(rng), g(rng)}};
-        for (int k = 0; k < 5; ++k) {
-          const double a = 2 * M_PI * k / 5;
-          values.push_back({std::cos(a) + g(rng), std::sin(a) + g(rng), g(rng)});
-        }
-        return values;
-      });
-}
-
-// The vertex-normal residual vanishes exactly where ComputeVertexNormals gives the target.
-TEST(EnhancementCosts, VertexNormalResidualMatchesComputeVertexNormals) {
-  Mesh mesh = MakeBumpy(2);
-  ComputeVertexNormals(&mesh);
-  const int v = 0;
-  std::vector<std::pair<int, int>> incident;
-  for (const auto& f : mesh.faces)
-    for (int k = 0; k < 3; ++k)
-      if (f[k] == v) incident.emplace_back(f[(k + 1) % 3], f[(k + 2) % 3]);
-  const costs::VertexFan fan = costs::MakeVertexFan(v, incident);
-  const auto& faces = fan.faces;
-  ASSERT_GE(faces.size(), 5u);
-  std::vector<const double*> parameters;
-  for (int u : fan.vertices) parameters.push_back(mesh.vertices[u].data());
-  double r[3];
-  const costs::VertexNormalCost exact(mesh.normals[v], 1.0, faces);
-  ASSERT_TRUE(exact(parameters.data(), r));
-  EXPECT_NEAR(std::abs(r[0]) + std::abs(r[1]) + std::abs(r[2]), 0.0, 1e-12);
-  const costs::VertexNormalCost other(Eigen::Vector3d(mesh.normals[v] + Eigen::Vector3d(0.1, 0, 0)).normalized(), 1.0,
-                                      faces);
-  ASSERT_TRUE(other(parameters.data(), r));
-  EXPECT_GT(std::abs(r[0]) + std::abs(r[1]) + std::abs(r[2]), 0.05);
-}
-
-TEST(EnhancementCosts, FaceNormalResidualIsZeroForTheRightNormal) {
-  const costs::FaceNormalCost cost(Eigen::Vector3d(0, 0, 1), 1.0);
+TEST(EnhancementCosts, FaceEdgesVanishWhereTheFaceHasTheTargetNormal) {
+  const costs::FaceEdgesCost cost(Eigen::Vector3d(0, 0, 1), 4.0, 2.0);  // factor sqrt(4) / 2 = 1
   const double a[3] = {0, 0, 0}, b[3] = {1, 0, 0}, c[3] = {0, 1, 0};
   double r[3];
   ASSERT_TRUE(cost(a, b, c, r));
   EXPECT_NEAR(std::abs(r[0]) + std::abs(r[1]) + std::abs(r[2]), 0.0, 1e-15);
-  ASSERT_TRUE(cost(a, c, b, r));  // flipped face: the residual is -2 along z
-  EXPECT_NEAR(r[2], -2.0, 1e-15);
+  const double lifted[3] = {0, 1, 0.5};  // the third corner lifted: edges b->c and c->a tilt
+  ASSERT_TRUE(cost(a, b, lifted, r));
+  EXPECT_NEAR(r[0], 0.0, 1e-15);
+  EXPECT_NEAR(r[1], 0.5, 1e-15);
+  EXPECT_NEAR(r[2], -0.5, 1e-15);
 }
 
-// With the true normals of the relief as targets, the coarse bumpy shell gets its relief back.
-TEST(Enhancement, ExactNormalsRestoreRelief) {
-  Mesh truth = MakeBumpy(5);
+TEST(EnhancementCosts, AnchorSplitsPositionAndTangentialPulls) {
+  const Eigen::Vector3d n(0, 0, 1);
+  const costs::AnchorCost cost({0, 0, 0}, {1, 0, 0}, n, 1.0, 4.0, 1.0);
+  const double x[3] = {1, 2, 3};  // from xk: 2 along y (tangential), 3 along the normal
+  double r[6];
+  ASSERT_TRUE(cost(x, r));
+  EXPECT_NEAR(r[0], 1, 1e-15);  // position: x - x0
+  EXPECT_NEAR(r[1], 2, 1e-15);
+  EXPECT_NEAR(r[2], 3, 1e-15);
+  EXPECT_NEAR(r[3], 0, 1e-15);  // tangential: 2 (I - n n^T)(x - xk) = (0, 4, 0)
+  EXPECT_NEAR(r[4], 4, 1e-15);
+  EXPECT_NEAR(r[5], 0, 1e-15);
+}
+
+TEST(EnhancementCosts, LineManifoldMovesAlongItsDirection) {
+  const Eigen::Vector3d d = Eigen::Vector3d(1, -2, 2).normalized();
+  const costs::LineManifold line(d);
+  const double x[3] = {0.5, 0.25, -1};
+  const double delta[1] = {0.3};
+  double y[3], back[1], jacobian[3];
+  ASSERT_TRUE(line.Plus(x, delta, y));
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(y[k], x[k] + 0.3 * d[k], 1e-15);
+  ASSERT_TRUE(line.Minus(y, x, back));
+  EXPECT_NEAR(back[0], 0.3, 1e-15);
+  ASSERT_TRUE(line.PlusJacobian(x, jacobian));
+  for (int k = 0; k < 3; ++k) EXPECT_EQ(jacobian[k], d[k]);
+}
+
+// The low band of a displacement goes, the high band stays.
+TEST(Enhancement, HighPassRemovesTheLowBandOfTheDisplacement) {
+  const Mesh sphere = MakeSphere(4);
+  // A wavelength of 20 mean edge lengths (the unit sphere's diameter is 2).
+  auto filter = DisplacementHighPass::Create(sphere, 20 * MeanEdgeLength(sphere) / 2);
+  ASSERT_TRUE(filter.ok()) << filter.status().ToString();
+  // A translation is the lowest band there is: it goes entirely.
+  std::vector<Eigen::Vector3d> moved = sphere.vertices;
+  for (auto& v : moved) v += Eigen::Vector3d(0.1, -0.2, 0.05);
+  ASSERT_TRUE(filter->Apply(sphere.vertices, &moved).ok());
+  double residual = 0;
+  for (size_t i = 0; i < moved.size(); ++i) residual = std::max(residual, (moved[i] - sphere.vertices[i]).norm());
+  EXPECT_LT(residual, 1e-9);
+  // Vertex-to-vertex alternation (the highest band) mostly stays: the filter damps a mode of
+  // eigenvalue lambda by 1 / (1 + t lambda), t = 20^2 / (1.5 (2 pi)^2) = 6.8 here.
+  std::mt19937 rng(3);
+  std::normal_distribution<double> g(0, 0.001);
+  std::vector<Eigen::Vector3d> noisy = sphere.vertices, kept = sphere.vertices;
+  double before = 0, after = 0;
+  for (size_t i = 0; i < noisy.size(); ++i) noisy[i] += Eigen::Vector3d(g(rng), g(rng), g(rng));
+  kept = noisy;
+  ASSERT_TRUE(filter->Apply(sphere.vertices, &kept).ok());
+  for (size_t i = 0; i < noisy.size(); ++i) {
+    before += (noisy[i] - sphere.vertices[i]).squaredNorm();
+    after += (kept[i] - sphere.vertices[i]).squaredNorm();
+  }
+  EXPECT_GT(after, 0.8 * before) << "white noise is mostly high band";
+  auto off = DisplacementHighPass::Create(sphere, 0);
+  ASSERT_TRUE(off.ok());
+  std::vector<Eigen::Vector3d> same = moved;
+  ASSERT_TRUE(off->Apply(sphere.vertices, &same).ok());
+  EXPECT_EQ(same, moved);
+}
+
+// With the truth's exact face normals as fixed targets (the coarse bumpy shell shares the truth's
+// faces, so the truth is reachable), the relief comes back: the optimiser converges to what the
+// normals say.
+TEST(Enhancement, ExactFaceNormalsRestoreRelief) {
+  const Mesh truth = MakeBumpy(5);
   Mesh coarse = truth;
   ASSERT_TRUE(SmoothMesh({.sigma = 4 * MeanEdgeLength(truth)}, &coarse).ok());
   const auto before = EvaluateMesh(coarse, truth, {.samples = 50000});
   ASSERT_TRUE(before.ok());
-  const auto enhanced = EnhanceGeometry(coarse, truth.normals, {});
+  EnhancementOptions calibration;
+  calibration.iterations = 12;
+  calibration.position_weight = 1e-5;
+  calibration.tangential_weight = 0;
+  calibration.anchor_wavelength_frac = 0;
+  const auto enhanced = EnhanceGeometry(coarse, {FaceNormals(truth), {}}, calibration);
   ASSERT_TRUE(enhanced.ok()) << enhanced.status().ToString();
-  EXPECT_TRUE(enhanced->usable) << enhanced->report;
+  EXPECT_TRUE(enhanced->usable);
+  ASSERT_EQ(enhanced->steps.size(), 12u);
+  EXPECT_NEAR(enhanced->steps.back().position_weight, 1e-5, 1e-12);
   const auto after = EvaluateMesh(enhanced->mesh, truth, {.samples = 50000});
   ASSERT_TRUE(after.ok());
-  std::cout << "exact normals: rms " << before->rms_over_radius << " -> " << after->rms_over_radius
+  std::cout << "exact face normals: rms " << before->rms_over_radius << " -> " << after->rms_over_radius
             << " of the radius, normals " << before->normal_mean_deg << " -> " << after->normal_mean_deg << " deg\n";
-  // Measured: normals to 0.51 of the coarse error; rms below 0.6 (see the printed line).
-  EXPECT_LT(after->rms_over_radius, 0.6 * before->rms_over_radius);
-  EXPECT_LT(after->normal_mean_deg, 0.6 * before->normal_mean_deg);
+  EXPECT_LT(after->rms_over_radius, 0.2 * before->rms_over_radius);
+  EXPECT_LT(after->normal_mean_deg, 0.2 * before->normal_mean_deg);
 }
 
-// The vertex-normal term added to the face term: with exact targets the relief comes back further
-// than with the face term alone (the maps show interpolated vertex normals, which the face term,
-// matching their corner mean, smooths once more).
-TEST(Enhancement, VertexTermSharpensTheRelief) {
-  Mesh truth = MakeBumpy(5);
+// The tangential term holds vertices where they are along the surface; without it they slide.
+TEST(Enhancement, TangentialTermKeepsVerticesFromSliding) {
+  const Mesh truth = MakeBumpy(4);
   Mesh coarse = truth;
   ASSERT_TRUE(SmoothMesh({.sigma = 4 * MeanEdgeLength(truth)}, &coarse).ok());
-  const auto face_only = EnhanceGeometry(coarse, truth.normals, {});
-  const auto with_vertex = EnhanceGeometry(coarse, truth.normals, {.vertex_weight = 1.0});
-  ASSERT_TRUE(face_only.ok() && with_vertex.ok());
-  const auto a = EvaluateMesh(face_only->mesh, truth, {.samples = 50000});
-  const auto b = EvaluateMesh(with_vertex->mesh, truth, {.samples = 50000});
-  ASSERT_TRUE(a.ok() && b.ok());
-  std::cout << "face term: rms " << a->rms_over_radius << ", normals " << a->normal_mean_deg
-            << " deg; with the vertex term: rms " << b->rms_over_radius << ", normals " << b->normal_mean_deg
-            << " deg\n";
-  EXPECT_LT(b->rms_over_radius, a->rms_over_radius);
-  EXPECT_LT(b->normal_mean_deg, a->normal_mean_deg);
+  ComputeVertexNormals(&coarse);
+  auto tangential_motion = [&](double weight) {
+    EnhancementOptions o;
+    o.iterations = 3;
+    o.tangential_weight = weight;
+    o.anchor_wavelength_frac = 0;
+    const auto r = EnhanceGeometry(coarse, {FaceNormals(truth), {}}, o);
+    EXPECT_TRUE(r.ok());
+    double sum = 0;
+    for (size_t i = 0; i < coarse.vertices.size(); ++i) {
+      const Eigen::Vector3d d = r->mesh.vertices[i] - coarse.vertices[i];
+      sum += (d - d.dot(coarse.normals[i]) * coarse.normals[i]).squaredNorm();
+    }
+    return std::sqrt(sum / coarse.vertices.size()) / MeanEdgeLength(coarse);
+  };
+  const double free = tangential_motion(0), held = tangential_motion(10);
+  std::cout << "rms tangential motion: " << free << " edges free, " << held << " held\n";
+  EXPECT_LT(held, 0.3 * free);
+}
+
+// `motion = normal`: each step moves every vertex along its normal only (no low band removed).
+TEST(Enhancement, NormalMotionStaysOnTheNormals) {
+  const Mesh truth = MakeBumpy(3);
+  Mesh coarse = truth;
+  ASSERT_TRUE(SmoothMesh({.sigma = 4 * MeanEdgeLength(truth)}, &coarse).ok());
+  ComputeVertexNormals(&coarse);
+  EnhancementOptions o;
+  o.iterations = 1;
+  o.motion = "normal";
+  o.anchor_wavelength_frac = 0;
+  const auto r = EnhanceGeometry(coarse, {FaceNormals(truth), {}}, o);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  double along = 0, across = 0;
+  for (size_t i = 0; i < coarse.vertices.size(); ++i) {
+    const Eigen::Vector3d d = r->mesh.vertices[i] - coarse.vertices[i];
+    along = std::max(along, std::abs(d.dot(coarse.normals[i])));
+    across = std::max(across, (d - d.dot(coarse.normals[i]) * coarse.normals[i]).norm());
+  }
+  EXPECT_GT(along, 0.05 * MeanEdgeLength(coarse));
+  EXPECT_LT(across, 1e-9);
 }
 
 TEST(Enhancement, BadInputs) {
   const Mesh sphere = MakeSphere(2);
-  EXPECT_EQ(EnhanceGeometry(sphere, {Eigen::Vector3d::UnitZ()}, {}).status().code(), StatusCode::kInvalidInput);
-  EXPECT_EQ(EnhanceGeometry(sphere, sphere.normals, {.position_weight = 0}).status().message(),
-            "position_weight: must be > 0");
-  EXPECT_EQ(EnhanceGeometry(sphere, sphere.normals, {.vertex_weight = -1}).status().message(),
-            "vertex_weight: must be >= 0");
+  const FaceTargets own{FaceNormals(sphere), {}};
+  EXPECT_EQ(EnhanceGeometry(sphere, {{Eigen::Vector3d::UnitZ()}, {}}, {}).status().code(), StatusCode::kInvalidInput);
+  EXPECT_EQ(EnhanceGeometry(sphere, own, {.position_weight = 0}).status().message(), "position_weight: must be > 0");
+  EXPECT_EQ(EnhanceGeometry(sphere, own, {.iterations = 0}).status().message(), "iterations: must be at least 1");
+  EnhancementOptions motion;
+  motion.motion = "sideways";
+  EXPECT_EQ(EnhanceGeometry(sphere, own, motion).status().message(), "motion: must be free or normal, got 'sideways'");
+  FaceTargets not_unit = own;
+  not_unit.normals[3] *= 2;
+  EXPECT_EQ(EnhanceGeometry(sphere, not_unit, {}).status().message(),
+            "enhancement: the target normal of face 3 is not a unit vector");
+  FaceTargets weights = own;
+  weights.weights.assign(own.normals.size(), 1.0);
+  weights.weights[5] = -1;
+  EXPECT_EQ(EnhanceGeometry(sphere, weights, {}).status().message(),
+            "enhancement: the target weight of face 5 is not >= 0");
 }
 
 }  // namespace

@@ -85,18 +85,18 @@ TEST(Subdivision, GivesTheDetailVerticesToLiveOn) {
   }
   MergeOptions options;
   options.skip_alignment = true;
-  options.rounds = 1;
+  options.passes = 1;
   double rms[2], normal[2];
   size_t vertices[2];
   for (int k = 0; k < 2; ++k) {
     options.subdivision.max_edge_px = k ? 3.0 : 0.0;
-    auto merged = RunMerge(coarse, views, options);
+    auto merged = RunMergePipeline(coarse, views, options);
     ASSERT_TRUE(merged.ok()) << merged.status().ToString();
-    auto e = EvaluateMesh(merged->enhancement.mesh, scene->truth, {.samples = 50000});
+    auto e = EvaluateMesh(merged->mesh, scene->truth, {.samples = 50000});
     ASSERT_TRUE(e.ok());
     rms[k] = e->rms_over_radius;
     normal[k] = e->normal_mean_deg;
-    vertices[k] = merged->enhancement.mesh.vertices.size();
+    vertices[k] = merged->mesh.vertices.size();
     std::cout << (k ? "subdivided" : "as it is") << ": " << vertices[k] << " vertices, rms " << rms[k]
               << " of the radius, normals " << normal[k] << " deg\n";
   }
@@ -106,8 +106,11 @@ TEST(Subdivision, GivesTheDetailVerticesToLiveOn) {
 }
 
 TEST(Subdivision, BadOptions) {
-  EXPECT_EQ(SubdivisionOptions{.max_edge_px = -1}.Check().message(), "max_edge_px: must be >= 0 pixels (0: off)");
-  EXPECT_EQ(SubdivisionOptions{.max_rounds = 0}.Check().message(), "max_rounds: must be at least 1");
+  EXPECT_EQ(SubdivisionOptions{.max_edge_px = -1}.Check().message(),
+            "max_edge_px: must be >= 0 pixels (0: off) and finite");
+  EXPECT_EQ(SubdivisionOptions{.max_edge_px = 0.1}.Check().message(),
+            "max_edge_px: must be 0 (off) or at least 0.5 pixels");
+  EXPECT_EQ(SubdivisionOptions{.max_rounds = 0}.Check().message(), "max_rounds: must be in [1, 8]");
 }
 
 }  // namespace

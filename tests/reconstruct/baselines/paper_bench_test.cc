@@ -14,16 +14,17 @@ PaperBenchOptions Tiny(const std::string& scene) {
   options.views = 2;
   options.width = 160;
   options.height = 120;
-  options.ours.max_iterations = 5;
+  options.ours.enhancement.iterations = 2;
+  options.exact_ours.iterations = 3;
   options.poisson.iterations = 1;
   options.nehab.iterations = 1;
   options.evaluation.samples = 5000;
   return options;
 }
 
-void ExpectMethodKeys(const Json& out, bool dihedral) {
+void ExpectMethodKeys(const Json& out, bool dihedral, const std::vector<std::string>& expected) {
   ASSERT_TRUE(out.contains("methods")) << out.dump(2);
-  ASSERT_EQ(out["methods"].size(), 3u);
+  ASSERT_EQ(out["methods"].size(), expected.size());
   std::vector<std::string> names;
   for (const auto& m : out["methods"]) {
     names.push_back(m["name"]);
@@ -35,7 +36,7 @@ void ExpectMethodKeys(const Json& out, bool dihedral) {
     }
     EXPECT_EQ(m.contains("edge_dihedral_error_deg"), dihedral);
   }
-  EXPECT_EQ(names, (std::vector<std::string>{"ours", "poisson", "nehab"}));
+  EXPECT_EQ(names, expected);
   EXPECT_TRUE(out["ratios"]["ours_over_poisson_rms"].is_number());
   EXPECT_TRUE(out["ratios"]["ours_over_nehab_rms"].is_number());
 }
@@ -43,8 +44,9 @@ void ExpectMethodKeys(const Json& out, bool dihedral) {
 TEST(PaperBench, JsonHasTheKeysWithMaps) {
   const auto out = RunPaperBench(Tiny("bumpy"));
   ASSERT_TRUE(out.ok()) << out.status().ToString();
-  ExpectMethodKeys(*out, false);
+  ExpectMethodKeys(*out, false, {"ours", "poisson", "nehab"});
   EXPECT_EQ((*out)["input"]["views"].size(), 2u);
+  EXPECT_EQ((*out)["methods"][0]["details"]["passes"].size(), 1u);
 }
 
 TEST(PaperBench, CubeReportsEdgeDihedralErrorsAndWritesTheReport) {
@@ -52,10 +54,13 @@ TEST(PaperBench, CubeReportsEdgeDihedralErrorsAndWritesTheReport) {
   options.report_dir = (testing::MakeTempDir("paper_bench") / "report").string();
   const auto out = RunPaperBench(options);
   ASSERT_TRUE(out.ok()) << out.status().ToString();
-  ExpectMethodKeys(*out, true);
+  ExpectMethodKeys(*out, true, {"ours", "ours_vertex_targets", "poisson", "nehab"});
   // The input is the truth itself: no error, sharp edges.
   EXPECT_LT((*out)["coarse"]["rms_over_radius"].get<double>(), 1e-6);  // float sampling
   EXPECT_LT((*out)["coarse"]["edge_dihedral_error_deg"].get<double>(), 1e-6);
+  // Ours is given the cube's own face normals: it keeps the cube as it is.
+  EXPECT_LT((*out)["methods"][0]["rms_over_radius"].get<double>(), 1e-6);
+  EXPECT_LT((*out)["methods"][0]["edge_dihedral_error_deg"].get<double>(), 0.01);
   for (const char* file : {"index.html", "ours_heatmap.png", "poisson_shaded.png", "nehab_heatmap.png"}) {
     EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(options.report_dir) / file)) << file;
   }

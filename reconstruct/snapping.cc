@@ -1,0 +1,263 @@
+#include "reconstruct/snapping.h"
+
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <opencv2/core.hpp>
+
+#include "core/logging.h"
+#include "core/raycaster.h"
+
+namespace m23 {
+
+Status SnappingOptions::Check() const {
+  if (!(step_edges > 0) || !std::isfinite(step_edges)) return InvalidInput("step_edges: must be > 0 and finite");
+  if (!(min_step_edges > 0) || min_step_edges > step_edges) {
+    return InvalidInput("min_step_edges: must be > 0 and at most step_edges");
+  }
+  if (!(sigma_deg > 0 && sigma_deg < 90)) return InvalidInput("sigma_deg: must be in (0, 90) degrees");
+  if (min_pixels < 1) return InvalidInput("min_pixels: must be at least 1");
+  if (!(proximity_weight >= 0) || !std::isfinite(proximity_weight)) {
+    return InvalidInput("proximity_weight: must be >= 0 and finite");
+  }
+  if (max_pixels_per_face < 1) return InvalidInput("max_pixels_per_face: must be at least 1");
+  return Status::Ok();
+}
+
+Json SnappingResult::ToJson() const {
+  return {{"moved_vertices", moved_vertices},
+          {"considered_vertices", considered_vertices},
+          {"energy_before", energy_before},
+          {"energy_after", energy_after},
+          {"seconds", seconds}};
+}
+
+namespace {
+
+// Greedy colouring: no two vertices joined by an edge share a colour.
+std::vector<std::vector<int>> ColourVertices(const std::vector<std::vector<int>>& neighbors) {
+  std::vector<int> colour(neighbors.size(), -1);
+  std::vector<std::vector<int>> classes;
+  std::vector<char> used;
+  for (size_t i = 0; i < neighbors.size(); ++i) {
+    used.assign(classes.size() + 1, 0);
+    for (int j : neighbors[i])
+      if (colour[j] >= 0) used[colour[j]] = 1;
+    int c = 0;
+    while (used[c]) ++c;
+    if (c == static_cast<int>(classes.size())) classes.emplace_back();
+    colour[i] = c;
+    classes[c].push_back(static_cast<int>(i));
+  }
+  return classes;
+}
+
+double Cross2(const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  return a.x() * b.y() - a.y() * b.x();
+}
+
+// What one view contributes to the vertices: its pixels per face, and its camera.
+struct ViewPixels {
+  FacePixels pixels;
+  const AlignedView* view = nullptr;
+};
+
+class VertexSnapper {
+ public:
+  VertexSnapper(Mesh* mesh, const std::vector<ViewPixels>& views, const std::vector<std::vector<int>>& vertex_faces,
+                const BlendingOptions& blending, const SnappingOptions& options)
+      : mesh_(*mesh),
+        views_(views),
+        vertex_faces_(vertex_faces),
+        min_cosine_(blending.min_cosine),
+        options_(options),
+        edge_(MeanEdgeLength(*mesh)),
+        s_(1 - std::cos(options.sigma_deg * M_PI / 180)) {}
+
+  // Moves vertex i if that lowers its energy; returns whether it was considered, and adds its
+  // energies before and after.
+  bool Snap(int i, double* before, double* after, bool* moved) {
+    const std::vector<int>& fan = vertex_faces_[i];
+    *moved = false;
+    if (fan.empty()) return false;
+    // The pixels of the fan, per view.
+    struct Obs {
+      int view;
+      Eigen::Vector2d pixel;
+      Eigen::Vector3d normal;
+      double weight;
+    };
+    std::vector<Obs> obs;
+    std::vector<int> view_list;
+    for (size_t v = 0; v < views_.size(); ++v) {
+      const FacePixels& p = views_[v].pixels;
+      bool any = false;
+      for (int f : fan) {
+        if (!(p.face_cosine[f] >= min_cosine_)) continue;
+        for (size_t k = p.offsets[f]; k < p.offsets[f + 1]; ++k) {
+          obs.push_back({static_cast<int>(v), p.pixel[k].cast<double>(), p.normal[k].cast<double>(), p.weight[k]});
+          any = true;
+        }
+      }
+      if (any) view_list.push_back(static_cast<int>(v));
+    }
+    if (static_cast<int>(obs.size()) < options_.min_pixels) return false;
+    const Eigen::Vector3d x0 = mesh_.vertices[i];
+    std::vector<Eigen::Vector3d> old_normals(fan.size());
+    std::vector<double> old_areas(fan.size());
+    for (size_t k = 0; k < fan.size(); ++k) {
+      const Eigen::Vector3d c = Corner(fan[k], i, x0, 1).cross(Corner(fan[k], i, x0, 2));
+      old_areas[k] = c.norm();
+      old_normals[k] = old_areas[k] > 0 ? Eigen::Vector3d(c / old_areas[k]) : Eigen::Vector3d::Zero();
+    }
+    std::vector<Eigen::Vector3d> normals(fan.size());
+    std::vector<std::array<Eigen::Vector2d, 3>> projected(fan.size());
+    std::vector<char> facing(fan.size());
+    // E_i(y), or a negative value where y is refused.
+    auto energy = [&](const Eigen::Vector3d& y) -> double {
+      for (size_t k = 0; k < fan.size(); ++k) {
+        const Eigen::Vector3d c = Corner(fan[k], i, y, 1).cross(Corner(fan[k], i, y, 2));
+        const double area = c.norm();
+        if (!(area > 0.1 * old_areas[k])) return -1;
+        normals[k] = c / area;
+        if (normals[k].dot(old_normals[k]) < 0.5) return -1;
+      }
+      double e = 0;
+      for (int v : view_list) {
+        const AlignedView& view = *views_[v].view;
+        const Eigen::Matrix3d rotation = view.cam_from_world.RotationMatrix();
+        for (size_t k = 0; k < fan.size(); ++k) {
+          const auto& face = mesh_.faces[fan[k]];
+          Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+          for (int c = 0; c < 3; ++c) {
+            const Eigen::Vector3d x = view.cam_from_world * (face[c] == i ? y : mesh_.vertices[face[c]]);
+            projected[k][c] = view.intrinsics.Project(x);
+            centroid += x / 3;
+          }
+          // A face turned away from this view projects over the faces it hides: it takes no pixel.
+          facing[k] = (rotation * normals[k]).dot(centroid) < 0;
+        }
+        for (const Obs& o : obs) {
+          if (o.view != v) continue;
+          // The fan face whose projection contains the pixel (or comes closest to it).
+          int best = -1;
+          double best_inside = -1e300;
+          for (size_t k = 0; k < fan.size(); ++k) {
+            if (!facing[k]) continue;
+            const auto& t = projected[k];
+            const double area = Cross2(t[1] - t[0], t[2] - t[0]);
+            if (std::abs(area) < 1e-12) continue;
+            const double l0 = Cross2(t[1] - o.pixel, t[2] - o.pixel) / area;
+            const double l1 = Cross2(t[2] - o.pixel, t[0] - o.pixel) / area;
+            const double inside = std::min({l0, l1, 1 - l0 - l1});
+            if (inside > best_inside) {
+              best_inside = inside;
+              best = static_cast<int>(k);
+            }
+          }
+          if (best < 0) continue;
+          const double d = 1 - normals[best].dot(o.normal);
+          e += o.weight * d / (d + s_);
+        }
+      }
+      return e + options_.proximity_weight * static_cast<double>(obs.size()) * (y - x0).squaredNorm() / (edge_ * edge_);
+    };
+    const double e0 = energy(x0);
+    if (e0 < 0) return false;
+    const Eigen::Vector3d n = mesh_.normals[i];
+    const Eigen::Vector3d t1 = n.unitOrthogonal(), t2 = n.cross(t1);
+    const std::array<Eigen::Vector3d, 4> directions = {t1, -t1, t2, -t2};
+    Eigen::Vector3d best = x0;
+    double best_energy = e0;
+    for (double step = options_.step_edges; step >= options_.min_step_edges * (1 - 1e-9); step *= 0.5) {
+      bool improved = true;
+      while (improved) {
+        improved = false;
+        for (const Eigen::Vector3d& d : directions) {
+          const Eigen::Vector3d y = best + step * edge_ * d;
+          const double e = energy(y);
+          if (e >= 0 && e < best_energy - 1e-12) {
+            best_energy = e;
+            best = y;
+            improved = true;
+          }
+        }
+      }
+    }
+    *before += e0;
+    *after += best_energy;
+    if (best != x0) {
+      mesh_.vertices[i] = best;
+      *moved = true;
+    }
+    return true;
+  }
+
+ private:
+  // Corner c (1 or 2, following vertex i in the face's order) minus vertex i, with i at y.
+  Eigen::Vector3d Corner(int f, int i, const Eigen::Vector3d& y, int c) const {
+    const auto& face = mesh_.faces[f];
+    int at = 0;
+    while (face[at] != i) ++at;
+    return mesh_.vertices[face[(at + c) % 3]] - y;
+  }
+
+  Mesh& mesh_;
+  const std::vector<ViewPixels>& views_;
+  const std::vector<std::vector<int>>& vertex_faces_;
+  double min_cosine_;
+  const SnappingOptions& options_;
+  double edge_;
+  double s_;
+};
+
+}  // namespace
+
+StatusOr<SnappingResult> SnapToMaps(Mesh* mesh, const std::vector<AlignedView>& views, const BlendingOptions& blending,
+                                    const SnappingOptions& options) {
+  M23_RETURN_IF_ERROR(options.Check());
+  M23_RETURN_IF_ERROR(blending.Check());
+  M23_RETURN_IF_ERROR(ValidateMesh(*mesh, "snapping"));
+  const auto start = std::chrono::steady_clock::now();
+  if (!mesh->has_normals()) ComputeVertexNormals(mesh);
+  std::vector<ViewPixels> pixels(views.size());
+  {
+    M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(*mesh));
+    for (size_t v = 0; v < views.size(); ++v) {
+      M23_ASSIGN_OR_RETURN(pixels[v].pixels,
+                           CollectFacePixels(*caster, views[v], blending, options.max_pixels_per_face));
+      pixels[v].view = &views[v];
+    }
+  }
+  const auto vertex_faces = VertexFaces(*mesh);
+  const auto classes = ColourVertices(VertexNeighbors(*mesh));
+  VertexSnapper snapper(mesh, pixels, vertex_faces, blending, options);
+  SnappingResult result;
+  for (const std::vector<int>& members : classes) {
+    // Vertices of one colour share no face, so they move independently.
+    std::vector<double> before(members.size(), 0), after(members.size(), 0);
+    std::vector<char> considered(members.size(), 0), moved(members.size(), 0);
+    cv::parallel_for_(cv::Range(0, static_cast<int>(members.size())), [&](const cv::Range& range) {
+      for (int k = range.start; k < range.end; ++k) {
+        bool m = false;
+        considered[k] = snapper.Snap(members[k], &before[k], &after[k], &m);
+        moved[k] = m;
+      }
+    });
+    for (size_t k = 0; k < members.size(); ++k) {
+      result.considered_vertices += considered[k];
+      result.moved_vertices += moved[k];
+      result.energy_before += before[k];
+      result.energy_after += after[k];
+    }
+  }
+  mesh->normals.clear();
+  ComputeVertexNormals(mesh);
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  GetLogger("reconstruct")
+      ->info("snap: moved {} of {} vertices, energy {:.4g} -> {:.4g}, {:.1f} s", result.moved_vertices,
+             result.considered_vertices, result.energy_before, result.energy_after, result.seconds);
+  return result;
+}
+
+}  // namespace m23

@@ -1,0 +1,70 @@
+// Tangential snapping: each vertex slides within its tangent plane to where the flat normals of
+// its one-ring best explain the map pixels that one-ring covers.
+//
+// The blend gives each face the mean of the map over its pixels, and the enhancement makes the
+// faces meet those means; neither says where along the surface a vertex should sit. Where the
+// maps show a crease (a sharp edge of the object, a groove), a face that straddles it gets the
+// mean of both sides and the crease is smoothed. Snapping moves vertices onto such creases.
+//
+// For vertex i with one-ring R(i) (the faces around it), over the pixels p of every view that
+// the render puts on R(i):
+//   E_i(y) = sum_p w_p rho(1 - n_f(p; y)(y) . m_p) + proximity_weight P |y - x_i|^2 / l^2,
+//   rho(d) = d / (d + s), s = 1 - cos(sigma),
+// where y is the vertex's trial position, f(p; y) the face of the moved one-ring whose projection
+// contains p (the outline of R(i) does not move, only its inner partition), n_f its unit normal,
+// m_p the map's normal, w_p the blend's pixel weight, P the number of pixels and l the mean edge
+// length. rho bounds what an outlier pixel can cost; the last term keeps a vertex where the maps
+// do not care where it is (along a crease, on a flat region).
+// A compass search in the tangent plane (steps from `step_edges` halving down to
+// `min_step_edges` mean edge lengths) lowers E_i; a move that would turn a face by more than 60
+// degrees or shrink it below a tenth of its area is refused. Vertices are visited colour by
+// colour (no two neighbours in a colour), each colour in parallel.
+#pragma once
+
+#include "core/json.h"
+#include "core/mesh.h"
+#include "core/status.h"
+#include "reconstruct/blending.h"
+
+namespace m23 {
+
+struct SnappingOptions {
+  bool enabled = true;           ///< Snap between enhancement steps.
+  double step_edges = 0.3;       ///< First compass step, mean edge lengths (> 0).
+  double min_step_edges = 0.04;  ///< Last compass step (> 0, at most step_edges).
+  double sigma_deg = 10.0;       ///< Scale of the robust pixel cost rho, degrees (> 0).
+  int min_pixels = 6;            ///< A vertex whose one-ring covers fewer pixels stays (>= 1).
+  /// Cost of moving, per pixel of the one-ring and squared mean edge length (>= 0): where the
+  /// maps do not care (along a crease, on a flat region) a vertex stays where it is.
+  double proximity_weight = 0.05;
+  /// Pixels kept per face and view (>= 1): bounds memory when the maps are much denser than the mesh.
+  int max_pixels_per_face = 16;
+
+  Status Check() const;
+  /// The fields, once, for ReadOptionFields (a `[snap]` table) and OptionFieldsToJson.
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("enabled", self.enabled);
+    visit("step_edges", self.step_edges);
+    visit("min_step_edges", self.min_step_edges);
+    visit("sigma_deg", self.sigma_deg);
+    visit("min_pixels", self.min_pixels);
+    visit("proximity_weight", self.proximity_weight);
+    visit("max_pixels_per_face", self.max_pixels_per_face);
+  }
+};
+
+struct SnappingResult {
+  int moved_vertices = 0;
+  int considered_vertices = 0;                 ///< Vertices whose one-ring covers enough pixels.
+  double energy_before = 0, energy_after = 0;  ///< Sum of E_i over the considered vertices.
+  double seconds = 0;
+  Json ToJson() const;
+};
+
+/// Snaps `mesh` (in place; vertex normals recomputed) to the aligned views. The pixels' weights
+/// and the visibility follow `blending` (min_cosine, border_px, occlusion_margin_px).
+StatusOr<SnappingResult> SnapToMaps(Mesh* mesh, const std::vector<AlignedView>& views, const BlendingOptions& blending,
+                                    const SnappingOptions& options);
+
+}  // namespace m23

@@ -1,0 +1,129 @@
+#include "reconstruct/snapping.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <iostream>
+
+#include "reconstruct/merge.h"
+#include "reconstruct/synthetic.h"
+
+namespace m23 {
+namespace {
+
+// Four flat-shaded views of a level-3 cube at 320x240.
+StatusOr<SyntheticScene> CubeScene(double noise_deg) {
+  SimulateOptions o;
+  o.scene = "cube";
+  o.level = 3;
+  o.views = 4;
+  o.width = 320;
+  o.height = 240;
+  o.noise_deg = noise_deg;
+  return Simulate(o);
+}
+
+// The cube's edge vertices pushed off the edges within their tangent planes: snapping against
+// flat maps of the true cube brings them back, because only there do the pixels on either side
+// of the vertex's faces agree with those faces' normals.
+TEST(Snapping, BringsVerticesBackOntoTheMapsCreases) {
+  auto scene = CubeScene(0.5);
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  const Mesh& truth = scene->truth;
+  const std::vector<AlignedView> views = ToAlignedViews(*scene);
+  double half = 0;
+  for (const auto& v : truth.vertices) half = std::max(half, v.cwiseAbs().maxCoeff());
+  const double edge = MeanEdgeLength(truth);
+  // Vertices on an edge of the cube (two coordinates at +-half), not at a corner.
+  Mesh moved = truth;
+  ComputeVertexNormals(&moved);
+  std::vector<int> on_edge;
+  std::vector<Eigen::Vector3d> along;  // the edge's direction at each
+  for (size_t i = 0; i < truth.vertices.size(); ++i) {
+    int at = 0, free_axis = -1;
+    for (int k = 0; k < 3; ++k) {
+      if (std::abs(std::abs(truth.vertices[i][k]) - half) < 1e-9)
+        ++at;
+      else
+        free_axis = k;
+    }
+    if (at != 2) continue;
+    on_edge.push_back(static_cast<int>(i));
+    along.push_back(Eigen::Vector3d::Unit(free_axis));
+  }
+  ASSERT_GT(on_edge.size(), 50u);
+  // Off the edge by 0.25 edge lengths, across it, within the vertex's tangent plane.
+  auto distance_to_edge = [&](const Mesh& m) {
+    double sum = 0;
+    for (size_t k = 0; k < on_edge.size(); ++k) {
+      const Eigen::Vector3d d = m.vertices[on_edge[k]] - truth.vertices[on_edge[k]];
+      sum += (d - d.dot(along[k]) * along[k]).norm();
+    }
+    return sum / static_cast<double>(on_edge.size()) / edge;
+  };
+  for (size_t k = 0; k < on_edge.size(); ++k) {
+    const int i = on_edge[k];
+    const Eigen::Vector3d across = moved.normals[i].cross(along[k]).normalized();
+    moved.vertices[i] += 0.25 * edge * (k % 2 ? across : Eigen::Vector3d(-across));
+  }
+  moved.normals.clear();
+  const double before = distance_to_edge(moved);
+  // Each snap moves within the tangent plane of the moved vertex's own normal, which leans off
+  // the way back; later snaps keep what the first gave.
+  std::vector<double> after;
+  for (int round = 0; round < 3; ++round) {
+    const auto result = SnapToMaps(&moved, views, BlendingOptions{}, SnappingOptions{});
+    ASSERT_TRUE(result.ok()) << result.status().ToString();
+    EXPECT_LE(result->energy_after, result->energy_before);
+    after.push_back(distance_to_edge(moved));
+  }
+  std::cout << "edge vertices off the cube's edges: " << before << " -> " << after[0] << ", " << after[1] << ", "
+            << after[2] << " edge lengths after 1, 2, 3 snaps\n";
+  EXPECT_NEAR(before, 0.25, 1e-9);
+  EXPECT_LT(after[0], 0.5 * before);
+  EXPECT_LT(after[2], after[0] * 1.05);
+  // What is left, split along each vertex's current normal and within its tangent plane.
+  double along_normal = 0, in_plane = 0;
+  for (size_t k = 0; k < on_edge.size(); ++k) {
+    Eigen::Vector3d d = moved.vertices[on_edge[k]] - truth.vertices[on_edge[k]];
+    d -= d.dot(along[k]) * along[k];
+    const Eigen::Vector3d& n = moved.normals[on_edge[k]];
+    along_normal += std::abs(d.dot(n));
+    in_plane += (d - d.dot(n) * n).norm();
+  }
+  along_normal /= on_edge.size() * edge;
+  in_plane /= on_edge.size() * edge;
+  std::cout << "left: " << along_normal << " along the normals, " << in_plane << " within the tangent planes\n";
+  // Within the tangent plane about a pixel is left (an edge is 25 pixels here: 0.04 edge is a
+  // pixel, and the energy counts whole pixels); along the normal the enhancement steps between
+  // snaps are what moves vertices.
+  EXPECT_LT(in_plane * 25, 2.0);
+  ASSERT_EQ(moved.normals.size(), moved.vertices.size());
+}
+
+// On a flat region no position is better than another: nothing moves far.
+TEST(Snapping, LeavesFlatFacesAlone) {
+  auto scene = CubeScene(0);
+  ASSERT_TRUE(scene.ok());
+  const std::vector<AlignedView> views = ToAlignedViews(*scene);
+  Mesh mesh = scene->truth;
+  const auto result = SnapToMaps(&mesh, views, BlendingOptions{}, SnappingOptions{});
+  ASSERT_TRUE(result.ok());
+  double worst = 0;
+  for (size_t i = 0; i < mesh.vertices.size(); ++i) {
+    const double d = (mesh.vertices[i] - scene->truth.vertices[i]).norm();
+    worst = std::max(worst, d);
+  }
+  EXPECT_LT(worst, 0.05 * MeanEdgeLength(scene->truth));
+  EXPECT_LE(result->energy_after, result->energy_before);
+}
+
+TEST(Snapping, BadOptions) {
+  EXPECT_EQ(SnappingOptions{.step_edges = 0}.Check().message(), "step_edges: must be > 0 and finite");
+  EXPECT_EQ(SnappingOptions{.min_step_edges = 1}.Check().message(),
+            "min_step_edges: must be > 0 and at most step_edges");
+  EXPECT_EQ(SnappingOptions{.sigma_deg = 90}.Check().message(), "sigma_deg: must be in (0, 90) degrees");
+}
+
+}  // namespace
+}  // namespace m23
