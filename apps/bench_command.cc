@@ -47,6 +47,8 @@ void RegisterBench(CLI::App& app, Runner* run) {
   align_cmd->add_option("--depth-prior", align->alignment.depth_prior_weight, "weight of the depth prior")
       ->capture_default_str();
   align_cmd->add_option("--passes", align->passes, "merge pipeline passes; errors of the last")->capture_default_str();
+  align_cmd->add_flag("--tied", align->tied,
+                      "views tied by a rig: one object-pose error for all, aligned jointly (AlignRigidly)");
   align_cmd->add_flag("--from-truth", align->from_truth,
                       "start at the true poses: the floor the energy sets, whatever the optimiser");
   align_cmd->callback([run, align] {
@@ -86,6 +88,13 @@ void RegisterBench(CLI::App& app, Runner* run) {
   paper_cmd->add_flag("!--no-snap", paper->ours.snapping.enabled, "ours: no snapping")->excludes(config);
   paper_cmd->add_flag("--true-poses", paper->ours.skip_alignment,
                       "ours and the baselines at the true poses (no alignment): isolates the geometry step");
+  paper_cmd
+      ->add_option("--subdivide-to", paper->subdivide_to_vertices,
+                   "scale mode: truth and coarse mesh subdivided alike to at least this many vertices")
+      ->capture_default_str();
+  paper_cmd->add_option("--width", paper->width, "map width, pixels")->capture_default_str();
+  paper_cmd->add_option("--height", paper->height, "map height, pixels")->capture_default_str();
+  paper_cmd->add_option("--methods", paper->methods, "methods, in order: ours, poisson, nehab")->capture_default_str();
   paper_cmd->add_flag("--json", *paper_json, "print the JSON on one line (default: indented)");
   paper_cmd->callback([run, paper, paper_json, paper_config] {
     *run = [paper, paper_json, paper_config]() -> Status {

@@ -82,6 +82,9 @@ void AddAlignmentOptions(CLI::App* cmd, AlignmentOptions* options) {
       ->capture_default_str();
   cmd->add_option("--depth-prior", options->depth_prior_weight, "weight of the prior on the initial pose's depth")
       ->capture_default_str();
+  cmd->add_flag("--tied", options->tied,
+                "views tied by the rig (turntable, one camera): align one object pose for all (also camera.json's "
+                "\"tied\")");
 }
 
 void AddBlendingOptions(CLI::App* cmd, BlendingOptions* options) {

@@ -77,6 +77,8 @@ void RegisterSimulate(CLI::App& app, Runner* run) {
   cmd->add_option("--smooth", args->options.smooth, "coarse-mesh smoothing: corrected or plain")->default_str(d.smooth);
   cmd->add_option("--fov-deg", args->options.fov_x_deg, "horizontal field of view, degrees")->default_str("40");
   cmd->add_option("--level", args->options.level, "subdivision level of procedural scenes")->default_str("6");
+  cmd->add_flag("--tied", args->options.tied,
+                "views tied by a rig: one initial object-pose error shared by all views, camera.json says tied");
   cmd->add_option("--map-normals", args->options.map_normals,
                   "normals in the maps: face (the truth's faces) or smooth (interpolated)")
       ->default_str(d.map_normals);

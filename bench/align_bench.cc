@@ -28,7 +28,9 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
   simulate.height = options.height;
   simulate.init_rot_deg = options.from_truth ? 0.0 : options.init_rot_deg;
   simulate.init_trans_frac = options.from_truth ? 0.0 : options.init_trans_frac;
+  simulate.tied = options.tied;
   AlignmentOptions alignment = options.alignment;
+  alignment.tied = options.tied;
   alignment.initial_rot_deg = options.init_rot_deg;
   alignment.initial_trans_frac = options.init_trans_frac;
 
@@ -62,6 +64,7 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
       const PoseError error =
           ComparePoses(aligned.alignments[i].cam_from_world, scene.views[i].cam_from_world_true, scene.bounding_sphere);
       views.push_back({{"rotation_error_deg", error.rotation_deg},
+                       {"usable", aligned.alignments[i].usable},
                        {"translation_error_frac", error.translation_frac},
                        {"evaluations", aligned.alignments[i].evaluations}});
       worst_rot = std::max(worst_rot, error.rotation_deg);
@@ -84,6 +87,7 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
       {"scene", options.scene},
       {"views", options.views},
       {"from_truth", options.from_truth},
+      {"tied", options.tied},
       {"passes", options.passes},
       {"alignment",
        {{"map_blur_edges", options.alignment.map_blur_edges},

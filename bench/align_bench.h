@@ -22,6 +22,9 @@ struct AlignBenchOptions {
   /// Start every view at its true pose (the simplex still sized by init_*): where the optimiser
   /// settles then is the floor the energy itself sets, whatever the start.
   bool from_truth = false;
+  /// Views tied by a rig: the simulation draws one object-pose error for all views and the
+  /// alignment is joint (AlignmentOptions::tied).
+  bool tied = false;
   /// Passes of the merge pipeline (merge23d merge's --passes): the errors are the last pass's.
   int passes = 1;
   AlignmentOptions alignment;  ///< initial_* are set from the fields above.

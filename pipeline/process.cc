@@ -276,7 +276,9 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
     M23_ASSIGN_OR_RETURN(const std::optional<Rigid3d> init, InitialPose(c, view.index));
     Json camera = {{"intrinsics", CameraIntrinsicsToJson(k)},
                    {"cam_from_world_init", Rigid3dToJson(init.value_or(Rigid3d()))},
-                   {"init_known", init.has_value()}};
+                   {"init_known", init.has_value()},
+                   // Poses from the turntable of the rig are tied: one object pose for all views.
+                   {"tied", c.params.init_poses.empty() && c.rig.is_virtual}};
     Json view_metrics = {{"pixels", cv::countNonZero(object)}, {"near_light", near}};
     if (!c.truth_dir.empty()) {
       const fs::path truth_view = c.truth_dir / "views" / ViewDirName(view.index);
@@ -351,6 +353,7 @@ StatusOr<ViewsAlignment> ReadAlignment(const Context& c, const std::vector<ViewI
     a.evaluations = v.value("evaluations", 0);
     a.seconds = v.value("seconds", 0.0);
     a.usable = v.value("usable", false);
+    a.reason = v.value("reason", std::string());
     aligned.alignments.push_back(a);
     std::optional<PoseError> error;
     if (views[i].camera.cam_from_world_true)

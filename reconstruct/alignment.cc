@@ -1,7 +1,10 @@
 #include "reconstruct/alignment.h"
 
+#include <fmt/format.h>
+
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <opencv2/core/optim.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -38,13 +41,10 @@ Status AlignmentOptions::Check() const {
 }
 
 Json AlignmentResult::ToJson() const {
-  return {{"energy", energy},
-          {"initial_energy", initial_energy},
-          {"overlap", overlap},
-          {"evaluations", evaluations},
-          {"seconds", seconds},
-          {"usable", usable},
-          {"cam_from_world", Rigid3dToJson(cam_from_world)}};
+  return {{"energy", energy},   {"initial_energy", initial_energy},
+          {"overlap", overlap}, {"evaluations", evaluations},
+          {"seconds", seconds}, {"usable", usable},
+          {"reason", reason},   {"cam_from_world", Rigid3dToJson(cam_from_world)}};
 }
 
 NormalMap BlurNormalMap(const NormalMap& map, double sigma_px) {
@@ -123,104 +123,155 @@ double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const Came
 
 namespace {
 
-// x = (omega_deg[3], t_frac[3]): the motion of the object about its centre, in units that make a
-// unit step comparable in every coordinate.
-class PoseEnergy : public cv::MinProblemSolver::Function {
+// The object motion of a parameter vector x = (omega_deg[3], t_frac[3]) about the centre c,
+// x -> R(omega)(x - c) + c + t size: units that make a unit step comparable in every coordinate.
+Rigid3d ObjectMotion(const double* x, const Eigen::Vector3d& center, double size) {
+  const Eigen::Quaterniond rotation = QuaternionFromAxisAngle(Eigen::Vector3d(x[0], x[1], x[2]) * (M_PI / 180));
+  const Eigen::Vector3d t = Eigen::Vector3d(x[3], x[4], x[5]) * size;
+  return Rigid3d(rotation, center - rotation * center + t);
+}
+
+// One view at one pyramid level: its map, camera, and pose before the motion being optimised.
+struct LevelView {
+  const NormalMap* map = nullptr;
+  const CameraIntrinsics* camera = nullptr;
+  Rigid3d base;
+  double z0 = 0;  // the depth prior's reference: the centre's camera-frame depth at the start
+};
+
+// The mean of the views' energies at poses base_v * motion(x), plus the depth prior
+// weight ((z_v - z0_v) / sigma)^2 averaged over the views.
+class MotionEnergy : public cv::MinProblemSolver::Function {
  public:
-  // The depth prior: weight ((z - z0) / depth_sigma)^2, z the centre's camera-frame depth.
-  struct DepthPrior {
-    double weight = 0, z0 = 0, sigma = 1;
-  };
-  PoseEnergy(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics, const Rigid3d& base,
-             const Eigen::Vector3d& center, double size, double sigma_deg, const DepthPrior& prior, bool face_normals)
+  MotionEnergy(const RayCaster& caster, std::vector<LevelView> views, const Eigen::Vector3d& center, double size,
+               const AlignmentOptions& options)
       : caster_(caster),
-        map_(map),
-        intrinsics_(intrinsics),
-        base_(base),
+        views_(std::move(views)),
         center_(center),
         size_(size),
-        sigma_deg_(sigma_deg),
-        prior_(prior),
-        face_normals_(face_normals) {}
+        sigma_deg_(options.sigma_deg),
+        prior_weight_(options.depth_prior_weight),
+        prior_sigma_(options.initial_trans_frac * size),
+        face_normals_(options.mesh_normals == "face") {}
 
   int getDims() const override { return 6; }
   double calc(const double* x) const override {
     ++evaluations_;
-    const Rigid3d pose = Pose(x);
-    const double dz = ((pose * center_).z() - prior_.z0) / prior_.sigma;
-    return AlignmentEnergy(caster_, map_, intrinsics_, pose, sigma_deg_, nullptr, face_normals_) +
-           prior_.weight * dz * dz;
+    const Rigid3d motion = Motion(x);
+    double sum = 0;
+    for (const LevelView& v : views_) {
+      const Rigid3d pose = v.base * motion;
+      const double dz = ((pose * center_).z() - v.z0) / prior_sigma_;
+      sum += AlignmentEnergy(caster_, *v.map, *v.camera, pose, sigma_deg_, nullptr, face_normals_) +
+             prior_weight_ * dz * dz;
+    }
+    return sum / static_cast<double>(views_.size());
   }
-
-  Rigid3d Pose(const double* x) const {
-    const Eigen::Quaterniond rotation = QuaternionFromAxisAngle(Eigen::Vector3d(x[0], x[1], x[2]) * (M_PI / 180));
-    const Eigen::Vector3d t = Eigen::Vector3d(x[3], x[4], x[5]) * size_;
-    return base_ * Rigid3d(rotation, center_ - rotation * center_ + t);
-  }
+  Rigid3d Motion(const double* x) const { return ObjectMotion(x, center_, size_); }
   int evaluations() const { return evaluations_; }
 
  private:
   const RayCaster& caster_;
-  const NormalMap& map_;
-  const CameraIntrinsics& intrinsics_;
-  Rigid3d base_;
+  std::vector<LevelView> views_;
   Eigen::Vector3d center_;
-  double size_, sigma_deg_;
-  DepthPrior prior_;
+  double size_, sigma_deg_, prior_weight_, prior_sigma_;
   bool face_normals_;
   mutable int evaluations_ = 0;
 };
 
-}  // namespace
+// A view's image pyramid, finest first: the map low-passed to what the mesh can show (a Gaussian
+// of map_blur_edges mean edge lengths seen at the distance of the object's centre), then halved
+// down to coarsest_width.
+struct Pyramid {
+  std::vector<NormalMap> maps;
+  std::vector<CameraIntrinsics> cameras;
+};
 
-StatusOr<AlignmentResult> AlignView(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
-                                    const Rigid3d& cam_from_world_init, const AlignmentOptions& options) {
-  M23_RETURN_IF_ERROR(options.Check());
-  M23_RETURN_IF_ERROR(intrinsics.Check());
-  if (map.normals.cols != intrinsics.width || map.normals.rows != intrinsics.height) {
+StatusOr<Pyramid> MakePyramid(const AlignmentView& view, const Sphere& sphere, double mean_edge,
+                              const AlignmentOptions& options) {
+  M23_RETURN_IF_ERROR(view.intrinsics.Check());
+  if (view.map == nullptr) return InvalidInput("alignment: no normal map");
+  const NormalMap& map = *view.map;
+  if (map.normals.cols != view.intrinsics.width || map.normals.rows != view.intrinsics.height) {
     return InvalidInput("alignment: the normal map is " + std::to_string(map.normals.cols) + "x" +
-                        std::to_string(map.normals.rows) + " but the camera is " + std::to_string(intrinsics.width) +
-                        "x" + std::to_string(intrinsics.height));
+                        std::to_string(map.normals.rows) + " but the camera is " +
+                        std::to_string(view.intrinsics.width) + "x" + std::to_string(view.intrinsics.height));
   }
   if (cv::countNonZero(map.mask) == 0) return InvalidInput("alignment: the normal map has no valid pixel");
+  const double depth = (view.cam_from_world_init * sphere.center).z();
+  const double sigma_px = depth > 0 ? options.map_blur_edges * mean_edge * view.intrinsics.fx / depth : 0.0;
+  Pyramid pyramid;
+  pyramid.maps = {BlurNormalMap(map, sigma_px)};
+  pyramid.cameras = {view.intrinsics};
+  while (pyramid.maps.back().normals.cols / 2 >= options.coarsest_width) {
+    pyramid.maps.push_back(DownsampleNormalMap(pyramid.maps.back()));
+    pyramid.cameras.push_back(pyramid.cameras.back().Scaled(0.5));
+  }
+  return pyramid;
+}
+
+}  // namespace
+
+StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector<AlignmentView>& views,
+                                      const AlignmentOptions& options) {
+  M23_RETURN_IF_ERROR(options.Check());
+  if (views.empty()) return InvalidInput("alignment: no views");
   const auto start = std::chrono::steady_clock::now();
   auto log = GetLogger("reconstruct");
   const Sphere sphere = BoundingSphere(caster.mesh().vertices);
   const double size = 2 * sphere.radius;
-
-  // The map low-passed to what the mesh can show: a Gaussian of map_blur_edges mean edge lengths
-  // seen at the distance of the object's centre.
-  const double depth = (cam_from_world_init * sphere.center).z();
-  const double sigma_px =
-      depth > 0 ? options.map_blur_edges * MeanEdgeLength(caster.mesh()) * intrinsics.fx / depth : 0.0;
-  // The pyramid, finest first.
-  std::vector<NormalMap> maps = {BlurNormalMap(map, sigma_px)};
-  std::vector<CameraIntrinsics> cameras = {intrinsics};
-  while (maps.back().normals.cols / 2 >= options.coarsest_width) {
-    maps.push_back(DownsampleNormalMap(maps.back()));
-    cameras.push_back(cameras.back().Scaled(0.5));
-  }
-  const int finest = std::min<int>(options.finest_level, static_cast<int>(maps.size()) - 1);
-
-  AlignmentResult result;
-  double overlap = 0;
+  const double mean_edge = MeanEdgeLength(caster.mesh());
   const bool face = options.mesh_normals == "face";
-  result.initial_energy =
-      AlignmentEnergy(caster, maps[finest], cameras[finest], cam_from_world_init, options.sigma_deg, &overlap, face);
-  if (overlap < options.min_initial_overlap) {
-    return InvalidInput("alignment: at the initial pose the mesh covers " + std::to_string(overlap * 100) +
-                        "% of the map's pixels (at least " + std::to_string(options.min_initial_overlap * 100) +
-                        "% needed): give a better initial pose");
+
+  std::vector<Pyramid> pyramids;
+  int levels = std::numeric_limits<int>::max();
+  for (size_t v = 0; v < views.size(); ++v) {
+    auto pyramid = MakePyramid(views[v], sphere, mean_edge, options);
+    if (!pyramid.ok())
+      return views.size() == 1 ? pyramid.status() : pyramid.status().WithContext("view " + std::to_string(v));
+    levels = std::min(levels, static_cast<int>(pyramid->maps.size()));
+    pyramids.push_back(std::move(*pyramid));
+  }
+  const int finest = std::min(options.finest_level, levels - 1);
+
+  RigidAlignment result;
+  result.views.resize(views.size());
+  // Each view's energy at the finest level used; the joint energy is their mean.
+  auto finest_energies = [&](const std::vector<Rigid3d>& poses, std::vector<AlignmentResult>* out, bool initial) {
+    double sum = 0;
+    for (size_t v = 0; v < views.size(); ++v) {
+      double overlap = 0;
+      const double e = AlignmentEnergy(caster, pyramids[v].maps[finest], pyramids[v].cameras[finest], poses[v],
+                                       options.sigma_deg, &overlap, face);
+      (initial ? (*out)[v].initial_energy : (*out)[v].energy) = e;
+      (*out)[v].overlap = overlap;
+      sum += e;
+    }
+    return sum / static_cast<double>(views.size());
+  };
+  std::vector<Rigid3d> init_poses;
+  for (const AlignmentView& v : views) init_poses.push_back(v.cam_from_world_init);
+  result.initial_energy = finest_energies(init_poses, &result.views, true);
+  for (size_t v = 0; v < views.size(); ++v) {
+    if (result.views[v].overlap < options.min_initial_overlap) {
+      return InvalidInput("alignment: at the initial pose" +
+                          (views.size() == 1 ? std::string() : " of view " + std::to_string(v)) + " the mesh covers " +
+                          std::to_string(result.views[v].overlap * 100) + "% of the map's pixels (at least " +
+                          std::to_string(options.min_initial_overlap * 100) + "% needed): give a better initial pose");
+    }
   }
 
-  Rigid3d best = cam_from_world_init;
-  const PoseEnergy::DepthPrior prior{options.depth_prior_weight, (cam_from_world_init * sphere.center).z(),
-                                     options.initial_trans_frac * size};
+  Rigid3d motion;  // identity
   // Step sizes: the expected error at the coarsest level, shrinking by half per level.
   double rot_step = options.initial_rot_deg, trans_step = options.initial_trans_frac;
-  for (int level = static_cast<int>(maps.size()) - 1; level >= finest; --level) {
-    cv::Ptr<PoseEnergy> energy = cv::makePtr<PoseEnergy>(caster, maps[level], cameras[level], best, sphere.center, size,
-                                                         options.sigma_deg, prior, face);
+  for (int level = levels - 1; level >= finest; --level) {
+    std::vector<LevelView> level_views;
+    for (size_t v = 0; v < views.size(); ++v) {
+      level_views.push_back({&pyramids[v].maps[level], &pyramids[v].cameras[level],
+                             views[v].cam_from_world_init * motion, (init_poses[v] * sphere.center).z()});
+    }
+    cv::Ptr<MotionEnergy> energy =
+        cv::makePtr<MotionEnergy>(caster, std::move(level_views), sphere.center, size, options);
     cv::Ptr<cv::DownhillSolver> solver = cv::DownhillSolver::create();
     solver->setFunction(energy);
     solver->setTermCriteria(
@@ -240,19 +291,46 @@ StatusOr<AlignmentResult> AlignView(const RayCaster& caster, const NormalMap& ma
         x = candidate;
       }
     }
-    best = energy->Pose(x.ptr<double>());
+    motion = motion * energy->Motion(x.ptr<double>());
     result.evaluations += energy->evaluations();
-    log->debug("align level {} ({}x{}): energy {:.5f}, {} evaluations", level, cameras[level].width,
-               cameras[level].height, value, energy->evaluations());
+    log->debug("align level {} ({} views, {}x{}): energy {:.5f}, {} evaluations", level, views.size(),
+               pyramids[0].cameras[level].width, pyramids[0].cameras[level].height, value, energy->evaluations());
     rot_step = std::max(0.5 * rot_step, 0.02);
     trans_step = std::max(0.5 * trans_step, 2e-4);
   }
-  result.cam_from_world = best;
-  result.energy =
-      AlignmentEnergy(caster, maps[finest], cameras[finest], best, options.sigma_deg, &result.overlap, face);
+
+  std::vector<Rigid3d> poses;
+  for (const AlignmentView& v : views) poses.push_back(v.cam_from_world_init * motion);
+  result.energy = finest_energies(poses, &result.views, false);
+  // Accept only an improvement: otherwise every view keeps its start, and says why.
+  bool covered = true;
+  for (const AlignmentResult& r : result.views) covered = covered && r.overlap >= options.min_initial_overlap;
+  if (!(result.energy < result.initial_energy) || !covered) {
+    result.reason = !covered ? "the aligned mesh covers too little of a map: kept the initial pose"
+                             : fmt::format("the energy did not go down ({:.5f} -> {:.5f}): kept the initial pose",
+                                           result.initial_energy, result.energy);
+    motion = Rigid3d();
+    poses = init_poses;
+    result.energy = finest_energies(poses, &result.views, false);
+  }
+  result.usable = result.reason.empty();
+  result.object_motion = motion;
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  result.usable = result.energy <= result.initial_energy && result.overlap >= options.min_initial_overlap;
+  for (size_t v = 0; v < views.size(); ++v) {
+    AlignmentResult& r = result.views[v];
+    r.cam_from_world = poses[v];
+    r.evaluations = result.evaluations;
+    r.seconds = result.seconds;
+    r.usable = result.usable;
+    r.reason = result.reason;
+  }
   return result;
+}
+
+StatusOr<AlignmentResult> AlignView(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
+                                    const Rigid3d& cam_from_world_init, const AlignmentOptions& options) {
+  M23_ASSIGN_OR_RETURN(RigidAlignment joint, AlignRigidly(caster, {{&map, intrinsics, cam_from_world_init}}, options));
+  return joint.views[0];
 }
 
 }  // namespace m23

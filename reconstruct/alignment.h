@@ -10,7 +10,9 @@
 // The pose is the initial one composed with a rigid motion of the object about its
 // bounding-sphere centre c, x -> R(omega)(x - c) + c + t, so rotation and translation are
 // decoupled; Nelder-Mead (OpenCV's DownhillSolver) minimises E over (omega, t), coarse to fine
-// over an image pyramid, with restarts around the best point at each level.
+// over an image pyramid, with restarts around the best point at each level. Views tied by a rig
+// share one such motion and minimise the mean of their energies (AlignRigidly). A result whose
+// energy did not go down keeps the initial pose and says why.
 #pragma once
 
 #include <string>
@@ -57,6 +59,10 @@ struct AlignmentOptions {
   /// a coarse mesh against a low-passed map) or `face` (each face's own normal, for a mesh whose
   /// faces were fitted to the maps, as the later passes of the merge pipeline align on).
   std::string mesh_normals = "smooth";
+  /// Views tied by the rig (AlignViews): one object motion for every view (AlignRigidly), as for
+  /// a turntable session whose view angles and camera are known. Views whose camera.json says
+  /// `tied` are aligned so without it.
+  bool tied = false;
 
   Status Check() const;
   /// The fields, once, for ReadOptionFields (an `[align]` table) and OptionFieldsToJson.
@@ -73,6 +79,7 @@ struct AlignmentOptions {
     visit("depth_prior_weight", self.depth_prior_weight);
     visit("min_initial_overlap", self.min_initial_overlap);
     visit("mesh_normals", self.mesh_normals);
+    visit("tied", self.tied);
   }
 };
 
@@ -83,7 +90,9 @@ struct AlignmentResult {
   double overlap = 0;         ///< Fraction of the map's pixels the mesh covers.
   int evaluations = 0;        ///< Renders, all levels.
   double seconds = 0;
-  bool usable = false;  ///< Energy went down and the overlap is sound.
+  /// Energy went down and the overlap is sound; otherwise the pose is the initial one, kept.
+  bool usable = false;
+  std::string reason;  ///< Why the initial pose was kept (empty when usable).
 
   Json ToJson() const;
 };
@@ -92,6 +101,34 @@ struct AlignmentResult {
 /// built once and shared by every view and evaluation.
 StatusOr<AlignmentResult> AlignView(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
                                     const Rigid3d& cam_from_world_init, const AlignmentOptions& options);
+
+/// One view of a rigid alignment.
+struct AlignmentView {
+  const NormalMap* map = nullptr;  ///< Must outlive the call.
+  CameraIntrinsics intrinsics;     ///< Of the map's size.
+  Rigid3d cam_from_world_init;
+};
+
+/// Views aligned by one object motion M (about the object's centre, in world coordinates): view
+/// v's pose is cam_from_world_init_v * M. With one view that is the view's own 6-DoF pose; with
+/// several it is the rig-tied mode, where the views' relative poses are known (a turntable's
+/// angles, one camera) and only the object's pose is not, so the depth of one view is the
+/// lateral position of another.
+struct RigidAlignment {
+  Rigid3d object_motion;  ///< Identity when the start was kept.
+  std::vector<AlignmentResult> views;
+  double energy = 0, initial_energy = 0;  ///< Mean over the views, finest level.
+  int evaluations = 0;                    ///< Of the joint energy (each renders every view).
+  double seconds = 0;
+  bool usable = false;
+  std::string reason;  ///< Why the start was kept (empty when usable).
+};
+
+/// Minimises the mean of the views' energies over the object motion (the pyramid, Nelder-Mead
+/// and restarts as for one view); keeps the start unless the energy went down and every map
+/// stays covered. Errors name the view.
+StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector<AlignmentView>& views,
+                                      const AlignmentOptions& options);
 
 /// The alignment energy of one pose (for tests and diagnostics).
 double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,

@@ -188,10 +188,10 @@ StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eig
     solver.eta = 1e-4;
     solver.max_linear_solver_iterations = 5000;
   }
-  // The problem is linear: a negligible damping makes the first step the exact solution and the
-  // second confirms it.
+  // The problem is linear: with a negligible damping the first step is the exact solution (a
+  // second one, only confirming it, would cost another factorisation).
   solver.initial_trust_region_radius = 1e10;
-  solver.max_num_iterations = 2;
+  solver.max_num_iterations = 1;
   solver.num_threads = options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
   solver.logging_type = ceres::SILENT;
   ceres::Solver::Summary summary;

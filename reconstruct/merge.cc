@@ -177,27 +177,49 @@ StatusOr<ViewsAlignment> AlignViews(const RayCaster& caster, const std::vector<V
   auto log = GetLogger("reconstruct");
   const auto start = std::chrono::steady_clock::now();
   const Sphere sphere = BoundingSphere(caster.mesh().vertices);
+  size_t tied_cameras = 0;
+  for (const ViewInput& view : views) tied_cameras += view.camera.tied;
+  if (tied_cameras != 0 && tied_cameras != views.size()) {
+    return InvalidInput("alignment: " + std::to_string(tied_cameras) + " of " + std::to_string(views.size()) +
+                        " views' camera.json say tied: either all views are tied by the rig or none");
+  }
   ViewsAlignment result;
-  Progress progress("aligning views", static_cast<int64_t>(views.size()));
-  for (const ViewInput& view : views) {
-    AlignmentResult alignment;
-    if (skip_alignment) {
+  result.tied = !skip_alignment && (options.tied || tied_cameras != 0);
+  if (skip_alignment) {
+    for (const ViewInput& view : views) {
+      AlignmentResult alignment;
       alignment.cam_from_world = view.camera.cam_from_world_init;
       alignment.usable = true;
-    } else {
+      result.alignments.push_back(alignment);
+    }
+  } else if (result.tied) {
+    std::vector<AlignmentView> targets;
+    for (const ViewInput& view : views)
+      targets.push_back({&view.map, view.camera.intrinsics, view.camera.cam_from_world_init});
+    M23_ASSIGN_OR_RETURN(RigidAlignment joint, AlignRigidly(caster, targets, options));
+    log->info("tied alignment of {} views: energy {:.4f} -> {:.4f}, {} evaluations, {:.1f} s{}", views.size(),
+              joint.initial_energy, joint.energy, joint.evaluations, joint.seconds,
+              joint.usable ? "" : ": " + joint.reason);
+    result.alignments = std::move(joint.views);
+  } else {
+    Progress progress("aligning views", static_cast<int64_t>(views.size()));
+    for (const ViewInput& view : views) {
       auto aligned_view = AlignView(caster, view.map, view.camera.intrinsics, view.camera.cam_from_world_init, options);
       if (!aligned_view.ok()) return aligned_view.status().WithContext("view " + view.name);
-      alignment = *aligned_view;
+      if (!aligned_view->usable) log->warn("view {}: {}", view.name, aligned_view->reason);
+      result.alignments.push_back(*aligned_view);
+      progress.Step();
     }
+  }
+  for (size_t i = 0; i < views.size(); ++i) {
     std::optional<PoseError> error;
-    if (view.camera.cam_from_world_true) {
-      error = ComparePoses(alignment.cam_from_world, *view.camera.cam_from_world_true, sphere);
+    if (views[i].camera.cam_from_world_true) {
+      error = ComparePoses(result.alignments[i].cam_from_world, *views[i].camera.cam_from_world_true, sphere);
       log->info("view {}: energy {:.4f} -> {:.4f}, rotation error {:.3f} deg, translation error {:.5f} of the size",
-                view.name, alignment.initial_energy, alignment.energy, error->rotation_deg, error->translation_frac);
+                views[i].name, result.alignments[i].initial_energy, result.alignments[i].energy, error->rotation_deg,
+                error->translation_frac);
     }
-    result.alignments.push_back(alignment);
     result.pose_errors.push_back(error);
-    progress.Step();
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;

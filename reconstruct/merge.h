@@ -97,6 +97,7 @@ struct ViewsAlignment {
   std::vector<AlignmentResult> alignments;
   std::vector<std::optional<PoseError>> pose_errors;  ///< Where the true pose is known.
   double seconds = 0;
+  bool tied = false;  ///< Aligned jointly, by one object motion (AlignRigidly).
   /// Per view: the alignment's fields, `name`, and `rotation_error_deg` and
   /// `translation_error_frac` where the true pose is known.
   Json ToJson(const std::vector<ViewInput>& views) const;
@@ -107,7 +108,8 @@ struct ViewsAlignment {
 };
 
 /// Aligns every view from its `camera.cam_from_world_init` (or takes that pose as it is with
-/// `skip_alignment`). Errors name the view.
+/// `skip_alignment`): jointly, by one object motion, when `options.tied` or every view's camera
+/// is tied (some but not all is an error), else each on its own. Errors name the view.
 StatusOr<ViewsAlignment> AlignViews(const RayCaster& caster, const std::vector<ViewInput>& views,
                                     const AlignmentOptions& options, bool skip_alignment = false);
 

@@ -85,6 +85,7 @@ void SimulateOptions::ReadConfig(ConfigSection s) {
   s.Read("smooth_sigma_edges", &smooth_sigma_edges);
   s.Read("map_normals", &map_normals);
   s.Read("level", &level);
+  s.Read("tied", &tied);
 }
 
 std::string ResolveSceneName(const std::string& scene) {
@@ -199,12 +200,17 @@ StatusOr<SyntheticScene> Simulate(const SimulateOptions& options) {
   std::mt19937_64 rng(options.seed);
   const double size = 2 * scene.bounding_sphere.radius;
   Progress progress("rendering views", options.views);
+  Rigid3d shared_motion;
   for (int i = 0; i < options.views; ++i) {
     SyntheticView view;
     view.intrinsics = intrinsics;
     view.cam_from_world_true = poses[i];
-    view.cam_from_world_init =
+    // Tied views share the first view's object motion; the draw is made for every view either way,
+    // so the noise of the maps is the same with and without `tied`.
+    const Rigid3d perturbed =
         PerturbPose(poses[i], scene.bounding_sphere, options.init_rot_deg, options.init_trans_frac * size, rng);
+    if (i == 0) shared_motion = poses[0].Inverse() * perturbed;
+    view.cam_from_world_init = options.tied ? poses[i] * shared_motion : perturbed;
     const RenderedView render = caster->Render(intrinsics, poses[i]);
     view.normal_map = MakeNormalMap(render, face_normals, options.noise_deg, rng);
     const int valid = cv::countNonZero(view.normal_map.mask);
@@ -228,7 +234,8 @@ Status WriteSyntheticScene(const SyntheticScene& scene, const SimulateOptions& o
     M23_RETURN_IF_ERROR(WriteMask(view_dir / "mask.png", view.normal_map.mask));
     const Json camera = {{"intrinsics", CameraIntrinsicsToJson(view.intrinsics)},
                          {"cam_from_world_true", Rigid3dToJson(view.cam_from_world_true)},
-                         {"cam_from_world_init", Rigid3dToJson(view.cam_from_world_init)}};
+                         {"cam_from_world_init", Rigid3dToJson(view.cam_from_world_init)},
+                         {"tied", options.tied}};
     M23_RETURN_IF_ERROR(WriteJsonFile(view_dir / "camera.json", camera));
   }
   const Json meta = {
@@ -246,6 +253,7 @@ Status WriteSyntheticScene(const SyntheticScene& scene, const SimulateOptions& o
         {"smooth", options.smooth},
         {"smooth_sigma_edges", options.smooth_sigma_edges},
         {"map_normals", options.map_normals},
+        {"tied", options.tied},
         {"level", options.level}}},
       {"bounding_sphere",
        {{"center",
@@ -276,6 +284,10 @@ StatusOr<ViewCamera> ReadViewCamera(const fs::path& camera_json) {
   if (json.contains("cam_from_world_true")) {
     M23_ASSIGN_OR_RETURN(Rigid3d truth, Rigid3dFromJson(json["cam_from_world_true"], context + " cam_from_world_true"));
     camera.cam_from_world_true = truth;
+  }
+  if (json.contains("tied")) {
+    if (!json["tied"].is_boolean()) return InvalidInput(context + ": tied: expected true or false");
+    camera.tied = json["tied"].get<bool>();
   }
   return camera;
 }

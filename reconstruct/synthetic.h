@@ -50,6 +50,11 @@ struct SimulateOptions {
   /// truth's positions and these normals, so the truth's faces are not recoverable from them:
   /// docs/algorithms.md).
   std::string map_normals = "face";
+  /// Views tied by a rig (a turntable and one camera): one initial-pose error, an object motion
+  /// drawn once from init_rot_deg and init_trans_frac, shared by every view, and camera.json says
+  /// `"tied": true` so that the merge pipeline aligns the views jointly. Otherwise each view's
+  /// error is drawn on its own.
+  bool tied = false;
   /// Subdivision level of the procedural scenes (cube cells = 2^level; sphere and bumpy are
   /// icospheres of 20 * 4^level faces), in [1, 8].
   int level = 6;
@@ -99,6 +104,9 @@ struct ViewCamera {
   CameraIntrinsics intrinsics;
   Rigid3d cam_from_world_init;
   std::optional<Rigid3d> cam_from_world_true;  ///< Present for simulated views.
+  /// The views' relative poses are known (a rig's); only the object's pose is not: the views are
+  /// aligned jointly (AlignRigidly). camera.json's optional `tied`.
+  bool tied = false;
 };
 StatusOr<ViewCamera> ReadViewCamera(const std::filesystem::path& camera_json);
 

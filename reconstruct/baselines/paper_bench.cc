@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <map>
+#include <numeric>
 #include <opencv2/core.hpp>
 #include <optional>
 #include <sstream>
@@ -38,6 +39,12 @@ Status PaperBenchOptions::Check() const {
   if (map_normals != "face" && map_normals != "smooth") {
     return InvalidInput("map_normals: must be face or smooth, got '" + map_normals + "'");
   }
+  if (subdivide_to_vertices < 0 || subdivide_to_vertices > 20'000'000) {
+    return InvalidInput("subdivide_to_vertices: must be in [0, 20000000] (0: off)");
+  }
+  if (subdivide_to_vertices > 0 && (scene == "cube" || exact_normals)) {
+    return InvalidInput("subdivide_to_vertices: needs maps (not the cube, not exact_normals)");
+  }
   M23_RETURN_IF_ERROR(ours.Check().WithContext("ours"));
   M23_RETURN_IF_ERROR(exact_ours.Check().WithContext("exact_ours"));
   M23_RETURN_IF_ERROR(poisson.Check().WithContext("poisson"));
@@ -64,6 +71,34 @@ bool ResetPeakRss() {
   clear << "5";
   clear.flush();
   return static_cast<bool>(clear);
+}
+
+Status SubdivideAlike(int min_vertices, Mesh* truth, Mesh* coarse) {
+  if (truth->faces != coarse->faces) return InvalidInput("SubdivideAlike: the meshes must share their faces");
+  while (static_cast<int>(truth->vertices.size()) < min_vertices) {
+    const std::vector<std::pair<int, int>> edges = UniqueEdges(*truth);
+    const size_t wanted = static_cast<size_t>(min_vertices) - truth->vertices.size();
+    std::vector<bool> split(edges.size(), true);
+    if (wanted < edges.size()) {
+      // The longest `wanted` edges of the truth.
+      std::vector<double> length(edges.size());
+      for (size_t e = 0; e < edges.size(); ++e)
+        length[e] = (truth->vertices[edges[e].first] - truth->vertices[edges[e].second]).norm();
+      std::vector<size_t> order(edges.size());
+      std::iota(order.begin(), order.end(), 0);
+      std::nth_element(order.begin(), order.begin() + wanted, order.end(),
+                       [&](size_t a, size_t b) { return length[a] > length[b]; });
+      split.assign(edges.size(), false);
+      for (size_t k = 0; k < wanted; ++k) split[order[k]] = true;
+    }
+    *truth = SplitEdges(*truth, edges, split);
+    *coarse = SplitEdges(*coarse, edges, split);
+  }
+  truth->normals.clear();
+  coarse->normals.clear();
+  ComputeVertexNormals(truth);
+  ComputeVertexNormals(coarse);
+  return Status::Ok();
 }
 
 StatusOr<double> EdgeDihedralErrorDeg(const Mesh& mesh, const Mesh& truth, double offset) {
@@ -231,6 +266,11 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
     input = std::move(scene.coarse);
     input.normals.clear();
     ComputeVertexNormals(&input);
+    if (options.subdivide_to_vertices > 0) {
+      M23_RETURN_IF_ERROR(SubdivideAlike(options.subdivide_to_vertices, &truth, &input));
+      log->info("bench paper: truth and coarse mesh subdivided alike to {} vertices, {} faces", input.vertices.size(),
+                input.faces.size());
+    }
     if (exact) {
       const bool same_faces = truth.faces == input.faces;
       if (same_faces) {

@@ -55,6 +55,11 @@ struct PaperBenchOptions {
     o.anchor_wavelength_frac = 0;
     return o;
   }();
+  /// Scale mode (0: off): after simulation the truth and the coarse mesh are subdivided alike
+  /// (edge midpoints: every edge while that stays under the count, then the truth's longest
+  /// edges) to at least this many vertices, so the same surfaces carry more vertices. The maps
+  /// are rendered before, from the same surface. Not with the cube or `exact_normals`.
+  int subdivide_to_vertices = 0;
   /// Methods to run, in this order; each one of `ours`, `poisson`, `nehab`.
   std::vector<std::string> methods = {"ours", "poisson", "nehab"};
   /// When not empty: writes index.html, heatmaps and shaded renders there.
@@ -83,6 +88,11 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options);
 /// at each edge's midpoint the angle between the normals of `mesh`'s faces closest to the
 /// points `offset` into each of the two truth faces, against the truth's own angle.
 StatusOr<double> EdgeDihedralErrorDeg(const Mesh& mesh, const Mesh& truth, double offset);
+
+/// Splits edges of `truth` and `coarse` (which share their faces) alike until they have at least
+/// `min_vertices` vertices: all edges while the count stays at most `min_vertices`, then the
+/// truth's longest. New vertices sit at edge midpoints, so both keep their shapes.
+Status SubdivideAlike(int min_vertices, Mesh* truth, Mesh* coarse);
 
 /// Peak resident memory of the process since the last ResetPeakRss(), MB (Linux VmHWM).
 double PeakRssMb();

@@ -26,16 +26,27 @@ SimulateOptions Scene() {
   return o;
 }
 
+// The alignment of the scenes above (3 degrees, 0.02 of the size), at full resolution.
+AlignmentOptions FromSmallErrors() {
+  AlignmentOptions options;
+  options.initial_rot_deg = 3.0;
+  options.initial_trans_frac = 0.02;
+  options.finest_level = 0;
+  return options;
+}
+
+void KeepWorst(const PoseError& error, PoseError* worst) {
+  worst->rotation_deg = std::max(worst->rotation_deg, error.rotation_deg);
+  worst->translation_frac = std::max(worst->translation_frac, error.translation_frac);
+}
+
 // The truth mesh aligned to its own (noisy) maps: what the optimiser itself can do.
 TEST(Alignment, RecoversThePoseOfTheTruthMesh) {
   auto scene = Simulate(Scene());
   ASSERT_TRUE(scene.ok()) << scene.status().ToString();
   auto caster = RayCaster::Create(scene->truth);
   ASSERT_TRUE(caster.ok());
-  AlignmentOptions options;
-  options.initial_rot_deg = 3.0;
-  options.initial_trans_frac = 0.02;
-  options.finest_level = 0;
+  AlignmentOptions options = FromSmallErrors();
   options.map_blur_edges = 0;  // the mesh has all the detail the maps have
   for (const SyntheticView& view : scene->views) {
     const auto result = AlignView(**caster, view.normal_map, view.intrinsics, view.cam_from_world_init, options);
@@ -96,10 +107,7 @@ TEST(Alignment, CoarseArmadilloReducesThePoseError) {
   ASSERT_TRUE(scene.ok());
   auto caster = RayCaster::Create(scene->coarse);
   ASSERT_TRUE(caster.ok());
-  AlignmentOptions options;
-  options.initial_rot_deg = 3.0;
-  options.initial_trans_frac = 0.02;
-  options.finest_level = 0;
+  AlignmentOptions options = FromSmallErrors();
   for (const SyntheticView& view : scene->views) {
     const auto result = AlignView(**caster, view.normal_map, view.intrinsics, view.cam_from_world_init, options);
     ASSERT_TRUE(result.ok());
@@ -112,6 +120,91 @@ TEST(Alignment, CoarseArmadilloReducesThePoseError) {
     EXPECT_LT(error.rotation_deg, 0.3 * 3.0);
     EXPECT_LT(error.translation_frac, 0.02);
   }
+}
+
+// Views tied by a rig share one object-pose error: init_v = true_v * M with the same M.
+TEST(Alignment, TiedScenesShareOneObjectMotion) {
+  SimulateOptions o = Scene();
+  o.views = 3;
+  o.tied = true;
+  auto scene = Simulate(o);
+  ASSERT_TRUE(scene.ok());
+  const Rigid3d m0 = scene->views[0].cam_from_world_true.Inverse() * scene->views[0].cam_from_world_init;
+  const PoseError e0 =
+      ComparePoses(scene->views[0].cam_from_world_init, scene->views[0].cam_from_world_true, scene->bounding_sphere);
+  EXPECT_NEAR(e0.rotation_deg, 3.0, 1e-6);
+  for (const SyntheticView& view : scene->views) {
+    const Rigid3d m = view.cam_from_world_true.Inverse() * view.cam_from_world_init;
+    EXPECT_LT(RotationDifferenceDeg(m.rotation, m0.rotation), 1e-9);
+    EXPECT_LT((m.translation - m0.translation).norm(), 1e-9 * scene->bounding_sphere.radius);
+  }
+}
+
+// The coarse armadillo from 3 degrees and 0.02 of the size, once view by view and once tied:
+// the depth one view can only guess is another view's lateral position. Measured (worst of 3
+// views, 320x240): independent 0.49 deg and 0.018 of the size, tied 0.039 deg and 0.00064.
+TEST(Alignment, TiedViewsFixTheDepthOneViewCannot) {
+  M23_REQUIRE_SHARED_DATA(path, "meshes/armadillo.obj");
+  SimulateOptions o = Scene();
+  o.scene = path.string();
+  o.views = 3;
+  o.width = 320;
+  o.height = 240;
+  o.tied = true;
+  auto scene = Simulate(o);
+  ASSERT_TRUE(scene.ok());
+  auto caster = RayCaster::Create(scene->coarse);
+  ASSERT_TRUE(caster.ok());
+  AlignmentOptions options = FromSmallErrors();
+  std::vector<AlignmentView> views;
+  PoseError independent;
+  for (const SyntheticView& view : scene->views) {
+    views.push_back({&view.normal_map, view.intrinsics, view.cam_from_world_init});
+    const auto one = AlignView(**caster, view.normal_map, view.intrinsics, view.cam_from_world_init, options);
+    ASSERT_TRUE(one.ok());
+    KeepWorst(ComparePoses(one->cam_from_world, view.cam_from_world_true, scene->bounding_sphere), &independent);
+  }
+  const auto tied = AlignRigidly(**caster, views, options);
+  ASSERT_TRUE(tied.ok()) << tied.status().ToString();
+  ASSERT_TRUE(tied->usable) << tied->reason;
+  PoseError joint;
+  for (size_t v = 0; v < views.size(); ++v) {
+    KeepWorst(ComparePoses(tied->views[v].cam_from_world, scene->views[v].cam_from_world_true, scene->bounding_sphere),
+              &joint);
+    EXPECT_LT(tied->views[v].energy, tied->views[v].initial_energy);
+  }
+  std::cout << "coarse armadillo, 3 views: independent " << independent.rotation_deg << " deg, "
+            << independent.translation_frac << " of the size; tied " << joint.rotation_deg << " deg, "
+            << joint.translation_frac << "\n";
+  EXPECT_LT(joint.rotation_deg, 0.25);
+  EXPECT_LT(joint.translation_frac, 0.002);
+  EXPECT_LT(joint.translation_frac, 0.5 * independent.translation_frac);
+}
+
+// Started where nothing can improve (the truth mesh against its own noise-free flat maps, compared
+// face to face: the energy there is 0), the alignment keeps the start and says so.
+TEST(Alignment, KeepsTheStartWhenNothingImproves) {
+  SimulateOptions o = Scene();
+  o.views = 1;
+  o.noise_deg = 0;
+  o.map_normals = "face";
+  auto scene = Simulate(o);
+  ASSERT_TRUE(scene.ok());
+  auto caster = RayCaster::Create(scene->truth);
+  ASSERT_TRUE(caster.ok());
+  AlignmentOptions options;
+  options.finest_level = 0;
+  options.map_blur_edges = 0;
+  options.mesh_normals = "face";
+  const SyntheticView& view = scene->views[0];
+  const auto result = AlignView(**caster, view.normal_map, view.intrinsics, view.cam_from_world_true, options);
+  ASSERT_TRUE(result.ok());
+  EXPECT_LT(result->initial_energy, 1e-6);
+  EXPECT_FALSE(result->usable);
+  EXPECT_NE(result->reason.find("kept the initial pose"), std::string::npos) << result->reason;
+  const PoseError e = ComparePoses(result->cam_from_world, view.cam_from_world_true, scene->bounding_sphere);
+  EXPECT_EQ(e.rotation_deg, 0);
+  EXPECT_EQ(e.translation_frac, 0);
 }
 
 TEST(Alignment, BadInputsAreRefused) {

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "reconstruct/synthetic.h"
 #include "tests/testing/testing.h"
 
 namespace m23 {
@@ -64,6 +65,31 @@ TEST(PaperBench, CubeReportsEdgeDihedralErrorsAndWritesTheReport) {
   for (const char* file : {"index.html", "ours_heatmap.png", "poisson_shaded.png", "nehab_heatmap.png"}) {
     EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(options.report_dir) / file)) << file;
   }
+}
+
+// Scale mode's subdivision: the count reached exactly (one vertex per split edge), both meshes
+// still sharing their faces, every old vertex where it was, and the same splits made in both (the
+// coarse copy, the truth scaled by 0.9, stays the truth scaled by 0.9).
+TEST(PaperBench, SubdivideAlikeKeepsBothSurfaces) {
+  SimulateOptions o;
+  o.scene = "bumpy";
+  o.level = 2;
+  const auto truth0 = MakeSceneMesh(o);
+  ASSERT_TRUE(truth0.ok());
+  Mesh truth = *truth0, coarse = *truth0;
+  for (auto& v : coarse.vertices) v *= 0.9;  // another shape on the same faces
+  const size_t n0 = truth.vertices.size();   // 162
+  ASSERT_TRUE(SubdivideAlike(1000, &truth, &coarse).ok());
+  EXPECT_EQ(truth.vertices.size(), 1000u);  // 162, every edge (642), then the 358 longest
+  EXPECT_EQ(truth.faces, coarse.faces);
+  for (size_t i = 0; i < n0; ++i) EXPECT_EQ(truth.vertices[i], truth0->vertices[i]);
+  for (size_t i = n0; i < truth.vertices.size(); ++i) {
+    EXPECT_LT((coarse.vertices[i] - 0.9 * truth.vertices[i]).norm(), 1e-12);
+  }
+  ASSERT_TRUE(SubdivideAlike(10, &truth, &coarse).ok());  // already there: nothing to do
+  EXPECT_EQ(truth.vertices.size(), 1000u);
+  Mesh other = *truth0;
+  EXPECT_EQ(SubdivideAlike(2000, &truth, &other).code(), StatusCode::kInvalidInput);  // different faces
 }
 
 TEST(PaperBench, RejectsUnknownMethod) {
