@@ -49,6 +49,13 @@ void RegisterBench(CLI::App& app, Runner* run) {
   align_cmd->add_option("--passes", align->passes, "merge pipeline passes; errors of the last")->capture_default_str();
   align_cmd->add_flag("--tied", align->tied,
                       "views tied by a rig: one object-pose error for all, aligned jointly (AlignRigidly)");
+  align_cmd
+      ->add_option("--fine-pixel-step", align->alignment.fine_pixel_step,
+                   "score 1/N of the finest level's pixels while optimising (half as few steps per coarser level)")
+      ->capture_default_str();
+  align_cmd->add_flag(
+      "--reference", align->reference,
+      "also align each seed rendering and scoring every pixel (the old settings): speed ratio, its errors");
   align_cmd->add_flag("--from-truth", align->from_truth,
                       "start at the true poses: the floor the energy sets, whatever the optimiser");
   align_cmd->callback([run, align] {

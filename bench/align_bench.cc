@@ -57,6 +57,37 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
       M23_ASSIGN_OR_RETURN(const MergeResult merged, RunMergePipeline(scene.coarse, inputs, merge));
       aligned = merged.alignment;
     }
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    int evaluations = 0;
+    for (const AlignmentResult& a : aligned.alignments) evaluations += a.evaluations;
+    if (aligned.tied) evaluations = aligned.alignments.front().evaluations;
+    Json reference = nullptr;
+    if (options.reference && options.passes == 1) {
+      // The reference: every pixel rendered and scored (the old settings).
+      AlignmentOptions full = alignment;
+      full.bounded_render = false;
+      full.fine_pixel_step = 1;
+      const auto ref_start = std::chrono::steady_clock::now();
+      M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(scene.coarse));
+      M23_ASSIGN_OR_RETURN(const ViewsAlignment ref, AlignViews(*caster, inputs, full));
+      const double ref_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - ref_start).count();
+      PoseError ref_worst;
+      for (size_t i = 0; i < inputs.size(); ++i) {
+        const PoseError e =
+            ComparePoses(ref.alignments[i].cam_from_world, scene.views[i].cam_from_world_true, scene.bounding_sphere);
+        ref_worst.rotation_deg = std::max(ref_worst.rotation_deg, e.rotation_deg);
+        ref_worst.translation_frac = std::max(ref_worst.translation_frac, e.translation_frac);
+      }
+      reference = {{"seconds", ref_seconds},
+                   {"seconds_per_view", ref_seconds / static_cast<double>(inputs.size())},
+                   {"speedup", ref_seconds / seconds},
+                   {"worst_rotation_error_deg", ref_worst.rotation_deg},
+                   {"worst_translation_error_frac", ref_worst.translation_frac}};
+      log->info(
+          "seed {}: reference (every pixel rendered and scored) {:.1f} s, worst view {:.3f} deg, {:.5f}; "
+          "these settings {:.1f} s: {:.2f}x faster",
+          seed, ref_seconds, ref_worst.rotation_deg, ref_worst.translation_frac, seconds, ref_seconds / seconds);
+    }
     double worst_rot = 0, worst_trans = 0;
     Json views = Json::array();
     for (size_t i = 0; i < inputs.size(); ++i) {
@@ -72,7 +103,6 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
     }
     const bool converged = worst_rot < options.max_rot_deg && worst_trans < options.max_trans_frac;
     converged_seeds += converged;
-    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     log->info("seed {}: worst view {:.3f} deg, {:.5f} of the size{} ({:.0f} s)", seed, worst_rot, worst_trans,
               converged ? ", converged" : "", seconds);
     seeds.push_back({{"seed", seed},
@@ -80,7 +110,10 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
                      {"worst_translation_error_frac", worst_trans},
                      {"converged", converged},
                      {"views", views},
-                     {"seconds", seconds}});
+                     {"seconds", seconds},
+                     {"seconds_per_view", seconds / static_cast<double>(inputs.size())},
+                     {"evaluations_per_second", evaluations / seconds},
+                     {"reference", reference}});
   }
   return Json{
       {"benchmark", "align"},
@@ -88,6 +121,8 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
       {"views", options.views},
       {"from_truth", options.from_truth},
       {"tied", options.tied},
+      {"bounded_render", alignment.bounded_render},
+      {"fine_pixel_step", alignment.fine_pixel_step},
       {"passes", options.passes},
       {"alignment",
        {{"map_blur_edges", options.alignment.map_blur_edges},

@@ -25,6 +25,9 @@ struct AlignBenchOptions {
   /// Views tied by a rig: the simulation draws one object-pose error for all views and the
   /// alignment is joint (AlignmentOptions::tied).
   bool tied = false;
+  /// Also align every seed with the reference settings (every pixel rendered,
+  /// bounded_render = false, fine_pixel_step = 1) and print the speed ratio and its errors.
+  bool reference = false;
   /// Passes of the merge pipeline (merge23d merge's --passes): the errors are the last pass's.
   int passes = 1;
   AlignmentOptions alignment;  ///< initial_* are set from the fields above.

@@ -30,6 +30,7 @@ StatusOr<std::unique_ptr<RayCaster>> RayCaster::Create(const Mesh& mesh) {
   caster->mesh_ = mesh;
   if (!caster->mesh_.has_normals()) ComputeVertexNormals(&caster->mesh_);
   caster->face_normals_ = FaceNormals(caster->mesh_);
+  caster->bounding_sphere_ = BoundingSphere(caster->mesh_.vertices);
   caster->impl_ = std::make_unique<Impl>();
   Impl& impl = *caster->impl_;
 
@@ -126,6 +127,74 @@ RenderedView RayCaster::Render(const CameraIntrinsics& intrinsics, const Rigid3d
     }
   });
   return view;
+}
+
+void RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world, const cv::Rect& roi,
+                              bool face_normals, cv::Mat* normals, cv::Mat* mask, int step) const {
+  step = std::max(step, 1);
+  const auto pixel_rays = PixelRaysFor(intrinsics);
+  const int width = intrinsics.width, height = intrinsics.height;
+  if (normals->rows != height || normals->cols != width || normals->type() != CV_32FC3)
+    normals->create(height, width, CV_32FC3);
+  if (mask->rows != height || mask->cols != width || mask->type() != CV_8U) mask->create(height, width, CV_8U);
+  mask->setTo(0);
+  const cv::Rect box = roi & cv::Rect(0, 0, width, height);
+  if (box.empty()) return;
+  const Rigid3d world_from_cam = cam_from_world.Inverse();
+  const Eigen::Matrix3f world_from_cam_rotation = world_from_cam.RotationMatrix().cast<float>();
+  const Eigen::Vector3f center = world_from_cam.translation.cast<float>();
+  const Eigen::Matrix3d cam_from_world_rotation = cam_from_world.RotationMatrix();
+  cv::parallel_for_(cv::Range(box.y, box.y + box.height), [&](const cv::Range& rows) {
+    for (int y = rows.start; y < rows.end; ++y) {
+      cv::Vec3f* n_row = normals->ptr<cv::Vec3f>(y);
+      uint8_t* m_row = mask->ptr<uint8_t>(y);
+      for (int x = box.x + ((step - (box.x + y) % step) % step); x < box.x + box.width; x += step) {
+        const Eigen::Vector3f direction =
+            world_from_cam_rotation * (*pixel_rays)[static_cast<size_t>(y) * width + x].cast<float>();
+        const embree::Hit hit = embree::Intersect(impl_->scene.get(), center, direction);
+        if (!std::isfinite(hit.t)) continue;
+        const int face_index = face_of_primitive_[hit.primitive];
+        Eigen::Vector3d n;
+        if (face_normals) {
+          n = cam_from_world_rotation * face_normals_[face_index];
+        } else {
+          const auto& face = mesh_.faces[face_index];
+          const double u = hit.u, v = hit.v;
+          n = cam_from_world_rotation *
+              ((1 - u - v) * mesh_.normals[face[0]] + u * mesh_.normals[face[1]] + v * mesh_.normals[face[2]])
+                  .normalized();
+        }
+        n_row[x] = cv::Vec3f(n.x(), n.y(), n.z());
+        m_row[x] = 255;
+      }
+    }
+  });
+}
+
+cv::Rect RayCaster::ImageBounds(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const {
+  const cv::Rect all(0, 0, intrinsics.width, intrinsics.height);
+  if (intrinsics.HasDistortion()) return all;
+  const Eigen::Vector3d c = cam_from_world * bounding_sphere_.center;
+  const double r = bounding_sphere_.radius;
+  if (!(c.z() - r > 1e-9 * std::max(1.0, r))) return all;
+  double u0 = std::numeric_limits<double>::infinity(), v0 = u0, u1 = -u0, v1 = -u0;
+  for (int corner = 0; corner < 8; ++corner) {
+    const Eigen::Vector3d p = c + r * Eigen::Vector3d(corner & 1 ? 1 : -1, corner & 2 ? 1 : -1, corner & 4 ? 1 : -1);
+    const double u = intrinsics.fx * p.x() / p.z() + intrinsics.cx, v = intrinsics.fy * p.y() / p.z() + intrinsics.cy;
+    u0 = std::min(u0, u);
+    u1 = std::max(u1, u);
+    v0 = std::min(v0, v);
+    v1 = std::max(v1, v);
+  }
+  // Pixel (x, y) covers [x - 0.5, x + 0.5] under OpenCV's convention (centre at integer x); one
+  // pixel more each side.
+  const double lo_x = std::max(-1.0, std::floor(u0) - 1), lo_y = std::max(-1.0, std::floor(v0) - 1);
+  const double hi_x = std::min<double>(intrinsics.width, std::ceil(u1) + 2);
+  const double hi_y = std::min<double>(intrinsics.height, std::ceil(v1) + 2);
+  if (hi_x <= lo_x || hi_y <= lo_y) return cv::Rect();
+  return cv::Rect(static_cast<int>(lo_x), static_cast<int>(lo_y), static_cast<int>(hi_x - lo_x),
+                  static_cast<int>(hi_y - lo_y)) &
+         all;
 }
 
 std::vector<ClosestPoint> RayCaster::ClosestPoints(const std::vector<Eigen::Vector3d>& queries) const {

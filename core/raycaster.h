@@ -47,9 +47,25 @@ class RayCaster {
   ~RayCaster();
 
   const Mesh& mesh() const { return mesh_; }
+  /// The mesh's bounding sphere (BoundingSphere of its vertices), computed once.
+  const Sphere& bounding_sphere() const { return bounding_sphere_; }
 
   /// Renders the mesh seen by `intrinsics` at `cam_from_world`. Thread-safe.
   RenderedView Render(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const;
+
+  /// The lean render of the alignment's many evaluations: only the normals (camera frame; each
+  /// face's own with `face_normals`, else interpolated) and the mask, cast only inside `roi`
+  /// (clipped to the image; outside it the mask is 0 and the normals are not written). `normals`
+  /// (CV_32FC3) and `mask` (CV_8U) are reallocated only when their size differs, so buffers are
+  /// reused between calls. `step` > 1 casts only the pixels with (x + y) % step == 0 (a
+  /// subsample of 1/step of them, spread evenly). Thread-safe for distinct buffers.
+  void RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world, const cv::Rect& roi,
+                     bool face_normals, cv::Mat* normals, cv::Mat* mask, int step = 1) const;
+
+  /// The image rectangle that holds every pixel where the mesh can appear at `cam_from_world`:
+  /// the projection of the camera-aligned cube around the bounding sphere, plus one pixel. The
+  /// whole image when the cube reaches behind the camera or the camera has distortion.
+  cv::Rect ImageBounds(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const;
 
   /// Closest surface points, one per query (parallel).
   std::vector<ClosestPoint> ClosestPoints(const std::vector<Eigen::Vector3d>& queries) const;
@@ -70,6 +86,7 @@ class RayCaster {
   std::unique_ptr<Impl> impl_;
   mutable std::once_flag closest_once_;
   Mesh mesh_;
+  Sphere bounding_sphere_;
   std::vector<Eigen::Vector3d> face_normals_;
   std::vector<int> face_of_primitive_;  // scene primitive -> mesh face
   mutable std::mutex rays_mutex_;

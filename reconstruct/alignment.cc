@@ -34,6 +34,7 @@ Status AlignmentOptions::Check() const {
   }
   if (!(min_initial_overlap > 0 && min_initial_overlap < 1))
     return InvalidInput("min_initial_overlap: must be in (0, 1)");
+  if (fine_pixel_step < 1 || fine_pixel_step > 16) return InvalidInput("fine_pixel_step: must be in [1, 16]");
   if (mesh_normals != "smooth" && mesh_normals != "face") {
     return InvalidInput("mesh_normals: must be smooth or face, got '" + mesh_normals + "'");
   }
@@ -94,18 +95,23 @@ NormalMap DownsampleNormalMap(const NormalMap& map) {
 }
 
 double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
-                       const Rigid3d& cam_from_world, double sigma_deg, double* overlap, bool face_normals) {
-  const RenderedView view = caster.Render(intrinsics, cam_from_world);
-  const cv::Mat& rendered = face_normals ? view.geometric_normals : view.normals;
+                       const Rigid3d& cam_from_world, double sigma_deg, double* overlap, bool face_normals,
+                       bool bounded, int pixel_step) {
+  pixel_step = std::max(pixel_step, 1);
+  // Buffers reused between the many evaluations of an alignment.
+  thread_local cv::Mat rendered, rendered_mask;
+  const cv::Rect roi =
+      bounded ? caster.ImageBounds(intrinsics, cam_from_world) : cv::Rect(0, 0, intrinsics.width, intrinsics.height);
+  caster.RenderNormals(intrinsics, cam_from_world, roi, face_normals, &rendered, &rendered_mask, pixel_step);
   const double s = 1 - std::cos(sigma_deg * M_PI / 180);
   double cost = 0;
   int64_t both = 0, either = 0, map_pixels = 0;
   for (int y = 0; y < map.normals.rows; ++y) {
     const uint8_t* m = map.mask.ptr<uint8_t>(y);
-    const uint8_t* r = view.mask.ptr<uint8_t>(y);
+    const uint8_t* r = rendered_mask.ptr<uint8_t>(y);
     const cv::Vec3f* a = map.normals.ptr<cv::Vec3f>(y);
     const cv::Vec3f* b = rendered.ptr<cv::Vec3f>(y);
-    for (int x = 0; x < map.normals.cols; ++x) {
+    for (int x = (pixel_step - y % pixel_step) % pixel_step; x < map.normals.cols; x += pixel_step) {
       map_pixels += m[x] != 0;
       if (!m[x] && !r[x]) continue;
       ++either;
@@ -136,7 +142,8 @@ struct LevelView {
   const NormalMap* map = nullptr;
   const CameraIntrinsics* camera = nullptr;
   Rigid3d base;
-  double z0 = 0;  // the depth prior's reference: the centre's camera-frame depth at the start
+  double z0 = 0;       // the depth prior's reference: the centre's camera-frame depth at the start
+  int pixel_step = 1;  // 1/pixel_step of the pixels scored (AlignmentEnergy)
 };
 
 // The mean of the views' energies at poses base_v * motion(x), plus the depth prior
@@ -152,7 +159,8 @@ class MotionEnergy : public cv::MinProblemSolver::Function {
         sigma_deg_(options.sigma_deg),
         prior_weight_(options.depth_prior_weight),
         prior_sigma_(options.initial_trans_frac * size),
-        face_normals_(options.mesh_normals == "face") {}
+        face_normals_(options.mesh_normals == "face"),
+        bounded_(options.bounded_render) {}
 
   int getDims() const override { return 6; }
   double calc(const double* x) const override {
@@ -162,7 +170,8 @@ class MotionEnergy : public cv::MinProblemSolver::Function {
     for (const LevelView& v : views_) {
       const Rigid3d pose = v.base * motion;
       const double dz = ((pose * center_).z() - v.z0) / prior_sigma_;
-      sum += AlignmentEnergy(caster_, *v.map, *v.camera, pose, sigma_deg_, nullptr, face_normals_) +
+      sum += AlignmentEnergy(caster_, *v.map, *v.camera, pose, sigma_deg_, nullptr, face_normals_, bounded_,
+                             v.pixel_step) +
              prior_weight_ * dz * dz;
     }
     return sum / static_cast<double>(views_.size());
@@ -175,7 +184,7 @@ class MotionEnergy : public cv::MinProblemSolver::Function {
   std::vector<LevelView> views_;
   Eigen::Vector3d center_;
   double size_, sigma_deg_, prior_weight_, prior_sigma_;
-  bool face_normals_;
+  bool face_normals_, bounded_;
   mutable int evaluations_ = 0;
 };
 
@@ -218,7 +227,7 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
   if (views.empty()) return InvalidInput("alignment: no views");
   const auto start = std::chrono::steady_clock::now();
   auto log = GetLogger("reconstruct");
-  const Sphere sphere = BoundingSphere(caster.mesh().vertices);
+  const Sphere& sphere = caster.bounding_sphere();
   const double size = 2 * sphere.radius;
   const double mean_edge = MeanEdgeLength(caster.mesh());
   const bool face = options.mesh_normals == "face";
@@ -242,7 +251,7 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
     for (size_t v = 0; v < views.size(); ++v) {
       double overlap = 0;
       const double e = AlignmentEnergy(caster, pyramids[v].maps[finest], pyramids[v].cameras[finest], poses[v],
-                                       options.sigma_deg, &overlap, face);
+                                       options.sigma_deg, &overlap, face, options.bounded_render);
       (initial ? (*out)[v].initial_energy : (*out)[v].energy) = e;
       (*out)[v].overlap = overlap;
       sum += e;
@@ -267,8 +276,11 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
   for (int level = levels - 1; level >= finest; --level) {
     std::vector<LevelView> level_views;
     for (size_t v = 0; v < views.size(); ++v) {
+      // The finer levels score a subsample of their pixels: neighbours of the low-passed map say
+      // nearly the same, and rays are the cost.
+      const int step = level == levels - 1 ? 1 : std::max(1, options.fine_pixel_step >> (level - finest));
       level_views.push_back({&pyramids[v].maps[level], &pyramids[v].cameras[level],
-                             views[v].cam_from_world_init * motion, (init_poses[v] * sphere.center).z()});
+                             views[v].cam_from_world_init * motion, (init_poses[v] * sphere.center).z(), step});
     }
     cv::Ptr<MotionEnergy> energy =
         cv::makePtr<MotionEnergy>(caster, std::move(level_views), sphere.center, size, options);

@@ -63,6 +63,13 @@ struct AlignmentOptions {
   /// a turntable session whose view angles and camera are known. Views whose camera.json says
   /// `tied` are aligned so without it.
   bool tied = false;
+  /// Cast rays only where the mesh can appear (RayCaster::ImageBounds): the same energy from
+  /// fewer rays. False renders every pixel (the reference of `bench align --reference`).
+  bool bounded_render = true;
+  /// Pixel subsampling while Nelder-Mead runs: the finest level scores 1/fine_pixel_step of its
+  /// pixels, each coarser level half as few steps (down to every pixel; the coarsest always all).
+  /// The start's and the result's energies are always scored on every pixel. In [1, 16].
+  int fine_pixel_step = 1;
 
   Status Check() const;
   /// The fields, once, for ReadOptionFields (an `[align]` table) and OptionFieldsToJson.
@@ -80,6 +87,8 @@ struct AlignmentOptions {
     visit("min_initial_overlap", self.min_initial_overlap);
     visit("mesh_normals", self.mesh_normals);
     visit("tied", self.tied);
+    visit("bounded_render", self.bounded_render);
+    visit("fine_pixel_step", self.fine_pixel_step);
   }
 };
 
@@ -131,9 +140,11 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
                                       const AlignmentOptions& options);
 
 /// The alignment energy of one pose (for tests and diagnostics).
+/// `bounded` casts rays only inside RayCaster::ImageBounds (the same energy, fewer rays);
+/// `pixel_step` > 1 scores only the pixels with (x + y) % pixel_step == 0.
 double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
                        const Rigid3d& cam_from_world, double sigma_deg, double* overlap = nullptr,
-                       bool face_normals = false);
+                       bool face_normals = false, bool bounded = true, int pixel_step = 1);
 
 /// Masked Gaussian blur of a normal map (normals renormalised; the mask unchanged).
 NormalMap BlurNormalMap(const NormalMap& map, double sigma_px);

@@ -176,7 +176,7 @@ StatusOr<ViewsAlignment> AlignViews(const RayCaster& caster, const std::vector<V
   if (views.empty()) return InvalidInput("alignment: no views");
   auto log = GetLogger("reconstruct");
   const auto start = std::chrono::steady_clock::now();
-  const Sphere sphere = BoundingSphere(caster.mesh().vertices);
+  const Sphere& sphere = caster.bounding_sphere();
   size_t tied_cameras = 0;
   for (const ViewInput& view : views) tied_cameras += view.camera.tied;
   if (tied_cameras != 0 && tied_cameras != views.size()) {

@@ -49,6 +49,41 @@ TEST(RayCaster, SphereNormalsAndDepthMatchAnalytic) {
   EXPECT_LT(max_normal_deg, 0.05);   // interpolated normals of an 82k-face sphere
 }
 
+// The lean render: inside its image bounds the same mask and normals as Render, and Render finds
+// no hit outside them; a subsample casts exactly its pixels.
+TEST(RayCaster, LeanRenderMatchesRenderAndBoundsHoldEveryHit) {
+  const Mesh sphere = MakeSphere(4);
+  auto caster = RayCaster::Create(sphere);
+  ASSERT_TRUE(caster.ok());
+  const CameraIntrinsics k = CameraIntrinsics::FromFieldOfView(200, 150, 40);
+  // Off-centre, near (the sphere large in the image) and far (small).
+  for (const Eigen::Vector3d& eye : {Eigen::Vector3d(0.7, -0.4, 3.0), Eigen::Vector3d(2.0, 1.0, 9.0)}) {
+    const Rigid3d pose = LookAt(eye, Eigen::Vector3d(0.3, 0.2, 0), Eigen::Vector3d::UnitY());
+    const RenderedView full = (*caster)->Render(k, pose);
+    const cv::Rect bounds = (*caster)->ImageBounds(k, pose);
+    EXPECT_LT(bounds.area(), k.width * k.height);
+    for (bool face : {false, true}) {
+      cv::Mat normals, mask;
+      (*caster)->RenderNormals(k, pose, bounds, face, &normals, &mask);
+      EXPECT_EQ(cv::countNonZero(mask != full.mask), 0);
+      const cv::Mat& reference = face ? full.geometric_normals : full.normals;
+      double worst = 0;
+      for (int y = 0; y < k.height; ++y)
+        for (int x = 0; x < k.width; ++x) {
+          if (!full.mask.at<uint8_t>(y, x)) continue;
+          EXPECT_TRUE(bounds.contains(cv::Point(x, y)));
+          worst = std::max(worst, cv::norm(normals.at<cv::Vec3f>(y, x) - reference.at<cv::Vec3f>(y, x)));
+        }
+      EXPECT_LT(worst, 1e-6);
+      cv::Mat sub_normals, sub_mask;
+      (*caster)->RenderNormals(k, pose, bounds, face, &sub_normals, &sub_mask, 3);
+      for (int y = 0; y < k.height; ++y)
+        for (int x = 0; x < k.width; ++x)
+          ASSERT_EQ(sub_mask.at<uint8_t>(y, x), (x + y) % 3 == 0 ? full.mask.at<uint8_t>(y, x) : 0) << x << "," << y;
+    }
+  }
+}
+
 TEST(RayCaster, IdsAndBarycentricsReconstructTheHitPoint) {
   const Mesh cube = MakeCube(4);
   auto caster = RayCaster::Create(cube);
