@@ -95,6 +95,7 @@ void RegisterBench(CLI::App& app, Runner* run) {
   paper_cmd->add_flag("!--no-snap", paper->ours.snapping.enabled, "ours: no snapping")->excludes(config);
   paper_cmd->add_flag("--true-poses", paper->ours.skip_alignment,
                       "ours and the baselines at the true poses (no alignment): isolates the geometry step");
+  paper_cmd->add_flag("--tied", paper->tied, "a rig's views: one initial object-pose error for all, aligned jointly");
   paper_cmd
       ->add_option("--subdivide-to", paper->subdivide_to_vertices,
                    "scale mode: truth and coarse mesh subdivided alike to at least this many vertices")

@@ -241,6 +241,7 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
   sim.seed = options.seed;
   sim.level = options.level;
   sim.map_normals = options.map_normals;
+  sim.tied = options.tied;
   Mesh truth, input;
   std::vector<Eigen::Vector3d> vertex_targets;  // the baselines'
   FaceTargets face_targets;                     // ours, calibration mode
@@ -298,7 +299,9 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
       // Ours first: its first blend is the baselines' input.
       ours_reset = ResetPeakRss();
       const auto t0 = std::chrono::steady_clock::now();
-      M23_ASSIGN_OR_RETURN(MergeResult r, RunMergePipeline(input, view_inputs, options.ours));
+      MergeOptions ours = options.ours;
+      ours.alignment.tied = ours.alignment.tied || options.tied;
+      M23_ASSIGN_OR_RETURN(MergeResult r, RunMergePipeline(input, view_inputs, ours));
       ours_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       ours_peak_mb = PeakRssMb();
       vertex_targets = r.first_blend.normals;
@@ -410,6 +413,7 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
               {"views", exact ? 0 : options.views},
               {"seed", options.seed},
               {"exact_normals", exact},
+              {"tied", options.tied},
               {"radius", sphere.radius},
               {"input", input_json},
               {"coarse", coarse_json},

@@ -32,6 +32,9 @@ struct PaperBenchOptions {
   /// size (>= 0); alignment starts there.
   double init_rot_deg = 5.0;
   double init_trans_frac = 0.05;
+  /// A rig's views (SimulateOptions::tied): one initial object-pose error for all views, aligned
+  /// jointly (ours.alignment.tied is set).
+  bool tied = false;
   /// Procedural scene subdivision level (cube cells = 2^level), as SimulateOptions::level.
   int level = 6;
   /// Normals drawn into the maps (SimulateOptions::map_normals): `face` (the truth's flat faces,
