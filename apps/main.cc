@@ -1,7 +1,9 @@
 // merge23d: from a lab rig to a detailed 3D model. One binary, one subcommand per job.
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <exception>
 #include <iostream>
+#include <new>
 
 #include "apps/command.h"
 #include "core/logging.h"
@@ -28,13 +30,24 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);  // prints help or the usage error; 0 for --help, else CLI11's code
+    // Prints the help or the usage error. --help and --version are 0; every usage error (an
+    // unknown flag, a missing or malformed value) is bad input: 2, as the README says, not
+    // CLI11's own codes (105 to 115).
+    return app.exit(e) == 0 ? 0 : 2;
   }
   if (const m23::Status status = m23::SetLogLevel(log_level); !status.ok()) {
     std::cerr << "merge23d: " << status.message() << "\n";
     return 2;
   }
-  const m23::Status status = run ? run() : m23::InvalidInput("no subcommand given");
+  m23::Status status = m23::Status::Ok();
+  try {
+    status = run ? run() : m23::InvalidInput("no subcommand given");
+  } catch (const std::bad_alloc&) {
+    status = m23::Failed("out of memory (an input or a value too large for this machine?)");
+  } catch (const std::exception& e) {
+    // A library threw where our code did not expect it: a failure, reported, never a crash.
+    status = m23::Failed(std::string("unexpected error: ") + e.what());
+  }
   if (!status.ok()) {
     m23::GetLogger("merge23d")->error("{}", status.ToString());
     return m23::apps::ExitCodeFor(status);

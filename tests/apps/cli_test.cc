@@ -54,6 +54,14 @@ TEST(Cli, BadSceneAndBadValuesExitTwoWithTheField) {
   run = RunMerge23d("simulate --scene sphere --resolution 64by48 --out " + (dir / "y").string());
   EXPECT_EQ(run.exit_code, 2);
   EXPECT_NE(run.out.find("--resolution: expected WIDTHxHEIGHT"), std::string::npos) << run.out;
+  // Usage errors CLI11 finds itself (an unknown flag, a value that is not a number) are bad input
+  // too: 2, not CLI11's own codes.
+  run = RunMerge23d("simulate --no-such-flag --out " + (dir / "u").string());
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.out.find("--no-such-flag"), std::string::npos) << run.out;
+  run = RunMerge23d("simulate --views many --out " + (dir / "v").string());
+  EXPECT_EQ(run.exit_code, 2);
+  EXPECT_NE(run.out.find("--views"), std::string::npos) << run.out;
   run = RunMerge23d("--log-level chatty simulate --out " + (dir / "z").string());
   EXPECT_EQ(run.exit_code, 2);
   EXPECT_NE(run.out.find("unknown level 'chatty'"), std::string::npos) << run.out;
