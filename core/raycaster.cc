@@ -110,12 +110,8 @@ RenderedView RayCaster::Render(const CameraIntrinsics& intrinsics, const Rigid3d
         const embree::Hit hit = embree::Intersect(impl_->scene.get(), center, direction);
         if (!std::isfinite(hit.t)) continue;
         const int face_index = face_of_primitive_[hit.primitive];
-        const auto& face = mesh_.faces[face_index];
-        const double u = hit.u, v = hit.v;
-        const Eigen::Vector3d interpolated =
-            ((1 - u - v) * mesh_.normals[face[0]] + u * mesh_.normals[face[1]] + v * mesh_.normals[face[2]])
-                .normalized();
-        const Eigen::Vector3d n_cam = cam_from_world_rotation * interpolated;
+        const Eigen::Vector3d n_cam =
+            cam_from_world_rotation * SurfaceNormalAt(mesh_, face_index, Eigen::Vector2d(hit.u, hit.v));
         const Eigen::Vector3d g_cam = cam_from_world_rotation * face_normals_[face_index];
         view.depth.at<float>(y, x) = hit.t;
         view.normals.at<cv::Vec3f>(y, x) = cv::Vec3f(n_cam.x(), n_cam.y(), n_cam.z());
@@ -154,16 +150,9 @@ void RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d&
         const embree::Hit hit = embree::Intersect(impl_->scene.get(), center, direction);
         if (!std::isfinite(hit.t)) continue;
         const int face_index = face_of_primitive_[hit.primitive];
-        Eigen::Vector3d n;
-        if (face_normals) {
-          n = cam_from_world_rotation * face_normals_[face_index];
-        } else {
-          const auto& face = mesh_.faces[face_index];
-          const double u = hit.u, v = hit.v;
-          n = cam_from_world_rotation *
-              ((1 - u - v) * mesh_.normals[face[0]] + u * mesh_.normals[face[1]] + v * mesh_.normals[face[2]])
-                  .normalized();
-        }
+        const Eigen::Vector3d n = cam_from_world_rotation *
+                                  (face_normals ? face_normals_[face_index]
+                                                : SurfaceNormalAt(mesh_, face_index, Eigen::Vector2d(hit.u, hit.v)));
         n_row[x] = cv::Vec3f(n.x(), n.y(), n.z());
         m_row[x] = 255;
       }
