@@ -71,13 +71,12 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
       M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(scene.coarse));
       M23_ASSIGN_OR_RETURN(const ViewsAlignment ref, AlignViews(*caster, inputs, full));
       const double ref_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - ref_start).count();
-      PoseError ref_worst;
-      for (size_t i = 0; i < inputs.size(); ++i) {
-        const PoseError e =
+      // ViewsAlignment::Worst, against the truth's bounding sphere as below.
+      ViewsAlignment ref_against_truth = ref;
+      for (size_t i = 0; i < inputs.size(); ++i)
+        ref_against_truth.pose_errors[i] =
             ComparePoses(ref.alignments[i].cam_from_world, scene.views[i].cam_from_world_true, scene.bounding_sphere);
-        ref_worst.rotation_deg = std::max(ref_worst.rotation_deg, e.rotation_deg);
-        ref_worst.translation_frac = std::max(ref_worst.translation_frac, e.translation_frac);
-      }
+      const PoseError ref_worst = ref_against_truth.Worst();
       reference = {{"seconds", ref_seconds},
                    {"seconds_per_view", ref_seconds / static_cast<double>(inputs.size())},
                    {"speedup", ref_seconds / seconds},
