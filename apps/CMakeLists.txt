@@ -28,7 +28,7 @@ m23_add_executable(NAME merge23d
 )
 target_compile_definitions(merge23d PRIVATE M23_VERSION="${PROJECT_VERSION}")
 if(TARGET m23::firmware_sim AND M23_FIRMWARE_ELF)
-  target_link_libraries(merge23d PRIVATE m23::firmware_sim)
+  target_link_libraries(merge23d PRIVATE m23::firmware_sim m23::soak_bench)
   target_compile_definitions(merge23d PRIVATE M23_HAVE_LIGHT_SIM M23_FIRMWARE_ELF="${M23_FIRMWARE_ELF}")
   add_dependencies(merge23d m23_firmware_elf)
 endif()

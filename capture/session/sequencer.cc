@@ -336,7 +336,8 @@ Status Sequencer::Run(SessionWriter* writer) {
   if (devices_.lights != nullptr) {
     M23_RETURN_IF_ERROR(WithRetries("light controller: all off", [&] { return devices_.lights->AllOff(); }));
   }
-  for (const auto& [name, value] : plan_.camera_settings) {
+  for (const auto& setting : plan_.camera_settings) {
+    const std::string &name = setting.first, &value = setting.second;  // (clang 14 cannot capture bindings)
     M23_RETURN_IF_ERROR(WithRetries("camera: setting " + name + " = " + value,
                                     [&] { return devices_.camera->SetSetting(name, value); }));
   }
@@ -441,6 +442,12 @@ Status Sequencer::TakeFrame(int view, const LightInfo* light, const FrameExposur
       M23_RETURN_IF_ERROR(WithRetries(frame_name + ": light controller: all off", [&] { return lights->AllOff(); }));
     }
     t.light_ms += MsSince(start);
+    // A download that stays corrupted (the driver has already fetched it again) is a frame to
+    // take again, like one that fails its check: the exposure is repeatable, the file is not kept.
+    if (!captured.ok() && captured.code() == StatusCode::kDeviceError && captured.device_code() == kCorruptedDataCode) {
+      last_failure = captured.message();
+      continue;
+    }
     M23_RETURN_IF_ERROR(captured);
     if (capture->files.empty()) {
       return DeviceError(frame_name + ": camera: the exposure produced no file", 0);

@@ -85,6 +85,26 @@ TEST(Sequencer, BusyCameraAndSerialDropAreRetried) {
   EXPECT_EQ(rig.lights().lit_channel(), -1);
 }
 
+TEST(Sequencer, CorruptedDownloadIsTakenAgainNotFatal) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  FakeRig rig;
+  RecordingStage stage;
+  rig.camera().CorruptNext(1);  // the ambient frame of view 0 arrives cut in half
+  const CaptureSessionResult result = RunOn(rig, FakeRigPlan(1, 3), dir, &stage);
+  ASSERT_TRUE(result.usable()) << result.BriefReport();
+  EXPECT_EQ(result.frame_retries, 1);
+  EXPECT_EQ(rig.camera().capture_count(), 5);  // 4 frames, one of them twice
+  ExpectCompleteSession(dir, 1, 3);
+  // Every exposure corrupted: the frame fails, naming the corruption, after its retries.
+  const fs::path failed = testing::MakeTempDir("seq");
+  FakeRig bad;
+  bad.camera().CorruptNext(100);
+  const CaptureSessionResult stopped = RunOn(bad, FakeRigPlan(1, 3), failed, &stage);
+  EXPECT_FALSE(stopped.usable());
+  EXPECT_NE(stopped.message.find("is corrupted"), std::string::npos) << stopped.message;
+  EXPECT_EQ(bad.camera().capture_count(), 3);  // frame_retries = 2
+}
+
 TEST(Sequencer, PersistentSerialTimeoutFailsWithLightsOff) {
   const fs::path dir = testing::MakeTempDir("seq");
   RecordingStage stage;
