@@ -4,6 +4,9 @@
 #include "apps/command.h"
 #include "bench/align_bench.h"
 #include "bench/render_bench.h"
+#ifdef M23_HAVE_LIGHT_SIM
+#include "bench/soak_bench.h"
+#endif
 #include "core/config.h"
 #include "reconstruct/baselines/paper_bench.h"
 #include "reconstruct/photometric/ps_bench.h"
@@ -26,7 +29,7 @@ void RegisterBench(CLI::App& app, Runner* run) {
         return InvalidInput("--resolution: expected WIDTHxHEIGHT, got '" + *resolution + "'");
       }
       M23_ASSIGN_OR_RETURN(const Json result, bench::RunRenderBench(*render));
-      PrintJson(result.dump());
+      PrintJson(DumpJson(result));
       return Status::Ok();
     };
   });
@@ -61,7 +64,7 @@ void RegisterBench(CLI::App& app, Runner* run) {
   align_cmd->callback([run, align] {
     *run = [align]() -> Status {
       M23_ASSIGN_OR_RETURN(const Json result, bench::RunAlignBench(*align));
-      PrintJson(result.dump());
+      PrintJson(DumpJson(result));
       return Status::Ok();
     };
   });
@@ -76,7 +79,7 @@ void RegisterBench(CLI::App& app, Runner* run) {
   paper_cmd->add_option("--scene", paper->scene, "armadillo (shared data), cube, bumpy, or a mesh path")
       ->capture_default_str();
   paper_cmd->add_option("--views", paper->views, "views")->capture_default_str();
-  paper_cmd->add_option("--seed", paper->seed, "seed")->capture_default_str();
+  paper_cmd->add_option("--seed", paper->seed, "seed")->check(CLI::NonNegativeNumber)->capture_default_str();
   paper_cmd->add_option("--report", paper->report_dir, "write index.html, heatmaps and renders here");
   paper_cmd->add_flag("--exact-normals", paper->exact_normals,
                       "calibration: the truth's exact face normals (ours) and vertex normals (all), no maps");
@@ -112,7 +115,7 @@ void RegisterBench(CLI::App& app, Runner* run) {
         M23_RETURN_IF_ERROR(doc->Finish());
       }
       M23_ASSIGN_OR_RETURN(const Json result, RunPaperBench(*paper));
-      PrintJson(*paper_json ? result.dump() : result.dump(2));
+      PrintJson(*paper_json ? DumpJson(result) : DumpJson(result, 2));
       return Status::Ok();
     };
   });
@@ -131,10 +134,42 @@ void RegisterBench(CLI::App& app, Runner* run) {
   ps_cmd->callback([run, ps] {
     *run = [ps]() -> Status {
       M23_ASSIGN_OR_RETURN(const Json result, RunPhotometricBench(*ps));
-      PrintJson(result.dump());
+      PrintJson(DumpJson(result));
       return Status::Ok();
     };
   });
+
+#ifdef M23_HAVE_LIGHT_SIM
+  auto soak = std::make_shared<bench::SoakBenchOptions>();
+  CLI::App* soak_cmd = bench->add_subcommand(
+      "soak", "Faulted capture soak: the real firmware in simavr and a fake camera, counting lost frames");
+  soak_cmd->add_option("--views", soak->views, "views (exposures: views x (lights + 1))")->capture_default_str();
+  soak_cmd->add_option("--lights", soak->lights, "LEDs per view")->capture_default_str();
+  soak_cmd->add_option("--busy", soak->busy, "probability per exposure of a busy camera")->capture_default_str();
+  soak_cmd->add_option("--timeout", soak->timeout, "... of a camera timeout")->capture_default_str();
+  soak_cmd->add_option("--corrupt", soak->corrupt, "... of a corrupt download")->capture_default_str();
+  soak_cmd->add_option("--disconnect", soak->disconnect, "... of a camera disconnect (the session is resumed)")
+      ->capture_default_str();
+  soak_cmd->add_option("--controller-reset", soak->controller_reset, "... of a controller reset mid-exposure")
+      ->capture_default_str();
+  soak_cmd->add_option("--line-flip", soak->line_flip, "serial noise: probability of a flipped bit per byte")
+      ->capture_default_str();
+  soak_cmd->add_option("--line-drop", soak->line_drop, "serial noise: probability of a lost byte")
+      ->capture_default_str();
+  soak_cmd->add_option("--seed", soak->seed, "seed of the faults and the noise")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  soak_cmd->add_option("--work", soak->work, "keep the session here (default: a temporary folder, removed)");
+  soak_cmd->callback([run, soak] {
+    *run = [soak]() -> Status {
+      M23_ASSIGN_OR_RETURN(const Json result, bench::RunSoakBench(*soak));
+      PrintJson(DumpJson(result));
+      const bool clean =
+          result["lost"] == 0 && result["duplicated"] == 0 && result["wrong_light"] == 0 && result["complete"] == true;
+      return clean ? Status::Ok() : Failed("soak: frames lost, duplicated or wrong (see the JSON)");
+    };
+  });
+#endif
 }
 
 }  // namespace m23::apps

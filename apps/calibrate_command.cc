@@ -28,7 +28,7 @@ Status RunCalibrate(const CalibrateArgs& args) {
   M23_ASSIGN_OR_RETURN(const RigConfig rig, LoadRigConfig(rig_file));
   M23_ASSIGN_OR_RETURN(const SessionCalibrationResult result, CalibrateSession(session, rig));
   if (args.json) {
-    PrintJson(result.ToJson().dump());
+    PrintJson(DumpJson(result.ToJson()));
   } else {
     for (const ViewCalibration& v : result.views) {
       std::cout << v.view << ": " << v.result.message << "\n";
@@ -73,7 +73,7 @@ Status RunCalibrateCamera(const CameraArgs& args) {
                      {"images_used", result.images_used},
                      {"message", result.message}};
   if (!args.out.empty()) M23_RETURN_IF_ERROR(WriteJsonFile(args.out, json));
-  std::cout << json.dump(2) << "\n";
+  std::cout << DumpJson(json, 2) << "\n";
   return Status::Ok();
 }
 

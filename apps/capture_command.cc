@@ -32,23 +32,22 @@ Status RunCapture(CaptureArgs args) {
   args.job.render_executable = SelfExecutable();
   const CaptureSessionResult result = RunCaptureJob(args.job);
   if (args.json) {
-    PrintJson(Json{{"outcome", CaptureOutcomeName(result.outcome)},
-                   {"message", result.message},
-                   {"session", result.session_dir.string()},
-                   {"frames_total", result.frames_total},
-                   {"frames_captured", result.frames_captured},
-                   {"frames_skipped", result.frames_skipped},
-                   {"device_retries", result.device_retries},
-                   {"frame_retries", result.frame_retries},
-                   {"mean_frame_ms",
-                    {{"light", result.mean_timings.light_ms},
-                     {"capture", result.mean_timings.capture_ms},
-                     {"download", result.mean_timings.download_ms},
-                     {"check", result.mean_timings.check_ms},
-                     {"store", result.mean_timings.store_ms},
-                     {"total", result.mean_timings.total_ms}}},
-                   {"total_s", result.total_s}}
-                  .dump());
+    PrintJson(DumpJson(Json{{"outcome", CaptureOutcomeName(result.outcome)},
+                            {"message", result.message},
+                            {"session", result.session_dir.string()},
+                            {"frames_total", result.frames_total},
+                            {"frames_captured", result.frames_captured},
+                            {"frames_skipped", result.frames_skipped},
+                            {"device_retries", result.device_retries},
+                            {"frame_retries", result.frame_retries},
+                            {"mean_frame_ms",
+                             {{"light", result.mean_timings.light_ms},
+                              {"capture", result.mean_timings.capture_ms},
+                              {"download", result.mean_timings.download_ms},
+                              {"check", result.mean_timings.check_ms},
+                              {"store", result.mean_timings.store_ms},
+                              {"total", result.mean_timings.total_ms}}},
+                            {"total_s", result.total_s}}));
   } else {
     std::cerr << result.BriefReport() << "\n";
   }
@@ -68,7 +67,7 @@ void RegisterCapture(CLI::App& app, Runner* run) {
   cmd->add_option("--out", args->job.session_dir, "the new session's folder");
   cmd->add_option("--resume", args->resume, "continue the session in this folder where it stopped");
   cmd->add_option("--firmware", args->job.firmware_elf, "virtual rig: firmware ELF (default: the one built)");
-  cmd->add_option("--sim-speed", args->job.sim_speed, "virtual rig: simulated seconds per second")
+  cmd->add_option("--sim-speed", args->job.sim_speed, "virtual rig: simulated seconds per second, 0.1 to 4")
       ->capture_default_str();
   cmd->add_flag("--json", args->json, "print a JSON summary on stdout");
   cmd->callback([run, args] { *run = [args] { return RunCapture(*args); }; });

@@ -24,7 +24,7 @@ Status RunEval(const EvalArgs& args) {
     M23_RETURN_IF_ERROR(WriteErrorHeatmap(args.heatmap, mesh, errors, 0.001 * result.radius));
   }
   if (args.json) {
-    PrintJson(result.ToJson().dump());
+    PrintJson(DumpJson(result.ToJson()));
   } else {
     std::cout << std::setprecision(4) << "mesh " << args.mesh << " against " << args.truth << " (radius "
               << result.radius << ")\n"
@@ -49,7 +49,7 @@ void RegisterEval(CLI::App& app, Runner* run) {
   cmd->add_flag("--json", args->json, "print one JSON object on stdout");
   cmd->add_option("--heatmap", args->heatmap, "write a PNG error heatmap (blue 0 to red 0.001 of the radius)");
   cmd->add_option("--samples", args->options.samples, "samples per surface")->capture_default_str();
-  cmd->add_option("--seed", args->options.seed, "sampling seed")->capture_default_str();
+  cmd->add_option("--seed", args->options.seed, "sampling seed")->check(CLI::NonNegativeNumber)->capture_default_str();
   cmd->callback([run, args] { *run = [args] { return RunEval(*args); }; });
 }
 

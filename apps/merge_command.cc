@@ -123,7 +123,7 @@ Status RunMergeCommand(const MergeArgs& args) {
   if (args.json) {
     Json j = result.ToJson(in.views);
     j["output"] = args.out;
-    PrintJson(j.dump());
+    PrintJson(DumpJson(j));
   } else {
     std::cout << "enhanced mesh: " << args.out << "\n";
   }
@@ -143,7 +143,7 @@ Status RunAlignCommand(const AlignArgs& args) {
   M23_ASSIGN_OR_RETURN(const ViewsAlignment result, AlignViews(*caster, in.views, args.options, args.in.true_poses));
   M23_RETURN_IF_ERROR(WriteJsonFile(args.out, result.PosesJson(in.views)));
   if (args.json) {
-    PrintJson(Json{{"views", result.ToJson(in.views)}, {"seconds", result.seconds}, {"output", args.out}}.dump());
+    PrintJson(DumpJson(Json{{"views", result.ToJson(in.views)}, {"seconds", result.seconds}, {"output", args.out}}));
   } else {
     std::cout << "poses: " << args.out << "\n";
   }
@@ -174,7 +174,7 @@ Status RunBlendCommand(const BlendArgs& args) {
   if (args.json) {
     Json j = blend.ToJson();
     j["output"] = args.out;
-    PrintJson(j.dump());
+    PrintJson(DumpJson(j));
   } else {
     std::cout << "blended normals: " << args.out << "\n";
   }
@@ -201,7 +201,7 @@ Status RunEnhanceCommand(const EnhanceArgs& args) {
   if (args.json) {
     Json j = result.ToJson();
     j["output"] = args.out;
-    PrintJson(j.dump());
+    PrintJson(DumpJson(j));
   } else {
     std::cout << "enhanced mesh: " << args.out << "\n";
   }

@@ -57,7 +57,7 @@ Status RunOne(const ProcessArgs& args, const std::atomic<bool>* stop) {
     std::cerr << "progress: step " << step << " " << i << "/" << n << std::endl;
   });
   if (args.json) {
-    PrintJson(result.ToJson().dump());
+    PrintJson(DumpJson(result.ToJson()));
   } else {
     std::cerr << result.Summary();
   }
@@ -107,7 +107,7 @@ Status RunAll(const ProcessArgs& args, const std::atomic<bool>* stop) {
     table.push_back({{"session", r.session}, {"status", r.status}, {"seconds", r.seconds}, {"metrics", r.metrics}});
     if (!args.json) std::cout << fmt::format("{:<50} {:>8.1f}  {:<40} {}\n", r.session, r.seconds, r.metrics, r.status);
   }
-  if (args.json) PrintJson(table.dump());
+  if (args.json) PrintJson(DumpJson(table));
   return failed ? DeviceError(fmt::format("process --all: {} of {} sessions failed", failed, rows.size()), 0)
                 : Status::Ok();
 }
@@ -120,18 +120,28 @@ void RegisterProcess(CLI::App& app, Runner* run) {
       "process", "Reprocess a stored session: calibrate, ps, align, merge, report (unchanged steps skipped)");
   cmd->add_option("session", args->options.session, "the session folder");
   cmd->add_option("--all", args->all, "process every session under this folder instead");
-  cmd->add_option("--jobs", args->jobs, "--all: sessions processed at once")->capture_default_str();
+  cmd->add_option("--jobs", args->jobs, "--all: sessions processed at once, 1 to 64")
+      ->check(CLI::Range(1, 64))
+      ->capture_default_str();
   cmd->add_option("--mesh", args->options.mesh,
                   "the coarse scan (PLY/OBJ); default for virtual sessions: the truth smoothed");
-  cmd->add_option("--steps", args->steps, "comma-separated steps to run (default: all)");
+  CLI::Option* steps = cmd->add_option("--steps", args->steps, "comma-separated steps to run (default: all)");
   cmd->add_option("--config", args->options.config,
                   "TOML with [ps], [align], [blend], [enhance], [snap], [merge] tables and [process] run");
   cmd->add_option("--run", args->options.run, "run name: outputs under SESSION/processed/<run>/")
       ->capture_default_str();
   cmd->add_flag("--force", args->options.force, "redo the chosen steps even when up to date");
   cmd->add_flag("--json", args->json, "print a JSON result on stdout");
-  cmd->callback([run, args] {
-    *run = [args]() -> Status {
+  cmd->callback([run, args, steps] {
+    const bool steps_given = steps->count() > 0;
+    *run = [args, steps_given]() -> Status {
+      if (steps_given && Split(args->steps).empty()) {
+        return InvalidInput("process: --steps: expected step names separated by commas, got '" + args->steps + "'");
+      }
+      if (!args->all.empty() && !args->options.session.empty()) {
+        return InvalidInput("process: give a session folder or --all ROOT, not both (got " +
+                            args->options.session.string() + " and --all " + args->all + ")");
+      }
       // No signal handler: SIGTERM and Ctrl-C end the process at once. That is safe by design (a
       // step is committed by one rename; the next run removes the abandoned temporary folder and
       // resumes), and it lets the service cancel a job, or its death stop an orphan, promptly.

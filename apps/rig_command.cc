@@ -43,7 +43,7 @@ Status RunPorts(bool json) {
     }
   }
   if (json)
-    PrintJson(list.dump());
+    PrintJson(DumpJson(list));
   else if (ports.empty())
     std::cout << "no serial ports found\n";
   return Status::Ok();
@@ -116,9 +116,9 @@ Status RunLights(LightsArgs args) {
                     {"thermal", info.has_thermal},
                     {"boot_count", info.boot_count}};
     if (args.json)
-      PrintJson(j.dump());
+      PrintJson(DumpJson(j));
     else
-      std::cout << j.dump(2) << "\n";
+      std::cout << DumpJson(j, 2) << "\n";
     return Status::Ok();
   }
   if (verb == "on") {
@@ -135,9 +135,9 @@ Status RunLights(LightsArgs args) {
   M23_ASSIGN_OR_RETURN(const LightStatus status, controller->GetStatus());
   const Json j = StatusJson(info, status);
   if (args.json)
-    PrintJson(j.dump());
+    PrintJson(DumpJson(j));
   else
-    std::cout << j.dump(2) << "\n";
+    std::cout << DumpJson(j, 2) << "\n";
   return Status::Ok();
 }
 
@@ -200,7 +200,7 @@ Status RunDoctor(DoctorArgs args) {
   args.options.render_executable = std::filesystem::read_symlink("/proc/self/exe", error);
   const DoctorReport report = RunRigDoctor(args.options);
   if (args.json) {
-    PrintJson(report.ToJson().dump());
+    PrintJson(DumpJson(report.ToJson()));
   } else {
     std::cout << report.ToText();
   }

@@ -73,7 +73,9 @@ void RegisterSimulate(CLI::App& app, Runner* run) {
   cmd->add_option("--init-trans-frac", args->options.init_trans_frac,
                   "initial pose translation error, fraction of the object size")
       ->default_str("0");
-  cmd->add_option("--seed", args->options.seed, "random seed (same seed, same bytes)")->default_str("1");
+  cmd->add_option("--seed", args->options.seed, "random seed (same seed, same bytes)")
+      ->check(CLI::NonNegativeNumber)
+      ->default_str("1");
   cmd->add_option("--smooth", args->options.smooth, "coarse-mesh smoothing: corrected or plain")->default_str(d.smooth);
   cmd->add_option("--fov-deg", args->options.fov_x_deg, "horizontal field of view, degrees")->default_str("40");
   cmd->add_option("--level", args->options.level, "subdivision level of procedural scenes")->default_str("6");

@@ -1,5 +1,6 @@
 #include "capture/capture_job.h"
 
+#include <fmt/format.h>
 #include <signal.h>
 #include <unistd.h>
 
@@ -68,7 +69,10 @@ Status CaptureJobOptions::Check() const {
     return InvalidInput("capture: " + session_dir.string() +
                         " already holds a session; continue it with --resume, or choose another folder");
   }
-  if (!(sim_speed >= 0)) return InvalidInput("capture: sim_speed: expected >= 0");
+  if (!(sim_speed >= virtual_rig::kMinSimSpeed && sim_speed <= virtual_rig::kMaxSimSpeed)) {
+    return InvalidInput(fmt::format("capture: sim_speed: expected simulated seconds per second in [{}, {}], got {}",
+                                    virtual_rig::kMinSimSpeed, virtual_rig::kMaxSimSpeed, sim_speed));
+  }
   return Status::Ok();
 }
 

@@ -3,7 +3,6 @@
 #include <fmt/format.h>
 #include <grp.h>
 #include <sys/stat.h>
-#include <sys/statvfs.h>
 #include <unistd.h>
 
 #include <fstream>
@@ -12,6 +11,7 @@
 #include "capture/rig_config.h"
 #include "capture/virtual/shot.h"
 #include "capture/virtual/virtual_rig.h"
+#include "core/file_util.h"
 #include "drivers/camera/camera.h"
 #include "drivers/light/light_controller.h"
 
@@ -267,13 +267,13 @@ DoctorReport RunRigDoctor(const DoctorOptions& options) {
   // Disk.
   const int frames = rig.capture.views * (static_cast<int>(rig.lights.size()) + (rig.capture.ambient_frame ? 1 : 0));
   const double needed_mb = frames * rig.capture.expected_frame_mb * 1.1;
-  struct statvfs vfs {};
   std::error_code error;
   const fs::path where = fs::absolute(options.session_parent, error);
-  if (statvfs(where.c_str(), &vfs) != 0) {
-    checks.push_back(Fail("disk space", "cannot read the free space of " + where.string(), "check the folder exists"));
+  const StatusOr<uint64_t> free_bytes = FreeBytes(where);
+  if (!free_bytes.ok()) {
+    checks.push_back(Fail("disk space", free_bytes.status().message(), "check the folder exists"));
   } else {
-    const double free_mb = static_cast<double>(vfs.f_bavail) * vfs.f_frsize / 1e6;
+    const double free_mb = static_cast<double>(*free_bytes) / 1e6;
     const std::string detail = fmt::format("{:.0f} MB free in {}, the session needs about {:.0f} MB ({} frames)",
                                            free_mb, where.string(), needed_mb, frames);
     if (free_mb >= needed_mb) {

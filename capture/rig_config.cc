@@ -239,8 +239,10 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
 
   // The lights, in capture order.
   if (rig.light_mode == "handheld") {
-    if (handheld_count <= 0)
-      return InvalidInput(source + ": lights.count: expected the number of flash exposures (> 0)");
+    if (handheld_count <= 0 || handheld_count > 1000) {
+      return InvalidInput(source + ": lights.count: expected the number of flash exposures (1 to 1000), got " +
+                          std::to_string(handheld_count));
+    }
     for (int i = 0; i < handheld_count; ++i) rig.lights.push_back({-1, "flash" + TwoDigits(i), "handheld", {}, {}});
     rig.object_distance_m = object_distance_m;
     return rig;

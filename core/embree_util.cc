@@ -13,6 +13,8 @@ RTCDevice SharedDevice() {
 }
 
 Hit Intersect(RTCScene scene, const Eigen::Vector3f& origin, const Eigen::Vector3f& direction) {
+  // Embree trusts its rays: a non-finite one can come back with a garbage primitive id.
+  if (!origin.allFinite() || !direction.allFinite() || direction.isZero()) return Hit{};
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
   RTCRayHit ray_hit;

@@ -1,6 +1,7 @@
 #include "core/file_util.h"
 
 #include <fcntl.h>
+#include <sys/statvfs.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -9,13 +10,21 @@
 #include <cstring>
 #include <fstream>
 #include <sstream>
+#include <vector>
 
 namespace m23 {
 namespace fs = std::filesystem;
 
+Status CheckExists(const fs::path& path) {
+  std::error_code ec;
+  if (fs::exists(path, ec)) return Status::Ok();
+  if (!ec || ec == std::errc::no_such_file_or_directory) return NotFound(path.string() + ": no such file");
+  return IoError(path.string() + ": cannot be looked at: " + ec.message());
+}
+
 StatusOr<std::string> ReadTextFile(const fs::path& path) {
   std::error_code ec;
-  if (!fs::exists(path, ec)) return NotFound(path.string() + ": no such file");
+  M23_RETURN_IF_ERROR(CheckExists(path));
   if (fs::is_directory(path, ec)) return InvalidInput(path.string() + ": is a directory, expected a file");
   std::ifstream in(path, std::ios::binary);
   if (!in) return IoError(path.string() + ": cannot open for reading: " + std::strerror(errno));
@@ -30,10 +39,55 @@ fs::path SharedDataDir() {
   return env ? fs::path(env) : fs::path("../shared/data");
 }
 
+StatusOr<uint64_t> FreeBytes(const fs::path& path) {
+  struct statvfs vfs {};
+  if (::statvfs(path.c_str(), &vfs) != 0) {
+    return IoError(path.string() + ": cannot read the free space: " + std::strerror(errno));
+  }
+  return static_cast<uint64_t>(vfs.f_bavail) * vfs.f_frsize;
+}
+
 Status EnsureDirectory(const fs::path& dir) {
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec) return IoError(dir.string() + ": cannot create directory: " + ec.message());
+  return Status::Ok();
+}
+
+namespace {
+
+bool IsUnder(const fs::path& inner, const fs::path& outer) {
+  auto o = outer.begin(), i = inner.begin();
+  for (; o != outer.end(); ++o, ++i) {
+    if (o->empty()) continue;  // a trailing separator
+    if (i == inner.end() || *i != *o) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+Status CheckConfinedTo(const fs::path& root, const fs::path& path) {
+  std::error_code ec;
+  const fs::path real_root = fs::weakly_canonical(fs::absolute(root, ec), ec);
+  if (ec) return IoError(root.string() + ": cannot resolve: " + ec.message());
+  const fs::path real = fs::weakly_canonical(fs::absolute(path, ec), ec);
+  if (ec) return IoError(path.string() + ": cannot resolve: " + ec.message());
+  if (!IsUnder(real, real_root)) {
+    return InvalidInput(path.string() + ": leads to " + real.string() + ", outside " + root.string() +
+                        " (through a symbolic link); refusing to write or delete there");
+  }
+  if (!fs::is_directory(fs::symlink_status(real, ec))) return Status::Ok();
+  for (auto it = fs::recursive_directory_iterator(real, fs::directory_options::none, ec);
+       !ec && it != fs::recursive_directory_iterator(); it.increment(ec)) {
+    if (!it->is_symlink(ec)) continue;
+    const fs::path target = fs::weakly_canonical(it->path(), ec);
+    if (ec || !IsUnder(target, real_root)) {
+      return InvalidInput(it->path().string() + ": a symbolic link to " + (ec ? std::string("?") : target.string()) +
+                          ", outside " + root.string() + "; refusing to write or delete there");
+    }
+  }
+  if (ec) return IoError(path.string() + ": cannot list: " + ec.message());
   return Status::Ok();
 }
 
@@ -99,6 +153,78 @@ Status WriteFileAtomic(const fs::path& path, const std::string& contents) {
     if (!out) return IoError(path.string() + ": write failed (disk full?)");
     return Status::Ok();
   });
+}
+
+StatusOr<StagedOutputDir> StagedOutputDir::Make(const fs::path& final_dir, Mode mode) {
+  const std::string tag = ".merge23d-staging-" + std::to_string(getpid()) + "-";
+  fs::path staging;
+  if (mode == Mode::kReplaceFolder) {
+    const fs::path parent = final_dir.parent_path().empty() ? fs::path(".") : final_dir.parent_path();
+    M23_RETURN_IF_ERROR(EnsureDirectory(parent));
+    staging = parent / (tag + final_dir.filename().string());
+  } else {
+    M23_RETURN_IF_ERROR(EnsureDirectory(final_dir));
+    staging = final_dir / tag;
+  }
+  std::error_code ec;
+  fs::remove_all(staging, ec);  // a run of an earlier process with this pid
+  M23_RETURN_IF_ERROR(EnsureDirectory(staging));
+  return StagedOutputDir(final_dir, staging, mode);
+}
+
+StagedOutputDir::StagedOutputDir(StagedOutputDir&& other) noexcept
+    : final_(std::move(other.final_)), staging_(std::move(other.staging_)), mode_(other.mode_), done_(other.done_) {
+  other.done_ = true;
+}
+
+StagedOutputDir::~StagedOutputDir() {
+  if (done_) return;
+  std::error_code ec;
+  fs::remove_all(staging_, ec);
+}
+
+Status StagedOutputDir::CommitAs(const fs::path& other) {
+  if (mode_ != Mode::kReplaceFolder) return Failed("StagedOutputDir::CommitAs: only for kReplaceFolder");
+  final_ = other;
+  return Commit();
+}
+
+Status StagedOutputDir::Commit() {
+  if (done_) return Failed("StagedOutputDir::Commit: already committed");
+  std::error_code ec;
+  // Moves `from` onto `to`: a folder in the way is renamed aside first and removed after.
+  auto replace = [&](const fs::path& from, const fs::path& to, const fs::path& aside) -> Status {
+    const fs::file_status existing = fs::symlink_status(to, ec);
+    const bool folder_in_way = fs::is_directory(existing);
+    if (folder_in_way) {
+      fs::rename(to, aside, ec);
+      if (ec) return IoError(to.string() + ": cannot move the previous outputs aside: " + ec.message());
+    }
+    fs::rename(from, to, ec);
+    if (ec) {
+      std::error_code ignored;
+      if (folder_in_way) fs::rename(aside, to, ignored);  // put the previous outputs back
+      return IoError(to.string() + ": cannot move the new outputs into place: " + ec.message());
+    }
+    if (folder_in_way) fs::remove_all(aside, ec);
+    return Status::Ok();
+  };
+  const std::string old = ".merge23d-previous-" + std::to_string(getpid()) + "-";
+  if (mode_ == Mode::kReplaceFolder) {
+    const fs::path parent = staging_.parent_path();
+    M23_RETURN_IF_ERROR(replace(staging_, final_, parent / (old + final_.filename().string())));
+    done_ = true;
+    return SyncDirectory(parent);
+  }
+  std::vector<fs::path> entries;
+  for (const auto& entry : fs::directory_iterator(staging_, ec)) entries.push_back(entry.path());
+  if (ec) return IoError(staging_.string() + ": cannot list: " + ec.message());
+  for (const fs::path& entry : entries) {
+    M23_RETURN_IF_ERROR(replace(entry, final_ / entry.filename(), final_ / (old + entry.filename().string())));
+  }
+  done_ = true;
+  fs::remove_all(staging_, ec);
+  return SyncDirectory(final_);
 }
 
 }  // namespace m23

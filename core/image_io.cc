@@ -33,20 +33,6 @@ Status ImwriteChecked(const fs::path& path, const cv::Mat& image, const std::vec
   });
 }
 
-StatusOr<cv::Mat> ImreadChecked(const fs::path& path, int flags) {
-  EnableOpenExr();
-  std::error_code ec;
-  if (!fs::exists(path, ec)) return NotFound(path.string() + ": no such file");
-  cv::Mat image;
-  try {
-    image = cv::imread(path.string(), flags);
-  } catch (const cv::Exception& e) {
-    return InvalidInput(path.string() + ": cannot decode the image: " + e.what());
-  }
-  if (image.empty()) return InvalidInput(path.string() + ": cannot decode the image (unknown format or corrupt)");
-  return image;
-}
-
 fs::path SidecarPath(const fs::path& path) {
   return fs::path(path).replace_extension(".json");
 }
@@ -55,6 +41,28 @@ fs::path PreviewPath(const fs::path& path) {
 }
 
 }  // namespace
+
+StatusOr<cv::Mat> ReadImageFile(const fs::path& path, int flags) {
+  EnableOpenExr();
+  std::error_code ec;
+  M23_RETURN_IF_ERROR(CheckExists(path));
+  if (!fs::is_regular_file(path, ec)) return InvalidInput(path.string() + ": not a regular file");
+  cv::Mat image;
+  try {
+    image = cv::imread(path.string(), flags);
+  } catch (const cv::Exception& e) {
+    if (std::string(e.what()).find("CV_IO_MAX_IMAGE_PIXELS") != std::string::npos) {
+      return InvalidInput(path.string() +
+                          ": the image header claims more than 2^30 pixels (OpenCV's limit); "
+                          "corrupt, or not an image this program can hold");
+    }
+    return InvalidInput(path.string() + ": cannot decode the image: " + e.err);
+  } catch (const std::bad_alloc&) {
+    return InvalidInput(path.string() + ": the image is too large to decode in this machine's memory");
+  }
+  if (image.empty()) return InvalidInput(path.string() + ": cannot decode the image (unknown format or corrupt)");
+  return image;
+}
 
 Status WriteNormalMap(const fs::path& path, const NormalMap& map) {
   if (map.normals.type() != CV_32FC3) return InvalidInput(path.string() + ": normal map must be CV_32FC3");
@@ -91,7 +99,7 @@ StatusOr<NormalMap> ReadNormalMap(const fs::path& path, const fs::path& mask_pat
                           "' (convert foreign maps on import)");
     }
   }
-  M23_ASSIGN_OR_RETURN(cv::Mat image, ImreadChecked(path, cv::IMREAD_UNCHANGED));
+  M23_ASSIGN_OR_RETURN(cv::Mat image, ReadImageFile(path, cv::IMREAD_UNCHANGED));
   if (image.type() != CV_32FC3) {
     return InvalidInput(path.string() + ": a normal map must be a 3-channel float image");
   }
@@ -121,7 +129,7 @@ Status WriteFloatImage(const fs::path& path, const cv::Mat& image) {
 }
 
 StatusOr<cv::Mat> ReadFloatImage(const fs::path& path) {
-  M23_ASSIGN_OR_RETURN(cv::Mat image, ImreadChecked(path, cv::IMREAD_UNCHANGED));
+  M23_ASSIGN_OR_RETURN(cv::Mat image, ReadImageFile(path, cv::IMREAD_UNCHANGED));
   if (image.depth() != CV_32F) return InvalidInput(path.string() + ": expected a float image");
   return image;
 }
@@ -133,7 +141,7 @@ Status WriteMask(const fs::path& path, const cv::Mat& mask) {
 }
 
 StatusOr<cv::Mat> ReadMask(const fs::path& path) {
-  M23_ASSIGN_OR_RETURN(cv::Mat image, ImreadChecked(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE));
+  M23_ASSIGN_OR_RETURN(cv::Mat image, ReadImageFile(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_GRAYSCALE));
   if (image.channels() != 1) return InvalidInput(path.string() + ": a mask must have one channel");
   cv::Mat mask = image != 0;
   return mask;

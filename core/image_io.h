@@ -39,6 +39,10 @@ Status WriteMask(const std::filesystem::path& path, const cv::Mat& mask);
 /// Reads a mask (any 8- or 16-bit single-channel image; non-zero means valid) as CV_8U 0/255.
 StatusOr<cv::Mat> ReadMask(const std::filesystem::path& path);
 
+/// Decodes any image OpenCV reads (cv::imread `flags`). OpenCV bounds the size its header claims
+/// (2^30 pixels) before decoding; every error, that one included, names the file.
+StatusOr<cv::Mat> ReadImageFile(const std::filesystem::path& path, int flags);
+
 /// Writes any 8- or 16-bit image through OpenCV (PNG, JPEG, ...), atomically.
 Status WriteImage(const std::filesystem::path& path, const cv::Mat& image);
 

@@ -11,6 +11,11 @@ namespace m23 {
 
 using Json = nlohmann::json;
 
+/// Serialises `value` (compact when `indent` < 0). Strings that are not UTF-8 (a file name in
+/// another encoding, say) get U+FFFD in place of each bad byte instead of throwing: every JSON
+/// this program writes goes through here.
+std::string DumpJson(const Json& value, int indent = -1);
+
 /// Parses a JSON file; errors name the file and the byte where parsing stopped.
 StatusOr<Json> ReadJsonFile(const std::filesystem::path& path);
 

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdio>
 #include <list>
 #include <map>
 #include <random>
@@ -48,6 +49,39 @@ Status ValidateMesh(const Mesh& mesh, const std::string& context) {
         return InvalidInput(context + ": face " + std::to_string(f) + " refers to vertex " + std::to_string(index) +
                             " but there are " + std::to_string(n) + " vertices");
       }
+    }
+  }
+  return Status::Ok();
+}
+
+Status CheckMeshScale(const Mesh& mesh, const std::string& context) {
+  if (mesh.vertices.empty()) return Status::Ok();  // ValidateMesh reports an empty mesh
+  // The mesh's middle (the median of each coordinate) and its size (the median distance of the
+  // vertices from there): robust to the stray vertices this is looking for.
+  const size_t n = mesh.vertices.size(), mid = n / 2;
+  std::vector<double> values(n);
+  Eigen::Vector3d middle;
+  for (int k = 0; k < 3; ++k) {
+    for (size_t i = 0; i < n; ++i) values[i] = mesh.vertices[i][k];
+    std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(mid), values.end());
+    middle[k] = values[mid];
+  }
+  for (size_t i = 0; i < n; ++i) values[i] = (mesh.vertices[i] - middle).norm();
+  std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(mid), values.end());
+  const double size = values[mid];
+  if (!(size > 0) || !std::isfinite(size)) {
+    return InvalidInput(context + ": most vertices coincide (a degenerate mesh)");
+  }
+  for (size_t i = 0; i < n; ++i) {
+    const double distance = (mesh.vertices[i] - middle).norm();
+    if (!(distance <= kMaxMeshScale * size)) {
+      char text[320];
+      std::snprintf(text, sizeof(text),
+                    "vertex %zu at (%.6g, %.6g, %.6g) lies %.3g mesh sizes (%.3g, the median distance of the "
+                    "vertices from their middle) from the others; at most %.0e are allowed (a stray vertex?)",
+                    i, mesh.vertices[i].x(), mesh.vertices[i].y(), mesh.vertices[i].z(), distance / size, size,
+                    kMaxMeshScale);
+      return InvalidInput(context + ": " + text);
     }
   }
   return Status::Ok();

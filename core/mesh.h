@@ -32,6 +32,16 @@ struct Mesh {
 /// message, e.g. "bunny.ply: face 12 refers to vertex 40000 but there are 35947 vertices".
 Status ValidateMesh(const Mesh& mesh, const std::string& context);
 
+/// How far a vertex may lie from the others, in mesh sizes (the median distance of the vertices
+/// from their middle, the median of each coordinate). Beyond it the single-precision ray caster
+/// (Embree) and Open3D lose all precision and assert: a stray vertex at 1e15 in a unit-sized scan.
+inline constexpr double kMaxMeshScale = 1e6;
+
+/// Checks that every vertex lies within kMaxMeshScale mesh sizes of the mesh's middle and that
+/// most vertices do not coincide; the message names the vertex. For meshes from outside
+/// (ReadMesh, RayCaster::Create call it); ValidateMesh checks only structure.
+Status CheckMeshScale(const Mesh& mesh, const std::string& context);
+
 /// Unit normal of each face (zero for a degenerate face).
 std::vector<Eigen::Vector3d> FaceNormals(const Mesh& mesh);
 /// Area of each face.

@@ -6,9 +6,12 @@
 
 #include <algorithm>
 #include <bit>
+#include <cerrno>
 #include <cmath>
 #include <cstring>
+#include <fstream>
 #include <mutex>
+#include <sstream>
 
 #include "core/file_util.h"
 #include "core/logging.h"
@@ -79,6 +82,8 @@ StatusOr<Mesh> ReadPly(const fs::path& path) {
   const ply::Element* face = header.Find("face");
   const ply::Element* strips = header.Find("tristrips");
 
+  // Open3D trusts the face lists (a list of 2 makes it read out of bounds): check them first.
+  M23_RETURN_IF_ERROR(ply::CheckFaceLists(path, header));
   open3d::geometry::TriangleMesh o3d_mesh;
   if (!open3d::io::ReadTriangleMesh(path.string(), o3d_mesh)) {
     // Open3D only says that it failed; our own walk of the body says where.
@@ -109,7 +114,52 @@ StatusOr<Mesh> ReadPly(const fs::path& path) {
   return mesh;
 }
 
+// Open3D reads OBJ through Assimp, which trusts the face indices (an index past the normals read
+// out of bounds; found by tests/fuzz): every `f` vertex `v`, `v/vt`, `v//vn` or `v/vt/vn` is
+// checked against what the lines before it defined (negative indices count back from there).
+Status CheckObjFaces(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return IoError(path.string() + ": cannot open for reading");
+  int64_t counts[3] = {0, 0, 0};  // v, vt, vn so far
+  std::string line;
+  for (int64_t number = 1; std::getline(in, line); ++number) {
+    std::istringstream words(line);
+    std::string keyword;
+    words >> keyword;
+    if (keyword == "v") ++counts[0];
+    if (keyword == "vt") ++counts[1];
+    if (keyword == "vn") ++counts[2];
+    if (keyword != "f" && keyword != "l" && keyword != "p") continue;
+    const std::string where = path.string() + ": line " + std::to_string(number) + ": ";
+    int corners = 0;
+    for (std::string corner; words >> corner; ++corners) {
+      size_t start = 0;
+      for (int kind = 0; kind < 3 && start <= corner.size(); ++kind) {
+        const size_t slash = std::min(corner.find('/', start), corner.size());
+        const std::string text = corner.substr(start, slash - start);
+        start = slash + 1;
+        if (text.empty() && kind > 0) continue;  // v//vn, or no texture coordinate
+        char* end = nullptr;
+        errno = 0;
+        const long long index = std::strtoll(text.c_str(), &end, 10);
+        const int64_t resolved = index < 0 ? counts[kind] + index + 1 : index;
+        if (text.empty() || *end != '\0' || errno != 0 || index == 0 || resolved < 1 || resolved > counts[kind]) {
+          static const char* kKinds[] = {"vertex", "texture coordinate", "normal"};
+          return InvalidInput(where + "'" + corner + "' refers to " + kKinds[kind] + " '" + text + "' but " +
+                              std::to_string(counts[kind]) + " are defined before it");
+        }
+        if (slash == corner.size()) break;
+      }
+    }
+    if (keyword == "f" && corners < 3) {
+      return InvalidInput(where + "a face of " + std::to_string(corners) + " vertices (at least 3)");
+    }
+  }
+  return Status::Ok();
+}
+
 StatusOr<Mesh> ReadObj(const fs::path& path) {
+  M23_RETURN_IF_ERROR(CheckObjFaces(path));
   open3d::geometry::TriangleMesh o3d_mesh;
   if (!open3d::io::ReadTriangleMesh(path.string(), o3d_mesh)) {
     return InvalidInput(path.string() + ": not a readable OBJ file");
@@ -126,7 +176,7 @@ StatusOr<Mesh> ReadObj(const fs::path& path) {
 
 StatusOr<Mesh> ReadMesh(const fs::path& path) {
   std::error_code ec;
-  if (!fs::exists(path, ec)) return NotFound(path.string() + ": no such file");
+  M23_RETURN_IF_ERROR(CheckExists(path));
   if (!fs::is_regular_file(path, ec)) return InvalidInput(path.string() + ": not a regular file");
   if (fs::file_size(path, ec) == 0) return InvalidInput(path.string() + ": the file is empty");
   InitOpen3dLogging();
@@ -138,6 +188,7 @@ StatusOr<Mesh> ReadMesh(const fs::path& path) {
     mesh = ReadObj(path);
   if (!mesh.ok()) return mesh;
   M23_RETURN_IF_ERROR(ValidateMesh(*mesh, path.string()));
+  M23_RETURN_IF_ERROR(CheckMeshScale(*mesh, path.string()));
   for (auto& n : mesh->normals) {
     const double len = n.norm();
     if (len > 0) n /= len;

@@ -1,6 +1,7 @@
 #include "core/ply.h"
 
 #include <bit>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <functional>
@@ -198,7 +199,17 @@ StatusOr<Header> ReadHeader(const std::filesystem::path& path) {
     std::string keyword;
     words >> keyword;
     if (keyword.empty() || keyword == "comment" || keyword == "obj_info") continue;
-    if (keyword == "end_header") break;
+    // Nothing may follow a line's words: a reader that takes the line differently (Open3D's rply
+    // accepts "end_header junk" and starts the body elsewhere) would then read other values than
+    // the ones checked here (found by tests/fuzz).
+    const auto nothing_more = [&words] {
+      std::string extra;
+      return !(words >> extra);
+    };
+    if (keyword == "end_header") {
+      if (!nothing_more()) return error("'end_header' must stand alone on its line");
+      break;
+    }
     if (keyword == "format") {
       std::string format, version;
       words >> format >> version;
@@ -210,11 +221,14 @@ StatusOr<Header> ReadHeader(const std::filesystem::path& path) {
         header.format = Format::kBinaryBigEndian;
       else
         return error("unknown format '" + format + "' (expected ascii, binary_little_endian or binary_big_endian)");
+      if (version.empty() || !nothing_more()) return error("expected 'format <format> <version>'");
       seen_format = true;
     } else if (keyword == "element") {
       Element element;
       std::string count;
-      if (!(words >> element.name >> count)) return error("'element' needs a name and a count");
+      if (!(words >> element.name >> count) || !nothing_more()) {
+        return error("expected 'element <name> <count>'");
+      }
       char* end = nullptr;
       element.count = std::strtoll(count.c_str(), &end, 10);
       if (!end || *end != '\0' || element.count < 0)
@@ -238,6 +252,7 @@ StatusOr<Header> ReadHeader(const std::filesystem::path& path) {
         if (!ParseType(type, &property.type)) return error("unknown property type '" + type + "'");
       }
       if (property.name.empty()) return error("property without a name");
+      if (!nothing_more()) return error("unexpected words after property '" + property.name + "'");
       header.elements.back().properties.push_back(property);
     } else {
       return error("unknown keyword '" + keyword + "'");
@@ -245,11 +260,62 @@ StatusOr<Header> ReadHeader(const std::filesystem::path& path) {
   }
   if (!seen_format) return InvalidInput(path.string() + ": PLY header has no 'format' line");
   header.body_offset = static_cast<int64_t>(in.tellg());
+  // The counts must fit in the body: Open3D allocates what the header claims before reading (a
+  // few bytes claiming 800 million vertices took 20 GB; found by tests/fuzz). An entry takes at
+  // least its scalars' and list counts' sizes in binary, two characters each in ASCII.
+  std::error_code ec;
+  const auto file_size = static_cast<int64_t>(std::filesystem::file_size(path, ec));
+  if (ec) return IoError(path.string() + ": cannot read its size: " + ec.message());
+  const int64_t body = file_size - header.body_offset;
+  for (const Element& element : header.elements) {
+    int64_t least = 0;
+    for (const Property& p : element.properties) {
+      least += header.format == Format::kAscii ? 2 : TypeSize(p.is_list ? p.count_type : p.type);
+    }
+    if (element.count > 0 && least > 0 && element.count > body / least) {
+      return InvalidInput(path.string() + ": the header declares " + std::to_string(element.count) + " " +
+                          element.name + " entries but the body (" + std::to_string(body) +
+                          " bytes) can hold at most " + std::to_string(body / least));
+    }
+  }
   return header;
 }
 
 Status CheckBody(const std::filesystem::path& path, const Header& header) {
   return WalkBody(path, header, "", "", nullptr);
+}
+
+Status CheckFaceLists(const std::filesystem::path& path, const Header& header) {
+  const Element* face = header.Find("face");
+  if (!face) return Status::Ok();
+  const Element* vertex = header.Find("vertex");
+  const int64_t vertices = vertex ? vertex->count : 0;
+  const Property* list = nullptr;
+  for (const auto& p : face->properties)
+    if (p.is_list && (p.name == "vertex_indices" || p.name == "vertex_index")) list = &p;
+  if (!list) {
+    if (face->count == 0) return Status::Ok();
+    return InvalidInput(path.string() + ": element 'face' has no 'vertex_indices' list");
+  }
+  if (!IsInteger(list->type)) {
+    return InvalidInput(path.string() + ": face property '" + list->name + "' must be a list of an integer type");
+  }
+  int64_t entry = 0;
+  return WalkBody(path, header, "face", list->name, [&](const std::vector<double>& indices) -> Status {
+    const std::string where = path.string() + ": face " + std::to_string(entry) + " ";
+    if (indices.size() < 3) {
+      return InvalidInput(where + "has " + std::to_string(indices.size()) +
+                          " vertex indices (a face needs at least 3)");
+    }
+    for (double index : indices) {
+      if (!(index >= 0 && index < static_cast<double>(vertices)) || index != std::floor(index)) {
+        return InvalidInput(where + "refers to vertex " + std::to_string(static_cast<int64_t>(index)) +
+                            " but there are " + std::to_string(vertices) + " vertices");
+      }
+    }
+    ++entry;
+    return Status::Ok();
+  });
 }
 
 std::vector<Eigen::Vector3i> TrianglesFromStrips(const std::vector<int64_t>& strip) {

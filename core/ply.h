@@ -50,6 +50,11 @@ StatusOr<Header> ReadHeader(const std::filesystem::path& path);
 /// and entry where the file goes wrong.
 Status CheckBody(const std::filesystem::path& path, const Header& header);
 
+/// Checks the `face` element's index lists before another reader sees them: every list has at
+/// least 3 integer indices, each in [0, vertex count). Open3D's reader does not check and reads
+/// out of bounds on a list of 2; the error names the face and what is wrong.
+Status CheckFaceLists(const std::filesystem::path& path, const Header& header);
+
 /// Triangles of the `tristrips` element's `vertex_indices` list: triangle i of a strip
 /// (s[i], s[i+1], s[i+2]) keeps that order for even i and swaps its first two vertices for odd
 /// i, so all have the strip's orientation; -1 restarts a strip; triangles that repeat a vertex

@@ -26,6 +26,7 @@ RayCaster::~RayCaster() = default;
 
 StatusOr<std::unique_ptr<RayCaster>> RayCaster::Create(const Mesh& mesh) {
   M23_RETURN_IF_ERROR(ValidateMesh(mesh, "ray caster"));
+  M23_RETURN_IF_ERROR(CheckMeshScale(mesh, "ray caster"));  // Embree asserts on coordinates beyond it
   std::unique_ptr<RayCaster> caster(new RayCaster);
   caster->mesh_ = mesh;
   if (!caster->mesh_.has_normals()) ComputeVertexNormals(&caster->mesh_);
@@ -86,6 +87,14 @@ std::vector<float> RayCaster::CastRays(const std::vector<Eigen::Vector3d>& origi
   return t;
 }
 
+bool RayCaster::CameraInRange(const Rigid3d& cam_from_world) const {
+  // Beyond this the single-precision rays lose the object (and non-finite ones crash Embree):
+  // from so far away it covers no pixel, which is what the render then says.
+  const Eigen::Vector3d center = cam_from_world.Inverse().translation;
+  return center.allFinite() && cam_from_world.rotation.coeffs().allFinite() &&
+         (center - bounding_sphere_.center).norm() <= kMaxMeshScale * std::max(bounding_sphere_.radius, 1e-300);
+}
+
 RenderedView RayCaster::Render(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const {
   const auto pixel_rays = PixelRaysFor(intrinsics);
   const int width = intrinsics.width, height = intrinsics.height;
@@ -101,6 +110,7 @@ RenderedView RayCaster::Render(const CameraIntrinsics& intrinsics, const Rigid3d
   view.triangle_id = cv::Mat(height, width, CV_32S, cv::Scalar(-1));
   view.barycentric = cv::Mat(height, width, CV_32FC2, cv::Scalar::all(0));
   view.mask = cv::Mat(height, width, CV_8U, cv::Scalar(0));
+  if (!CameraInRange(cam_from_world)) return view;
   cv::parallel_for_(cv::Range(0, height), [&](const cv::Range& rows) {
     for (int y = rows.start; y < rows.end; ++y) {
       for (int x = 0; x < width; ++x) {
@@ -135,7 +145,7 @@ void RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d&
   if (mask->rows != height || mask->cols != width || mask->type() != CV_8U) mask->create(height, width, CV_8U);
   mask->setTo(0);
   const cv::Rect box = roi & cv::Rect(0, 0, width, height);
-  if (box.empty()) return;
+  if (box.empty() || !CameraInRange(cam_from_world)) return;
   const Rigid3d world_from_cam = cam_from_world.Inverse();
   const Eigen::Matrix3f world_from_cam_rotation = world_from_cam.RotationMatrix().cast<float>();
   const Eigen::Vector3f center = world_from_cam.translation.cast<float>();

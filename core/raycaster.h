@@ -50,6 +50,10 @@ class RayCaster {
   /// The mesh's bounding sphere (BoundingSphere of its vertices), computed once.
   const Sphere& bounding_sphere() const { return bounding_sphere_; }
 
+  /// Whether a camera at `cam_from_world` is finite and within kMaxMeshScale bounding radii of
+  /// the mesh; the renders below show nothing (an empty mask) from a camera that is not.
+  bool CameraInRange(const Rigid3d& cam_from_world) const;
+
   /// Renders the mesh seen by `intrinsics` at `cam_from_world`. Thread-safe.
   RenderedView Render(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const;
 

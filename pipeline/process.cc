@@ -412,7 +412,7 @@ struct StepDef {
 
 std::string HashOf(const std::string& step, const Json& params, const std::vector<std::string>& inputs) {
   Json j = {{"step", step}, {"params", params}, {"inputs", inputs}, {"version", M23_VERSION}};
-  return Sha256OfBytes(j.dump());
+  return Sha256OfBytes(DumpJson(j));
 }
 
 std::vector<StepDef> Steps() {
@@ -548,6 +548,8 @@ ProcessResult RunProcess(const ProcessOptions& options_in,
   c.run_dir = c.session.dir() / "processed" / options.run;
   if (fs::exists(c.session.dir() / "truth" / "scene.json")) c.truth_dir = c.session.dir() / "truth";
   result.run_dir = c.run_dir;
+  // Nothing is written or replaced outside the session, whatever links processed/ holds.
+  if (Status s = CheckConfinedTo(c.session.dir(), c.run_dir); !s.ok()) return fail(s);
   if (Status s = EnsureDirectory(c.run_dir); !s.ok()) return fail(s);
   if (!options.config.empty()) {
     auto text = ReadTextFile(options.config);

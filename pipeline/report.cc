@@ -178,7 +178,7 @@ Status WriteReport(const ReportInputs& in, const fs::path& out) {
   }
   html << "<h2>metrics</h2>";
   for (const char* step : {"calibrate", "ps", "align", "merge"}) {
-    html << "<h3>" << step << "</h3><pre>" << Escape(StampMetrics(in.run_dir, step).dump(2)) << "</pre>";
+    html << "<h3>" << step << "</h3><pre>" << Escape(DumpJson(StampMetrics(in.run_dir, step), 2)) << "</pre>";
   }
   html << "</body></html>\n";
   return WriteFileAtomic(out / "report.html", html.str());

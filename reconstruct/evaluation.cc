@@ -11,7 +11,9 @@
 namespace m23 {
 
 Status EvaluationOptions::Check() const {
-  if (samples < 1000) return InvalidInput("samples: must be at least 1000, got " + std::to_string(samples));
+  if (samples < 1000 || samples > 50000000) {
+    return InvalidInput("samples: must be in [1000, 50000000] per surface, got " + std::to_string(samples));
+  }
   return Status::Ok();
 }
 

@@ -112,7 +112,7 @@ StatusOr<JobRequest> ParseJobRequest(const std::string& body) {
   Json json;
   try {
     json = Json::parse(body, check_depth);
-  } catch (const Json::parse_error& e) {
+  } catch (const Json::exception& e) {  // parse_error, and out_of_range for a number like 1e999
     return InvalidInput(std::string("body: not valid JSON (") + e.what() + ")");
   }
   if (too_deep) return InvalidInput("body: nested deeper than " + std::to_string(kMaxParamsDepth) + " levels");
@@ -132,7 +132,7 @@ StatusOr<JobRequest> ParseJobRequest(const std::string& body) {
       const Json& step = (*it)[i];
       if (!step.is_string() || !IsStepName(step.get<std::string>())) {
         return InvalidInput("body: steps[" + std::to_string(i) +
-                            "]: expected a step name (letters, digits, _ and -), got " + step.dump());
+                            "]: expected a step name (letters, digits, _ and -), got " + DumpJson(step));
       }
       request.steps.push_back(step.get<std::string>());
     }

@@ -207,8 +207,8 @@ StatusOr<Job> JobStore::Insert(const JobRequest& request, const std::string& ses
                    "VALUES (?, ?, ?, ?, 'queued', ?)");
   insert.Bind(1, request.session)
       .Bind(2, session_dir)
-      .Bind(3, Json(request.steps).dump())
-      .Bind(4, request.params.dump())
+      .Bind(3, DumpJson(Json(request.steps)))
+      .Bind(4, DumpJson(request.params))
       .Bind(5, UtcTimestampNow());
   M23_RETURN_IF_ERROR(insert.Run());
   return impl_->GetLocked(sqlite3_last_insert_rowid(impl_->db.get()));
@@ -277,7 +277,7 @@ Status JobStore::Finish(int64_t id, JobState state, const std::string& message, 
   update.Bind(1, std::string(JobStateName(state)))
       .Bind(2, message)
       .Bind(3, exit_code)
-      .Bind(4, result.dump())
+      .Bind(4, DumpJson(result))
       .Bind(5, state == JobState::kQueued ? std::string() : UtcTimestampNow())
       .Bind(6, id);
   return update.Run();

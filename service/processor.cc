@@ -80,7 +80,7 @@ std::string ProcessorOutcome::Describe() const {
   if (!result.is_object()) {
     text += "; it printed no JSON result";
   } else {
-    if (result.contains("status")) text += "; status " + result["status"].dump();
+    if (result.contains("status")) text += "; status " + DumpJson(result["status"]);
     if (result.contains("message") && result["message"].is_string()) {
       text += ": " + result["message"].get<std::string>();
     }

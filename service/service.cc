@@ -5,13 +5,19 @@
 #include <fmt/format.h>
 #include <httplib.h>
 #include <sys/file.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <cerrno>
 #include <charconv>
+#include <condition_variable>
 #include <cstring>
+#include <deque>
 #include <fstream>
+#include <mutex>
+#include <optional>
+#include <regex>
 #include <thread>
 
 #include "core/file_util.h"
@@ -25,6 +31,78 @@
 namespace m23 {
 namespace fs = std::filesystem;
 namespace {
+
+// httplib's ThreadPool has a fixed number of threads, each held by one connection until it
+// closes: a few clients that send their requests slowly (a header line every few seconds, within
+// httplib's per-read timeout) would hold them all and nobody else would be answered. This pool
+// starts with a few threads and starts another whenever a connection arrives and none is idle,
+// up to `max`; beyond that, connections wait for a thread.
+class ElasticPool : public httplib::TaskQueue {
+ public:
+  ElasticPool(size_t start, size_t max) : max_(max) {
+    std::lock_guard lock(mutex_);
+    while (threads_.size() < std::min(start, max)) Spawn();
+  }
+  ~ElasticPool() override = default;
+
+  void enqueue(std::function<void()> fn) override {
+    {
+      std::lock_guard lock(mutex_);
+      jobs_.push_back(std::move(fn));
+      if (idle_ < jobs_.size() && threads_.size() < max_) Spawn();
+    }
+    cond_.notify_one();
+  }
+
+  void shutdown() override {
+    {
+      std::lock_guard lock(mutex_);
+      shutdown_ = true;
+    }
+    cond_.notify_all();
+    for (std::thread& t : threads_) t.join();  // no thread is started once shutdown_ is set
+  }
+
+ private:
+  void Spawn() {  // mutex_ held
+    threads_.emplace_back([this] {
+      for (;;) {
+        std::function<void()> fn;
+        {
+          std::unique_lock lock(mutex_);
+          ++idle_;
+          cond_.wait(lock, [&] { return !jobs_.empty() || shutdown_; });
+          --idle_;
+          if (jobs_.empty()) return;  // shutting down
+          fn = std::move(jobs_.front());
+          jobs_.pop_front();
+        }
+        fn();
+      }
+    });
+  }
+
+  const size_t max_;
+  std::mutex mutex_;
+  std::condition_variable cond_;
+  std::deque<std::function<void()>> jobs_;
+  std::vector<std::thread> threads_;
+  size_t idle_ = 0;
+  bool shutdown_ = false;
+};
+
+// The routes and the methods each allows, for 405 and its Allow header.
+const std::vector<std::pair<std::regex, std::string>>& RouteMethods() {
+  static const std::vector<std::pair<std::regex, std::string>> routes = {
+      {std::regex("/"), "GET"},
+      {std::regex("/sessions"), "GET"},
+      {std::regex("/jobs"), "GET, POST"},
+      {std::regex("/jobs/[^/]+"), "GET, DELETE"},
+      {std::regex("/jobs/[^/]+/log"), "GET"},
+      {std::regex("/jobs/[^/]+/artifacts(/.+)?"), "GET"},
+  };
+  return routes;
+}
 
 // An exclusive flock on a file beside the database: one service per database.
 class DatabaseLock {
@@ -68,7 +146,7 @@ int HttpStatusFor(const Status& status) {
 
 void ReplyJson(httplib::Response& res, int status, const Json& body) {
   res.status = status;
-  res.set_content(body.dump(), "application/json");
+  res.set_content(DumpJson(body), "application/json");
 }
 
 void ReplyError(httplib::Response& res, int status, const std::string& message) {
@@ -159,9 +237,10 @@ Status ServiceOptions::Check() const {
   if (log_tail_lines < 0 || log_tail_lines > 1000) {
     return InvalidInput("log_tail_lines: expected 0 to 1000, got " + std::to_string(log_tail_lines));
   }
-  if (http_threads < 1 || http_threads > 64) {
-    return InvalidInput("http_threads: expected 1 to 64, got " + std::to_string(http_threads));
+  if (http_threads < 1 || http_threads > 1024) {
+    return InvalidInput("http_threads: expected 1 to 1024, got " + std::to_string(http_threads));
   }
+
   return Status::Ok();
 }
 
@@ -261,8 +340,27 @@ td, th {{ border: 1px solid #ccc; padding: 0.2em 0.6em; text-align: left; }}
 
 void ProcessingService::Impl::Routes() {
   server.set_payload_max_length(options.max_body_bytes);
-  server.new_task_queue = [threads = options.http_threads] { return new httplib::ThreadPool(threads); };
+  server.new_task_queue = [threads = options.http_threads] {
+    return new ElasticPool(std::min(4, threads), static_cast<size_t>(threads));
+  };
+  // httplib also sets SO_REUSEPORT, which lets a second service bind the same port and share its
+  // traffic: only SO_REUSEADDR (a restart need not wait for TIME_WAIT), so a port in use is refused.
+  server.set_socket_options([](socket_t sock) {
+    int yes = 1;
+    ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+  });
+  // Runs once the request's head has arrived, before its body is read.
   server.set_pre_routing_handler([this](const httplib::Request& req, httplib::Response& res) {
+    const bool has_body = req.method == "POST" || req.method == "PUT" || req.method == "PATCH";
+    // httplib applies the body limit to Content-Length only: a chunked body (or one read to the
+    // end of the connection) would be read whole, however large.
+    if (req.has_header("Transfer-Encoding") || (has_body && !req.has_header("Content-Length"))) {
+      ReplyError(res, 411,
+                 "send the request body with a Content-Length (at most " + std::to_string(options.max_body_bytes) +
+                     " bytes), not chunked");
+      res.set_header("Connection", "close");
+      return httplib::Server::HandlerResponse::Handled;
+    }
     if (options.token.empty()) return httplib::Server::HandlerResponse::Unhandled;
     const std::string header = req.get_header_value("Authorization");
     static constexpr std::string_view kBearer = "Bearer ";
@@ -274,8 +372,16 @@ void ProcessingService::Impl::Routes() {
     return httplib::Server::HandlerResponse::Handled;
   });
   // Answers httplib gives on its own (no route, body too large) get a JSON body too.
-  server.set_error_handler([this](const httplib::Request&, httplib::Response& res) {
+  server.set_error_handler([this](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return;
+    if (res.status == 404) {
+      for (const auto& [pattern, allowed] : RouteMethods()) {
+        if (std::regex_match(req.path, pattern)) {
+          res.set_header("Allow", allowed);
+          return ReplyError(res, 405, req.method + " is not allowed on " + req.path + " (allowed: " + allowed + ")");
+        }
+      }
+    }
     if (res.status == 413) {
       ReplyError(res, 413, "request body larger than " + std::to_string(options.max_body_bytes) + " bytes");
     } else {

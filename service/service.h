@@ -40,7 +40,9 @@ struct ServiceOptions {
   int cancel_grace_ms = 5000;         ///< SIGTERM to SIGKILL when stopping a processor, ms (>= 0).
   int poll_interval_ms = 50;          ///< How often workers look at their processors, ms (1 to 1000).
   int log_tail_lines = 20;            ///< Lines of the log in GET /jobs/{id} (0 to 1000).
-  int http_threads = 8;               ///< Threads answering requests (1 to 64).
+  /// Most threads answering requests, one per open connection (1 to 1024): a few start, more
+  /// as connections arrive, so slow clients hold only their own threads while others are served.
+  int http_threads = 128;
 
   /// The first bad field, named: "workers: expected 1 to 64, got 0", "token: required ...".
   Status Check() const;

@@ -637,9 +637,9 @@ std::string LightsToLp(const LightCalibrationResult& result) {
 
 Status WriteLightCalibration(const fs::path& dir, const LightCalibrationResult& result) {
   M23_RETURN_IF_ERROR(EnsureDirectory(dir));
-  M23_RETURN_IF_ERROR(WriteFileAtomic(dir / "spheres.json", SpheresToJson(result.spheres).dump(2) + "\n"));
+  M23_RETURN_IF_ERROR(WriteFileAtomic(dir / "spheres.json", DumpJson(SpheresToJson(result.spheres), 2) + "\n"));
   if (!result.usable()) return Failed("light calibration not usable, lights.json not written: " + result.message);
-  M23_RETURN_IF_ERROR(WriteFileAtomic(dir / "lights.json", LightsCalibrationToJson(result).dump(2) + "\n"));
+  M23_RETURN_IF_ERROR(WriteFileAtomic(dir / "lights.json", DumpJson(LightsCalibrationToJson(result), 2) + "\n"));
   return WriteFileAtomic(dir / "lights.lp", LightsToLp(result));
 }
 

@@ -78,7 +78,7 @@ JournalWriter::~JournalWriter() {
 
 Status JournalWriter::Append(const Json& entry) {
   M23_CHECK(fd_ >= 0) << "Append on a closed journal";
-  const std::string line = entry.dump() + "\n";
+  const std::string line = DumpJson(entry) + "\n";
   // One write() per line: a crash leaves the line whole or cut short at the end of the file,
   // never interleaved with another. A short write without an error (disk full) is an error too.
   ssize_t written;

@@ -456,6 +456,7 @@ StatusOr<std::unique_ptr<SessionWriter>> SessionWriter::Create(const fs::path& d
   if (header.schema_version != kSessionSchemaVersion) {
     return InvalidInput("session header: schema_version must be " + std::to_string(kSessionSchemaVersion));
   }
+  M23_RETURN_IF_ERROR(CheckConfinedTo(dir, dir / kFramesDir));
   if (header.session_id.empty()) header.session_id = NewSessionId();
   if (header.created_time.empty()) header.created_time = UtcTimestampNow();
   M23_RETURN_IF_ERROR(EnsureDirectory(dir / kFramesDir));
@@ -479,6 +480,10 @@ StatusOr<std::unique_ptr<SessionWriter>> SessionWriter::Create(const fs::path& d
 }
 
 StatusOr<std::unique_ptr<SessionWriter>> SessionWriter::Resume(const fs::path& dir) {
+  // Before anything is removed or written: frames/ and what it holds, and the journal (appended
+  // in place), stay inside the session.
+  M23_RETURN_IF_ERROR(CheckConfinedTo(dir, dir / kFramesDir));
+  M23_RETURN_IF_ERROR(CheckConfinedTo(dir, dir / kJournalName));
   M23_ASSIGN_OR_RETURN(Session session, LoadSession(dir));
   auto log = GetLogger("capture");
   if (session.journal_torn_tail_) log->warn("{}: dropping the torn last line of the journal", dir.string());

@@ -124,6 +124,12 @@ std::vector<LedRing> VirtualSceneOptions::DefaultRings() {
 
 Status VirtualSceneOptions::Check() const {
   if (object.empty()) return InvalidInput("virtual.object: expected a scene name or a mesh path");
+  if (object != "bumpy" && object != "sphere" && object != "cube") {
+    // Checked here, so that `rig doctor` says it, not the renderer mid-capture.
+    if (const Status exists = CheckExists(ResolveSceneName(object)); !exists.ok()) {
+      return InvalidInput("virtual.object: not bumpy, sphere or cube, and " + exists.message());
+    }
+  }
   if (object_level < 1 || object_level > 8) return InvalidInput("virtual.object_level: expected 1..8");
   if (!(object_radius_m > 0)) return InvalidInput("virtual.object_radius_m: expected > 0");
   if (!(object_distance_m > object_radius_m)) {
@@ -223,7 +229,8 @@ Status ReadVirtualSceneOptions(ConfigSection section, VirtualSceneOptions* optio
   section.Read("ambient", &o.ambient);
   int seed = static_cast<int>(o.seed);
   section.Read("seed", &seed);
-  o.seed = static_cast<uint64_t>(seed);
+  if (seed < 0) section.Fail("seed", "expected a seed >= 0, got " + std::to_string(seed));
+  o.seed = static_cast<uint64_t>(std::max(seed, 0));
   if (section.Has("spheres")) {
     o.spheres.clear();
     for (ConfigSection s : section.Sections("spheres")) {

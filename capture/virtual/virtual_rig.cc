@@ -1,5 +1,7 @@
 #include "capture/virtual/virtual_rig.h"
 
+#include <fmt/format.h>
+
 #include "capture/virtual/shot.h"
 #include "core/file_util.h"
 #include "drivers/camera/camera_command.h"
@@ -36,7 +38,10 @@ Status VirtualRigOptions::Check() const {
   if (render_executable.empty() || !fs::is_regular_file(render_executable)) {
     return InvalidInput("virtual rig: render_executable: '" + render_executable.string() + "' is not a file");
   }
-  if (!(sim_speed >= 0)) return InvalidInput("virtual rig: sim_speed: expected >= 0");
+  if (!(sim_speed >= kMinSimSpeed && sim_speed <= kMaxSimSpeed)) {
+    return InvalidInput(fmt::format("virtual rig: sim_speed: expected simulated seconds per second in [{}, {}], got {}",
+                                    kMinSimSpeed, kMaxSimSpeed, sim_speed));
+  }
   if (capture_ms < 0) return InvalidInput("virtual rig: capture_ms: expected >= 0");
   return Status::Ok();
 }

@@ -15,6 +15,9 @@
 
 namespace m23::virtual_rig {
 
+inline constexpr double kMinSimSpeed = 0.1;
+inline constexpr double kMaxSimSpeed = 4.0;
+
 struct VirtualRigOptions {
   /// Working directory of the rig: state files, the virtual camera's root (`camera/`). Created.
   std::filesystem::path dir;
@@ -24,7 +27,10 @@ struct VirtualRigOptions {
   std::filesystem::path render_executable;
   /// The firmware ELF; empty: the one this build made.
   std::string firmware_elf;
-  /// Simulated seconds per wall-clock second of the firmware (1 = real time).
+  /// Simulated seconds per wall-clock second of the firmware (1 = real time), in
+  /// [kMinSimSpeed, kMaxSimSpeed]: much slower and the host's timeouts fire before the firmware
+  /// answers; much faster and the firmware's own limits (the comms watchdog, the longest on-time)
+  /// cut exposures short.
   double sim_speed = 1.0;
   /// Simulated time the virtual camera takes per capture, ms (camera.conf capture_ms).
   int capture_ms = 0;

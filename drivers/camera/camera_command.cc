@@ -48,7 +48,7 @@ Status RunCameraCommand(const CameraCommand& command, const CameraOptions& rig_o
     if (command.json) {
       Json list = Json::array();
       for (const CameraInfo& c : cameras) list.push_back({{"model", c.model}, {"port", c.port}});
-      out << list.dump(2) << "\n";
+      out << DumpJson(list, 2) << "\n";
     } else {
       if (cameras.empty()) out << "no camera detected\n";
       for (const CameraInfo& c : cameras) out << c.model << "\t" << c.port << "\n";
@@ -78,8 +78,11 @@ Status RunCameraCommand(const CameraCommand& command, const CameraOptions& rig_o
     if (command.json) {
       Json s = Json::array();
       for (const SettingInfo& setting : settings) s.push_back(SettingJson(setting));
-      out << Json{{"model", camera->info().model}, {"port", camera->info().port}, {"summary", summary}, {"settings", s}}
-                 .dump(2)
+      out << DumpJson(Json{{"model", camera->info().model},
+                           {"port", camera->info().port},
+                           {"summary", summary},
+                           {"settings", s}},
+                      2)
           << "\n";
     } else {
       out << camera->info().model << " on " << camera->info().port << "\n" << summary << "\n";
@@ -90,7 +93,7 @@ Status RunCameraCommand(const CameraCommand& command, const CameraOptions& rig_o
   if (action == "get") {
     M23_ASSIGN_OR_RETURN(SettingInfo setting, camera->GetSetting(command.argument));
     if (command.json) {
-      out << SettingJson(setting).dump(2) << "\n";
+      out << DumpJson(SettingJson(setting), 2) << "\n";
     } else {
       PrintSetting(setting, out);
     }
@@ -100,7 +103,7 @@ Status RunCameraCommand(const CameraCommand& command, const CameraOptions& rig_o
     M23_RETURN_IF_ERROR(camera->SetSetting(set_name, set_value));
     M23_ASSIGN_OR_RETURN(SettingInfo setting, camera->GetSetting(set_name));
     if (command.json) {
-      out << SettingJson(setting).dump(2) << "\n";
+      out << DumpJson(SettingJson(setting), 2) << "\n";
     } else {
       out << setting.name << " = " << setting.value << "\n";
     }
@@ -119,12 +122,12 @@ Status RunCameraCommand(const CameraCommand& command, const CameraOptions& rig_o
                        {"size_bytes", f.size_bytes},
                        {"sha256", f.sha256}});
     }
-    out << Json{{"files", files},
-                {"capture_ms", result.capture_ms},
-                {"download_ms", result.download_ms},
-                {"busy_retries", result.busy_retries},
-                {"reinits", result.reinits}}
-               .dump(2)
+    out << DumpJson(Json{{"files", files},
+                         {"capture_ms", result.capture_ms},
+                         {"download_ms", result.download_ms},
+                         {"busy_retries", result.busy_retries},
+                         {"reinits", result.reinits}},
+                    2)
         << "\n";
   } else {
     for (const CapturedFile& f : result.files)

@@ -15,6 +15,7 @@
 #include <chrono>
 #include <condition_variable>
 #include <cstdlib>
+#include <cstring>
 #include <deque>
 #include <functional>
 #include <future>
@@ -495,12 +496,27 @@ class GphotoCamera : public Camera {
       if (r >= GP_OK && (info.file.fields & GP_FILE_INFO_SIZE)) expected_size = static_cast<int64_t>(info.file.size);
       return r;
     }));
+    // libgphoto2 reports a failed write as some camera error (a full disk came out as
+    // "Directory not found"): the space and the file are checked here, and named.
+    auto space = [&](int64_t needed) -> Status {
+      const StatusOr<uint64_t> free_bytes = FreeBytes(request.out_dir);
+      if (free_bytes.ok() && needed >= 0 && *free_bytes < static_cast<uint64_t>(needed) + (1u << 20)) {
+        return IoError(request.out_dir.string() + ": no space left for " + name + " (" + std::to_string(needed) +
+                       " bytes, " + std::to_string(*free_bytes) + " free)");
+      }
+      return Status::Ok();
+    };
+    M23_RETURN_IF_ERROR(space(expected_size));
     Status last;
     for (int attempt = 0; attempt < 2; ++attempt) {
       AtomicOutput output(out.path);
-      M23_RETURN_IF_ERROR(Call("download " + name, options_.download_timeout_ms, [&](::Camera* c, GPContext* ctx) {
+      int open_errno = 0;
+      const Status got = Call("download " + name, options_.download_timeout_ms, [&](::Camera* c, GPContext* ctx) {
         const int fd = ::open(output.temp_path().c_str(), O_CREAT | O_WRONLY | O_TRUNC | O_CLOEXEC, 0644);
-        if (fd < 0) return GP_ERROR_OS_FAILURE;
+        if (fd < 0) {
+          open_errno = errno;
+          return GP_ERROR_OS_FAILURE;
+        }
         CameraFile* raw = nullptr;
         if (gp_file_new_from_fd(&raw, fd) < GP_OK) {
           ::close(fd);
@@ -508,7 +524,14 @@ class GphotoCamera : public Camera {
         }
         FilePtr file(raw);  // closes fd
         return gp_camera_file_get(c, folder.c_str(), name.c_str(), GP_FILE_TYPE_NORMAL, file.get(), ctx);
-      }));
+      });
+      if (open_errno != 0) {
+        return IoError(output.temp_path().string() + ": cannot write the download: " + std::strerror(open_errno));
+      }
+      if (!got.ok()) {
+        M23_RETURN_IF_ERROR(space(std::max<int64_t>(expected_size, 0)));  // a full disk, not the camera
+        return got;
+      }
       last = CheckDownloadedFile(output.temp_path(), name, expected_size);
       if (!last.ok()) {
         GetLogger("drivers")->warn("{}; downloading again", last.message());

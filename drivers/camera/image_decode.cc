@@ -13,6 +13,8 @@
 #include <opencv2/imgproc.hpp>
 #include <set>
 
+#include "core/file_util.h"
+#include "core/image_io.h"
 #include "drivers/camera/file_names.h"
 
 namespace m23 {
@@ -87,9 +89,16 @@ StatusOr<cv::Mat> ReadTga(const fs::path& path) {
     return InvalidInput(name + ": TGA with " + std::to_string(bits) + " bits per pixel is not supported");
   }
   const size_t n = static_cast<size_t>(width) * height * channels;
+  size_t pos = 18 + id_length;
+  // The same bound on the header's claim as OpenCV's readers, and no more pixels than the data
+  // can hold (an RLE packet of 1 + channels bytes makes at most 128 pixels).
+  if (static_cast<size_t>(width) * height > (size_t{1} << 30)) {
+    return InvalidInput(name + ": the TGA header claims " + std::to_string(width) + " x " + std::to_string(height) +
+                        " pixels (more than 2^30)");
+  }
+  if (pos > b.size() || n / channels > (b.size() - pos) * 128) return InvalidInput(name + ": TGA pixel data truncated");
   std::vector<unsigned char> pixels;
   pixels.reserve(n);
-  size_t pos = 18 + id_length;
   if (type == 2 || type == 3) {
     if (b.size() < pos + n) return InvalidInput(name + ": TGA pixel data truncated");
     pixels.assign(b.begin() + static_cast<long>(pos), b.begin() + static_cast<long>(pos + n));
@@ -239,8 +248,7 @@ StatusOr<DecodedImage> DecodeRaw(const fs::path& path, const DecodeOptions& opti
 
 StatusOr<DecodedImage> DecodeImage(const fs::path& path, const DecodeOptions& options) {
   M23_RETURN_IF_ERROR(options.Check());
-  std::error_code ec;
-  if (!fs::exists(path, ec)) return NotFound(path.string() + ": no such file");
+  M23_RETURN_IF_ERROR(CheckExists(path));
   if (IsRawFile(path)) return DecodeRaw(path, options);
   const std::string ext = LowerExtension(path);
   DecodedImage out;
@@ -250,7 +258,7 @@ StatusOr<DecodedImage> DecodeImage(const fs::path& path, const DecodeOptions& op
     M23_ASSIGN_OR_RETURN(image, ReadTga(path));
     m.format = "tga";
   } else if (ext == ".jpg" || ext == ".jpeg" || ext == ".png" || ext == ".tif" || ext == ".tiff") {
-    image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+    M23_ASSIGN_OR_RETURN(image, ReadImageFile(path, cv::IMREAD_UNCHANGED));
     m.format = ext == ".jpg" || ext == ".jpeg" ? "jpeg" : ext == ".png" ? "png" : "tiff";
   } else {
     return InvalidInput(path.string() + ": unsupported image type '" + ext +

@@ -6,6 +6,7 @@
 // optional status socket has its own thread that only formats and forwards lines.
 #include "firmware/sim/light_sim.h"
 
+#include <elf.h>
 #include <fcntl.h>
 #include <poll.h>
 #include <pty.h>
@@ -23,6 +24,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <deque>
+#include <fstream>
 #include <mutex>
 #include <random>
 #include <thread>
@@ -96,6 +98,43 @@ struct ElfFirmware {
   }
 };
 
+// simavr's ELF reader trusts the file (an x86 program or a truncated ELF crashes it): check the
+// header says a 32-bit little-endian AVR ELF whose section and program tables lie inside the file.
+// Empty if it does, else what is wrong.
+std::string CheckAvrElf(const std::string& path) {
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  if (!in) return "cannot open it";
+  const auto size = static_cast<uint64_t>(in.tellg());
+  Elf32_Ehdr h{};
+  in.seekg(0);
+  if (size < sizeof h || !in.read(reinterpret_cast<char*>(&h), sizeof h)) return "too short for an ELF header";
+  if (std::memcmp(h.e_ident, ELFMAG, SELFMAG) != 0) return "not an ELF file";
+  if (h.e_ident[EI_CLASS] != ELFCLASS32 || h.e_ident[EI_DATA] != ELFDATA2LSB) {
+    return "not a 32-bit little-endian ELF (an AVR firmware is one)";
+  }
+  if (h.e_machine != EM_AVR) return "an ELF for machine " + std::to_string(h.e_machine) + ", not AVR (83)";
+  const uint64_t sections_end = uint64_t{h.e_shoff} + uint64_t{h.e_shnum} * h.e_shentsize;
+  const uint64_t programs_end = uint64_t{h.e_phoff} + uint64_t{h.e_phnum} * h.e_phentsize;
+  if (h.e_shnum == 0 || h.e_shentsize != sizeof(Elf32_Shdr) || sections_end > size || h.e_shstrndx >= h.e_shnum) {
+    return "its section table is missing or lies outside the file (truncated?)";
+  }
+  if (h.e_phnum > 0 && (h.e_phentsize != sizeof(Elf32_Phdr) || programs_end > size)) {
+    return "its program table lies outside the file (truncated?)";
+  }
+  std::vector<Elf32_Shdr> sections(h.e_shnum);
+  in.seekg(h.e_shoff);
+  if (!in.read(reinterpret_cast<char*>(sections.data()),
+               static_cast<std::streamsize>(sections.size() * sizeof(Elf32_Shdr)))) {
+    return "its section table cannot be read";
+  }
+  for (const Elf32_Shdr& section : sections) {
+    if (section.sh_type != SHT_NOBITS && uint64_t{section.sh_offset} + section.sh_size > size) {
+      return "a section lies outside the file (truncated?)";
+    }
+  }
+  return "";
+}
+
 std::string Errno(const std::string& what) {
   return what + ": " + std::strerror(errno);
 }
@@ -145,7 +184,9 @@ std::string LightSimOptions::Check() const {
   if (frequency_hz < 1000000) {
     return "LightSimOptions.frequency_hz: must be >= 1000000, got " + std::to_string(frequency_hz);
   }
-  if (!(speed >= 0.0)) return "LightSimOptions.speed: must be >= 0, got " + std::to_string(speed);
+  if (!(speed == 0.0 || (speed >= 1e-3 && speed <= 1e3))) {
+    return "LightSimOptions.speed: must be 0 (as fast as possible) or in [0.001, 1000], got " + std::to_string(speed);
+  }
   if (quantum_us < 10 || quantum_us > 100000) {
     return "LightSimOptions.quantum_us: must be in [10, 100000], got " + std::to_string(quantum_us);
   }
@@ -289,6 +330,9 @@ std::string LightSim::Impl::Load() {
   InstallLoggerOnce();
   if (access(options.firmware_elf.c_str(), R_OK) != 0) {
     return Errno("LightSimOptions.firmware_elf: cannot read '" + options.firmware_elf + "'");
+  }
+  if (const std::string bad = CheckAvrElf(options.firmware_elf); !bad.empty()) {
+    return "LightSimOptions.firmware_elf: '" + options.firmware_elf + "' is not an AVR firmware: " + bad;
   }
   if (elf_read_firmware(options.firmware_elf.c_str(), &elf.fw) != 0) {
     return "LightSimOptions.firmware_elf: '" + options.firmware_elf + "' is not a loadable AVR ELF";
@@ -613,7 +657,9 @@ void LightSim::Impl::Throttle() {
   const auto target = base_wall + duration_cast<steady_clock::duration>(duration<double>(sim_s / options.speed));
   const auto now = steady_clock::now();
   if (target > now) {
-    std::this_thread::sleep_until(target);
+    // In slices, so that Stop() is never kept waiting on a slow simulation.
+    while (is_running.load() && steady_clock::now() < target)
+      std::this_thread::sleep_until(std::min(target, steady_clock::now() + milliseconds(20)));
     return;
   }
   const int64_t lag_us = duration_cast<microseconds>(now - target).count();

@@ -448,7 +448,7 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
       M23_RETURN_IF_ERROR(WriteShadedRender(dir / (name + "_shaded.png"), *mesh, view_direction, 600));
       html << "<img src='" << name << "_shaded.png' width=800>\n";
     }
-    html << "<h2>JSON</h2><pre>" << out.dump(2) << "</pre></body></html>\n";
+    html << "<h2>JSON</h2><pre>" << DumpJson(out, 2) << "</pre></body></html>\n";
     M23_RETURN_IF_ERROR(WriteFileAtomic(dir / "index.html", html.str()));
   }
   out["total_seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - bench_start).count();

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "core/file_util.h"
+#include "core/image_io.h"
 #include "core/json.h"
 #include "core/logging.h"
 
@@ -100,7 +101,7 @@ StatusOr<cv::Mat> ReadAnyMask(const fs::path& path, const ImageDecoder& decode) 
     if (!decoded.ok()) return decoded.status().WithContext("mask " + path.string());
     image = decoded->image;
   } else {
-    image = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+    M23_ASSIGN_OR_RETURN(image, ReadImageFile(path, cv::IMREAD_UNCHANGED));
   }
   if (image.empty()) return InvalidInput(path.string() + ": cannot decode the mask");
   if (image.depth() != CV_8U && image.depth() != CV_16U)
@@ -130,9 +131,11 @@ Status RunPsCommand(const PsCommandArgs& args, std::ostream& out) {
   if (!mask_path.empty()) {
     M23_ASSIGN_OR_RETURN(mask, ReadAnyMask(mask_path, args.decode));
   }
-  M23_RETURN_IF_ERROR(EnsureDirectory(args.out));
+  // Everything goes to a staging folder inside --out and moves into place only when the run has
+  // succeeded: a failed run leaves a previous run's outputs as they were.
+  M23_ASSIGN_OR_RETURN(StagedOutputDir staged, StagedOutputDir::Make(args.out, StagedOutputDir::Mode::kReplaceEntries));
   M23_ASSIGN_OR_RETURN(std::unique_ptr<ImageStack> stack,
-                       OpenImageFiles(files, args.ambient, args.decode, args.out, args.options.tile_rows));
+                       OpenImageFiles(files, args.ambient, args.decode, staged.path(), args.options.tile_rows));
   if (!mask.empty() && mask.size() != cv::Size(stack->width(), stack->height())) {
     return InvalidInput(mask_path.string() + ": mask is " + std::to_string(mask.cols) + "x" +
                         std::to_string(mask.rows) + " but the images are " + std::to_string(stack->width()) + "x" +
@@ -140,7 +143,7 @@ Status RunPsCommand(const PsCommandArgs& args, std::ostream& out) {
   }
   M23_ASSIGN_OR_RETURN(PsResult result, RunPhotometricStereo(*stack, lights, mask, args.options));
   stack.reset();
-  M23_RETURN_IF_ERROR(WritePsOutputs(result, args.out));
+  M23_RETURN_IF_ERROR(WritePsOutputs(result, staged.path()));
 
   Json summary = {{"pixels", result.pixels},
                   {"rejected", result.rejected},
@@ -164,13 +167,16 @@ Status RunPsCommand(const PsCommandArgs& args, std::ostream& out) {
     summary["median_angular_error_deg"] = errors.median_deg;
     summary["p95_angular_error_deg"] = errors.p95_deg;
   }
-  M23_RETURN_IF_ERROR(WriteJsonFile(fs::path(args.out) / "ps.json", summary));
+  if (!result.usable) {
+    return Failed("ps: no pixel could be solved (" + result.message + "); " + args.out + " left as it was");
+  }
+  M23_RETURN_IF_ERROR(WriteJsonFile(staged.path() / "ps.json", summary));
+  M23_RETURN_IF_ERROR(staged.Commit());
   if (args.json) {
-    out << summary.dump(2) << "\n";
+    out << DumpJson(summary, 2) << "\n";
   } else {
     out << result.message << "\n";
   }
-  if (!result.usable) return Failed("ps: no pixel could be solved (" + result.message + ")");
   return Status::Ok();
 }
 

@@ -3,8 +3,11 @@
 
 #include <array>
 #include <cstdio>
+#include <fstream>
 #include <string>
 
+#include "core/file_util.h"
+#include "core/image_io.h"
 #include "core/json.h"
 #include "core/mesh_io.h"
 #include "reconstruct/synthetic.h"
@@ -65,6 +68,63 @@ TEST(Cli, BadSceneAndBadValuesExitTwoWithTheField) {
   run = RunMerge23d("--log-level chatty simulate --out " + (dir / "z").string());
   EXPECT_EQ(run.exit_code, 2);
   EXPECT_NE(run.out.find("unknown level 'chatty'"), std::string::npos) << run.out;
+}
+
+// Hostile values at the boundary: each is bad input (exit 2) naming the flag, field or file,
+// never a crash, a hang or an allocation the machine cannot make.
+TEST(Cli, HostileValuesAreBadInputNamingWhatIsWrong) {
+  const auto dir = testing::MakeTempDir("cli-hostile");
+  const std::string ply_header =
+      "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+      "element face 4\nproperty list uchar int vertex_indices\nend_header\n";
+  const std::string faces = "3 0 2 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n";
+  const std::string good = (dir / "good.ply").string(), far = (dir / "far.ply").string(),
+                    pair = (dir / "pair.ply").string();
+  std::ofstream(good) << ply_header << "0 0 0\n1 0 0\n0 1 0\n0 0 1\n" << faces;
+  std::ofstream(far) << ply_header << "0 0 0\n1 0 0\n0 1 0\n0 0 1e20\n" << faces;
+  std::ofstream(pair) << ply_header << "0 0 0\n1 0 0\n0 1 0\n0 0 1\n2 0 1\n3 0 1 3\n3 0 3 2\n3 1 2 3\n";
+  std::ofstream(dir / "session.json") << "{}";
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"eval --mesh " + far + " --truth " + good, far + ": vertex 3 at (0, 0, 1e+20)"},
+      {"eval --mesh " + pair + " --truth " + good, pair + ": face 0 has 2 vertex indices"},
+      {"eval --mesh " + good + " --truth " + good + " --samples 2000000000", "samples: must be in [1000, 50000000]"},
+      {"process --all " + dir.string() + " --jobs 100000", "--jobs"},
+      {"simulate --scene cube --seed -1 --out " + (dir / "s").string(), "--seed"},
+      {"process " + dir.string() + " --all " + dir.string(), "not both"},
+      {"process " + dir.string() + " --steps ''", "--steps: expected step names"},
+      {std::string("capture --rig ") + M23_SOURCE_DIR + "/config/virtual-rig.toml --out " + (dir / "c").string() +
+           " --sim-speed 1e-9",
+       "sim_speed: expected simulated seconds per second in [0.1, 4]"},
+      {std::string("capture --rig ") + M23_SOURCE_DIR + "/config/virtual-rig.toml --out " + (dir / "c").string() +
+           " --sim-speed 0",
+       "sim_speed"},
+  };
+  for (const auto& [args, expected] : cases) {
+    const CommandResult run = RunMerge23d(args);
+    EXPECT_EQ(run.exit_code, 2) << args << "\n" << run.out;
+    EXPECT_NE(run.out.find(expected), std::string::npos) << args << "\n" << run.out;
+  }
+  EXPECT_FALSE(std::filesystem::exists(dir / "c" / "session.json"));
+}
+
+// A short faulted soak (bench soak, the real firmware in simavr): every kind of fault injected,
+// and still every planned frame recorded once, each showing its own light.
+TEST(Cli, ShortFaultedSoakLosesNoFrame) {
+  const CommandResult run = RunMerge23d(
+      "--log-level off bench soak --views 3 --lights 8 --busy 0.1 --timeout 0.1 --corrupt 0.1 --disconnect 0.05 "
+      "--controller-reset 0.05 --line-flip 0.002 --line-drop 0.002 --seed 3",
+      false);
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  const Json j = Json::parse(run.out, nullptr, false);
+  ASSERT_TRUE(j.is_object()) << run.out;
+  EXPECT_EQ(j["frames_recorded"], 27);
+  EXPECT_EQ(j["lost"], 0);
+  EXPECT_EQ(j["duplicated"], 0);
+  EXPECT_EQ(j["wrong_light"], 0);
+  int injected = 0;
+  for (const auto& [kind, count] : j["injected"].items()) injected += count.get<int>();
+  EXPECT_GE(injected, 5) << j.dump();  // the faults were there to survive
+  EXPECT_GT(j["retries"].get<int>(), 0);
 }
 
 TEST(Cli, ConfigFileErrorsNameFileAndField) {
@@ -246,6 +306,25 @@ TEST(CliPs, UwGreySphereAndAWrongLightFile) {
   EXPECT_GT(summary["pixels"].get<int>(), 30000);  // the sphere's mask is about 37,000 pixels
   EXPECT_TRUE(summary["usable"].get<bool>());
   EXPECT_TRUE(std::filesystem::exists(dir / "gray" / "normals.exr"));
+  // A run that fails (a mask that leaves no pixel) leaves the good run's outputs as they were,
+  // and what else is in --out.
+  const auto before = ReadTextFile(dir / "gray" / "normals.exr");
+  ASSERT_TRUE(before.ok());
+  std::ofstream(dir / "gray" / "notes.txt") << "mine";
+  const auto entries = [&] {
+    return std::distance(std::filesystem::directory_iterator(dir / "gray"), std::filesystem::directory_iterator());
+  };
+  const auto count = entries();
+  const auto map = ReadNormalMap(dir / "gray" / "normals.exr");
+  ASSERT_TRUE(map.ok());
+  ASSERT_TRUE(WriteMask(dir / "none.png", cv::Mat::zeros(map->mask.size(), CV_8U)).ok());
+  run = RunMerge23d("--log-level warn ps --images " + list.string() + " --lights " + lights.string() +
+                    " --gamma 1 --mask " + (dir / "none.png").string() + " --out " + (dir / "gray").string());
+  EXPECT_EQ(run.exit_code, 1) << run.out;
+  EXPECT_NE(run.out.find("left as it was"), std::string::npos) << run.out;
+  EXPECT_EQ(*ReadTextFile(dir / "gray" / "normals.exr"), *before);
+  EXPECT_EQ(*ReadTextFile(dir / "gray" / "notes.txt"), "mine");
+  EXPECT_EQ(entries(), count);  // nothing added, nothing staged left behind
   // Eleven directions for twelve images.
   const auto short_lights = dir / "eleven.txt";
   std::FILE* f = std::fopen(short_lights.c_str(), "w");

@@ -77,6 +77,11 @@ TEST(RigConfig, MistakesAreNamedByFileLineAndField) {
   EXPECT_NE(ErrorOf("[lights]\nchannels = [3, 3]\n").find("channel 3 appears twice"), std::string::npos);
   EXPECT_NE(ErrorOf("[lights]\nmode = \"strobe\"\nchannels = [1]\n").find("lights.mode"), std::string::npos);
   EXPECT_NE(ErrorOf("[lights]\nmode = \"handheld\"\n").find("lights.count"), std::string::npos);
+  // A count that would allocate a billion lights (found by tests/fuzz).
+  EXPECT_NE(ErrorOf("[lights]\nmode = \"handheld\"\ncount = 1234413758\n")
+                .find("lights.count: expected the number of "
+                      "flash exposures (1 to 1000)"),
+            std::string::npos);
   EXPECT_NE(ErrorOf("[lights]\n").find("give the channels"), std::string::npos);
   EXPECT_NE(ErrorOf(std::string(kMinimal) + "[camera]\nbusy_retries = -1\n").find("camera.busy_retries"),
             std::string::npos);
@@ -95,6 +100,11 @@ TEST(RigConfig, VirtualRigFieldsAreCheckedToo) {
   EXPECT_NE(ErrorOf(base + "[capture]\nviews = 2\n[virtual]\nviews = 3\n").find("differs from virtual.views"),
             std::string::npos);
   EXPECT_NE(ErrorOf(base + "[virtual]\nfocal_px = -1\n").find("virtual.focal_px"), std::string::npos);
+  // A mesh that is not there is said when the profile is read (rig doctor), not mid-capture.
+  EXPECT_NE(ErrorOf(base + "[virtual]\nobject = \"/nonexistent/bunny.ply\"\n")
+                .find("virtual.object: not bumpy, sphere or cube, and /nonexistent/bunny.ply: no such file"),
+            std::string::npos)
+      << ErrorOf(base + "[virtual]\nobject = \"/nonexistent/bunny.ply\"\n");
   EXPECT_NE(
       ErrorOf(base + "[[virtual.spheres]]\nkind = \"matte\"\ncenter_m = [0, 0]\n").find("virtual.spheres[0].center_m"),
       std::string::npos);

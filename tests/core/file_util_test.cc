@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <fstream>
+
 #include "tests/testing/testing.h"
 
 namespace m23 {
@@ -43,6 +45,84 @@ TEST(FileUtil, SyncDirectory) {
   const Status missing = SyncDirectory(dir / "absent");
   EXPECT_EQ(missing.code(), StatusCode::kIoError);
   EXPECT_NE(missing.message().find("absent"), std::string::npos);
+}
+
+TEST(FileUtil, ConfinedToRefusesLinksOutOfTheRootAndAllowsLinksInside) {
+  const fs::path dir = testing::MakeTempDir("confined");
+  const fs::path root = dir / "session", outside = dir / "elsewhere";
+  fs::create_directories(root / "frames" / "v00");
+  fs::create_directories(outside);
+  std::ofstream(outside / "precious.txt") << "keep";
+  EXPECT_TRUE(CheckConfinedTo(root, root / "frames").ok());
+  EXPECT_TRUE(CheckConfinedTo(root, root / "not" / "yet" / "there").ok());
+  // A link inside that stays inside is fine.
+  fs::create_directory_symlink(root / "frames" / "v00", root / "frames" / "alias");
+  EXPECT_TRUE(CheckConfinedTo(root, root / "frames").ok());
+  // A link deeper down that leads out is named.
+  fs::create_directory_symlink(outside, root / "frames" / "v00" / "out");
+  Status s = CheckConfinedTo(root, root / "frames");
+  EXPECT_EQ(s.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(s.message().find((root / "frames" / "v00" / "out").string()), std::string::npos) << s.message();
+  fs::remove(root / "frames" / "v00" / "out");
+  // The path itself leading out, directly or through a parent.
+  fs::create_directory_symlink(outside, root / "processed");
+  s = CheckConfinedTo(root, root / "processed" / "default");
+  EXPECT_EQ(s.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(s.message().find("outside"), std::string::npos) << s.message();
+  EXPECT_FALSE(CheckConfinedTo(root, root / "..").ok());
+  EXPECT_EQ(*ReadTextFile(outside / "precious.txt"), "keep");
+}
+
+TEST(FileUtil, StagedOutputsReplaceOnlyOnCommit) {
+  const fs::path dir = testing::MakeTempDir("staged");
+  const fs::path out = dir / "out";
+  fs::create_directories(out / "views");
+  std::ofstream(out / "normals.exr") << "good";
+  std::ofstream(out / "views" / "old.txt") << "good";
+  std::ofstream(out / "notes.txt") << "the user's";
+  {
+    // A failed run: destroyed uncommitted, it leaves the folder exactly as it was.
+    auto staged = StagedOutputDir::Make(out, StagedOutputDir::Mode::kReplaceEntries);
+    ASSERT_TRUE(staged.ok()) << staged.status().ToString();
+    std::ofstream(staged->path() / "normals.exr") << "bad";
+  }
+  EXPECT_EQ(*ReadTextFile(out / "normals.exr"), "good");
+  EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 3);
+  {
+    auto staged = StagedOutputDir::Make(out, StagedOutputDir::Mode::kReplaceEntries);
+    ASSERT_TRUE(staged.ok());
+    std::ofstream(staged->path() / "normals.exr") << "new";
+    fs::create_directory(staged->path() / "views");
+    std::ofstream(staged->path() / "views" / "new.txt") << "new";
+    ASSERT_TRUE(staged->Commit().ok());
+  }
+  EXPECT_EQ(*ReadTextFile(out / "normals.exr"), "new");
+  EXPECT_TRUE(fs::exists(out / "views" / "new.txt"));
+  EXPECT_FALSE(fs::exists(out / "views" / "old.txt"));        // an output folder is replaced whole
+  EXPECT_EQ(*ReadTextFile(out / "notes.txt"), "the user's");  // what is not an output stays
+  EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 3);  // no staging left
+
+  // A folder the command owns is replaced whole; CommitAs keeps a failed run beside it.
+  const fs::path calib = dir / "calib";
+  fs::create_directories(calib);
+  std::ofstream(calib / "lights.json") << "good";
+  {
+    auto staged = StagedOutputDir::Make(calib, StagedOutputDir::Mode::kReplaceFolder);
+    ASSERT_TRUE(staged.ok());
+    std::ofstream(staged->path() / "calibration.json") << "unusable";
+    ASSERT_TRUE(staged->CommitAs(dir / "calib.failed").ok());
+  }
+  EXPECT_EQ(*ReadTextFile(calib / "lights.json"), "good");
+  EXPECT_EQ(*ReadTextFile(dir / "calib.failed" / "calibration.json"), "unusable");
+  {
+    auto staged = StagedOutputDir::Make(calib, StagedOutputDir::Mode::kReplaceFolder);
+    ASSERT_TRUE(staged.ok());
+    std::ofstream(staged->path() / "calibration.json") << "usable";
+    ASSERT_TRUE(staged->Commit().ok());
+  }
+  EXPECT_FALSE(fs::exists(calib / "lights.json"));
+  EXPECT_EQ(*ReadTextFile(calib / "calibration.json"), "usable");
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 3);  // out, calib, calib.failed
 }
 
 }  // namespace

@@ -75,5 +75,52 @@ TEST(ImageIo, MaskOfWrongSizeAndUnreadableFiles) {
   EXPECT_EQ(ReadMask(dir / "absent.png").status().code(), StatusCode::kNotFound);
 }
 
+uint32_t Crc32(const std::string& bytes) {  // PNG's CRC (ISO 3309), bit by bit
+  uint32_t crc = 0xffffffffu;
+  for (unsigned char b : bytes) {
+    crc ^= b;
+    for (int k = 0; k < 8; ++k) crc = (crc >> 1) ^ (0xedb88320u & (0u - (crc & 1u)));
+  }
+  return crc ^ 0xffffffffu;
+}
+
+// A PNG whose header claims 100000 x 100000 pixels (and holds almost nothing).
+void WriteHugeHeaderPng(const fs::path& path) {
+  auto be32 = [](uint32_t v) { return std::string{char(v >> 24), char(v >> 16), char(v >> 8), char(v)}; };
+  auto chunk = [&](const std::string& type, const std::string& data) {
+    const std::string body = type + data;
+    return be32(static_cast<uint32_t>(data.size())) + body + be32(Crc32(body));
+  };
+  const std::string ihdr = be32(100000) + be32(100000) + std::string{8, 0, 0, 0, 0};
+  std::ofstream(path, std::ios::binary) << std::string("\x89PNG\r\n\x1a\n", 8) << chunk("IHDR", ihdr)
+                                        << chunk("IDAT", std::string("\x78\x9c\x03\x00\x00\x00\x00\x01", 8))
+                                        << chunk("IEND", "");
+}
+
+TEST(ImageIo, AHeaderClaimingTooManyPixelsIsBadInputNamingTheFile) {
+  const fs::path dir = testing::MakeTempDir("image");
+  WriteHugeHeaderPng(dir / "huge.png");
+  for (const auto& status : {ReadMask(dir / "huge.png").status(), ReadImageFile(dir / "huge.png", -1).status()}) {
+    EXPECT_EQ(status.code(), StatusCode::kInvalidInput);
+    EXPECT_NE(status.message().find((dir / "huge.png").string() + ": the image header claims more than 2^30 pixels"),
+              std::string::npos)
+        << status.message();
+  }
+}
+
+TEST(Json, TextThatIsNotUtf8IsWrittenWithReplacementCharacters) {
+  const std::string name = std::string("session-") + char(0xff) + "-x";
+  const std::string text = DumpJson(Json{{"path", name}});
+  EXPECT_EQ(text, "{\"path\":\"session-\xef\xbf\xbd-x\"}");
+  const fs::path dir = testing::MakeTempDir("json");
+  ASSERT_TRUE(WriteJsonFile(dir / "a.json", Json{{"path", name}}).ok());
+  EXPECT_TRUE(ReadJsonFile(dir / "a.json").ok());
+  // A number beyond a double is nlohmann's out_of_range, not a parse_error (found by tests/fuzz).
+  std::ofstream(dir / "big.json") << "{\"a\": 1e999}";
+  const auto big = ReadJsonFile(dir / "big.json");
+  EXPECT_EQ(big.status().code(), StatusCode::kInvalidInput);
+  EXPECT_NE(big.status().message().find("big.json: not valid JSON"), std::string::npos) << big.status().message();
+}
+
 }  // namespace
 }  // namespace m23

@@ -104,14 +104,34 @@ TEST(MeshIo, BadInputsNameTheFileAndTheProblem) {
        "face 1 refers to vertex 9 but there are 4 vertices"},
       {"nan.ply", header + "0 0 0\n1 nan 0\n0 1 0\n1 1 0\n3 0 1 2\n3 1 3 2\n", StatusCode::kInvalidInput,
        "vertex 1 has a NaN or infinite coordinate"},
+      {"two_index_face.ply", header + "0 0 0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n2 1 3\n", StatusCode::kInvalidInput,
+       "face 1 has 2 vertex indices (a face needs at least 3)"},
+      {"negative_index.ply", header + "0 0 0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n3 1 -7 2\n", StatusCode::kInvalidInput,
+       "face 1 refers to vertex -7 but there are 4 vertices"},
+      {"stray_vertex.ply", header + "0 0 0\n1 0 0\n0 1 0\n1 1 1e15\n3 0 1 2\n3 1 3 2\n", StatusCode::kInvalidInput,
+       "vertex 3 at (1, 1, 1e+15) lies"},
+      {"degenerate.ply", header + "0 0 0\n0 0 0\n0 0 0\n1 1 1\n3 0 1 2\n3 1 3 2\n", StatusCode::kInvalidInput,
+       "most vertices coincide"},
+      // Found by tests/fuzz: Open3D's reader starts the body elsewhere after "end_header junk".
+      {"end_header_junk.ply",
+       "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+       "element face 1\nproperty list uchar int vertex_indices\nend_header grr\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
+       StatusCode::kInvalidInput, "PLY header line 9: 'end_header' must stand alone on its line"},
       {"short_faces.ply", header + "0 0 0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n", StatusCode::kInvalidInput,
        "element 'face' entry 1 of 2, property 'vertex_indices': file truncated"},
-      {"short_vertices.ply", header + "0 0 0\n1 0 0\n", StatusCode::kInvalidInput, "element 'vertex' entry 2 of 4"},
+      {"short_vertices.ply", header + "0 0 0\n1 0 0\n", StatusCode::kInvalidInput,
+       "declares 4 vertex entries but the body (12 bytes) can hold at most 2"},
       {"noface.ply",
        "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\n"
        "end_header\n0 0 0\n",
        StatusCode::kInvalidInput, "the mesh has no faces"},
       {"text.obj", "this is not an obj\n", StatusCode::kInvalidInput, "text.obj"},
+      // Found by tests/fuzz: Assimp reads out of bounds on an index past the normals.
+      {"normal_index.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1 2//1 3//11314\n", StatusCode::kInvalidInput,
+       "line 5: '3//11314' refers to normal '11314' but 1 are defined before it"},
+      {"relative.obj", "v 0 0 0\nv 1 0 0\nf -1 -2 -3\n", StatusCode::kInvalidInput,
+       "'-3' refers to vertex '-3' but 2 are defined before it"},
+      {"two.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n", StatusCode::kInvalidInput, "a face of 2 vertices"},
   };
   for (const auto& c : cases) {
     const fs::path path = WriteText(dir / c.name, c.text);

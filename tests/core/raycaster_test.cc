@@ -132,5 +132,37 @@ TEST(RayCaster, DegenerateTrianglesAreLeftOutNotFatal) {
   EXPECT_EQ((*caster)->ClosestPoints({{0, 0, 3}})[0].point.z(), 1.0);
 }
 
+TEST(RayCaster, FarOrNonFiniteCamerasAndRaysSeeNothing) {
+  auto caster = RayCaster::Create(MakeCube(1));
+  ASSERT_TRUE(caster.ok());
+  CameraIntrinsics k;
+  k.width = 32;
+  k.height = 24;
+  k.fx = k.fy = 40;
+  k.cx = 16;
+  k.cy = 12;
+  const Rigid3d near(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, 5));
+  EXPECT_TRUE((*caster)->CameraInRange(near));
+  EXPECT_GT(cv::countNonZero((*caster)->Render(k, near).mask), 100);
+  for (double far : {1e308, 1e20, std::numeric_limits<double>::infinity()}) {
+    const Rigid3d pose(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0, 0, far));
+    EXPECT_FALSE((*caster)->CameraInRange(pose)) << far;
+    EXPECT_EQ(cv::countNonZero((*caster)->Render(k, pose).mask), 0) << far;
+  }
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const auto t = (*caster)->CastRays({{0, 0, nan}, {0, 0, 1e300}, {0, 0, 5}}, {{0, 0, -1}, {0, 0, -1}, {0, 0, -1}});
+  EXPECT_FALSE(std::isfinite(t[0]));
+  EXPECT_FALSE(std::isfinite(t[1]));  // 1e300 is infinite as a float
+  EXPECT_NEAR(t[2], 4.0, 1e-6);
+}
+
+TEST(RayCaster, RefusesAMeshWithAStrayVertexFarAway) {
+  Mesh mesh = MakeCube(1);
+  mesh.vertices[3] = Eigen::Vector3d(0, 0, 1e15);
+  const auto caster = RayCaster::Create(mesh);
+  ASSERT_FALSE(caster.ok());
+  EXPECT_NE(caster.status().message().find("vertex 3 at"), std::string::npos) << caster.status().message();
+}
+
 }  // namespace
 }  // namespace m23

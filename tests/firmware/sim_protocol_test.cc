@@ -375,5 +375,35 @@ TEST(SimStatusOutputs, FileAndSocketTellWhichLedIsLit) {
   std::filesystem::remove_all(dir);
 }
 
+// simavr's ELF reader trusts its input: what is not a whole AVR ELF is refused before it is read.
+TEST(SimFirmwareFile, NonAvrOrTruncatedElfIsRefusedByName) {
+  const std::filesystem::path dir = std::filesystem::temp_directory_path() / ("m23-elf-" + std::to_string(getpid()));
+  std::filesystem::create_directories(dir);
+  std::ifstream good(DefaultSimOptions().firmware_elf, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(good)), std::istreambuf_iterator<char>());
+  ASSERT_GT(bytes.size(), 1000u);
+  std::ofstream(dir / "half.elf", std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+  std::ofstream(dir / "text.elf") << std::string(200, 'x');  // long enough for a header
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"/proc/self/exe", "not a 32-bit little-endian ELF"},  // this x86-64 test program
+      {(dir / "half.elf").string(), "outside the file (truncated?)"},
+      {(dir / "text.elf").string(), "not an ELF file"},
+  };
+  for (const auto& [path, expected] : cases) {
+    LightSimOptions options = DefaultSimOptions();
+    options.firmware_elf = path;
+    std::string error;
+    EXPECT_EQ(LightSim::Create(options, &error), nullptr) << path;
+    EXPECT_NE(error.find(path), std::string::npos) << error;
+    EXPECT_NE(error.find(expected), std::string::npos) << path << ": " << error;
+  }
+  LightSimOptions slow = DefaultSimOptions();
+  slow.speed = 1e-9;
+  std::string error;
+  EXPECT_EQ(LightSim::Create(slow, &error), nullptr);
+  EXPECT_NE(error.find("LightSimOptions.speed"), std::string::npos) << error;
+  std::filesystem::remove_all(dir);
+}
+
 }  // namespace
 }  // namespace m23::firmware::testing

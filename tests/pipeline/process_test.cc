@@ -135,6 +135,24 @@ TEST_F(ProcessTest, AllSessionsUnderAFolderWithASummaryTable) {
   EXPECT_NE(table.find("normals x"), std::string::npos) << table;
 }
 
+TEST_F(ProcessTest, ARunFolderLinkedOutOfTheSessionIsRefusedAndNothingThereChanges) {
+  const fs::path outside = *dir_ / "elsewhere";
+  ASSERT_TRUE(WriteFileAtomic(outside / "calibrate" / "stamp.json", "someone's file").ok());
+  fs::create_directories(Session() / "processed");
+  fs::create_directory_symlink(outside, Session() / "processed" / "linked");
+  ProcessOptions options;
+  options.session = Session();
+  options.run = "linked";
+  options.steps = {"calibrate"};
+  const ProcessResult r = RunProcess(options);
+  fs::remove(Session() / "processed" / "linked");
+  ASSERT_FALSE(r.status.ok());
+  EXPECT_EQ(r.status.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(r.status.message().find("outside"), std::string::npos) << r.status.message();
+  EXPECT_EQ(*ReadTextFile(outside / "calibrate" / "stamp.json"), "someone's file");
+  EXPECT_EQ(std::distance(fs::recursive_directory_iterator(outside), fs::recursive_directory_iterator()), 2);
+}
+
 TEST_F(ProcessTest, KillNineMidStepThenResume) {
   const fs::path run = Session() / "processed" / "killed";
   const pid_t pid = fork();

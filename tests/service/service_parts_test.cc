@@ -48,6 +48,7 @@ TEST(JobRequest, RefusesWhatItDoesNotKnow) {
       {R"({"session": "s", "params": [1]})", "'params' must be an object"},
       {R"({"session": "s", "params": {"a": {"b": null}}})", "params.a.b"},
       {R"({"session": "s", "params": {"a": 18446744073709551615}})", "out of TOML's 64-bit range"},
+      {R"({"session": "s", "params": {"a": 1e999}})", "not valid JSON"},  // out_of_range (found by tests/fuzz)
       {R"({"session": "s", "params": )" + std::string(40, '[') + std::string(40, ']') + "}", "nested deeper"},
   };
   for (const auto& [body, expected] : cases) {

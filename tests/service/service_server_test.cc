@@ -2,9 +2,12 @@
 // processor (fake_processor.cc) that obeys the processor contract: submit and poll, artifacts,
 // cancel (running, running and deaf to SIGTERM, queued), restarts (graceful and kill -9), one job
 // per session, the bounded pool, and the bad requests with their statuses.
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
 #include <httplib.h>
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -28,6 +31,36 @@ using Clock = std::chrono::steady_clock;
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
 }
+
+// A raw TCP connection to 127.0.0.1:port, for requests httplib's client will not send.
+class RawConnection {
+ public:
+  explicit RawConnection(int port) : fd_(::socket(AF_INET, SOCK_STREAM, 0)) {
+    sockaddr_in address{};
+    address.sin_family = AF_INET;
+    address.sin_port = htons(static_cast<uint16_t>(port));
+    address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    connected_ = ::connect(fd_, reinterpret_cast<sockaddr*>(&address), sizeof address) == 0;
+    timeval timeout{10, 0};
+    ::setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+  }
+  ~RawConnection() { ::close(fd_); }
+  bool connected() const { return connected_; }
+  bool Send(const std::string& bytes) {
+    return ::send(fd_, bytes.data(), bytes.size(), MSG_NOSIGNAL) == ssize_t(bytes.size());
+  }
+  // Everything until the server closes the connection or 10 s pass.
+  std::string ReadAll() {
+    std::string out;
+    char buffer[4096];
+    for (ssize_t n; (n = ::recv(fd_, buffer, sizeof buffer, 0)) > 0;) out.append(buffer, static_cast<size_t>(n));
+    return out;
+  }
+
+ private:
+  int fd_;
+  bool connected_ = false;
+};
 
 class ServerTest : public ::testing::Test {
  protected:
@@ -465,6 +498,77 @@ TEST_F(ServerTest, OneServicePerDatabase) {
   StatusOr<std::unique_ptr<ProcessingService>> second = ProcessingService::Start(Options());
   ASSERT_FALSE(second.ok());
   EXPECT_EQ(second.status().code(), StatusCode::kBusy) << second.status().ToString();
+}
+
+TEST_F(ServerTest, ChunkedOrUnsizedBodiesAndWrongMethodsAreRefused) {
+  StartService(Options());
+  // A chunked body: refused (411) as soon as the head has arrived, before any chunk is read, so
+  // however large it would be it is never held. (The head alone is sent: the server closes the
+  // connection after answering, and unread bytes would turn that close into a reset.)
+  RawConnection chunked(service_->port());
+  ASSERT_TRUE(chunked.connected());
+  chunked.Send("POST /jobs HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n");
+  const std::string answer = chunked.ReadAll();
+  EXPECT_EQ(answer.rfind("HTTP/1.1 411", 0), 0u) << answer.substr(0, 200);
+  EXPECT_NE(answer.find("Content-Length"), std::string::npos);
+  // A POST without Content-Length would be read to the end of the connection: refused too.
+  RawConnection unsized(service_->port());
+  unsized.Send("POST /jobs HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+  EXPECT_EQ(unsized.ReadAll().rfind("HTTP/1.1 411", 0), 0u);
+  EXPECT_EQ(GetJson("/jobs").second["jobs"].size(), 0u);
+  // A known resource with a method it does not take: 405 and what it allows.
+  for (const auto& [method, path, allowed] : std::vector<std::tuple<std::string, std::string, std::string>>{
+           {"PUT", "/jobs", "GET, POST"}, {"POST", "/sessions", "GET"}, {"PATCH", "/jobs/1", "GET, DELETE"}}) {
+    httplib::Request req;
+    req.method = method;
+    req.path = path;
+    req.body = "{}";
+    req.set_header("Content-Type", "application/json");
+    httplib::Result res = client_->send(req);
+    ASSERT_TRUE(res) << method << " " << path;
+    EXPECT_EQ(res->status, 405) << method << " " << path;
+    EXPECT_EQ(res->get_header_value("Allow"), allowed) << method << " " << path;
+  }
+  EXPECT_EQ(GetJson("/nowhere").first, 404);
+}
+
+TEST_F(ServerTest, APortInUseIsRefused) {
+  StartService(Options());
+  ServiceOptions second = Options();
+  second.root = base_ / "outside";  // another database: only the port is shared
+  second.listen = "127.0.0.1:" + std::to_string(service_->port());
+  StatusOr<std::unique_ptr<ProcessingService>> refused = ProcessingService::Start(second);
+  ASSERT_FALSE(refused.ok()) << "a second service bound the port in use";
+  EXPECT_NE(refused.status().message().find("cannot bind"), std::string::npos) << refused.status().message();
+}
+
+TEST_F(ServerTest, SlowClientsDoNotStopOthersBeingAnswered) {
+  StartService(Options());  // the default pool (httplib's own, fixed at 8 threads, fails this)
+  // 16 clients that each send a header line every 300 ms (inside httplib's per-read timeout).
+  std::vector<std::unique_ptr<RawConnection>> slow;
+  for (int i = 0; i < 16; ++i) {
+    slow.push_back(std::make_unique<RawConnection>(service_->port()));
+    ASSERT_TRUE(slow.back()->connected());
+    slow.back()->Send("GET /jobs HTTP/1.1\r\n");
+  }
+  std::atomic<bool> done{false};
+  std::thread trickle([&] {
+    for (int line = 0; !done; ++line) {
+      for (auto& c : slow) c->Send("X-Slow-" + std::to_string(line) + ": 1\r\n");
+      std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    }
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  double worst = 0;
+  for (int i = 0; i < 5; ++i) {
+    const auto start = Clock::now();
+    const auto [status, json] = GetJson("/jobs");
+    worst = std::max(worst, SecondsSince(start));
+    EXPECT_EQ(status, 200);
+  }
+  done = true;
+  trickle.join();
+  EXPECT_LT(worst, 2.0) << "an ordinary request waited behind the slow clients";
 }
 
 }  // namespace

@@ -251,6 +251,40 @@ TEST(SessionStore, CreateRefusesAnExistingSessionOrForeignFolder) {
   EXPECT_EQ(*ReadTextFile(crashed / "rig.toml"), "new");
 }
 
+TEST(SessionStore, ResumeAndCreateNeverFollowALinkOutOfTheSession) {
+  const fs::path base = testing::MakeTempDir("store");
+  const fs::path outside = base / "elsewhere";
+  ASSERT_TRUE(WriteFileAtomic(outside / "v00" / "l00.jpg", "someone's photo").ok());
+  ASSERT_TRUE(WriteFileAtomic(outside / "journal.jsonl", "someone's log").ok());
+  // Resume of a session, no frame recorded yet, whose frames/ leads out: the files over there
+  // look unreferenced, and must not be removed.
+  const fs::path dir = base / "session";
+  ASSERT_TRUE(SessionWriter::Create(dir, TestHeader(), "").ok());
+  fs::remove_all(dir / "frames");
+  fs::create_directory_symlink(outside, dir / "frames");
+  auto resumed = SessionWriter::Resume(dir);
+  ASSERT_FALSE(resumed.ok());
+  EXPECT_NE(resumed.status().message().find("outside"), std::string::npos) << resumed.status().message();
+  // The same one level down, and for the journal (appended in place).
+  fs::remove(dir / "frames");
+  fs::create_directories(dir / "frames");
+  fs::create_directory_symlink(outside / "v00", dir / "frames" / "v00");
+  EXPECT_FALSE(SessionWriter::Resume(dir).ok());
+  fs::remove(dir / "frames" / "v00");
+  fs::remove(dir / "journal.jsonl");
+  fs::create_symlink(outside / "journal.jsonl", dir / "journal.jsonl");
+  EXPECT_FALSE(SessionWriter::Resume(dir).ok());
+  // A new session whose (empty) frames/ leads out.
+  const fs::path fresh = base / "fresh";
+  fs::create_directories(fresh);
+  fs::create_directories(base / "empty-elsewhere");
+  fs::create_directory_symlink(base / "empty-elsewhere", fresh / "frames");
+  EXPECT_FALSE(SessionWriter::Create(fresh, TestHeader(), "").ok());
+  EXPECT_EQ(*ReadTextFile(outside / "v00" / "l00.jpg"), "someone's photo");
+  EXPECT_EQ(*ReadTextFile(outside / "journal.jsonl"), "someone's log");
+  EXPECT_TRUE(fs::is_empty(base / "empty-elsewhere"));
+}
+
 TEST(SessionStore, AppendFrameRejectsDuplicatesAndUnknownLights) {
   const fs::path dir = testing::MakeTempDir("store");
   auto writer = SessionWriter::Create(dir, TestHeader(), "");
