@@ -6,7 +6,7 @@ uint16_t proto_crc16_update(uint16_t crc, uint8_t byte) {
   crc ^= (uint16_t)((uint16_t)byte << 8);
   for (uint8_t i = 0; i < 8; ++i) {
     if (crc & 0x8000u) {
-      crc = (uint16_t)((crc << 1) ^ 0x1021u);
+      crc = (uint16_t)(((unsigned)crc << 1) ^ 0x1021u);
     } else {
       crc = (uint16_t)(crc << 1);
     }
