@@ -118,8 +118,18 @@ StatusOr<Mesh> ReadPly(const fs::path& path) {
 // out of bounds; found by tests/fuzz): every `f` vertex `v`, `v/vt`, `v//vn` or `v/vt/vn` is
 // checked against what the lines before it defined (negative indices count back from there).
 Status CheckObjFaces(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return IoError(path.string() + ": cannot open for reading");
+  M23_ASSIGN_OR_RETURN(std::string text, ReadTextFile(path));
+  // OBJ is text: a control character could make Assimp split lines where this does not (a NUL
+  // hid a face line from the check; found by tests/fuzz). A lone CR ends a line for both.
+  for (size_t i = 0; i < text.size(); ++i) {
+    const unsigned char c = static_cast<unsigned char>(text[i]);
+    if (c < 0x20 && c != '\t' && c != '\n' && c != '\r') {
+      return InvalidInput(path.string() + ": byte " + std::to_string(i) + " is a control character (" +
+                          std::to_string(c) + "): not an OBJ text file");
+    }
+    if (c == '\r') text[i] = '\n';
+  }
+  std::istringstream in(text);
   int64_t counts[3] = {0, 0, 0};  // v, vt, vn so far
   std::string line;
   for (int64_t number = 1; std::getline(in, line); ++number) {

@@ -43,6 +43,9 @@ bool IsInteger(Type type) {
   return type != Type::kFloat32 && type != Type::kFloat64;
 }
 
+// The longest list a PLY entry may hold (a face of a million corners is no mesh).
+constexpr int64_t kMaxListItems = int64_t{1} << 20;
+
 // Reads values of one element entry after another, in the file's format.
 class BodyReader {
  public:
@@ -152,6 +155,12 @@ Status WalkBody(const std::filesystem::path& path, const Header& header, const s
           return InvalidInput(where() + ": list count " + std::to_string(value) + " is not a non-negative integer");
         }
         const auto n = static_cast<int64_t>(value);
+        // No list can be longer than the file (an ASCII count of 31222222222222 asked for that many
+        // values; found by tests/fuzz).
+        if (n > kMaxListItems) {
+          return InvalidInput(where() + ": list count " + std::to_string(n) + " is larger than " +
+                              std::to_string(kMaxListItems));
+        }
         const bool wanted = wanted_element && property.name == list_name;
         if (wanted) items.resize(n);
         for (int64_t i = 0; i < n; ++i) {
