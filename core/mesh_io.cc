@@ -136,6 +136,14 @@ Status CheckObjFaces(const fs::path& path) {
     std::istringstream words(line);
     std::string keyword;
     words >> keyword;
+    // Assimp picks a statement by its first letters ("f1 3//1" is a face to it; found by
+    // tests/fuzz): statements that start like a vertex or a face must be exactly one.
+    const char first = keyword.empty() ? ' ' : keyword[0];
+    if ((first == 'f' || first == 'l' || first == 'p' || first == 'v') && keyword != "f" && keyword != "l" &&
+        keyword != "p" && keyword != "v" && keyword != "vt" && keyword != "vn" && keyword != "vp") {
+      return InvalidInput(path.string() + ": line " + std::to_string(number) + ": unknown statement '" + keyword +
+                          "' (expected v, vt, vn, vp, f, l or p)");
+    }
     if (keyword == "v") ++counts[0];
     if (keyword == "vt") ++counts[1];
     if (keyword == "vn") ++counts[2];
