@@ -151,6 +151,11 @@ Status CheckObjFaces(const fs::path& path) {
     const std::string where = path.string() + ": line " + std::to_string(number) + ": ";
     int corners = 0;
     for (std::string corner; words >> corner; ++corners) {
+      // Only v, v/vt, v//vn and v/vt/vn ("1//1/1" and "3/" made Assimp read out of bounds; fuzz).
+      const auto slashes = std::count(corner.begin(), corner.end(), '/');
+      if (slashes > 2 || corner.back() == '/') {
+        return InvalidInput(where + "'" + corner + "' is not v, v/vt, v//vn or v/vt/vn");
+      }
       size_t start = 0;
       for (int kind = 0; kind < 3 && start <= corner.size(); ++kind) {
         const size_t slash = std::min(corner.find('/', start), corner.size());

@@ -135,6 +135,8 @@ TEST(MeshIo, BadInputsNameTheFileAndTheProblem) {
       {"nul.obj", std::string("v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\n1vn\0f 1//1 2//1 3//9\n", 54),
        StatusCode::kInvalidInput, "byte 36 is a control character (0)"},
       {"f1.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf1 3//1\n", StatusCode::kInvalidInput, "line 4: unknown statement 'f1'"},
+      {"slashes.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nvn 0 0 1\nf 1//1/1 2//1 3//1\n", StatusCode::kInvalidInput,
+       "'1//1/1' is not v, v/vt, v//vn or v/vt/vn"},
       {"cr.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\rf 1 2 7\n", StatusCode::kInvalidInput, "refers to vertex '7'"},
       {"long_list.ply", header + "0 0 0\n1 0 0\n0 1 0\n1 1 0\n31222222222222 0 1 2\n3 1 3 2\n",
        StatusCode::kInvalidInput, "list count 31222222222222 is larger than 1048576"},
