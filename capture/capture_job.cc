@@ -69,10 +69,7 @@ Status CaptureJobOptions::Check() const {
     return InvalidInput("capture: " + session_dir.string() +
                         " already holds a session; continue it with --resume, or choose another folder");
   }
-  if (!(sim_speed >= virtual_rig::kMinSimSpeed && sim_speed <= virtual_rig::kMaxSimSpeed)) {
-    return InvalidInput(fmt::format("capture: sim_speed: expected simulated seconds per second in [{}, {}], got {}",
-                                    virtual_rig::kMinSimSpeed, virtual_rig::kMaxSimSpeed, sim_speed));
-  }
+  M23_RETURN_IF_ERROR(virtual_rig::CheckSimSpeed(sim_speed, "capture"));
   return Status::Ok();
 }
 

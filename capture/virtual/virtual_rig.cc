@@ -30,6 +30,12 @@ std::string ShellQuote(const std::string& s) {
 
 }  // namespace
 
+Status CheckSimSpeed(double sim_speed, const std::string& owner) {
+  if (sim_speed >= kMinSimSpeed && sim_speed <= kMaxSimSpeed) return Status::Ok();
+  return InvalidInput(fmt::format("{}: sim_speed: expected simulated seconds per second in [{}, {}], got {}", owner,
+                                  kMinSimSpeed, kMaxSimSpeed, sim_speed));
+}
+
 Status VirtualRigOptions::Check() const {
   if (dir.empty()) return InvalidInput("virtual rig: dir: expected a working directory");
   if (rig_file.empty() || !fs::is_regular_file(rig_file)) {
@@ -38,10 +44,7 @@ Status VirtualRigOptions::Check() const {
   if (render_executable.empty() || !fs::is_regular_file(render_executable)) {
     return InvalidInput("virtual rig: render_executable: '" + render_executable.string() + "' is not a file");
   }
-  if (!(sim_speed >= kMinSimSpeed && sim_speed <= kMaxSimSpeed)) {
-    return InvalidInput(fmt::format("virtual rig: sim_speed: expected simulated seconds per second in [{}, {}], got {}",
-                                    kMinSimSpeed, kMaxSimSpeed, sim_speed));
-  }
+  M23_RETURN_IF_ERROR(CheckSimSpeed(sim_speed, "virtual rig"));
   if (capture_ms < 0) return InvalidInput("virtual rig: capture_ms: expected >= 0");
   return Status::Ok();
 }

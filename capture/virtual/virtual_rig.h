@@ -18,6 +18,9 @@ namespace m23::virtual_rig {
 inline constexpr double kMinSimSpeed = 0.1;
 inline constexpr double kMaxSimSpeed = 4.0;
 
+/// Ok when `sim_speed` is in [kMinSimSpeed, kMaxSimSpeed]; else InvalidInput "<owner>: sim_speed: ...".
+Status CheckSimSpeed(double sim_speed, const std::string& owner);
+
 struct VirtualRigOptions {
   /// Working directory of the rig: state files, the virtual camera's root (`camera/`). Created.
   std::filesystem::path dir;
