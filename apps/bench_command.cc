@@ -7,9 +7,9 @@
 #ifdef M23_HAVE_LIGHT_SIM
 #include "bench/soak_bench.h"
 #endif
+#include "bench/ps_bench.h"
 #include "core/config.h"
 #include "reconstruct/baselines/paper_bench.h"
-#include "reconstruct/photometric/ps_bench.h"
 
 namespace m23::apps {
 
@@ -123,14 +123,26 @@ void RegisterBench(CLI::App& app, Runner* run) {
   auto ps = std::make_shared<PsBenchOptions>();
   CLI::App* ps_cmd = bench->add_subcommand(
       "ps",
-      "Photometric stereo: megapixel-lights per second and peak memory at 24 MP x 32 lights, against an "
-      "in-memory per-pixel least-squares reference");
+      "Photometric stereo against a numpy-like batched reference in the same run, thread scaling, the 24 MP x 32 "
+      "lights solve (time, peak memory), and end to end from 16-bit PNG files against decoding them alone");
   ps_cmd->add_option("--width", ps->width, "full-size width")->capture_default_str();
   ps_cmd->add_option("--height", ps->height, "full-size height")->capture_default_str();
+  ps_cmd->add_option("--reference-width", ps->reference_width, "width of the comparison with the reference")
+      ->capture_default_str();
+  ps_cmd->add_option("--reference-height", ps->reference_height, "height of the comparison with the reference")
+      ->capture_default_str();
   ps_cmd->add_option("--lights", ps->lights, "lights")->capture_default_str();
-  ps_cmd->add_option("--method", ps->method, "solver of the full-size run: robust or l2")->capture_default_str();
-  ps_cmd->add_option("--threads", ps->threads, "threads (0: all cores)")->capture_default_str();
-  ps_cmd->add_flag("!--no-full-size", ps->full_size, "skip the full-size run (a quick check)");
+  ps_cmd->add_option("--method", ps->method, "solver of the full-size and files runs: robust or l2")
+      ->capture_default_str();
+  ps_cmd->add_option("--threads", ps->threads, "threads of the multi-threaded runs (0: all cores)")
+      ->capture_default_str();
+  ps_cmd->add_option("--repeats", ps->repeats, "repeats of each run at the reference size (the fastest counts)")
+      ->capture_default_str();
+  ps_cmd->add_option("--scratch", ps->scratch_dir,
+                     "folder of the files run's images and scratch file (about 8 GB at 24 MP x 32; default: the "
+                     "temporary folder)");
+  ps_cmd->add_flag("!--no-full-size", ps->full_size, "skip the full-size solve");
+  ps_cmd->add_flag("!--no-files", ps->files, "skip the end-to-end run from files");
   ps_cmd->callback([run, ps] {
     *run = [ps]() -> Status {
       M23_ASSIGN_OR_RETURN(const Json result, RunPhotometricBench(*ps));

@@ -3,13 +3,17 @@
 m23_add_library(NAME bench
   SRCS
     align_bench.cc
+    ps_bench.cc
     render_bench.cc
   PUBLIC_LINK_LIBS
     m23::core
     m23::reconstruct
   PRIVATE_LINK_LIBS
+    m23::photometric
+    m23::camera
     embree
     opencv_core
+    opencv_imgcodecs
 )
 
 # The soak needs the firmware in simavr (bench soak is there only when it is built).

@@ -5,6 +5,7 @@
 
 #include "core/logging.h"
 #include "core/progress.h"
+#include "core/stopwatch.h"
 
 namespace m23 {
 namespace fs = std::filesystem;
@@ -245,14 +246,6 @@ std::vector<AlignedView> ToAlignedViews(const SyntheticScene& scene) {
   for (const SyntheticView& v : scene.views) aligned.push_back({v.normal_map, v.intrinsics, v.cam_from_world_true, {}});
   return aligned;
 }
-
-namespace {
-
-double SecondsSince(std::chrono::steady_clock::time_point start) {
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
-
-}  // namespace
 
 StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<ViewInput>& views_in,
                                        const MergeOptions& options, const ViewsAlignment* first_alignment,

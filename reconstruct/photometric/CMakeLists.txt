@@ -5,10 +5,12 @@ m23_add_library(NAME photometric
   SRCS
     lights.cc
     photometric_stereo.cc
-    ps_bench.cc
+    ps_block.cc
     ps_command.cc
   PUBLIC_LINK_LIBS
     m23::core
   PRIVATE_LINK_LIBS
     opencv_imgcodecs
 )
+# The block solver's loops are what the solver's speed is: -O3 lets GCC vectorise them fully.
+set_source_files_properties(ps_block.cc PROPERTIES COMPILE_OPTIONS "-O3")

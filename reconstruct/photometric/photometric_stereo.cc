@@ -1,52 +1,91 @@
 #include "reconstruct/photometric/photometric_stereo.h"
 
+#include <fcntl.h>
 #include <unistd.h>
 
 #include <Eigen/Dense>
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
-#include <fstream>
+#include <cstring>
+#include <future>
+#include <mutex>
 #include <numeric>
 #include <opencv2/core/utility.hpp>
+#include <thread>
 
 #include "core/file_util.h"
 #include "core/logging.h"
 #include "core/progress.h"
+#include "core/stopwatch.h"
+#include "reconstruct/photometric/ps_block.h"
 
 namespace m23 {
 namespace fs = std::filesystem;
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-double SecondsSince(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
+using Clock = SteadyClock;
 
 std::string ImageShape(const cv::Mat& image) {
   return std::to_string(image.cols) + "x" + std::to_string(image.rows) + "x" + std::to_string(image.channels());
 }
 
-// The scratch file: std::fstream, unlinked right after it is opened.
-Status WriteAt(std::fstream& file, const void* data, size_t size, std::streamoff offset, const std::string& what) {
-  file.seekp(offset);
-  file.write(static_cast<const char*>(data), static_cast<std::streamsize>(size));
-  if (!file) return IoError(what + ": cannot write the photometric scratch file (disk full?)");
-  return Status::Ok();
-}
+// The scratch file: a descriptor for positional reads and writes from several threads,
+// unlinked right after it is created.
+class ScratchFile {
+ public:
+  ScratchFile() = default;
+  ScratchFile(const ScratchFile&) = delete;
+  ScratchFile& operator=(const ScratchFile&) = delete;
+  ~ScratchFile() {
+    if (fd_ >= 0) ::close(fd_);
+  }
 
-Status ReadAt(std::fstream& file, void* data, size_t size, std::streamoff offset) {
-  file.seekg(offset);
-  file.read(static_cast<char*>(data), static_cast<std::streamsize>(size));
-  if (!file) return IoError("photometric scratch file: short read");
-  return Status::Ok();
-}
+  Status Create(const fs::path& path) {
+    fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
+    if (fd_ < 0) return IoError(path.string() + ": cannot create the scratch file: " + std::strerror(errno));
+    ::unlink(path.c_str());  // the descriptor keeps the data; nothing is left after a crash
+    return Status::Ok();
+  }
+
+  Status WriteAt(const void* data, size_t size, off_t offset, const std::string& what) const {
+    const char* bytes = static_cast<const char*>(data);
+    while (size > 0) {
+      const ssize_t n = ::pwrite(fd_, bytes, size, offset);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) {
+        return IoError(what + ": cannot write the photometric scratch file: " +
+                       (n < 0 ? std::strerror(errno) : "no space written (disk full?)"));
+      }
+      bytes += n;
+      size -= static_cast<size_t>(n);
+      offset += n;
+    }
+    return Status::Ok();
+  }
+
+  Status ReadAt(void* data, size_t size, off_t offset) const {
+    char* bytes = static_cast<char*>(data);
+    while (size > 0) {
+      const ssize_t n = ::pread(fd_, bytes, size, offset);
+      if (n < 0 && errno == EINTR) continue;
+      if (n <= 0) return IoError("photometric scratch file: short read");
+      bytes += n;
+      size -= static_cast<size_t>(n);
+      offset += n;
+    }
+    return Status::Ok();
+  }
+
+ private:
+  int fd_ = -1;
+};
 
 // Images decoded once into a scratch file, band-major: band b holds, for each frame (lights, then
-// the ambient frame), its rows of the band contiguously. The file is unlinked as soon as it is
-// open, so nothing is left behind even after a crash.
+// the ambient frame), its rows of the band contiguously, so a band of every frame is one read.
+// Frames are decoded on several threads at once, each writing its own bands.
 class DiskImageStack : public ImageStack {
  public:
   int width() const override { return width_; }
@@ -63,8 +102,12 @@ class DiskImageStack : public ImageStack {
     for (int f = 0; f < frames; ++f) {
       cv::Mat& out = f < lights_ ? (*images)[f] : *ambient;
       out.create(rows, width_, CV_16UC(channels_));
-      for (int y = y0; y < y0 + rows; ++y) {
-        M23_RETURN_IF_ERROR(ReadAt(file_, out.ptr(y - y0), row_bytes_, RowOffset(f, y)));
+      // Rows of one band are contiguous in the file and in `out`: one read per band touched.
+      for (int y = y0; y < y0 + rows;) {
+        const int band_end = std::min((y / band_rows_ + 1) * band_rows_, height_);
+        const int run = std::min(band_end, y0 + rows) - y;
+        M23_RETURN_IF_ERROR(file_.ReadAt(out.ptr(y - y0), run * row_bytes_, RowOffset(f, y)));
+        y += run;
       }
     }
     return Status::Ok();
@@ -72,177 +115,98 @@ class DiskImageStack : public ImageStack {
 
   static StatusOr<std::unique_ptr<ImageStack>> Open(const std::vector<fs::path>& files, const fs::path& ambient_file,
                                                     const ImageDecoder& decode, const fs::path& scratch_dir,
-                                                    int band_rows) {
+                                                    int band_rows, int threads) {
     if (files.empty()) return InvalidInput("photometric: no images");
     if (!decode) return InvalidInput("photometric: no image decoder given");
     if (band_rows < 1) return InvalidInput("photometric: band_rows must be >= 1");
+    if (threads < 0) return InvalidInput("photometric: decode threads must be >= 0");
     M23_RETURN_IF_ERROR(EnsureDirectory(scratch_dir));
     auto stack = std::unique_ptr<DiskImageStack>(new DiskImageStack());
     stack->lights_ = static_cast<int>(files.size());
     stack->has_ambient_ = !ambient_file.empty();
     stack->band_rows_ = band_rows;
     static std::atomic<int> counter{0};
-    const fs::path scratch =
-        scratch_dir / ("ps_scratch_" + std::to_string(::getpid()) + "_" + std::to_string(counter++) + ".bin");
-    stack->file_.open(scratch, std::ios::in | std::ios::out | std::ios::binary | std::ios::trunc);
-    if (!stack->file_) return IoError(scratch.string() + ": cannot create the scratch file");
-    std::error_code ignored;
-    fs::remove(scratch, ignored);  // the open stream keeps the data; nothing is left after a crash
-
+    M23_RETURN_IF_ERROR(stack->file_.Create(
+        scratch_dir / ("ps_scratch_" + std::to_string(::getpid()) + "_" + std::to_string(counter++) + ".bin")));
     std::vector<fs::path> frames = files;
     if (stack->has_ambient_) frames.push_back(ambient_file);
-    for (size_t f = 0; f < frames.size(); ++f) {
-      const std::string name = frames[f].string();
-      StatusOr<LinearImage> decoded = decode(frames[f]);
-      if (!decoded.ok()) return decoded.status().WithContext(name);
-      const cv::Mat& image = decoded->image;
-      if (image.empty() || (image.type() != CV_16UC1 && image.type() != CV_16UC3)) {
-        return InvalidInput(name + ": the decoder must give a 16-bit 1- or 3-channel image");
+    stack->saturation_.assign(files.size(), 0);
+    // The first frame sets the shape (and so the layout); the others follow on `threads` threads,
+    // each holding one decoded image at a time.
+    M23_RETURN_IF_ERROR(stack->AddFrame(0, frames[0], decode));
+    if (threads == 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+    threads = std::min<int>(threads, static_cast<int>(frames.size()) - 1);
+    std::atomic<size_t> next{1};
+    std::mutex failure_mutex;
+    size_t failed_frame = frames.size();
+    Status failure;
+    auto work = [&] {
+      for (size_t f = next++; f < frames.size(); f = next++) {
+        Status status = stack->AddFrame(static_cast<int>(f), frames[f], decode);
+        if (status.ok()) continue;
+        std::lock_guard<std::mutex> lock(failure_mutex);
+        if (f < failed_frame) {  // report the first bad file of the list, whatever the timing
+          failed_frame = f;
+          failure = status;
+        }
+        next = frames.size();
       }
-      if (decoded->saturation_level <= 0) return InvalidInput(name + ": saturation level must be > 0");
-      if (f == 0) {
-        stack->width_ = image.cols;
-        stack->height_ = image.rows;
-        stack->channels_ = image.channels();
-        stack->row_bytes_ = static_cast<size_t>(image.cols) * image.channels() * 2;
-      } else if (image.cols != stack->width_ || image.rows != stack->height_ || image.channels() != stack->channels_) {
-        return InvalidInput(name + ": image is " + ImageShape(image) + " but " + frames[0].string() + " is " +
-                            std::to_string(stack->width_) + "x" + std::to_string(stack->height_) + "x" +
-                            std::to_string(stack->channels_));
-      }
-      if (f < files.size()) stack->saturation_.push_back(decoded->saturation_level);
-      cv::Mat continuous = image.isContinuous() ? image : image.clone();
-      for (int y0 = 0; y0 < stack->height_; y0 += band_rows) {
-        const int rows = std::min(band_rows, stack->height_ - y0);
-        M23_RETURN_IF_ERROR(WriteAt(stack->file_, continuous.ptr(y0), rows * stack->row_bytes_,
-                                    stack->RowOffset(static_cast<int>(f), y0), name));
-      }
-    }
+    };
+    std::vector<std::thread> workers;
+    for (int t = 1; t < threads; ++t) workers.emplace_back(work);
+    work();
+    for (std::thread& worker : workers) worker.join();
+    M23_RETURN_IF_ERROR(failure);
     return std::unique_ptr<ImageStack>(std::move(stack));
   }
 
  private:
   DiskImageStack() = default;
-  std::streamoff RowOffset(int frame, int y) const {
+  off_t RowOffset(int frame, int y) const {
     const int frames = lights_ + (has_ambient_ ? 1 : 0);
     const int band = y / band_rows_;
     const int band_start = band * band_rows_;
     const int rows_in_band = std::min(band_rows_, height_ - band_start);
-    const std::streamoff band_offset = static_cast<std::streamoff>(band_start) * frames * row_bytes_;
-    return band_offset + (static_cast<std::streamoff>(frame) * rows_in_band + (y - band_start)) * row_bytes_;
+    const off_t band_offset = static_cast<off_t>(band_start) * frames * row_bytes_;
+    return band_offset + (static_cast<off_t>(frame) * rows_in_band + (y - band_start)) * row_bytes_;
+  }
+
+  // Decodes frame `f` and writes its bands; frame 0 sets the shape every other must have.
+  Status AddFrame(int f, const fs::path& path, const ImageDecoder& decode) {
+    const std::string name = path.string();
+    StatusOr<LinearImage> decoded = decode(path);
+    if (!decoded.ok()) return decoded.status().WithContext(name);
+    const cv::Mat& image = decoded->image;
+    if (image.empty() || (image.type() != CV_16UC1 && image.type() != CV_16UC3)) {
+      return InvalidInput(name + ": the decoder must give a 16-bit 1- or 3-channel image");
+    }
+    if (decoded->saturation_level <= 0) return InvalidInput(name + ": saturation level must be > 0");
+    if (f == 0) {
+      width_ = image.cols;
+      height_ = image.rows;
+      channels_ = image.channels();
+      row_bytes_ = static_cast<size_t>(image.cols) * image.channels() * 2;
+      first_name_ = name;
+    } else if (image.cols != width_ || image.rows != height_ || image.channels() != channels_) {
+      return InvalidInput(name + ": image is " + ImageShape(image) + " but " + first_name_ + " is " +
+                          std::to_string(width_) + "x" + std::to_string(height_) + "x" + std::to_string(channels_));
+    }
+    if (f < lights_) saturation_[f] = decoded->saturation_level;
+    const cv::Mat continuous = image.isContinuous() ? image : image.clone();
+    for (int y0 = 0; y0 < height_; y0 += band_rows_) {
+      const int rows = std::min(band_rows_, height_ - y0);
+      M23_RETURN_IF_ERROR(file_.WriteAt(continuous.ptr(y0), rows * row_bytes_, RowOffset(f, y0), name));
+    }
+    return Status::Ok();
   }
 
   int width_ = 0, height_ = 0, channels_ = 0, lights_ = 0, band_rows_ = 64;
   bool has_ambient_ = false;
   size_t row_bytes_ = 0;
+  std::string first_name_;
   std::vector<int> saturation_;
-  std::fstream file_;
+  ScratchFile file_;
 };
-
-// Per-thread buffers of one pixel's samples.
-struct PixelSamples {
-  std::vector<Eigen::Vector3d> l;   // unit direction toward the light
-  std::vector<double> g;            // corrected value, mean over channels
-  std::vector<Eigen::Vector3d> ic;  // corrected value per channel (B, G, R or channel 0)
-  std::vector<double> w;            // weight of the current fit
-  std::vector<int> order;           // usable sample indices
-  std::vector<double> residual;
-
-  void Resize(int m) {
-    l.resize(m);
-    g.resize(m);
-    ic.resize(m);
-    w.resize(m);
-    order.reserve(m);
-    residual.resize(m);
-  }
-};
-
-// Weighted least squares of b in g_i = l_i . b; false when the lights are (nearly) coplanar.
-bool SolveWeighted(const PixelSamples& s, Eigen::Vector3d* b) {
-  Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
-  Eigen::Vector3d rhs = Eigen::Vector3d::Zero();
-  for (int i : s.order) {
-    if (s.w[i] <= 0) continue;
-    a.noalias() += s.w[i] * s.l[i] * s.l[i].transpose();
-    rhs.noalias() += s.w[i] * s.g[i] * s.l[i];
-  }
-  const double trace = a.trace();
-  if (!(trace > 0) || a.determinant() < 1e-6 * trace * trace * trace) return false;
-  *b = a.ldlt().solve(rhs);
-  return b->allFinite();
-}
-
-double Median(std::vector<double>* values) {
-  if (values->empty()) return 0;
-  auto mid = values->begin() + values->size() / 2;
-  std::nth_element(values->begin(), mid, values->end());
-  return *mid;
-}
-
-// Tukey IRLS from the weights in s.w (Beaton and Tukey 1974); samples the linear model predicts
-// dark (l . b <= 0) cannot be fitted and get 0. Returns false when the fit degenerates; `*scale`
-// receives the last residual scale.
-bool Irls(const PsOptions& o, PixelSamples& s, std::vector<double>& scratch, Eigen::Vector3d* b, double* scale) {
-  if (!SolveWeighted(s, b)) return false;
-  *scale = o.min_scale_fraction * b->norm();
-  for (int iter = 0; iter < o.irls_iterations; ++iter) {
-    scratch.clear();
-    for (int i : s.order) {
-      s.residual[i] = s.g[i] - s.l[i].dot(*b);
-      scratch.push_back(std::abs(s.residual[i]));
-    }
-    *scale = std::max(1.4826 * Median(&scratch), o.min_scale_fraction * b->norm());
-    const double cut = o.tukey_c * *scale;
-    int inliers = 0;
-    for (int i : s.order) {
-      const double u = s.residual[i] / cut;
-      const double weight = (std::abs(u) < 1 && s.l[i].dot(*b) > 0) ? (1 - u * u) * (1 - u * u) : 0.0;
-      s.w[i] = weight;
-      inliers += weight > 0;
-    }
-    if (inliers < std::max(3, o.min_inliers)) return false;
-    Eigen::Vector3d next;
-    if (!SolveWeighted(s, &next)) return false;
-    const double change = (next - *b).norm();
-    *b = next;
-    if (change < 1e-6 * b->norm()) break;
-  }
-  return true;
-}
-
-// Solves one pixel whose usable samples are listed in s.order (weights set to 1 for those).
-// Returns the number of inliers (0 when unsolved) and b = albedo * normal.
-int SolvePixel(const PsOptions& o, bool robust, PixelSamples& s, std::vector<double>& scratch, Eigen::Vector3d* b) {
-  const int n = static_cast<int>(s.order.size());
-  if (n < o.min_inliers) return 0;
-  if (!robust) {
-    if (!SolveWeighted(s, b)) return 0;
-    return n;
-  }
-  // Start without the darkest and brightest ranks (shadows, highlights), then Tukey IRLS.
-  // (Tried: a second start from every usable sample, keeping the lower Tukey cost: 2.908 vs
-  // 2.911 degrees mean on the shadows+highlights test at twice the cost, so not kept.)
-  std::sort(s.order.begin(), s.order.end(), [&](int a, int c) { return s.g[a] < s.g[c]; });
-  int dark = static_cast<int>(std::floor(n * o.drop_dark_fraction));
-  int bright = static_cast<int>(std::floor(n * o.drop_bright_fraction));
-  while (n - dark - bright < std::max(3, o.min_inliers) && (dark > 0 || bright > 0)) {
-    if (dark >= bright && dark > 0) {
-      --dark;
-    } else {
-      --bright;
-    }
-  }
-  for (int k = 0; k < n; ++k) s.w[s.order[k]] = (k >= dark && k < n - bright) ? 1.0 : 0.0;
-  double scale = 0;
-  if (!Irls(o, s, scratch, b, &scale)) {
-    for (int i : s.order) s.w[i] = 1.0;  // the kept ranks were degenerate: start from all
-    if (!Irls(o, s, scratch, b, &scale)) return 0;
-  }
-  int inliers = 0;
-  for (int i : s.order) inliers += s.w[i] > 0;
-  return inliers >= o.min_inliers ? inliers : 0;
-}
 
 }  // namespace
 
@@ -282,8 +246,8 @@ Status InMemoryImageStack::ReadRows(int y0, int rows, std::vector<cv::Mat>* imag
 
 StatusOr<std::unique_ptr<ImageStack>> OpenImageFiles(const std::vector<fs::path>& files, const fs::path& ambient,
                                                      const ImageDecoder& decode, const fs::path& scratch_dir,
-                                                     int band_rows) {
-  return DiskImageStack::Open(files, ambient, decode, scratch_dir, band_rows);
+                                                     int band_rows, int threads) {
+  return DiskImageStack::Open(files, ambient, decode, scratch_dir, band_rows, threads);
 }
 
 Status PsOptions::Check() const {
@@ -299,6 +263,7 @@ Status PsOptions::Check() const {
   if (irls_iterations < 0 || irls_iterations > 50) return bad("irls_iterations", "in [0, 50]");
   if (!(tukey_c > 0) || !std::isfinite(tukey_c)) return bad("tukey_c", "> 0");
   if (!(min_scale_fraction > 0) || !std::isfinite(min_scale_fraction)) return bad("min_scale_fraction", "> 0");
+  if (consensus_triples < 0 || consensus_triples > 1000) return bad("consensus_triples", "in [0, 1000]");
   if (tile_rows < 1) return bad("tile_rows", ">= 1");
   if (threads < 0) return bad("threads", ">= 0");
   if (near_light) {
@@ -341,134 +306,114 @@ StatusOr<PsResult> RunPhotometricStereo(ImageStack& stack, const LightSet& light
       return InvalidInput("photometric option 'near_depth' must be > 0 when no depth map is given");
     }
   }
-  const bool robust = options.method == "robust";
-  // Per light and channel (B, G, R order of the stack), the factor dividing out the intensity.
-  std::vector<Eigen::Vector3d> inv_intensity(m);
-  std::vector<double> saturation(m), floor(m);
-  for (int i = 0; i < m; ++i) {
-    const Eigen::Vector3d& rgb = lights.lights[i].intensity_rgb;
-    inv_intensity[i] =
-        channels == 3 ? Eigen::Vector3d(1 / rgb[2], 1 / rgb[1], 1 / rgb[0]) : Eigen::Vector3d::Constant(3 / rgb.sum());
-    saturation[i] = options.saturation_fraction * stack.saturation_level(i);
-    floor[i] = options.noise_floor_fraction * stack.saturation_level(i);
-  }
+  const ps_internal::ViewConstants view = ps_internal::ViewConstants::Make(options, lights, stack);
 
   PsResult result;
   result.lights = m;
-  result.normals.normals = cv::Mat(height, width, CV_32FC3, cv::Scalar::all(0));
-  result.normals.mask = cv::Mat(height, width, CV_8UC1, cv::Scalar(0));
-  result.albedo = cv::Mat(height, width, CV_32FC(channels), cv::Scalar::all(0));
-  result.confidence = cv::Mat(height, width, CV_32FC1, cv::Scalar(0));
-  std::vector<int64_t> row_pixels(height, 0), row_rejected(height, 0);
-  std::vector<double> row_inliers(height, 0), row_residual(height, 0);
+  // Not initialised here: the workers write every pixel (zeros where nothing is solved), so the
+  // outputs' pages are first touched in parallel.
+  result.normals.normals = cv::Mat(height, width, CV_32FC3);
+  result.normals.mask = cv::Mat(height, width, CV_8UC1);
+  result.albedo = cv::Mat(height, width, CV_32FC(channels));
+  result.confidence = cv::Mat(height, width, CV_32FC1);
+  std::vector<ps_internal::BlockTotals> row_totals(height);
 
+  // Bands are read on their own thread one band ahead of the solve (two band buffers), unless
+  // `prefetch_bands` is off.
+  struct Band {
+    std::vector<cv::Mat> images;
+    cv::Mat ambient;
+    Status status;
+  };
+  Band buffers[2];
+  auto read_band = [&stack, &options, height](Band* band, int y0) {
+    band->status = stack.ReadRows(y0, std::min(options.tile_rows, height - y0), &band->images, &band->ambient);
+  };
   const int saved_threads = cv::getNumThreads();
   if (options.threads > 0) cv::setNumThreads(options.threads);
-  std::vector<cv::Mat> band;
-  cv::Mat ambient;
   Status status;
   Progress progress("photometric stereo", height);
-  for (int y0 = 0; y0 < height && status.ok(); y0 += options.tile_rows) {
+  std::future<void> pending;
+  int current = 0;
+  for (int y0 = 0; y0 < height; y0 += options.tile_rows, current ^= 1) {
     const int rows = std::min(options.tile_rows, height - y0);
-    const auto read_start = Clock::now();
-    status = stack.ReadRows(y0, rows, &band, &ambient);
-    result.read_seconds += SecondsSince(read_start);
-    if (!status.ok()) break;
+    const auto wait_start = Clock::now();
+    if (pending.valid()) {
+      pending.get();
+    } else {
+      read_band(&buffers[current], y0);
+    }
+    result.read_seconds += SecondsSince(wait_start);
+    Band& band = buffers[current];
+    if (!band.status.ok()) {
+      status = band.status;
+      break;
+    }
+    if (options.prefetch_bands && y0 + rows < height) {
+      pending = std::async(std::launch::async, read_band, &buffers[current ^ 1], y0 + rows);
+    }
     const bool has_ambient = stack.has_ambient();
-    cv::parallel_for_(cv::Range(0, rows), [&](const cv::Range& range) {
-      PixelSamples s;
-      s.Resize(m);
-      std::vector<double> scratch;
-      scratch.reserve(m);
-      for (int r = range.start; r < range.end; ++r) {
-        const int y = y0 + r;
-        const uint8_t* mask_row = mask.empty() ? nullptr : mask.ptr<uint8_t>(y);
-        for (int x = 0; x < width; ++x) {
-          if (mask_row && mask_row[x] == 0) continue;
-          Eigen::Vector3d point = Eigen::Vector3d::Zero();
-          if (options.near_light) {
-            const double z = depth.empty() ? options.near_depth : depth.at<float>(y, x);
-            const Eigen::Vector3d ray = options.intrinsics.HasDistortion()
-                                            ? options.intrinsics.Unproject(Eigen::Vector2d(x, y))
-                                            : Eigen::Vector3d((x - options.intrinsics.cx) / options.intrinsics.fx,
-                                                              (y - options.intrinsics.cy) / options.intrinsics.fy, 1.0);
-            point = ray * z;
-          }
-          s.order.clear();
-          for (int i = 0; i < m; ++i) {
-            const uint16_t* v = band[i].ptr<uint16_t>(r) + x * channels;
-            const uint16_t* a = has_ambient ? ambient.ptr<uint16_t>(r) + x * channels : nullptr;
-            bool clipped = false;
-            double raw_sum = 0;
-            Eigen::Vector3d corrected = Eigen::Vector3d::Zero();
-            double falloff = 1.0;
+    // A few stripes a thread (each with its own solver scratch) balance the rows' differing costs.
+    const double stripes = std::min(rows, 4 * std::max(1, cv::getNumThreads()));
+    cv::parallel_for_(
+        cv::Range(0, rows),
+        [&](const cv::Range& range) {
+          ps_internal::BlockSolver solver(view);
+          std::vector<const uint16_t*> pointers(m);
+          std::vector<Eigen::Vector3f> points(options.near_light ? width : 0);
+          for (int r = range.start; r < range.end; ++r) {
+            const int y = y0 + r;
+            const uint8_t* mask_row = mask.empty() ? nullptr : mask.ptr<uint8_t>(y);
             if (options.near_light) {
-              const Eigen::Vector3d to_light = *lights.lights[i].position - point;
-              const double d2 = to_light.squaredNorm();
-              s.l[i] = to_light / std::sqrt(d2);
-              falloff = d2;
-            } else {
-              s.l[i] = lights.lights[i].direction;
+              const CameraIntrinsics& k = options.intrinsics;
+              for (int x = 0; x < width; ++x) {
+                const double z = depth.empty() ? options.near_depth : depth.at<float>(y, x);
+                const Eigen::Vector3d ray = k.HasDistortion()
+                                                ? k.Unproject(Eigen::Vector2d(x, y))
+                                                : Eigen::Vector3d((x - k.cx) / k.fx, (y - k.cy) / k.fy, 1.0);
+                points[x] = (ray * z).cast<float>();
+              }
             }
-            for (int c = 0; c < channels; ++c) {
-              clipped |= v[c] >= saturation[i];
-              const double value = static_cast<double>(v[c]) - (a ? a[c] : 0);
-              raw_sum += value;
-              corrected[c] = value * inv_intensity[i][c] * falloff;
+            std::memset(result.normals.normals.ptr(y), 0, width * 3 * sizeof(float));
+            std::memset(result.normals.mask.ptr(y), 0, width);
+            std::memset(result.albedo.ptr(y), 0, width * channels * sizeof(float));
+            std::memset(result.confidence.ptr(y), 0, width * sizeof(float));
+            for (int x0 = 0; x0 < width; x0 += ps_internal::kBlockPixels) {
+              const int count = std::min(ps_internal::kBlockPixels, width - x0);
+              if (mask_row && std::all_of(mask_row + x0, mask_row + x0 + count, [](uint8_t v) { return v == 0; })) {
+                continue;
+              }
+              for (int i = 0; i < m; ++i) pointers[i] = band.images[i].ptr<uint16_t>(r) + x0 * channels;
+              ps_internal::BlockInput in;
+              in.count = count;
+              in.rows = pointers.data();
+              in.ambient = has_ambient ? band.ambient.ptr<uint16_t>(r) + x0 * channels : nullptr;
+              in.mask = mask_row ? mask_row + x0 : nullptr;
+              in.points = options.near_light ? &points[x0] : nullptr;
+              ps_internal::BlockOutput out;
+              out.normals = result.normals.normals.ptr<float>(y) + 3 * x0;
+              out.albedo = result.albedo.ptr<float>(y) + channels * x0;
+              out.confidence = result.confidence.ptr<float>(y) + x0;
+              out.mask = result.normals.mask.ptr<uint8_t>(y) + x0;
+              solver.Solve(in, out, &row_totals[y]);
             }
-            if (clipped || raw_sum < floor[i] * channels) continue;
-            s.ic[i] = corrected;
-            s.g[i] = corrected.head(channels).sum() / channels;
-            s.w[i] = 1.0;
-            s.order.push_back(i);
           }
-          Eigen::Vector3d b;
-          const int inliers = SolvePixel(options, robust, s, scratch, &b);
-          const double rho = inliers > 0 ? b.norm() : 0;
-          if (inliers == 0 || !(rho > 0)) {
-            ++row_rejected[y];
-            continue;
-          }
-          const Eigen::Vector3d n = b / rho;
-          // Albedo per channel along the joint normal, over the same inliers and weights.
-          Eigen::Vector3d num = Eigen::Vector3d::Zero();
-          double den = 0, residual2 = 0, weight_sum = 0;
-          for (int i : s.order) {
-            if (s.w[i] <= 0) continue;
-            const double shade = s.l[i].dot(n);
-            num += s.w[i] * shade * s.ic[i];
-            den += s.w[i] * shade * shade;
-            const double res = s.g[i] - rho * shade;
-            residual2 += s.w[i] * res * res;
-            weight_sum += s.w[i];
-          }
-          if (!(den > 0)) {
-            ++row_rejected[y];
-            continue;
-          }
-          result.normals.normals.at<cv::Vec3f>(y, x) = cv::Vec3f(n.x(), n.y(), n.z());
-          result.normals.mask.at<uint8_t>(y, x) = 255;
-          float* albedo = result.albedo.ptr<float>(y) + x * channels;
-          for (int c = 0; c < channels; ++c) albedo[c] = static_cast<float>(num[c] / den);
-          result.confidence.at<float>(y, x) = static_cast<float>(inliers) / m;
-          ++row_pixels[y];
-          row_inliers[y] += inliers;
-          row_residual[y] += std::sqrt(residual2 / weight_sum) / rho;
-        }
-      }
-    });
+        },
+        stripes);
     progress.Update(y0 + rows);
   }
+  if (pending.valid()) pending.get();  // a read in flight when a band failed
   progress.Finish();
   if (options.threads > 0) cv::setNumThreads(saved_threads);
   M23_RETURN_IF_ERROR(status);
 
   double inliers = 0, residual = 0;
-  for (int y = 0; y < height; ++y) {
-    result.pixels += row_pixels[y];
-    result.rejected += row_rejected[y];
-    inliers += row_inliers[y];
-    residual += row_residual[y];
+  for (const ps_internal::BlockTotals& row : row_totals) {
+    result.pixels += row.pixels;
+    result.rejected += row.rejected;
+    result.robust_pixels += row.robust_pixels;
+    inliers += row.inliers;
+    residual += row.residual;
   }
   if (result.pixels > 0) {
     result.mean_inliers = inliers / result.pixels;

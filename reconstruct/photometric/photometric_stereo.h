@@ -36,6 +36,7 @@ struct LinearImage {
 /// Decodes one file into a linear image (RAW, 8-bit with the inverse sRGB curve, 16-bit linear).
 /// The photometric library does not decode itself: reconstruct depends on core only, so the caller
 /// (apps, tests) wraps drivers/camera's DecodeImage in a lambda (tests/reconstruct/photometric/decoder.h).
+/// OpenImageFiles calls it from several threads at once.
 using ImageDecoder = std::function<StatusOr<LinearImage>(const std::filesystem::path&)>;
 
 /// Where the images of one view come from, band by band. Implementations: InMemoryImageStack,
@@ -75,13 +76,16 @@ class InMemoryImageStack : public ImageStack {
   int saturation_level_ = 65535;
 };
 
-/// Decodes `files` (and the `ambient` frame when not empty) one at a time into a scratch file
-/// under `scratch_dir`, laid out in bands of `band_rows` rows so that each band of all lights is
-/// read back contiguously; the scratch file is removed with the stack. Peak memory: one decoded
-/// image. Errors name the file: unreadable, or of another size or channel count than the first.
+/// Decodes `files` (and the `ambient` frame when not empty) into a scratch file under
+/// `scratch_dir`, laid out in bands of `band_rows` rows so that each band of all lights is read
+/// back contiguously; the scratch file is unlinked at once and gone with the stack. The first file
+/// is decoded alone (it sets the shape), the others on `threads` threads (0: one a core), each
+/// holding one decoded image: peak memory is `threads` decoded images. Errors name the file:
+/// unreadable, or of another size or channel count than the first (the first such file of the list).
 StatusOr<std::unique_ptr<ImageStack>> OpenImageFiles(const std::vector<std::filesystem::path>& files,
                                                      const std::filesystem::path& ambient, const ImageDecoder& decode,
-                                                     const std::filesystem::path& scratch_dir, int band_rows = 64);
+                                                     const std::filesystem::path& scratch_dir, int band_rows = 64,
+                                                     int threads = 0);
 
 /// Options of RunPhotometricStereo. Every field has a default; Check() names a bad one.
 struct PsOptions {
@@ -107,10 +111,16 @@ struct PsOptions {
   /// robust: lower bound of the residual scale, as a fraction of the pixel's fitted albedo, > 0.
   /// Keeps noise-free data from rejecting everything over rounding differences.
   double min_scale_fraction = 0.01;
+  /// robust: triples of samples tried for the consensus start of a pixel the least-squares fit
+  /// does not explain (0: the rank-dropping start only), [0, 1000].
+  int consensus_triples = 32;
   /// Rows per band streamed through memory, >= 1.
   int tile_rows = 64;
   /// Worker threads, 0 for OpenCV's default (all cores).
   int threads = 0;
+  /// Read the next band on a thread of its own while this one is solved (one more band in
+  /// memory). Off: reading and solving alternate, and `read_seconds` is all of the reading.
+  bool prefetch_bands = true;
   /// Near lights: use each light's position, per-pixel directions and inverse-square fall-off.
   /// Needs `intrinsics` and a depth (`near_depth` or a depth map given to RunPhotometricStereo).
   bool near_light = false;
@@ -131,12 +141,15 @@ struct PsResult {
   int64_t pixels = 0;    ///< Pixels with a normal.
   int64_t rejected = 0;  ///< Pixels inside the input mask masked for too few inliers.
   int lights = 0;
-  double seconds = 0;        ///< Wall time of the run.
-  double read_seconds = 0;   ///< ... of which reading bands from the stack.
-  double mean_inliers = 0;   ///< Mean inlier count over the solved pixels.
-  double mean_residual = 0;  ///< Mean RMS residual of the inliers, relative to the albedo.
-  bool usable = false;       ///< At least one pixel solved.
-  std::string message;       ///< One line for logs and reports.
+  double seconds = 0;         ///< Wall time of the run.
+  double read_seconds = 0;    ///< ... of which waiting for bands from the stack (all of the reading
+                              ///< when bands are not prefetched).
+  int64_t robust_pixels = 0;  ///< robust: pixels the least-squares start did not explain, solved
+                              ///< one at a time.
+  double mean_inliers = 0;    ///< Mean inlier count over the solved pixels.
+  double mean_residual = 0;   ///< Mean RMS residual of the inliers, relative to the albedo.
+  bool usable = false;        ///< At least one pixel solved.
+  std::string message;        ///< One line for logs and reports.
   std::string BriefReport() const;
 };
 

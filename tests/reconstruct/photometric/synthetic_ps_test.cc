@@ -206,6 +206,7 @@ Comparison Compare(const RenderOptions& r, const char* label) {
   const Capture cap = Render(r);
   PsOptions rank_only = Method("robust");
   rank_only.irls_iterations = 0;
+  rank_only.consensus_triples = 0;
   Comparison out{Solve(cap, Method("l2")), Solve(cap, Method("robust")), Solve(cap, rank_only)};
   std::printf(
       "measured %s: l2 mean %.3f median %.3f; robust mean %.3f median %.3f (%.2f inliers of %d); "
@@ -236,31 +237,50 @@ TEST(PhotometricSynthetic, MonochromeImagesUseTheMeanIntensity) {
 // Issue 6: with cast shadows and highlights, robust clearly better than L2. Shadows are soft
 // (10% of the direct light remains, so they stay above the noise floor and reach the solver) and
 // a 2% room light is removed through the ambient frame. Measured (seed 1), mean / median degrees:
-// shadows only, L2 1.26 / 0.020, robust 0.72 / 0.019; highlights only, L2 4.85 / 1.77, robust
-// 1.06 / 0.145; both, L2 6.01 / 3.43, robust 1.76 / 0.157. Most of robust's remaining mean comes from
-// two places: the centre of the spheres, where up to five lights of the innermost ring are in
-// the highlight at once, and a crescent near the silhouette shadowed from 25-50% of the lights,
-// where the shadowed samples are brighter than the lit grazing ones.
+// shadows only, L2 1.263 / 0.020, robust 0.064 / 0.019; highlights only, L2 4.853 / 1.766, robust
+// 0.859 / 0.183; both, L2 6.006 / 3.433, robust 0.898 / 0.176. Before the consensus start (issue
+// 17) robust gave 0.72, 1.06 and 1.76: the crescent near the silhouette, shadowed from 25-50% of the
+// lights, where soft shadows are brighter than the lit grazing samples and rank dropping alone
+// keeps the wrong ones. What remains sits at the spheres' centres, where up to five lights of the
+// innermost ring are in the highlight at once.
 TEST(PhotometricSynthetic, RobustBeatsL2WithShadowsAndHighlights) {
   RenderOptions shadows;
   shadows.cast_shadows = true;
   shadows.ambient = 0.02;
   const Comparison s = Compare(shadows, "shadows");
-  EXPECT_LT(s.robust.errors.mean_deg, 0.7 * s.l2.errors.mean_deg);
+  EXPECT_LT(s.robust.errors.mean_deg, 0.15);  // 20 times better than L2: the shadows are found
+  EXPECT_LT(s.robust.errors.mean_deg, s.rank_only.errors.mean_deg);
 
   RenderOptions highlights;
   highlights.specular = 0.6;
   const Comparison h = Compare(highlights, "highlights");
-  EXPECT_LT(h.robust.errors.mean_deg, 0.4 * h.l2.errors.mean_deg);
+  EXPECT_LT(h.robust.errors.mean_deg, 0.25 * h.l2.errors.mean_deg);
 
   RenderOptions both = shadows;
   both.specular = 0.6;
   const Comparison b = Compare(both, "shadows+highlights");
   EXPECT_GT(b.l2.errors.mean_deg, 4.0);
-  EXPECT_LT(b.robust.errors.mean_deg, 2.5);
-  EXPECT_LT(b.robust.errors.median_deg, 0.3);
-  EXPECT_LT(b.robust.errors.mean_deg, 0.4 * b.l2.errors.mean_deg);
+  EXPECT_LT(b.robust.errors.mean_deg, 1.0);  // issue 17's bound
+  EXPECT_LT(b.robust.errors.median_deg, 0.25);
   EXPECT_LT(b.robust.errors.mean_deg, b.rank_only.errors.mean_deg);
+}
+
+// Issue 17: the block solver's robust path gives what the per-pixel solve gives. A pixel the
+// least-squares fit explains (every residual within the cut at the minimum scale) keeps that fit;
+// forcing every pixel through the per-pixel robust solve (min_scale_fraction tiny, so no pixel
+// passes the test) changes the Lambertian result by less than 0.005 degree.
+TEST(PhotometricSynthetic, PixelsTheLeastSquaresFitExplainsSkipTheRobustSolve) {
+  const Capture cap = Render({});
+  const Outcome fast = Solve(cap, Method("robust"));
+  PsOptions all = Method("robust");
+  all.min_scale_fraction = 1e-9;
+  const Outcome slow = Solve(cap, all);
+  std::printf("measured lambertian robust: %.4f deg with %lld of %lld pixels solved one by one, %.4f with all\n",
+              fast.errors.mean_deg, static_cast<long long>(fast.result.robust_pixels),
+              static_cast<long long>(fast.result.pixels), slow.errors.mean_deg);
+  EXPECT_LT(fast.result.robust_pixels, 0.05 * fast.result.pixels);
+  EXPECT_GT(slow.result.robust_pixels, 0.95 * slow.result.pixels);
+  EXPECT_NEAR(fast.errors.mean_deg, slow.errors.mean_deg, 0.005);
 }
 
 TEST(PhotometricSynthetic, NearLightsNeedTheNearModel) {
