@@ -136,6 +136,7 @@ void RegisterBench(CLI::App& app, Runner* run) {
       ->capture_default_str();
   ps_cmd->add_option("--threads", ps->threads, "threads of the multi-threaded runs (0: all cores)")
       ->capture_default_str();
+  ps_cmd->add_option("--tile-rows", ps->tile_rows, "rows a band")->capture_default_str();
   ps_cmd->add_option("--repeats", ps->repeats, "repeats of each run at the reference size (the fastest counts)")
       ->capture_default_str();
   ps_cmd->add_option("--scratch", ps->scratch_dir,

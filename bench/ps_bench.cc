@@ -385,6 +385,7 @@ StatusOr<Json> RunPhotometricBench(const PsBenchOptions& o) {
     }
     for (const Config& c : configs) {
       M23_ASSIGN_OR_RETURN(Json run, SolverRun(*memory, scene, lights, c.method, c.threads, o.tile_rows, 1, true));
+      log->debug("ps bench: round {} {}: {:.4f} s", round + 1, c.key, run["solve_seconds"].get<double>());
       if (round == 0 || run["solve_seconds"].get<double>() < at[c.key]["solve_seconds"].get<double>()) at[c.key] = run;
     }
   }

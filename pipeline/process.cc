@@ -51,7 +51,8 @@ struct Parameters {
   std::string init_poses;  ///< align: {view: cam_from_world} file of initial poses (non-virtual rigs).
 
   Json PsJson() const {
-    return {{"method", ps.method},
+    return {{"solver_revision", kPsSolverRevision},
+            {"method", ps.method},
             {"near_light", ps.near_light},
             {"saturation_fraction", ps.saturation_fraction},
             {"min_inliers", ps.min_inliers},

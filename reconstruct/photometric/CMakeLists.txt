@@ -12,5 +12,6 @@ m23_add_library(NAME photometric
   PRIVATE_LINK_LIBS
     opencv_imgcodecs
 )
-# The block solver's loops are what the solver's speed is: -O3 lets GCC vectorise them fully.
-set_source_files_properties(ps_block.cc PROPERTIES COMPILE_OPTIONS "-O3")
+# The block solver's loops are what the solver's speed is: -O3 lets GCC vectorise them fully, and
+# -fno-math-errno lets a square root of 8 lanes be one instruction (nothing there reads errno).
+set_source_files_properties(ps_block.cc PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno")

@@ -1,6 +1,7 @@
 #include "reconstruct/photometric/photometric_stereo.h"
 
 #include <fcntl.h>
+#include <sys/mman.h>
 #include <unistd.h>
 
 #include <Eigen/Dense>
@@ -9,8 +10,8 @@
 #include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <cstring>
-#include <future>
 #include <mutex>
 #include <numeric>
 #include <opencv2/core/utility.hpp>
@@ -30,6 +31,17 @@ using Clock = SteadyClock;
 
 std::string ImageShape(const cv::Mat& image) {
   return std::to_string(image.cols) + "x" + std::to_string(image.rows) + "x" + std::to_string(image.channels());
+}
+
+// Asks for 2 MB pages for a large buffer (honoured where transparent huge pages are "madvise" or
+// "always"): a 24 MP output is then a few hundred page faults instead of 170,000, and faults are
+// what two threads first touching their rows contend on.
+void AdviseHugePages(const cv::Mat& image) {
+  constexpr uintptr_t kHuge = uintptr_t{2} << 20;
+  const uintptr_t begin = reinterpret_cast<uintptr_t>(image.datastart);
+  const uintptr_t end = reinterpret_cast<uintptr_t>(image.dataend);
+  const uintptr_t first = (begin + kHuge - 1) & ~(kHuge - 1), last = end & ~(kHuge - 1);
+  if (last > first) ::madvise(reinterpret_cast<void*>(first), last - first, MADV_HUGEPAGE);  // a hint
 }
 
 // The scratch file: a descriptor for positional reads and writes from several threads,
@@ -131,32 +143,35 @@ class DiskImageStack : public ImageStack {
     std::vector<fs::path> frames = files;
     if (stack->has_ambient_) frames.push_back(ambient_file);
     stack->saturation_.assign(files.size(), 0);
-    // The first frame sets the shape (and so the layout); the others follow on `threads` threads,
-    // each holding one decoded image at a time.
-    M23_RETURN_IF_ERROR(stack->AddFrame(0, frames[0], decode));
+    // Every frame on `threads` threads, each holding one decoded image at a time. The first frame
+    // decoded sets the layout; a frame of another shape is not written, and the error names the
+    // first bad file of the list against the list's first file, whatever the timing.
     if (threads == 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-    threads = std::min<int>(threads, static_cast<int>(frames.size()) - 1);
-    std::atomic<size_t> next{1};
-    std::mutex failure_mutex;
-    size_t failed_frame = frames.size();
-    Status failure;
+    threads = std::min<int>(threads, static_cast<int>(frames.size()));
+    std::vector<Status> results(frames.size());
+    std::vector<cv::Vec3i> shapes(frames.size(), cv::Vec3i(-1, -1, -1));
+    std::atomic<size_t> next{0};
     auto work = [&] {
       for (size_t f = next++; f < frames.size(); f = next++) {
-        Status status = stack->AddFrame(static_cast<int>(f), frames[f], decode);
-        if (status.ok()) continue;
-        std::lock_guard<std::mutex> lock(failure_mutex);
-        if (f < failed_frame) {  // report the first bad file of the list, whatever the timing
-          failed_frame = f;
-          failure = status;
-        }
-        next = frames.size();
+        results[f] = stack->AddFrame(static_cast<int>(f), frames[f], decode, &shapes[f]);
+        if (!results[f].ok()) next = frames.size();  // stop handing out frames
       }
     };
     std::vector<std::thread> workers;
     for (int t = 1; t < threads; ++t) workers.emplace_back(work);
     work();
     for (std::thread& worker : workers) worker.join();
-    M23_RETURN_IF_ERROR(failure);
+    for (size_t f = 0; f < frames.size(); ++f) {
+      if (!results[f].ok()) return results[f];
+      const cv::Vec3i& shape = shapes[f];
+      if (shape[0] < 0) continue;  // not reached after a failure
+      if (shape != shapes[0]) {
+        return InvalidInput(frames[f].string() + ": image is " + std::to_string(shape[0]) + "x" +
+                            std::to_string(shape[1]) + "x" + std::to_string(shape[2]) + " but " + frames[0].string() +
+                            " is " + std::to_string(shapes[0][0]) + "x" + std::to_string(shapes[0][1]) + "x" +
+                            std::to_string(shapes[0][2]));
+      }
+    }
     return std::unique_ptr<ImageStack>(std::move(stack));
   }
 
@@ -171,8 +186,10 @@ class DiskImageStack : public ImageStack {
     return band_offset + (static_cast<off_t>(frame) * rows_in_band + (y - band_start)) * row_bytes_;
   }
 
-  // Decodes frame `f` and writes its bands; frame 0 sets the shape every other must have.
-  Status AddFrame(int f, const fs::path& path, const ImageDecoder& decode) {
+  // Decodes frame `f` into `*shape` (width, height, channels) and, when it has the layout's shape
+  // (set by the first frame decoded), writes its bands. A frame of another shape is left for Open
+  // to report.
+  Status AddFrame(int f, const fs::path& path, const ImageDecoder& decode, cv::Vec3i* shape) {
     const std::string name = path.string();
     StatusOr<LinearImage> decoded = decode(path);
     if (!decoded.ok()) return decoded.status().WithContext(name);
@@ -181,15 +198,17 @@ class DiskImageStack : public ImageStack {
       return InvalidInput(name + ": the decoder must give a 16-bit 1- or 3-channel image");
     }
     if (decoded->saturation_level <= 0) return InvalidInput(name + ": saturation level must be > 0");
-    if (f == 0) {
-      width_ = image.cols;
-      height_ = image.rows;
-      channels_ = image.channels();
-      row_bytes_ = static_cast<size_t>(image.cols) * image.channels() * 2;
-      first_name_ = name;
-    } else if (image.cols != width_ || image.rows != height_ || image.channels() != channels_) {
-      return InvalidInput(name + ": image is " + ImageShape(image) + " but " + first_name_ + " is " +
-                          std::to_string(width_) + "x" + std::to_string(height_) + "x" + std::to_string(channels_));
+    *shape = cv::Vec3i(image.cols, image.rows, image.channels());
+    {
+      std::lock_guard<std::mutex> lock(layout_mutex_);
+      if (row_bytes_ == 0) {
+        width_ = image.cols;
+        height_ = image.rows;
+        channels_ = image.channels();
+        row_bytes_ = static_cast<size_t>(image.cols) * image.channels() * 2;
+      } else if (image.cols != width_ || image.rows != height_ || image.channels() != channels_) {
+        return Status::Ok();  // reported by Open against the list's first file
+      }
     }
     if (f < lights_) saturation_[f] = decoded->saturation_level;
     const cv::Mat continuous = image.isContinuous() ? image : image.clone();
@@ -202,8 +221,8 @@ class DiskImageStack : public ImageStack {
 
   int width_ = 0, height_ = 0, channels_ = 0, lights_ = 0, band_rows_ = 64;
   bool has_ambient_ = false;
-  size_t row_bytes_ = 0;
-  std::string first_name_;
+  size_t row_bytes_ = 0;  // 0 until the first frame is decoded
+  std::mutex layout_mutex_;
   std::vector<int> saturation_;
   ScratchFile file_;
 };
@@ -316,95 +335,136 @@ StatusOr<PsResult> RunPhotometricStereo(ImageStack& stack, const LightSet& light
   result.normals.mask = cv::Mat(height, width, CV_8UC1);
   result.albedo = cv::Mat(height, width, CV_32FC(channels));
   result.confidence = cv::Mat(height, width, CV_32FC1);
+  for (const cv::Mat* output : {&result.normals.normals, &result.normals.mask, &result.albedo, &result.confidence}) {
+    AdviseHugePages(*output);
+  }
   std::vector<ps_internal::BlockTotals> row_totals(height);
 
-  // Bands are read on their own thread one band ahead of the solve (two band buffers), unless
-  // `prefetch_bands` is off.
+  // The rows of a band, solved into the outputs (every pixel written, zeros where unsolved).
   struct Band {
     std::vector<cv::Mat> images;
     cv::Mat ambient;
-    Status status;
   };
-  Band buffers[2];
-  auto read_band = [&stack, &options, height](Band* band, int y0) {
-    band->status = stack.ReadRows(y0, std::min(options.tile_rows, height - y0), &band->images, &band->ambient);
+  const bool has_ambient = stack.has_ambient();
+  auto solve_rows = [&](const Band& band, int band_y0, int r0, int r1, ps_internal::BlockSolver& solver,
+                        std::vector<const uint16_t*>& pointers, std::vector<Eigen::Vector3f>& points) {
+    for (int r = r0; r < r1; ++r) {
+      const int y = band_y0 + r;
+      const uint8_t* mask_row = mask.empty() ? nullptr : mask.ptr<uint8_t>(y);
+      if (options.near_light) {
+        const CameraIntrinsics& k = options.intrinsics;
+        for (int x = 0; x < width; ++x) {
+          const double z = depth.empty() ? options.near_depth : depth.at<float>(y, x);
+          const Eigen::Vector3d ray = k.HasDistortion() ? k.Unproject(Eigen::Vector2d(x, y))
+                                                        : Eigen::Vector3d((x - k.cx) / k.fx, (y - k.cy) / k.fy, 1.0);
+          points[x] = (ray * z).cast<float>();
+        }
+      }
+      std::memset(result.normals.normals.ptr(y), 0, width * 3 * sizeof(float));
+      std::memset(result.normals.mask.ptr(y), 0, width);
+      std::memset(result.albedo.ptr(y), 0, width * channels * sizeof(float));
+      std::memset(result.confidence.ptr(y), 0, width * sizeof(float));
+      for (int x0 = 0; x0 < width; x0 += ps_internal::kBlockPixels) {
+        const int count = std::min(ps_internal::kBlockPixels, width - x0);
+        if (mask_row && std::all_of(mask_row + x0, mask_row + x0 + count, [](uint8_t v) { return v == 0; })) {
+          continue;
+        }
+        for (int i = 0; i < m; ++i) pointers[i] = band.images[i].ptr<uint16_t>(r) + x0 * channels;
+        ps_internal::BlockInput in;
+        in.count = count;
+        in.rows = pointers.data();
+        in.ambient = has_ambient ? band.ambient.ptr<uint16_t>(r) + x0 * channels : nullptr;
+        in.mask = mask_row ? mask_row + x0 : nullptr;
+        in.points = options.near_light ? &points[x0] : nullptr;
+        ps_internal::BlockOutput out;
+        out.normals = result.normals.normals.ptr<float>(y) + 3 * x0;
+        out.albedo = result.albedo.ptr<float>(y) + channels * x0;
+        out.confidence = result.confidence.ptr<float>(y) + x0;
+        out.mask = result.normals.mask.ptr<uint8_t>(y) + x0;
+        solver.Solve(in, out, &row_totals[y]);
+      }
+    }
   };
-  const int saved_threads = cv::getNumThreads();
-  if (options.threads > 0) cv::setNumThreads(options.threads);
+
+  // The pipeline: a reader thread fills a ring of band buffers in order; `threads` workers (this
+  // thread one of them) take chunks of rows in order, each waiting for its band, and a buffer is
+  // refilled when its band's last chunk is done. No barrier between bands. With `prefetch_bands`
+  // off the ring holds one band, so reading and solving alternate.
+  const int tile = options.tile_rows;
+  const int threads = options.threads > 0 ? options.threads : std::max(1, cv::getNumThreads());
+  const int bands = (height + tile - 1) / tile;
+  const int chunk_rows = std::max(1, tile / (4 * threads));  // a few chunks a thread in each band
+  const int chunks_per_band = (tile + chunk_rows - 1) / chunk_rows;
+  struct Slot {
+    Band band;
+    int index = -1;  // the band held, -1 when free
+    bool ready = false;
+    int remaining = 0;  // its chunks not yet solved
+  };
+  std::vector<Slot> ring(options.prefetch_bands ? 3 : 1);
+  std::mutex mutex;
+  std::condition_variable changed;
+  bool failed = false;
   Status status;
+  int bands_done = 0;
   Progress progress("photometric stereo", height);
-  std::future<void> pending;
-  int current = 0;
-  for (int y0 = 0; y0 < height; y0 += options.tile_rows, current ^= 1) {
-    const int rows = std::min(options.tile_rows, height - y0);
-    const auto wait_start = Clock::now();
-    if (pending.valid()) {
-      pending.get();
-    } else {
-      read_band(&buffers[current], y0);
+  std::thread reader([&] {
+    for (int b = 0; b < bands; ++b) {
+      Slot& slot = ring[b % ring.size()];
+      {
+        std::unique_lock<std::mutex> lock(mutex);
+        changed.wait(lock, [&] { return failed || slot.index == -1; });
+        if (failed) return;
+        slot.index = b;
+      }
+      const int y0 = b * tile;
+      Status read = stack.ReadRows(y0, std::min(tile, height - y0), &slot.band.images, &slot.band.ambient);
+      std::lock_guard<std::mutex> lock(mutex);
+      if (!read.ok()) {
+        failed = true;
+        status = read;
+      } else {
+        slot.ready = true;
+        slot.remaining = chunks_per_band;
+      }
+      changed.notify_all();
+      if (failed) return;
     }
-    result.read_seconds += SecondsSince(wait_start);
-    Band& band = buffers[current];
-    if (!band.status.ok()) {
-      status = band.status;
-      break;
+  });
+  std::atomic<int> next_chunk{0};
+  double main_wait_seconds = 0;
+  auto work = [&](double* wait_seconds) {
+    ps_internal::BlockSolver solver(view);
+    std::vector<const uint16_t*> pointers(m);
+    std::vector<Eigen::Vector3f> points(options.near_light ? width : 0);
+    for (int t = next_chunk++; t < bands * chunks_per_band; t = next_chunk++) {
+      const int b = t / chunks_per_band, y0 = b * tile, rows = std::min(tile, height - y0);
+      const int r0 = (t % chunks_per_band) * chunk_rows, r1 = std::min(r0 + chunk_rows, rows);
+      Slot& slot = ring[b % ring.size()];
+      {
+        const auto wait_start = Clock::now();
+        std::unique_lock<std::mutex> lock(mutex);
+        changed.wait(lock, [&] { return failed || (slot.index == b && slot.ready); });
+        if (wait_seconds) *wait_seconds += SecondsSince(wait_start);
+        if (failed) return;
+      }
+      if (r0 < r1) solve_rows(slot.band, y0, r0, r1, solver, pointers, points);
+      std::lock_guard<std::mutex> lock(mutex);
+      if (--slot.remaining == 0) {
+        slot.index = -1;
+        slot.ready = false;
+        progress.Update(std::min(height, ++bands_done * tile));
+        changed.notify_all();
+      }
     }
-    if (options.prefetch_bands && y0 + rows < height) {
-      pending = std::async(std::launch::async, read_band, &buffers[current ^ 1], y0 + rows);
-    }
-    const bool has_ambient = stack.has_ambient();
-    // A few stripes a thread (each with its own solver scratch) balance the rows' differing costs.
-    const double stripes = std::min(rows, 4 * std::max(1, cv::getNumThreads()));
-    cv::parallel_for_(
-        cv::Range(0, rows),
-        [&](const cv::Range& range) {
-          ps_internal::BlockSolver solver(view);
-          std::vector<const uint16_t*> pointers(m);
-          std::vector<Eigen::Vector3f> points(options.near_light ? width : 0);
-          for (int r = range.start; r < range.end; ++r) {
-            const int y = y0 + r;
-            const uint8_t* mask_row = mask.empty() ? nullptr : mask.ptr<uint8_t>(y);
-            if (options.near_light) {
-              const CameraIntrinsics& k = options.intrinsics;
-              for (int x = 0; x < width; ++x) {
-                const double z = depth.empty() ? options.near_depth : depth.at<float>(y, x);
-                const Eigen::Vector3d ray = k.HasDistortion()
-                                                ? k.Unproject(Eigen::Vector2d(x, y))
-                                                : Eigen::Vector3d((x - k.cx) / k.fx, (y - k.cy) / k.fy, 1.0);
-                points[x] = (ray * z).cast<float>();
-              }
-            }
-            std::memset(result.normals.normals.ptr(y), 0, width * 3 * sizeof(float));
-            std::memset(result.normals.mask.ptr(y), 0, width);
-            std::memset(result.albedo.ptr(y), 0, width * channels * sizeof(float));
-            std::memset(result.confidence.ptr(y), 0, width * sizeof(float));
-            for (int x0 = 0; x0 < width; x0 += ps_internal::kBlockPixels) {
-              const int count = std::min(ps_internal::kBlockPixels, width - x0);
-              if (mask_row && std::all_of(mask_row + x0, mask_row + x0 + count, [](uint8_t v) { return v == 0; })) {
-                continue;
-              }
-              for (int i = 0; i < m; ++i) pointers[i] = band.images[i].ptr<uint16_t>(r) + x0 * channels;
-              ps_internal::BlockInput in;
-              in.count = count;
-              in.rows = pointers.data();
-              in.ambient = has_ambient ? band.ambient.ptr<uint16_t>(r) + x0 * channels : nullptr;
-              in.mask = mask_row ? mask_row + x0 : nullptr;
-              in.points = options.near_light ? &points[x0] : nullptr;
-              ps_internal::BlockOutput out;
-              out.normals = result.normals.normals.ptr<float>(y) + 3 * x0;
-              out.albedo = result.albedo.ptr<float>(y) + channels * x0;
-              out.confidence = result.confidence.ptr<float>(y) + x0;
-              out.mask = result.normals.mask.ptr<uint8_t>(y) + x0;
-              solver.Solve(in, out, &row_totals[y]);
-            }
-          }
-        },
-        stripes);
-    progress.Update(y0 + rows);
-  }
-  if (pending.valid()) pending.get();  // a read in flight when a band failed
+  };
+  std::vector<std::thread> workers;
+  for (int t = 1; t < threads; ++t) workers.emplace_back(work, nullptr);
+  work(&main_wait_seconds);
+  for (std::thread& worker : workers) worker.join();
+  reader.join();
+  result.read_seconds = main_wait_seconds;
   progress.Finish();
-  if (options.threads > 0) cv::setNumThreads(saved_threads);
   M23_RETURN_IF_ERROR(status);
 
   double inliers = 0, residual = 0;
@@ -481,11 +541,12 @@ AngularErrorStats CompareNormalMaps(const NormalMap& estimate, const NormalMap& 
   for (int y = 0; y < truth.normals.rows; ++y) {
     for (int x = 0; x < truth.normals.cols; ++x) {
       if (estimate.mask.at<uint8_t>(y, x) == 0 || truth.mask.at<uint8_t>(y, x) == 0) continue;
-      const cv::Vec3f a = estimate.normals.at<cv::Vec3f>(y, x), b = truth.normals.at<cv::Vec3f>(y, x);
-      const double na = cv::norm(a), nb = cv::norm(b);
-      if (!(na > 0) || !(nb > 0)) continue;
-      const double cosine = std::clamp(static_cast<double>(a.dot(b)) / (na * nb), -1.0, 1.0);
-      errors.push_back(std::acos(cosine) * 180.0 / M_PI);
+      const cv::Vec3f ea = estimate.normals.at<cv::Vec3f>(y, x), eb = truth.normals.at<cv::Vec3f>(y, x);
+      const Eigen::Vector3d a(ea[0], ea[1], ea[2]), b(eb[0], eb[1], eb[2]);
+      if (!(a.norm() > 0) || !(b.norm() > 0)) continue;
+      // In double and by atan2: a float dot product of two unit vectors rounds 1 - cos below
+      // 0.02 degree, which is where a good solver's errors are.
+      errors.push_back(std::atan2(a.cross(b).norm(), a.dot(b)) * 180.0 / M_PI);
     }
   }
   stats.pixels = static_cast<int64_t>(errors.size());

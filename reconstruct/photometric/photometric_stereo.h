@@ -87,6 +87,11 @@ StatusOr<std::unique_ptr<ImageStack>> OpenImageFiles(const std::vector<std::file
                                                      const std::filesystem::path& scratch_dir, int band_rows = 64,
                                                      int threads = 0);
 
+/// Changes whenever RunPhotometricStereo's output changes for the same inputs and options, so that
+/// results computed before are not taken for current (the `process` step hashes carry it).
+/// 2: the block solver with the least-squares test and the consensus start (issue 17).
+inline constexpr int kPsSolverRevision = 2;
+
 /// Options of RunPhotometricStereo. Every field has a default; Check() names a bad one.
 struct PsOptions {
   /// "l2" (Woodham) or "robust" (rank-dropping start, then Tukey IRLS).

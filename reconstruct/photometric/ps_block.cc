@@ -7,10 +7,11 @@
 
 // The vectorised stages work on 8 pixels at a time with GCC's vector extensions (also clang's),
 // so each stage keeps its sums in registers while it walks the lights. On x86-64 with GCC they are
-// built twice, for AVX2 and for the baseline SSE2, and the loader picks one for the machine
-// (target_clones, an ifunc); elsewhere the compiler lowers the vectors to what the target has.
+// built twice, for x86-64-v3 (AVX2 with FMA) and for the baseline SSE2, and the loader picks one
+// for the machine (target_clones, an ifunc); elsewhere the compiler lowers the vectors to what the
+// target has.
 #if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
-#define M23_SIMD_CLONES __attribute__((target_clones("avx2", "default")))
+#define M23_SIMD_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
 #pragma GCC diagnostic ignored "-Wpsabi"  // 32-byte vectors in always-inlined helpers only
 #else
 #define M23_SIMD_CLONES
@@ -79,7 +80,7 @@ M23_INLINE void LoadPixels(const uint16_t* src, int n, V* out) {
 
 // Accumulator rows of sums_ (K floats each): the normal equations and the residual test, then
 // (reused) the albedo stage's sums.
-enum Sum { kRx, kRy, kRz, kAxx, kAxy, kAxz, kAyy, kAyz, kAzz, kCount, kMaxAbs, kDark, kSums };
+enum Sum { kRx, kRy, kRz, kAxx, kAxy, kAxz, kAyy, kAyz, kAzz, kCount, kMaxAbs, kDark, kSolved, kValid, kSums };
 enum AlbedoSum { kNum0, kNum1, kNum2, kDen, kRes2, kWsum, kInliers, kAlbedoSums };
 static_assert(static_cast<int>(kAlbedoSums) <= static_cast<int>(kSums));
 
@@ -248,17 +249,50 @@ M23_SIMD_CLONES void Albedo(const Arrays& a, int count) {
   }
 }
 
-// b from the 3x3 normal equations in double; false when there are fewer than `min_count` samples
-// or the lights are (nearly) coplanar (det < 1e-6 trace^3).
-bool Solve3(const float* sums, int p, int min_count, Eigen::Vector3d* b) {
-  auto at = [&](Sum s) { return static_cast<double>(sums[s * K + p]); };
-  if (at(kCount) < min_count) return false;
-  Eigen::Matrix3d a;
-  a << at(kAxx), at(kAxy), at(kAxz), at(kAxy), at(kAyy), at(kAyz), at(kAxz), at(kAyz), at(kAzz);
-  const double trace = a.trace(), det = a.determinant();
-  if (!(trace > 0) || det < 1e-6 * trace * trace * trace) return false;
-  *b = a.inverse() * Eigen::Vector3d(at(kRx), at(kRy), at(kRz));
-  return b->allFinite();
+// Stage 2: b = A^-1 rhs per pixel from the adjugate of the symmetric 3x3 A, in float (A is a sum
+// of unit outer products, so its entries are at most the light count and the cofactors lose
+// nothing that matters: the synthetic table is unchanged to 0.001 degree against double). A pixel
+// with fewer than `min_count` samples or (nearly) coplanar lights (det < 1e-6 trace^3) gets
+// solved = 0 and b = 0.
+M23_SIMD_CLONES void SolveNormalEquations(const Arrays& a, float min_count) {
+  float* s = a.sums;
+  for (int p = 0; p < K; p += kLanes) {
+    const V axx = Load(s + kAxx * K + p), axy = Load(s + kAxy * K + p), axz = Load(s + kAxz * K + p);
+    const V ayy = Load(s + kAyy * K + p), ayz = Load(s + kAyz * K + p), azz = Load(s + kAzz * K + p);
+    const V rx = Load(s + kRx * K + p), ry = Load(s + kRy * K + p), rz = Load(s + kRz * K + p);
+    const V c00 = ayy * azz - ayz * ayz, c01 = axz * ayz - axy * azz, c02 = axy * ayz - axz * ayy;
+    const V c11 = axx * azz - axz * axz, c12 = axy * axz - axx * ayz, c22 = axx * ayy - axy * axy;
+    const V det = axx * c00 + axy * c01 + axz * c02, trace = axx + ayy + azz;
+    const V inv = Splat(1.f) / Select(det > V{}, det, Splat(1.f));
+    const V bx = (c00 * rx + c01 * ry + c02 * rz) * inv;
+    const V by = (c01 * rx + c11 * ry + c12 * rz) * inv;
+    const V bz = (c02 * rx + c12 * ry + c22 * rz) * inv;
+    const V finite = Splat(3.4e38f);
+    const VI solved = (Load(s + kCount * K + p) >= Splat(min_count - 0.5f)) & (trace > V{}) &
+                      (det >= Splat(1e-6f) * trace * trace * trace) & (Abs(bx) < finite) & (Abs(by) < finite) &
+                      (Abs(bz) < finite);
+    Store(a.bx + p, Select(solved, bx, V{}));
+    Store(a.by + p, Select(solved, by, V{}));
+    Store(a.bz + p, Select(solved, bz, V{}));
+    Store(s + kSolved * K + p, Select(solved, Splat(1.f), V{}));
+  }
+}
+
+// Stage 4's start: rho = |b| and n = b / rho where valid (kValid row 1), else 0.
+M23_SIMD_CLONES void Normalize(const Arrays& a) {
+  for (int p = 0; p < K; p += kLanes) {
+    const V bx = Load(a.bx + p), by = Load(a.by + p), bz = Load(a.bz + p);
+    const V squared = bx * bx + by * by + bz * bz;
+    V r;
+    for (int k = 0; k < kLanes; ++k) r[k] = std::sqrt(squared[k]);  // one vsqrtps (-fno-math-errno)
+    const VI valid = (Load(a.sums + kValid * K + p) > V{}) & (r > V{});
+    const V inv = Splat(1.f) / Select(valid, r, Splat(1.f));
+    Store(a.rho + p, Select(valid, r, V{}));
+    Store(a.nx + p, Select(valid, bx * inv, V{}));
+    Store(a.ny + p, Select(valid, by * inv, V{}));
+    Store(a.nz + p, Select(valid, bz * inv, V{}));
+    Store(a.sums + kValid * K + p, Select(valid, Splat(1.f), V{}));
+  }
 }
 
 // One pixel's samples for the robust solve: directions, values, weights, the usable ones.
@@ -376,8 +410,9 @@ bool ConsensusStart(const PsOptions& o, const Samples& s, int triples, Eigen::Ve
 
 // The robust solve of one pixel whose usable samples are listed in s.order. Two starts: the
 // darkest and brightest ranks left out (shadows, highlights; two selections, no sort), and the
-// best-supported fit through three samples; Tukey IRLS from each, and the fit with the larger
-// consensus at the minimum scale's cut is kept (ties: the smaller sum of squares). Returns false
+// best-supported fit through three samples (ties among triples: the smaller sum of squares); Tukey
+// IRLS from each, and the consensus start's fit replaces the ranked one only when its consensus at
+// the minimum scale's cut is strictly larger (so it runs only when it may win). Returns false
 // when unsolved; s.w holds the final weights of the usable samples.
 bool SolveRobust(const PsOptions& o, const Samples& s, std::vector<double>& scratch, Eigen::Vector3d* b) {
   const int n = static_cast<int>(s.order.size());
@@ -497,23 +532,19 @@ void BlockSolver::Solve(const BlockInput& in, const BlockOutput& out, BlockTotal
       }
     }
   }
-  // 1 and 2: radiometry and the normal equations, solved per pixel in double.
+  // 1 and 2: radiometry, the normal equations and their solve.
   RadiometryAndNormalEquations(a, count);
+  SolveNormalEquations(a, static_cast<float>(o.min_inliers));
   enum State : uint8_t { kMasked, kRejected, kLeastSquares, kNeedsRobust };
   uint8_t state[K];
   for (int p = 0; p < K; ++p) {
-    Eigen::Vector3d b = Eigen::Vector3d::Zero();
     if (p >= count || (in.mask && in.mask[p] == 0)) {
       state[p] = kMasked;
-    } else if (Solve3(sums_.data(), p, o.min_inliers, &b)) {
+    } else if (sums_[kSolved * K + p] > 0) {
       state[p] = kLeastSquares;
     } else {
-      b.setZero();
       state[p] = v_.robust ? kNeedsRobust : kRejected;  // robust may still solve it from another start
     }
-    bx_[p] = static_cast<float>(b.x());
-    by_[p] = static_cast<float>(b.y());
-    bz_[p] = static_cast<float>(b.z());
   }
   std::memcpy(w_.data(), u_.data(), sizeof(float) * m * K);
   // 3: robust only: the pixels the least-squares fit does not explain get the per-pixel solve.
@@ -553,23 +584,17 @@ void BlockSolver::Solve(const BlockInput& in, const BlockOutput& out, BlockTotal
   }
   // 4: albedo per channel along the unit normal, with the final weights.
   for (int p = 0; p < K; ++p) {
-    const double r = std::sqrt(double(bx_[p]) * bx_[p] + double(by_[p]) * by_[p] + double(bz_[p]) * bz_[p]);
-    if (state[p] == kMasked || state[p] == kRejected || !(r > 0)) {
-      if (state[p] != kMasked) state[p] = kRejected;
-      nx_[p] = ny_[p] = nz_[p] = rho_[p] = 0;
-      continue;
-    }
-    rho_[p] = static_cast<float>(r);
-    nx_[p] = static_cast<float>(bx_[p] / r);
-    ny_[p] = static_cast<float>(by_[p] / r);
-    nz_[p] = static_cast<float>(bz_[p] / r);
+    sums_[kValid * K + p] = (state[p] == kLeastSquares || state[p] == kNeedsRobust) ? 1.f : 0.f;
   }
+  Normalize(a);
   Albedo(a, count);
+  int64_t pixels = 0, rejected = 0;
+  double inliers_sum = 0, residual_sum = 0;
   for (int p = 0; p < count; ++p) {
     if (state[p] == kMasked) continue;
     const float den = sums_[kDen * K + p];
-    if (state[p] == kRejected || !(den > 0)) {
-      ++totals->rejected;
+    if (!(sums_[kValid * K + p] > 0) || !(den > 0)) {
+      ++rejected;
       continue;
     }
     out.normals[3 * p] = nx_[p];
@@ -579,10 +604,14 @@ void BlockSolver::Solve(const BlockInput& in, const BlockOutput& out, BlockTotal
     for (int k = 0; k < ch; ++k) out.albedo[ch * p + k] = sums_[(kNum0 + k) * K + p] / den;
     const float inliers = sums_[kInliers * K + p];
     out.confidence[p] = inliers / m;
-    ++totals->pixels;
-    totals->inliers += inliers;
-    totals->residual += std::sqrt(sums_[kRes2 * K + p] / sums_[kWsum * K + p]) / rho_[p];
+    ++pixels;
+    inliers_sum += inliers;
+    residual_sum += std::sqrt(sums_[kRes2 * K + p] / sums_[kWsum * K + p]) / rho_[p];
   }
+  totals->pixels += pixels;
+  totals->rejected += rejected;
+  totals->inliers += inliers_sum;
+  totals->residual += residual_sum;
 }
 
 }  // namespace m23::ps_internal

@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <fstream>
+#include <opencv2/imgproc.hpp>
 #include <random>
 #include <sstream>
 
@@ -237,7 +238,7 @@ TEST(PhotometricSynthetic, MonochromeImagesUseTheMeanIntensity) {
 // Issue 6: with cast shadows and highlights, robust clearly better than L2. Shadows are soft
 // (10% of the direct light remains, so they stay above the noise floor and reach the solver) and
 // a 2% room light is removed through the ambient frame. Measured (seed 1), mean / median degrees:
-// shadows only, L2 1.263 / 0.020, robust 0.064 / 0.019; highlights only, L2 4.853 / 1.766, robust
+// shadows only, L2 1.264 / 0.019, robust 0.064 / 0.018; highlights only, L2 4.853 / 1.766, robust
 // 0.859 / 0.183; both, L2 6.006 / 3.433, robust 0.898 / 0.176. Before the consensus start (issue
 // 17) robust gave 0.72, 1.06 and 1.76: the crescent near the silhouette, shadowed from 25-50% of the
 // lights, where soft shadows are brighter than the lit grazing samples and rank dropping alone
@@ -381,6 +382,26 @@ TEST(PhotometricCommand, WrongLightCountNamesTheLightFile) {
   EXPECT_EQ(status.code(), StatusCode::kInvalidInput);
   EXPECT_NE(status.message().find("lights.txt: 5 lights but"), std::string::npos) << status.message();
   EXPECT_NE(status.message().find("6 images"), std::string::npos) << status.message();
+}
+
+// Issue 17: frames are decoded on several threads; a frame of another size is still named against
+// the list's first file, and the list's first bad file is the one named.
+TEST(PhotometricCommand, ImageOfAnotherSizeNamesItAndTheFirst) {
+  RenderOptions r;
+  r.lights = 8;
+  const Capture cap = Render(r);
+  const fs::path dir = testing::MakeTempDir("ps_command");
+  PsCommandArgs args = ArgsFor(cap, dir);
+  cv::Mat smaller;
+  cv::resize(cap.images[5], smaller, cv::Size(100, 80));
+  ASSERT_TRUE(WriteImage(dir / "img_5.png", smaller).ok());
+  ASSERT_TRUE(WriteImage(dir / "img_6.png", smaller).ok());
+  std::ostringstream out;
+  const Status status = RunPsCommand(args, out);
+  ASSERT_FALSE(status.ok());
+  EXPECT_EQ(status.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(status.message().find("img_5.png: image is 100x80x3 but"), std::string::npos) << status.message();
+  EXPECT_NE(status.message().find("img_0.png is 200x160x3"), std::string::npos) << status.message();
 }
 
 TEST(PhotometricCommand, UnreadableImageNamesTheFile) {
