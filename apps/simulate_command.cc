@@ -3,6 +3,7 @@
 
 #include "apps/command.h"
 #include "core/config.h"
+#include "core/file_util.h"
 #include "core/logging.h"
 #include "reconstruct/synthetic.h"
 
@@ -45,7 +46,11 @@ Status RunSimulate(SimulateArgs& args, CLI::App* cmd) {
   }
   M23_RETURN_IF_ERROR(options.Check().WithContext(args.config.empty() ? "simulate" : args.config));
   M23_ASSIGN_OR_RETURN(const SyntheticScene scene, Simulate(options));
-  M23_RETURN_IF_ERROR(WriteSyntheticScene(scene, options, args.out));
+  // Staged: a failed or killed run leaves the folder as it was, and a scene with fewer views
+  // replaces views/ whole instead of mixing with an older scene's views.
+  M23_ASSIGN_OR_RETURN(StagedOutputDir staged, StagedOutputDir::Make(args.out, StagedOutputDir::Mode::kReplaceEntries));
+  M23_RETURN_IF_ERROR(WriteSyntheticScene(scene, options, staged.path()));
+  M23_RETURN_IF_ERROR(staged.Commit());
   auto log = GetLogger("merge23d");
   log->info("wrote {}/truth.ply, {}/coarse.ply and {} views under {}/views", args.out, args.out, scene.views.size(),
             args.out);

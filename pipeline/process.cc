@@ -41,6 +41,32 @@ Eigen::Vector3d Vec3(const Json& j) {
   return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()};
 }
 
+// What the ps step needs of a view's calib/spheres.json: each sphere's disc in the image, and the
+// mirror's and matte sphere's centres in the camera frame when calibrated. A malformed file is
+// InvalidInput naming it (nlohmann's exceptions never leave).
+struct CalibratedSpheres {
+  std::vector<std::pair<Eigen::Vector2d, double>> discs;
+  std::optional<Eigen::Vector3d> mirror, matte;
+};
+
+StatusOr<CalibratedSpheres> ReadCalibratedSpheres(const fs::path& path) {
+  M23_ASSIGN_OR_RETURN(const Json json, ReadJsonFile(path));
+  CalibratedSpheres out;
+  try {
+    for (const Json& s : json.at("spheres")) {
+      out.discs.push_back({{s.at("center_px").at(0).get<double>(), s.at("center_px").at(1).get<double>()},
+                           s.at("radius_px").get<double>()});
+      if (!s.contains("center_in_cam")) continue;
+      (s.at("kind").get<std::string>() == "mirror" ? out.mirror : out.matte) = Vec3(s.at("center_in_cam"));
+    }
+  } catch (const Json::exception& e) {
+    return InvalidInput(path.string() + ": not a spheres file of ours (" + e.what() +
+                        "); expected {\"spheres\": [{\"kind\", \"center_px\": [x, y], \"radius_px\", "
+                        "\"center_in_cam\": [x, y, z]}]}");
+  }
+  return out;
+}
+
 // The parameters of each step, read from the config (every field optional) and recorded in its
 // stamp. The merge pipeline's knobs live in MergeOptions (ReadConfig, ToJson): one place each.
 struct Parameters {
@@ -185,17 +211,10 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
   Json metrics = Json::object();
   for (const ViewInfo& view : c.session.views()) {
     const fs::path view_calib = calib / view.name;
-    M23_ASSIGN_OR_RETURN(const Json lights_json, ReadJsonFile(view_calib / "lights.json"));
     M23_ASSIGN_OR_RETURN(LightSet lights, ReadLightFile(view_calib / "lights.json"));
-    M23_ASSIGN_OR_RETURN(const Json spheres_json, ReadJsonFile(view_calib / "spheres.json"));
-    std::optional<Eigen::Vector3d> mirror, matte;
-    std::vector<std::pair<Eigen::Vector2d, double>> discs;
-    for (const Json& s : spheres_json.at("spheres")) {
-      discs.push_back({{s.at("center_px").at(0).get<double>(), s.at("center_px").at(1).get<double>()},
-                       s.at("radius_px").get<double>()});
-      if (!s.contains("center_in_cam")) continue;
-      (s.at("kind").get<std::string>() == "mirror" ? mirror : matte) = Vec3(s.at("center_in_cam"));
-    }
+    M23_ASSIGN_OR_RETURN(const CalibratedSpheres spheres, ReadCalibratedSpheres(view_calib / "spheres.json"));
+    const std::optional<Eigen::Vector3d>&mirror = spheres.mirror, &matte = spheres.matte;
+    const std::vector<std::pair<Eigen::Vector2d, double>>& discs = spheres.discs;
     // Frames in the lights' order (matched by file name), and the ambient frame.
     std::vector<fs::path> files;
     fs::path ambient;
@@ -204,8 +223,8 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
     for (const FrameRecord* f : view_frames) {
       if (f->light == kAmbientLight) ambient = c.session.PathOf(f->files.front());
     }
-    for (const Json& l : lights_json.at("lights")) {
-      const std::string image = l.value("image", "");
+    for (const Light& l : lights.lights) {
+      const std::string& image = l.image;
       const FrameRecord* match = nullptr;
       for (const FrameRecord* f : view_frames) {
         if (fs::path(f->files.front().path).filename() == image) match = f;

@@ -163,6 +163,27 @@ TEST(Cli, SimulateThenEvalJson) {
   EXPECT_LT(json["rms_over_radius"].get<double>(), json["hausdorff_over_radius"].get<double>());
 }
 
+// Issue 16: simulate writes through a staging folder: a second, smaller scene into the same
+// --out replaces views/ whole (no view of the first scene is left beside the new ones), and other
+// files the user keeps there stay.
+TEST(Cli, SimulateReplacesAnOlderSceneWhole) {
+  const auto dir = testing::MakeTempDir("cli");
+  const std::string out = (dir / "scene").string();
+  const std::string common = "--log-level warn simulate --scene sphere --level 3 --resolution 64x48 --out " + out;
+  ASSERT_EQ(RunMerge23d(common + " --views 4").exit_code, 0);
+  ASSERT_TRUE(std::filesystem::exists(dir / "scene" / "views" / "003"));
+  std::ofstream(dir / "scene" / "notes.txt") << "mine\n";
+  const CommandResult run = RunMerge23d(common + " --views 2");
+  ASSERT_EQ(run.exit_code, 0) << run.out;
+  int views = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(dir / "scene" / "views")) views += entry.is_directory();
+  EXPECT_EQ(views, 2);
+  EXPECT_TRUE(std::filesystem::exists(dir / "scene" / "notes.txt"));
+  for (const auto& entry : std::filesystem::directory_iterator(dir / "scene")) {
+    EXPECT_EQ(entry.path().filename().string().find("staging"), std::string::npos) << entry.path();
+  }
+}
+
 // merge23d align, blend and enhance one after the other, exchanging files; and align started from
 // picked 2D-3D points (solvePnP) instead of the initial poses. The poses are aligned on the truth
 // mesh, whose pose the optimiser recovers on this small relief (the coarse one barely shows it;

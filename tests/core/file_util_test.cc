@@ -125,5 +125,42 @@ TEST(FileUtil, StagedOutputsReplaceOnlyOnCommit) {
   EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 3);  // out, calib, calib.failed
 }
 
+// Issue 16: an output folder (a session's calib/, an output entry such as views/) that is a
+// symlink out of where the command writes: the commit fails naming it, and nothing in the
+// symlink's target is written, replaced or removed.
+TEST(StagedOutputDir, AnOutputLinkedElsewhereIsNeverWrittenThrough) {
+  const fs::path dir = testing::MakeTempDir("staged_link");
+  const fs::path outside = dir / "outside";
+  fs::create_directories(outside);
+  std::ofstream(outside / "someone.txt") << "theirs";
+  fs::create_directories(dir / "session");
+  fs::create_directory_symlink(outside, dir / "session" / "calib");
+  {
+    auto staged = StagedOutputDir::Make(dir / "session" / "calib", StagedOutputDir::Mode::kReplaceFolder);
+    ASSERT_TRUE(staged.ok());
+    std::ofstream(staged->path() / "lights.json") << "new";
+    const Status commit = staged->Commit();
+    ASSERT_FALSE(commit.ok());
+    EXPECT_NE(commit.message().find("calib"), std::string::npos) << commit.message();
+  }
+  fs::create_directories(dir / "out");
+  fs::create_directory_symlink(outside, dir / "out" / "views");
+  {
+    auto staged = StagedOutputDir::Make(dir / "out", StagedOutputDir::Mode::kReplaceEntries);
+    ASSERT_TRUE(staged.ok());
+    fs::create_directories(staged->path() / "views");
+    std::ofstream(staged->path() / "views" / "000.txt") << "new";
+    EXPECT_FALSE(staged->Commit().ok());
+  }
+  EXPECT_EQ(*ReadTextFile(outside / "someone.txt"), "theirs");
+  EXPECT_EQ(std::distance(fs::directory_iterator(outside), fs::directory_iterator()), 1);
+  EXPECT_TRUE(fs::is_symlink(dir / "session" / "calib"));  // the link itself is left as it was
+  for (const fs::path& folder : {dir / "session", dir / "out"}) {
+    for (const auto& entry : fs::directory_iterator(folder)) {
+      EXPECT_EQ(entry.path().filename().string().find(".merge23d-"), std::string::npos) << entry.path();
+    }
+  }
+}
+
 }  // namespace
 }  // namespace m23

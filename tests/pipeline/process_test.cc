@@ -153,6 +153,30 @@ TEST_F(ProcessTest, ARunFolderLinkedOutOfTheSessionIsRefusedAndNothingThereChang
   EXPECT_EQ(std::distance(fs::recursive_directory_iterator(outside), fs::recursive_directory_iterator()), 2);
 }
 
+// Issue 16: a malformed calibrate/<view>/spheres.json (edited by hand, or another tool's) is bad
+// input naming the file and what was expected; nlohmann's exceptions do not escape the step.
+TEST_F(ProcessTest, MalformedSpheresFileIsNamed) {
+  ProcessOptions options;
+  options.session = Session();
+  options.run = "spheres";
+  options.steps = {"calibrate"};
+  const ProcessResult calibrated = RunProcess(options);
+  ASSERT_TRUE(calibrated.status.ok()) << calibrated.status.ToString();
+  fs::path spheres;
+  for (const auto& entry : fs::recursive_directory_iterator(calibrated.run_dir / "calibrate")) {
+    if (entry.path().filename() == "spheres.json") spheres = entry.path();
+  }
+  ASSERT_FALSE(spheres.empty());
+  ASSERT_TRUE(WriteFileAtomic(spheres, R"({"spheres": [{"kind": "mirror", "center_px": "middle"}]})").ok());
+  options.steps = {"ps"};
+  options.force = true;
+  const ProcessResult r = RunProcess(options);
+  ASSERT_FALSE(r.status.ok());
+  EXPECT_EQ(r.status.code(), StatusCode::kInvalidInput) << r.status.ToString();
+  EXPECT_NE(r.status.message().find(spheres.string() + ": not a spheres file of ours"), std::string::npos)
+      << r.status.message();
+}
+
 TEST_F(ProcessTest, KillNineMidStepThenResume) {
   const fs::path run = Session() / "processed" / "killed";
   const pid_t pid = fork();
