@@ -16,6 +16,9 @@
 #else
 #define M23_SIMD_CLONES
 #endif
+#if defined(__clang__)
+#pragma clang diagnostic ignored "-Wpsabi"  // clang: the same, for the baseline build's helpers
+#endif
 #define M23_INLINE inline __attribute__((always_inline))
 
 namespace m23::ps_internal {
