@@ -125,6 +125,18 @@ TEST(FileUtil, StagedOutputsReplaceOnlyOnCommit) {
   EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator()), 3);  // out, calib, calib.failed
 }
 
+// Issue 16: an atomic write over a symlinked file (a session's rig.toml linked elsewhere)
+// replaces the link by the new file; the link's target is never written.
+TEST(WriteFileAtomic, ReplacesASymlinkNotItsTarget) {
+  const fs::path dir = testing::MakeTempDir("atomic_link");
+  std::ofstream(dir / "theirs.toml") << "their profile";
+  fs::create_symlink(dir / "theirs.toml", dir / "rig.toml");
+  ASSERT_TRUE(WriteFileAtomic(dir / "rig.toml", "our profile").ok());
+  EXPECT_FALSE(fs::is_symlink(dir / "rig.toml"));
+  EXPECT_EQ(*ReadTextFile(dir / "rig.toml"), "our profile");
+  EXPECT_EQ(*ReadTextFile(dir / "theirs.toml"), "their profile");
+}
+
 // Issue 16: an output folder (a session's calib/, an output entry such as views/) that is a
 // symlink out of where the command writes: the commit fails naming it, and nothing in the
 // symlink's target is written, replaced or removed.
