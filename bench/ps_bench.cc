@@ -158,25 +158,17 @@ auto WithThreads(int threads, Body body) {
   return result;
 }
 
-// One solver run on `stack`; the fastest of `repeats`.
+// One solver run on `stack`.
 StatusOr<Json> SolverRun(ImageStack& stack, const Scene& scene, const LightSet& lights, const std::string& method,
-                         int threads, int tile_rows, int repeats, bool prefetch) {
+                         int threads, int tile_rows, bool prefetch) {
   PsOptions ps;
   ps.method = method;
   ps.tile_rows = tile_rows;
   ps.threads = threads;
   ps.prefetch_bands = prefetch;
   const bool reset = ResetPeakRss();
-  PsResult best;
-  double best_solve = 0;
-  for (int k = 0; k < repeats; ++k) {
-    M23_ASSIGN_OR_RETURN(PsResult result, RunPhotometricStereo(stack, lights, {}, ps));
-    const double solve = result.seconds - result.read_seconds;
-    if (k == 0 || solve < best_solve) {
-      best_solve = solve;
-      best = std::move(result);
-    }
-  }
+  M23_ASSIGN_OR_RETURN(const PsResult best, RunPhotometricStereo(stack, lights, {}, ps));
+  const double best_solve = best.seconds - best.read_seconds;
   const double megapixels = scene.width * static_cast<double>(scene.height) / 1e6;
   return Json{{"method", method},
               {"megapixels", megapixels},
@@ -197,43 +189,39 @@ StatusOr<Json> SolverRun(ImageStack& stack, const Scene& scene, const LightSet& 
 // The reference, as numpy does it on a chunk of pixels: the 16-bit images converted to float32,
 // the channels averaged, then one matrix product b = pinv(L) g for every pixel of the chunk, with
 // no masking of clipped or dark samples and no normalisation; one thread.
-StatusOr<Json> ReferenceRun(ImageStack& stack, const Scene& scene, const LightSet& lights, int tile_rows, int repeats) {
+StatusOr<Json> ReferenceRun(ImageStack& stack, const Scene& scene, const LightSet& lights, int tile_rows) {
   const int m = lights.size(), ch = scene.channels, width = scene.width;
   Eigen::MatrixXd l(m, 3);
   for (int i = 0; i < m; ++i) l.row(i) = lights.lights[i].direction.transpose();
   const Eigen::MatrixXf pinv = l.completeOrthogonalDecomposition().pseudoInverse().cast<float>();  // 3 x m
   using RowMajor = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   cv::Mat normals(scene.height, width, CV_32FC3);
-  std::vector<cv::Mat> band, as_float(m), mean(m);
+  std::vector<cv::Mat> band, as_float(m);
   cv::Mat unused;
   const cv::Matx13f average(1.f / ch, 1.f / ch, 1.f / ch);
-  double best = 0;
-  for (int k = 0; k < repeats; ++k) {
-    const double seconds = WithThreads(1, [&] {
-      const auto start = Clock::now();
-      for (int y0 = 0; y0 < scene.height; y0 += tile_rows) {
-        const int rows = std::min(tile_rows, scene.height - y0);
-        (void)stack.ReadRows(y0, rows, &band, &unused);  // in memory: views, no copy
-        const int pixels = rows * width;
-        RowMajor g(m, pixels);
-        for (int i = 0; i < m; ++i) {
-          band[i].convertTo(as_float[i], CV_32F);  // images.astype(np.float32)
-          cv::Mat row(rows, width, CV_32FC1, g.row(i).data());
-          if (ch == 3) {
-            cv::transform(as_float[i], row, average);  // .mean(axis=-1)
-          } else {
-            as_float[i].copyTo(row);
-          }
-        }
-        const RowMajor b = pinv * g;  // pinv @ g, 3 x pixels
-        for (int p = 0; p < pixels; ++p) {
-          normals.at<cv::Vec3f>(y0 + p / width, p % width) = cv::Vec3f(b(0, p), b(1, p), b(2, p));
+  const double best = WithThreads(1, [&] {
+    const auto start = Clock::now();
+    for (int y0 = 0; y0 < scene.height; y0 += tile_rows) {
+      const int rows = std::min(tile_rows, scene.height - y0);
+      (void)stack.ReadRows(y0, rows, &band, &unused);  // in memory: views, no copy
+      const int pixels = rows * width;
+      RowMajor g(m, pixels);
+      for (int i = 0; i < m; ++i) {
+        band[i].convertTo(as_float[i], CV_32F);  // images.astype(np.float32)
+        cv::Mat row(rows, width, CV_32FC1, g.row(i).data());
+        if (ch == 3) {
+          cv::transform(as_float[i], row, average);  // .mean(axis=-1)
+        } else {
+          as_float[i].copyTo(row);
         }
       }
-      return SecondsSince(start);
-    });
-    if (k == 0 || seconds < best) best = seconds;
-  }
+      const RowMajor b = pinv * g;  // pinv @ g, 3 x pixels
+      for (int p = 0; p < pixels; ++p) {
+        normals.at<cv::Vec3f>(y0 + p / width, p % width) = cv::Vec3f(b(0, p), b(1, p), b(2, p));
+      }
+    }
+    return SecondsSince(start);
+  });
   NormalMap map{normals, cv::Mat(scene.height, width, CV_8UC1, cv::Scalar(255))};
   const double megapixels = scene.width * static_cast<double>(scene.height) / 1e6;
   return Json{{"method",
@@ -379,12 +367,12 @@ StatusOr<Json> RunPhotometricBench(const PsBenchOptions& o) {
   }
   for (int round = 0; round < o.repeats; ++round) {
     log->info("ps bench: round {} of {} at {}x{}", round + 1, o.repeats, o.reference_width, o.reference_height);
-    M23_ASSIGN_OR_RETURN(Json reference, ReferenceRun(*memory, scene, lights, o.tile_rows, 1));
+    M23_ASSIGN_OR_RETURN(Json reference, ReferenceRun(*memory, scene, lights, o.tile_rows));
     if (round == 0 || reference["solve_seconds"].get<double>() < report["reference"]["solve_seconds"].get<double>()) {
       report["reference"] = reference;
     }
     for (const Config& c : configs) {
-      M23_ASSIGN_OR_RETURN(Json run, SolverRun(*memory, scene, lights, c.method, c.threads, o.tile_rows, 1, true));
+      M23_ASSIGN_OR_RETURN(Json run, SolverRun(*memory, scene, lights, c.method, c.threads, o.tile_rows, true));
       log->debug("ps bench: round {} {}: {:.4f} s", round + 1, c.key, run["solve_seconds"].get<double>());
       if (round == 0 || run["solve_seconds"].get<double>() < at[c.key]["solve_seconds"].get<double>()) at[c.key] = run;
     }
@@ -412,8 +400,7 @@ StatusOr<Json> RunPhotometricBench(const PsBenchOptions& o) {
               o.method);
     const Scene full = MakeScene(o.width, o.height, o.channels);
     GeneratedStack generator(full, lights, o.seed);
-    M23_ASSIGN_OR_RETURN(report["full"],
-                         SolverRun(generator, full, lights, o.method, o.threads, o.tile_rows, 1, false));
+    M23_ASSIGN_OR_RETURN(report["full"], SolverRun(generator, full, lights, o.method, o.threads, o.tile_rows, false));
     targets.push_back(Target("full size " + o.method + ": solve seconds", report["full"]["solve_seconds"], 8.0, true));
     targets.push_back(Target("full size " + o.method + ": peak RSS MB", report["full"]["peak_rss_mb"], 2048, true));
   }

@@ -89,11 +89,12 @@ static_assert(static_cast<int>(kAlbedoSums) <= static_cast<int>(kSums));
 
 // What the stages read and write for one block: the view's constants, the block's input, and the
 // [light][pixel] arrays (g: channel mean, c: per channel, u: usable 1/0, w: weight of the final
-// fit, l and fall: near lights' per-pixel directions and fall-off).
+// fit (u itself where no pixel needed the robust solve), l and fall: near lights' per-pixel
+// directions and fall-off).
 struct Arrays {
   const ViewConstants& v;
   const BlockInput& in;
-  float *g, *c, *u, *w, *lx, *ly, *lz, *fall;
+  float *g, *c, *u, *w, *lx, *ly, *lz, *fall;  // w may point at u's array
   float *bx, *by, *bz, *nx, *ny, *nz, *rho;
   float* sums;
 };
@@ -254,7 +255,7 @@ M23_SIMD_CLONES void Albedo(const Arrays& a, int count) {
 
 // Stage 2: b = A^-1 rhs per pixel from the adjugate of the symmetric 3x3 A, in float (A is a sum
 // of unit outer products, so its entries are at most the light count and the cofactors lose
-// nothing that matters: the synthetic table is unchanged to 0.001 degree against double). A pixel
+// nothing that matters: with a double solve swapped in, the synthetic table is identical). A pixel
 // with fewer than `min_count` samples or (nearly) coplanar lights (det < 1e-6 trace^3) gets
 // solved = 0 and b = 0.
 M23_SIMD_CLONES void SolveNormalEquations(const Arrays& a, float min_count) {
@@ -358,9 +359,6 @@ bool Irls(const PsOptions& o, const Samples& s, std::vector<double>& scratch, Ei
   return true;
 }
 
-// The robust solve of one pixel whose usable samples are listed in s.order: the darkest and
-// brightest ranks left out of the start (shadows, highlights; two selections, no sort), then
-// Tukey IRLS. Returns false when unsolved; s.w holds the final weights of the usable samples.
 // Samples within the cut of the fit b (|g - l . b| < cut and l . b > 0): the consensus, and the
 // sum of their squared residuals.
 int Consensus(const Samples& s, const Eigen::Vector3d& b, double cut, double* squares) {
@@ -417,7 +415,8 @@ bool ConsensusStart(const PsOptions& o, const Samples& s, int triples, Eigen::Ve
 // IRLS from each, and the consensus start's fit replaces the ranked one only when its consensus at
 // the minimum scale's cut is strictly larger (so it runs only when it may win). Returns false
 // when unsolved; s.w holds the final weights of the usable samples.
-bool SolveRobust(const PsOptions& o, const Samples& s, std::vector<double>& scratch, Eigen::Vector3d* b) {
+bool SolveRobust(const PsOptions& o, const Samples& s, std::vector<double>& scratch, std::vector<double>& kept,
+                 Eigen::Vector3d* b) {
   const int n = static_cast<int>(s.order.size());
   if (n < o.min_inliers) return false;
   int dark = static_cast<int>(std::floor(n * o.drop_dark_fraction));
@@ -446,7 +445,7 @@ bool SolveRobust(const PsOptions& o, const Samples& s, std::vector<double>& scra
     const int ranked_count =
         solved ? Consensus(s, *b, o.tukey_c * o.min_scale_fraction * b->norm(), &ranked_squares) : 0;
     if (start_count > ranked_count) {
-      std::vector<double> kept(s.w.begin(), s.w.end());
+      kept.assign(s.w.begin(), s.w.end());
       const Eigen::Vector3d kept_b = *b;
       const double cut = o.tukey_c * o.min_scale_fraction * start.norm();
       for (int i : s.order) {
@@ -512,6 +511,7 @@ BlockSolver::BlockSolver(const ViewConstants& view) : v_(view) {
   presidual_.resize(view.lights);
   porder_.reserve(view.lights);
   pscratch_.reserve(view.lights);
+  pkept_.reserve(view.lights);
 }
 
 void BlockSolver::Solve(const BlockInput& in, const BlockOutput& out, BlockTotals* totals) {
@@ -549,7 +549,9 @@ void BlockSolver::Solve(const BlockInput& in, const BlockOutput& out, BlockTotal
       state[p] = v_.robust ? kNeedsRobust : kRejected;  // robust may still solve it from another start
     }
   }
-  std::memcpy(w_.data(), u_.data(), sizeof(float) * m * K);
+  // The final weights are the usable flags except where the per-pixel robust solve ran: stage 4
+  // reads u itself until the first such pixel, which copies u into w and writes its own column.
+  a.w = u_.data();
   // 3: robust only: the pixels the least-squares fit does not explain get the per-pixel solve.
   if (v_.robust) {
     Residuals(a, count);
@@ -562,6 +564,10 @@ void BlockSolver::Solve(const BlockInput& in, const BlockOutput& out, BlockTotal
     Samples s{pl_, pg_, pw_, presidual_, porder_};
     for (int p = 0; p < count; ++p) {
       if (state[p] != kNeedsRobust) continue;
+      if (a.w != w_.data()) {
+        std::memcpy(w_.data(), u_.data(), sizeof(float) * m * K);
+        a.w = w_.data();
+      }
       ++totals->robust_pixels;
       porder_.clear();
       for (int i = 0; i < m; ++i) {
@@ -575,7 +581,7 @@ void BlockSolver::Solve(const BlockInput& in, const BlockOutput& out, BlockTotal
         }
       }
       Eigen::Vector3d b;
-      if (!SolveRobust(o, s, pscratch_, &b)) {
+      if (!SolveRobust(o, s, pscratch_, pkept_, &b)) {
         state[p] = kRejected;
         continue;
       }

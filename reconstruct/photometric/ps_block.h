@@ -1,7 +1,7 @@
 // The photometric solvers on blocks of pixels (internal to m23_photometric; RunPhotometricStereo
-// is the interface). A block is up to kBlockPixels consecutive pixels of one row. Every stage
-// works on all pixels of the block at once, light by light, on float arrays laid out
-// [light][pixel], so the compiler vectorises it (docs/photometric-stereo.md, "How the solver runs"):
+// is the interface). A block is up to kBlockPixels consecutive pixels of one row. Each stage walks
+// the lights for 8 pixels at a time with its sums in registers, on float arrays laid out
+// [light][pixel] (docs/photometric-stereo.md, "How the solver runs"):
 //   1. radiometry: ambient, clipping, noise floor, intensity, near-light fall-off, channel mean;
 //   2. the least-squares normal equations of every pixel over its usable samples, solved 3x3;
 //   3. robust only: the residuals of that fit; a pixel whose usable samples all lie within the
@@ -76,7 +76,7 @@ class BlockSolver {
   std::vector<float> bx_, by_, bz_, nx_, ny_, nz_, rho_, sums_;
   // The per-pixel robust solve's samples.
   std::vector<Eigen::Vector3d> pl_;
-  std::vector<double> pg_, pw_, presidual_, pscratch_;
+  std::vector<double> pg_, pw_, presidual_, pscratch_, pkept_;
   std::vector<int> porder_;
 };
 
