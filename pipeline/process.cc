@@ -213,8 +213,6 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
     const fs::path view_calib = calib / view.name;
     M23_ASSIGN_OR_RETURN(LightSet lights, ReadLightFile(view_calib / "lights.json"));
     M23_ASSIGN_OR_RETURN(const CalibratedSpheres spheres, ReadCalibratedSpheres(view_calib / "spheres.json"));
-    const std::optional<Eigen::Vector3d>&mirror = spheres.mirror, &matte = spheres.matte;
-    const std::vector<std::pair<Eigen::Vector2d, double>>& discs = spheres.discs;
     // Frames in the lights' order (matched by file name), and the ambient frame.
     std::vector<fs::path> files;
     fs::path ambient;
@@ -238,7 +236,7 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
     // Near lights: each LED along its calibrated ray from the mirror, at the rig's nominal
     // distance; radiant intensity from the matte sphere's irradiance and that distance.
     PsOptions ps = c.params.ps;
-    bool near = ps.near_light && mirror && matte;
+    bool near = ps.near_light && spheres.mirror && spheres.matte;
     for (size_t i = 0; near && i < lights.lights.size(); ++i) {
       const RigLight* rig_light = nullptr;
       for (const RigLight& r : c.rig.lights) {
@@ -250,8 +248,8 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
       }
       Light& light = lights.lights[i];
       const Eigen::Vector3d position =
-          *mirror + (*rig_light->nominal_position - *mirror).norm() * light.direction.normalized();
-      light.intensity_rgb *= (position - *matte).squaredNorm();
+          *spheres.mirror + (*rig_light->nominal_position - *spheres.mirror).norm() * light.direction.normalized();
+      light.intensity_rgb *= (position - *spheres.matte).squaredNorm();
       light.position = position;
       light.direction = (position - Eigen::Vector3d(0, 0, c.rig.object_distance_m)).normalized();
     }
@@ -270,7 +268,7 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
     M23_RETURN_IF_ERROR(EnsureDirectory(out / "scratch"));
     M23_ASSIGN_OR_RETURN(auto stack, OpenImageFiles(files, ambient, decoder, out / "scratch"));
     cv::Mat mask(stack->height(), stack->width(), CV_8U, cv::Scalar(255));
-    for (const auto& [center, radius] : discs) {
+    for (const auto& [center, radius] : spheres.discs) {
       cv::circle(mask, cv::Point(cvRound(center.x()), cvRound(center.y())), cvRound(radius * c.params.sphere_margin),
                  cv::Scalar(0), cv::FILLED);
     }
