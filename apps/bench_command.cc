@@ -7,9 +7,9 @@
 #ifdef M23_HAVE_LIGHT_SIM
 #include "bench/soak_bench.h"
 #endif
+#include "bench/paper_bench.h"
 #include "bench/ps_bench.h"
 #include "core/config.h"
-#include "reconstruct/baselines/paper_bench.h"
 
 namespace m23::apps {
 

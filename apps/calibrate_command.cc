@@ -10,7 +10,7 @@
 #include "capture/session/session.h"
 #include "capture/session_calibration.h"
 #include "core/file_util.h"
-#include "drivers/camera/image_decode.h"
+#include "image/decode.h"
 
 namespace m23::apps {
 namespace {
@@ -44,7 +44,7 @@ Status RunCalibrate(const CalibrateArgs& args) {
     for (const std::string& w : result.warnings) std::cout << "warning: " << w << "\n";
     std::cout << result.message << "; written under " << (session.dir() / "calib").string() << "\n";
   }
-  return result.usable() ? Status::Ok() : DeviceError(result.message, 0);
+  return result.usable() ? Status::Ok() : Failed(result.message);
 }
 
 struct CameraArgs {

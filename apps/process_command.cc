@@ -108,8 +108,7 @@ Status RunAll(const ProcessArgs& args, const std::atomic<bool>* stop) {
     if (!args.json) std::cout << fmt::format("{:<50} {:>8.1f}  {:<40} {}\n", r.session, r.seconds, r.metrics, r.status);
   }
   if (args.json) PrintJson(DumpJson(table));
-  return failed ? DeviceError(fmt::format("process --all: {} of {} sessions failed", failed, rows.size()), 0)
-                : Status::Ok();
+  return failed ? Failed(fmt::format("process --all: {} of {} sessions failed", failed, rows.size())) : Status::Ok();
 }
 
 }  // namespace

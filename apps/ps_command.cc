@@ -1,10 +1,9 @@
 // merge23d ps: photometric stereo of one view from an image list and a light file.
-#include "reconstruct/photometric/ps_command.h"
-
 #include <iostream>
 
 #include "apps/command.h"
-#include "drivers/camera/image_decode.h"
+#include "image/decode.h"
+#include "pipeline/ps_files.h"
 
 namespace m23::apps {
 namespace {

@@ -207,7 +207,7 @@ Status RunDoctor(DoctorArgs args) {
   if (report.ok()) return Status::Ok();
   int failed = 0;
   for (const DoctorCheck& c : report.checks) failed += c.ok ? 0 : 1;
-  return DeviceError(fmt::format("rig doctor: {} check(s) failed", failed), 0);
+  return Failed(fmt::format("rig doctor: {} check(s) failed", failed));
 }
 
 }  // namespace

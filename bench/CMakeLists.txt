@@ -3,14 +3,16 @@
 m23_add_library(NAME bench
   SRCS
     align_bench.cc
+    paper_bench.cc
     ps_bench.cc
     render_bench.cc
   PUBLIC_LINK_LIBS
     m23::core
     m23::reconstruct
   PRIVATE_LINK_LIBS
+    m23::baselines
     m23::photometric
-    m23::camera
+    m23::image
     embree
     opencv_core
     opencv_imgcodecs

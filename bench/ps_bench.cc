@@ -13,8 +13,8 @@
 
 #include "core/file_util.h"
 #include "core/logging.h"
-#include "core/stopwatch.h"
-#include "drivers/camera/image_decode.h"
+#include "core/time.h"
+#include "image/decode.h"
 #include "reconstruct/photometric/photometric_stereo.h"
 
 namespace m23 {

@@ -136,7 +136,7 @@ StatusOr<Json> RunSoakBench(const SoakBenchOptions& options) {
   plan.views.clear();
   for (int v = 0; v < options.views; ++v) plan.views.push_back("view" + std::to_string(v));
   for (int c = 0; c < options.lights; ++c) {
-    PlanLight light;
+    LightInfo light;
     light.channel = c;
     plan.lights.push_back(light);
   }

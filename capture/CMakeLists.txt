@@ -17,11 +17,13 @@ m23_add_library(NAME capture
     session_calibration.cc
   PUBLIC_LINK_LIBS
     m23::core
+    m23::image
+    m23::lights
     m23::camera
     m23::light
     m23::virtual_rig
     m23::session
     m23::calibration
   PRIVATE_LINK_LIBS
-    m23::camera
+    m23::reconstruct
 )

@@ -28,7 +28,7 @@ class VirtualStage final : public Stage {
   virtual_rig::VirtualRig* rig_;
 };
 
-CaptureSessionResult Failed(const Status& status, const fs::path& dir) {
+CaptureSessionResult FailedResult(const Status& status, const fs::path& dir) {
   CaptureSessionResult result;
   result.outcome = CaptureOutcome::kFailed;
   result.status = status;
@@ -87,12 +87,10 @@ CapturePlan MakeCapturePlan(const RigConfig& rig) {
   }
   for (size_t i = 0; i < rig.lights.size(); ++i) {
     const RigLight& light = rig.lights[i];
-    PlanLight p;
-    p.channel = light.kind == "handheld" ? static_cast<int>(i) : light.channel;
+    LightInfo p;
+    p.channel = light.kind == LightKind::kHandheld ? static_cast<int>(i) : light.channel;
     p.name = light.name;
-    p.kind = light.kind == "handheld" ? LightKind::kHandheld
-             : light.kind == "xsync"  ? LightKind::kFlash
-                                      : LightKind::kLed;
+    p.kind = light.kind;
     if (light.nominal_direction) {
       p.nominal_direction = std::array<double, 3>{light.nominal_direction->x(), light.nominal_direction->y(),
                                                   light.nominal_direction->z()};
@@ -111,15 +109,15 @@ CapturePlan MakeCapturePlan(const RigConfig& rig) {
 
 CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
   auto log = GetLogger("capture");
-  if (Status s = options.Check(); !s.ok()) return Failed(s, options.session_dir);
+  if (Status s = options.Check(); !s.ok()) return FailedResult(s, options.session_dir);
   const fs::path rig_file =
       options.resume && options.rig_file.empty() ? options.session_dir / "rig.toml" : options.rig_file;
   auto loaded = LoadRigConfig(rig_file);
-  if (!loaded.ok()) return Failed(loaded.status(), options.session_dir);
+  if (!loaded.ok()) return FailedResult(loaded.status(), options.session_dir);
   const RigConfig& rig = *loaded;
   const CapturePlan plan = MakeCapturePlan(rig);
   if (Status s = plan.Check(); !s.ok())
-    return Failed(InvalidInput(rig_file.string() + ": " + s.message()), options.session_dir);
+    return FailedResult(InvalidInput(rig_file.string() + ": " + s.message()), options.session_dir);
 
   std::istream& in = options.in ? *options.in : std::cin;
   std::ostream& out = options.out ? *options.out : std::cout;
@@ -147,7 +145,7 @@ CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
       }
     }
     auto dir = TempDir::Make("merge23d-virtual-rig-" + std::to_string(getpid()) + "-");
-    if (!dir.ok()) return Failed(dir.status(), options.session_dir);
+    if (!dir.ok()) return FailedResult(dir.status(), options.session_dir);
     work.emplace(std::move(*dir));
     virtual_rig::VirtualRigOptions v;
     v.dir = work->path();
@@ -156,7 +154,7 @@ CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
     v.firmware_elf = options.firmware_elf;
     v.sim_speed = options.sim_speed;
     auto started = virtual_rig::VirtualRig::Start(v);
-    if (!started.ok()) return Failed(started.status(), options.session_dir);
+    if (!started.ok()) return FailedResult(started.status(), options.session_dir);
     virtual_rig = std::move(*started);
     camera_options = virtual_rig->camera_options(rig.camera);
     controller_options.port = virtual_rig->light_port();
@@ -166,11 +164,11 @@ CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
   std::unique_ptr<LightController> lights;
   if (rig.use_controller) {
     auto opened = OpenLightController(controller_options);
-    if (!opened.ok()) return Failed(opened.status(), options.session_dir);
+    if (!opened.ok()) return FailedResult(opened.status(), options.session_dir);
     lights = std::move(*opened);
   }
   auto camera = OpenCamera(camera_options);
-  if (!camera.ok()) return Failed(camera.status(), options.session_dir);
+  if (!camera.ok()) return FailedResult(camera.status(), options.session_dir);
 
   std::unique_ptr<Stage> stage;
   if (virtual_rig) {
@@ -181,7 +179,7 @@ CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
     stage = std::make_unique<FixedStage>();
   }
   std::unique_ptr<Operator> person;
-  if (rig.light_mode == "handheld") {
+  if (rig.light_mode == LightKind::kHandheld) {
     if (rig.capture.handheld_interval_ms > 0) {
       person = std::make_unique<IntervalOperator>(rig.capture.handheld_interval_ms, stop);
     } else {

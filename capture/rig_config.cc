@@ -167,7 +167,8 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   }
 
   ConfigSection lights = root.Section("lights");
-  lights.Read("mode", &rig.light_mode);
+  std::string light_mode = "led";
+  lights.Read("mode", &light_mode);
   double object_distance_m = 0.6;
   lights.Read("object_distance_m", &object_distance_m);
   std::vector<int> channels;
@@ -175,7 +176,7 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   int handheld_count = 0;
   lights.Read("count", &handheld_count);
   ConfigSection controller = lights.Section("controller");
-  rig.use_controller = controller.present() || rig.light_mode != "handheld";
+  rig.use_controller = controller.present() || light_mode != "handheld";
   rig.controller.ReadConfig(controller);
   std::vector<virtual_rig::LedRing> rings;
   for (ConfigSection r : lights.Sections("ring")) {
@@ -199,15 +200,16 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   M23_RETURN_IF_ERROR(doc->Finish());
 
   // Cross-field checks, now that every value is read.
-  if (rig.light_mode != "led" && rig.light_mode != "xsync" && rig.light_mode != "handheld") {
-    return InvalidInput(source + ": lights.mode: expected \"led\", \"xsync\" or \"handheld\", got \"" + rig.light_mode +
+  if (light_mode != "led" && light_mode != "xsync" && light_mode != "handheld") {
+    return InvalidInput(source + ": lights.mode: expected \"led\", \"xsync\" or \"handheld\", got \"" + light_mode +
                         "\"");
   }
+  M23_ASSIGN_OR_RETURN(rig.light_mode, ParseLightKind(light_mode));
   if (!(object_distance_m > 0)) return InvalidInput(source + ": lights.object_distance_m: expected > 0");
   if (rig.is_virtual) {
     if (!virtual_section.present())
       return InvalidInput(source + ": rig.virtual is true but there is no [virtual] table");
-    if (rig.light_mode == "handheld") {
+    if (rig.light_mode == LightKind::kHandheld) {
       return InvalidInput(source + ": lights.mode: the virtual rig lights its LEDs through the controller (\"led\")");
     }
     M23_RETURN_IF_ERROR(InFile(source, rig.virtual_scene.Check()));
@@ -238,12 +240,13 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   }
 
   // The lights, in capture order.
-  if (rig.light_mode == "handheld") {
+  if (rig.light_mode == LightKind::kHandheld) {
     if (handheld_count <= 0 || handheld_count > 1000) {
       return InvalidInput(source + ": lights.count: expected the number of flash exposures (1 to 1000), got " +
                           std::to_string(handheld_count));
     }
-    for (int i = 0; i < handheld_count; ++i) rig.lights.push_back({-1, "flash" + TwoDigits(i), "handheld", {}, {}});
+    for (int i = 0; i < handheld_count; ++i)
+      rig.lights.push_back({-1, "flash" + TwoDigits(i), LightKind::kHandheld, {}, {}});
     rig.object_distance_m = object_distance_m;
     return rig;
   }

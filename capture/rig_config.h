@@ -16,16 +16,17 @@
 #include "core/camera.h"
 #include "core/status.h"
 #include "drivers/camera/camera.h"
-#include "drivers/camera/image_decode.h"
 #include "drivers/light/light_controller.h"
+#include "image/decode.h"
+#include "lights/lights.h"
 
 namespace m23 {
 
 /// One light of the rig, as the session records it.
 struct RigLight {
-  int channel = -1;  ///< Controller channel (-1 for a hand-held flash).
-  std::string name;  ///< "led05", "flash03".
-  std::string kind;  ///< "led" (lit by the controller), "xsync" (armed, lit by the camera's X-sync), "handheld".
+  int channel = -1;                  ///< Controller channel (-1 for a hand-held flash).
+  std::string name;                  ///< "led05", "flash03".
+  LightKind kind = LightKind::kLed;  ///< How it is fired: by the controller, by the camera's X-sync, by hand.
   std::optional<Eigen::Vector3d> nominal_direction;  ///< Toward the light from the object centre, camera frame.
   std::optional<Eigen::Vector3d> nominal_position;   ///< The LED's position from the ring geometry, camera frame, m.
 };
@@ -65,7 +66,7 @@ struct RigConfig {
   /// `[camera.settings]`, sorted by name (the order they are applied in): logical names (iso, shutter, aperture,
   /// image_format, capture_target) or widget names, with the values to set before the first frame.
   std::vector<std::pair<std::string, std::string>> camera_settings;
-  std::string light_mode = "led";  ///< `[lights] mode`: "led", "xsync" or "handheld".
+  LightKind light_mode = LightKind::kLed;  ///< `[lights] mode`: "led", "xsync" (kFlash) or "handheld".
   double object_distance_m = 0.6;  ///< `[lights] object_distance_m` (virtual: the scene's): lens to object centre, m.
   bool use_controller = true;      ///< False in hand-held mode without `[lights.controller]`.
   LightControllerOptions controller;               ///< `[lights.controller]`.

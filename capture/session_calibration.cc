@@ -6,7 +6,7 @@
 #include "core/file_util.h"
 #include "core/geometry.h"
 #include "core/logging.h"
-#include "drivers/camera/image_decode.h"
+#include "image/decode.h"
 
 namespace m23 {
 

@@ -8,6 +8,29 @@
 # source root. Hardware and solver libraries go in PRIVATE_LINK_LIBS: their headers must never be
 # reachable from one of our public headers.
 
+include(${CMAKE_CURRENT_LIST_DIR}/layers.cmake)
+
+# Fails the configuration when library `name` links an m23 library that cmake/layers.cmake does
+# not allow it, or is not in that table at all. Test helpers (under tests/) may use anything.
+function(m23_check_layer name)
+  string(FIND "${CMAKE_CURRENT_SOURCE_DIR}/" "${PROJECT_SOURCE_DIR}/tests/" in_tests)
+  if(in_tests EQUAL 0)
+    return()
+  endif()
+  if(NOT DEFINED M23_LAYER_${name})
+    message(FATAL_ERROR "m23_${name}: not in cmake/layers.cmake; add it with the libraries it may use")
+  endif()
+  foreach(lib ${ARGN})
+    if(lib MATCHES "^m23::(.+)$")
+      set(dep ${CMAKE_MATCH_1})
+      if(NOT dep IN_LIST M23_LAYER_${name})
+        message(FATAL_ERROR "m23_${name} may not depend on m23_${dep} (cmake/layers.cmake allows: "
+                            "${M23_LAYER_${name}})")
+      endif()
+    endif()
+  endforeach()
+endfunction()
+
 set(M23_WARNINGS -Wall -Wextra -Wpedantic -Wno-missing-field-initializers)
 if(M23_WERROR)
   list(APPEND M23_WARNINGS -Werror)
@@ -15,6 +38,7 @@ endif()
 
 function(m23_add_library)
   cmake_parse_arguments(ARG "" "NAME" "SRCS;PUBLIC_LINK_LIBS;PRIVATE_LINK_LIBS" ${ARGN})
+  m23_check_layer(${ARG_NAME} ${ARG_PUBLIC_LINK_LIBS} ${ARG_PRIVATE_LINK_LIBS})
   add_library(m23_${ARG_NAME} STATIC ${ARG_SRCS})
   target_include_directories(m23_${ARG_NAME} PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/include)
   target_compile_options(m23_${ARG_NAME} PRIVATE $<$<COMPILE_LANGUAGE:CXX>:${M23_WARNINGS}>)
@@ -24,6 +48,7 @@ endfunction()
 
 function(m23_add_executable)
   cmake_parse_arguments(ARG "" "NAME" "SRCS;LINK_LIBS" ${ARGN})
+  m23_check_layer(apps ${ARG_LINK_LIBS})
   add_executable(${ARG_NAME} ${ARG_SRCS})
   target_compile_options(${ARG_NAME} PRIVATE ${M23_WARNINGS})
   target_link_libraries(${ARG_NAME} PRIVATE ${ARG_LINK_LIBS})

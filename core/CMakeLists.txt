@@ -6,6 +6,7 @@ m23_add_library(NAME core
     embree_util.cc
     file_util.cc
     geometry.cc
+    hash.cc
     image_io.cc
     json.cc
     logging.cc
@@ -18,6 +19,7 @@ m23_add_library(NAME core
     raycaster.cc
     shapes.cc
     status.cc
+    time.cc
   PUBLIC_LINK_LIBS
     Eigen3::Eigen
     opencv_core
@@ -31,5 +33,6 @@ m23_add_library(NAME core
     tomlplusplus::tomlplusplus
     Open3D::Open3D
     embree
+    OpenSSL::Crypto
     Threads::Threads
 )

@@ -6,10 +6,10 @@
 // the option struct's own Check(), not here: values are read as given, never clamped.
 //
 //   M23_ASSIGN_OR_RETURN(auto doc, ConfigDocument::FromFile("rig.toml"));
-//   ConfigSection s = doc.Root().Section("simulate");
+//   ConfigSection s = doc->Root().Section("simulate");
 //   s.Read("views", &options.views);
 //   s.Read("noise_deg", &options.noise_deg);
-//   M23_RETURN_IF_ERROR(doc.Finish());
+//   M23_RETURN_IF_ERROR(doc->Finish());
 //
 // An option struct can list its fields once, and get its TOML reading and its JSON (what step
 // stamps hash and reports print) from that one list, so that no knob can be read but not hashed:

@@ -13,6 +13,7 @@
 #include <mutex>
 #include <sstream>
 
+#include "core/file_names.h"
 #include "core/file_util.h"
 #include "core/logging.h"
 #include "core/open3d_util.h"
@@ -21,12 +22,6 @@
 namespace m23 {
 namespace fs = std::filesystem;
 namespace {
-
-std::string LowerExtension(const fs::path& path) {
-  std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-  return ext;
-}
 
 bool HasFaceNormals(const ply::Element& face) {
   int found = 0;

@@ -2,14 +2,16 @@
 m23_add_library(NAME pipeline
   SRCS
     process.cc
+    ps_files.cc
     report.cc
   PUBLIC_LINK_LIBS
     m23::core
+    m23::photometric
   PRIVATE_LINK_LIBS
     m23::capture
     m23::reconstruct
-    m23::photometric
-    m23::camera
+    m23::image
+    m23::lights
     opencv_imgproc
     opencv_imgcodecs
 )

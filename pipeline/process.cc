@@ -3,7 +3,6 @@
 #include <signal.h>
 #include <unistd.h>
 
-#include <chrono>
 #include <cmath>
 #include <map>
 #include <opencv2/imgproc.hpp>
@@ -15,13 +14,14 @@
 #include "capture/virtual/scene.h"
 #include "core/config.h"
 #include "core/file_util.h"
+#include "core/hash.h"
 #include "core/image_io.h"
 #include "core/logging.h"
 #include "core/mesh_io.h"
 #include "core/mesh_smoothing.h"
 #include "core/raycaster.h"
-#include "drivers/camera/file_check.h"
-#include "drivers/camera/image_decode.h"
+#include "core/time.h"
+#include "image/decode.h"
 #include "pipeline/report.h"
 #include "reconstruct/evaluation.h"
 #include "reconstruct/merge.h"
@@ -170,7 +170,7 @@ StatusOr<Mesh> CoarseMesh(const Context& c) {
 
 StatusOr<Json> RunCalibrate(Context& c, const fs::path& out) {
   M23_ASSIGN_OR_RETURN(const SessionCalibrationResult result, CalibrateSession(c.session, c.rig, out));
-  if (!result.usable()) return DeviceError("calibrate: " + result.message, 0);
+  if (!result.usable()) return Failed("calibrate: " + result.message);
   Json metrics = Json::object();
   for (const ViewCalibration& v : result.views) {
     Json view = {{"lights", v.result.lights_calibrated}};
@@ -283,7 +283,7 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
     for (int y = 0; y < albedo_mean.rows; ++y)
       for (int x = 0; x < albedo_mean.cols; ++x)
         if (result.normals.mask.at<uint8_t>(y, x)) values.push_back(albedo_mean.at<float>(y, x));
-    if (values.empty()) return DeviceError("ps: view " + view.name + ": no pixel has a normal", 0);
+    if (values.empty()) return Failed("ps: view " + view.name + ": no pixel has a normal");
     std::nth_element(values.begin(), values.begin() + values.size() * 95 / 100, values.end());
     const float threshold = c.params.object_albedo_fraction * values[values.size() * 95 / 100];
     cv::Mat object = (albedo_mean > threshold) & result.normals.mask;
@@ -541,13 +541,13 @@ std::string ProcessResult::Summary() const {
 ProcessResult RunProcess(const ProcessOptions& options_in,
                          const std::function<void(int, int, const std::string&)>& progress) {
   auto log = GetLogger("process");
-  const auto start = std::chrono::steady_clock::now();
+  const auto start = SteadyClock::now();
   ProcessResult result;
   ProcessOptions options = options_in;
   Context c;
   auto fail = [&](Status status) {
     result.status = std::move(status);
-    result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    result.seconds = SecondsSince(start);
     return result;
   };
   if (Status s = ReadParameters(options.config, &c.params, &options.run); !s.ok()) return fail(s);
@@ -591,13 +591,22 @@ ProcessResult RunProcess(const ProcessOptions& options_in,
 
   const std::vector<StepDef> steps = Steps();
   const int n = static_cast<int>(steps.size());
+  // nlohmann's exceptions (a session's or run's JSON file of the wrong shape) never leave a step:
+  // they become InvalidInput naming the step.
+  const auto guarded = [](const std::string& name, auto&& work) -> decltype(work()) {
+    try {
+      return work();
+    } catch (const Json::exception& e) {
+      return InvalidInput("process: step " + name + ": a JSON file it reads is malformed (" + e.what() + ")");
+    }
+  };
   for (int i = 0; i < n; ++i) {
     const StepDef& step = steps[i];
     StepOutcome outcome;
     outcome.name = step.name;
     const bool chosen = options.steps.empty() ||
                         std::find(options.steps.begin(), options.steps.end(), step.name) != options.steps.end();
-    auto hash = step.hash(c);
+    auto hash = guarded(step.name, [&] { return step.hash(c); });
     if (!hash.ok()) {
       outcome.state = "failed";
       outcome.message = hash.status().message();
@@ -608,11 +617,13 @@ ProcessResult RunProcess(const ProcessOptions& options_in,
     c.hashes[step.name] = *hash;
     const fs::path dir = c.run_dir / step.name;
     auto stamp = ReadJsonFile(dir / "stamp.json");
-    const bool fresh = stamp.ok() && stamp->value("hash", "") == *hash;
+    // A stamp that is not ours (not an object with a string hash) makes the step stale.
+    const bool fresh = stamp.ok() && stamp->is_object() && stamp->contains("hash") && (*stamp)["hash"].is_string() &&
+                       (*stamp)["hash"].get<std::string>() == *hash;
     if (fresh && !(chosen && options.force)) {
       outcome.state = "skipped";
       outcome.message = "up to date";
-      outcome.metrics = stamp->value("metrics", Json::object());
+      outcome.metrics = stamp->contains("metrics") ? (*stamp)["metrics"] : Json::object();
       result.metrics[step.name] = outcome.metrics;
       result.steps.push_back(outcome);
       log->info("{}: up to date, skipped", step.name);
@@ -640,10 +651,10 @@ ProcessResult RunProcess(const ProcessOptions& options_in,
     const fs::path tmp = c.run_dir / ("." + step.name + ".tmp-" + std::to_string(getpid()));
     std::error_code ignored;
     fs::remove_all(tmp, ignored);
-    const auto step_start = std::chrono::steady_clock::now();
+    const auto step_start = SteadyClock::now();
     Status made = EnsureDirectory(tmp);
-    StatusOr<Json> metrics = made.ok() ? step.run(c, tmp) : StatusOr<Json>(made);
-    outcome.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - step_start).count();
+    StatusOr<Json> metrics = made.ok() ? guarded(step.name, [&] { return step.run(c, tmp); }) : StatusOr<Json>(made);
+    outcome.seconds = SecondsSince(step_start);
     if (!metrics.ok()) {
       fs::remove_all(tmp, ignored);
       outcome.state = "failed";
@@ -669,7 +680,7 @@ ProcessResult RunProcess(const ProcessOptions& options_in,
     result.steps.push_back(outcome);
     log->info("{}: done in {:.1f} s", step.name, outcome.seconds);
   }
-  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  result.seconds = SecondsSince(start);
   (void)WriteJsonFile(c.run_dir / "metrics.json", result.ToJson());
   return result;
 }

@@ -12,6 +12,7 @@
 #include "core/json.h"
 #include "core/mesh_io.h"
 #include "core/raycaster.h"
+#include "lights/lights.h"
 #include "reconstruct/evaluation.h"
 #include "reconstruct/synthetic.h"
 
@@ -76,16 +77,16 @@ Json StampMetrics(const fs::path& run_dir, const std::string& step) {
 }
 
 std::string LightsSvg(const fs::path& lights_json) {
-  auto json = ReadJsonFile(lights_json);
-  if (!json.ok()) return "<p>no lights.json</p>";
+  auto lights = ReadLightsJson(lights_json);
+  if (!lights.ok()) return "<p>" + Escape(lights.status().message()) + "</p>";
   std::ostringstream svg;
   svg << "<svg width='260' height='260' viewBox='-1.1 -1.1 2.2 2.2'><circle cx='0' cy='0' r='1' fill='#222' "
          "stroke='#888' stroke-width='0.01'/>";
-  for (const Json& l : json->at("lights")) {
-    const double x = l.at("direction").at(0).get<double>(), y = l.at("direction").at(1).get<double>();
+  for (const Light& l : lights->lights) {
+    const double x = l.direction.x(), y = l.direction.y();
     // Seen from the camera: x right, y down (camera frame), on the unit disc of directions.
     svg << fmt::format("<circle cx='{:.4f}' cy='{:.4f}' r='0.035' fill='#fc3'><title>{}</title></circle>", x, y,
-                       Escape(l.value("image", "")));
+                       Escape(l.image));
   }
   svg << "</svg>";
   return svg.str();

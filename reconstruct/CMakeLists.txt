@@ -1,5 +1,6 @@
 # reconstruct: synthetic ground truth, evaluation, and the Merge2-3D steps (alignment, blending,
-# enhancement); photometric stereo and the baselines to come. Solver libraries stay private.
+# enhancement, snapping, the merge pipeline); photometric stereo and the baselines in the
+# sub-libraries below. Solver libraries stay private.
 m23_add_library(NAME reconstruct
   SRCS
     alignment.cc

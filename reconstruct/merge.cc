@@ -5,7 +5,7 @@
 
 #include "core/logging.h"
 #include "core/progress.h"
-#include "core/stopwatch.h"
+#include "core/time.h"
 
 namespace m23 {
 namespace fs = std::filesystem;

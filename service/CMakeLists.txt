@@ -15,7 +15,6 @@ m23_add_library(NAME service
   PUBLIC_LINK_LIBS
     m23::core
   PRIVATE_LINK_LIBS
-    m23::session
     SQLite::SQLite3
     PkgConfig::CPP_HTTPLIB
     tomlplusplus::tomlplusplus

@@ -4,7 +4,7 @@
 
 #include <mutex>
 
-#include "capture/session/session.h"  // UtcTimestampNow
+#include "core/time.h"
 
 namespace m23 {
 namespace {

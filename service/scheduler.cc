@@ -2,9 +2,9 @@
 
 #include <signal.h>
 
-#include "capture/session/session.h"  // UtcTimestampNow
 #include "core/file_util.h"
 #include "core/logging.h"
+#include "core/time.h"
 #include "service/paths.h"
 #include "service/processor.h"
 

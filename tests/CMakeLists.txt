@@ -5,6 +5,8 @@ target_link_libraries(m23_testing PUBLIC GTest::gtest)
 add_library(m23::testing ALIAS m23_testing)
 
 add_subdirectory(core)
+add_subdirectory(image)
+add_subdirectory(lights)
 add_subdirectory(drivers)
 add_subdirectory(reconstruct)
 add_subdirectory(capture)

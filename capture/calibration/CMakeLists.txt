@@ -9,7 +9,7 @@ m23_add_library(NAME calibration
   PUBLIC_LINK_LIBS
     m23::core
   PRIVATE_LINK_LIBS
-    m23::photometric
+    m23::lights
     opencv_imgproc
     opencv_calib3d
 )

@@ -12,7 +12,7 @@
 #include "core/file_util.h"
 #include "core/geometry.h"
 #include "core/logging.h"
-#include "reconstruct/photometric/lights.h"
+#include "lights/lights.h"
 
 namespace m23 {
 namespace fs = std::filesystem;

@@ -148,7 +148,7 @@ StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<Ca
                                                             const SphereDetectionResult& spheres,
                                                             const LightCalibrationOptions& options);
 
-/// calib/lights.json: {"frame": kLightsFrameName (reconstruct/photometric/lights.h), "lights": [...]}
+/// calib/lights.json: {"frame": kLightsFrameName (lights/lights.h), "lights": [...]}
 /// with per light direction, intensity [r, g, b] (relative irradiance at the matte sphere, or the
 /// radiant intensity for near lights), position, image, and the calibration's own fields
 /// (channel, color, residuals, highlights, flags), which ReadLightsJson ignores.

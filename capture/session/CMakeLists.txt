@@ -6,6 +6,8 @@ m23_add_library(NAME session
     sequencer.cc
   PUBLIC_LINK_LIBS
     m23::core
+    m23::image
+    m23::lights
     m23::camera
     m23::light
 )

@@ -11,8 +11,10 @@
 #include <thread>
 
 #include "core/file_util.h"
+#include "core/hash.h"
 #include "core/logging.h"
 #include "core/progress.h"
+#include "core/time.h"
 #include "drivers/camera/file_check.h"
 
 namespace m23 {
@@ -34,7 +36,7 @@ bool IsTransient(const Status& status) {
   return status.code() == StatusCode::kBusy || status.code() == StatusCode::kTimeout;
 }
 
-std::string LightName(const PlanLight& light) {
+std::string LightName(const LightInfo& light) {
   if (!light.name.empty()) return light.name;
   char name[16];
   std::snprintf(name, sizeof name, "l%02d", light.channel);
@@ -242,7 +244,7 @@ SessionHeader MakeSessionHeader(const CapturePlan& plan, const Camera& camera, c
   header.camera.port = camera.info().port;
   header.camera.settings = plan.camera_settings;
   for (size_t i = 0; i < plan.views.size(); ++i) header.views.push_back({static_cast<int>(i), plan.views[i]});
-  for (const PlanLight& light : plan.lights) {
+  for (const LightInfo& light : plan.lights) {
     header.lights.push_back({light.channel, LightName(light), light.kind, light.nominal_direction});
   }
   return header;
@@ -594,7 +596,7 @@ CaptureSessionResult RunSequencer(const CapturePlan& plan, const SequencerDevice
   M23_CHECK(devices.camera != nullptr) << "RunSequencer needs a camera";
   if (Status s = plan.Check(); !s.ok()) return fail(s);
   bool needs_controller = false, handheld = false;
-  for (const PlanLight& light : plan.lights) {
+  for (const LightInfo& light : plan.lights) {
     needs_controller = needs_controller || light.kind != LightKind::kHandheld;
     handheld = handheld || light.kind == LightKind::kHandheld;
   }

@@ -23,23 +23,15 @@
 #include "capture/session/session.h"
 #include "core/status.h"
 #include "drivers/camera/camera.h"
-#include "drivers/camera/image_decode.h"
 #include "drivers/light/light_controller.h"
+#include "image/decode.h"
 
 namespace m23 {
-
-/// One light of a plan.
-struct PlanLight {
-  int channel = 0;                   ///< Controller channel (>= 0, unique); for hand-held lights the position's index.
-  std::string name;                  ///< Unique name, e.g. "led05"; empty: "l" + the channel, two digits.
-  LightKind kind = LightKind::kLed;  ///< led: Light(); flash ("xsync"): Arm(); handheld: the operator.
-  std::optional<std::array<double, 3>> nominal_direction;  ///< Unit, surface to light, camera frame.
-};
 
 /// What to capture and how to check it. Every field has a default; Check() names a bad field.
 struct CapturePlan {
   std::vector<std::string> views = {"view0"};  ///< View names in capture order (>= 1, unique).
-  std::vector<PlanLight> lights;               ///< Lights in capture order (>= 1).
+  std::vector<LightInfo> lights;               ///< Lights in capture order (>= 1); an empty name: "l" + the channel.
   /// Camera settings by logical (or widget) name, applied with Camera::SetSetting before the
   /// first frame of every run, in name order.
   std::map<std::string, std::string> camera_settings;

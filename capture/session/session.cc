@@ -8,8 +8,9 @@
 #include <set>
 
 #include "core/file_util.h"
+#include "core/hash.h"
 #include "core/logging.h"
-#include "drivers/camera/file_check.h"
+#include "core/time.h"
 
 namespace m23 {
 namespace fs = std::filesystem;
@@ -23,20 +24,6 @@ constexpr char kFramesDir[] = "frames";
 constexpr char kIncomingDir[] = ".incoming";
 
 }  // namespace
-
-std::string UtcTimestampNow() {
-  const auto now = std::chrono::system_clock::now();
-  const std::time_t seconds = std::chrono::system_clock::to_time_t(now);
-  const int ms =
-      static_cast<int>(std::chrono::duration_cast<std::chrono::milliseconds>(now.time_since_epoch()).count() % 1000);
-  std::tm utc{};
-  gmtime_r(&seconds, &utc);
-  char text[40];
-  std::strftime(text, sizeof text, "%Y-%m-%dT%H:%M:%S", &utc);
-  char with_ms[48];
-  std::snprintf(with_ms, sizeof with_ms, "%s.%03dZ", text, ms);
-  return with_ms;
-}
 
 namespace {
 
@@ -276,22 +263,6 @@ bool IsTemporaryName(const std::string& name) {
 }  // namespace
 
 // ---- Names ------------------------------------------------------------------------------------
-
-const char* LightKindName(LightKind kind) {
-  switch (kind) {
-    case LightKind::kLed: return "led";
-    case LightKind::kFlash: return "flash";
-    case LightKind::kHandheld: return "handheld";
-  }
-  return "?";
-}
-
-StatusOr<LightKind> ParseLightKind(const std::string& name) {
-  if (name == "led") return LightKind::kLed;
-  if (name == "flash" || name == "xsync") return LightKind::kFlash;
-  if (name == "handheld") return LightKind::kHandheld;
-  return InvalidInput("unknown light kind '" + name + "' (led, flash or xsync, handheld)");
-}
 
 const char* SessionStatusName(SessionStatus status) {
   switch (status) {

@@ -22,6 +22,7 @@
 #include "capture/session/journal.h"
 #include "core/json.h"
 #include "core/status.h"
+#include "lights/lights.h"
 
 namespace m23 {
 
@@ -30,21 +31,6 @@ inline constexpr int kSessionSchemaVersion = 1;
 
 /// The light index of a frame taken with every light off (ambient / dark frame).
 inline constexpr int kAmbientLight = -1;
-
-/// Now as the manifest writes times: ISO 8601 UTC with milliseconds, "2026-12-13T15:06:15.123Z".
-std::string UtcTimestampNow();
-
-/// How a light is fired.
-enum class LightKind {
-  kLed,       ///< "led": LightController::Light(channel) before the exposure, off after it.
-  kFlash,     ///< "flash": LightController::Arm(channel); the camera's X-sync contact fires it.
-  kHandheld,  ///< "handheld": no controller; the operator places and fires it.
-};
-
-/// "led", "flash", "handheld".
-const char* LightKindName(LightKind kind);
-/// Parses a kind name; "xsync" is accepted for "flash". InvalidInput listing the names otherwise.
-StatusOr<LightKind> ParseLightKind(const std::string& name);
 
 /// One light of the session.
 struct LightInfo {

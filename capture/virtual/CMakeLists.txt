@@ -1,8 +1,10 @@
 # capture/virtual: the virtual rig. The scene renderer (object on a turntable, mirror and matte
 # spheres, LED rings), the shot writer the virtual camera's render command runs, and the glue that
 # starts the real firmware in simavr and points the real camera driver at the virtual camlib.
+find_package(TIFF REQUIRED)
 m23_add_library(NAME virtual_rig
   SRCS
+    dng_writer.cc
     scene.cc
     shot.cc
     virtual_rig.cc
@@ -11,6 +13,8 @@ m23_add_library(NAME virtual_rig
     m23::camera
   PRIVATE_LINK_LIBS
     m23::reconstruct
+    m23::image
+    TIFF::TIFF
     opencv_imgproc
     opencv_imgcodecs
 )

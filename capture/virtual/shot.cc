@@ -4,9 +4,9 @@
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
+#include "capture/virtual/dng_writer.h"
 #include "core/file_util.h"
-#include "drivers/camera/image_decode.h"
-#include "drivers/camera/virtual/dng_writer.h"
+#include "image/decode.h"
 
 namespace m23::virtual_rig {
 

@@ -1,13 +1,9 @@
 # drivers/camera: the Camera interface, its libgphoto2 implementation, an in-process fake, image
 # decoding (LibRaw, OpenCV, libexif), and the virtual camlib that libgphoto2 loads for CI.
 find_package(PkgConfig REQUIRED)
-find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs)
 pkg_check_modules(GPHOTO2 REQUIRED IMPORTED_TARGET libgphoto2)
 pkg_check_modules(LIBUSB REQUIRED IMPORTED_TARGET libusb-1.0)
-pkg_check_modules(LIBRAW REQUIRED IMPORTED_TARGET libraw)
-pkg_check_modules(LIBEXIF REQUIRED IMPORTED_TARGET libexif)
-find_package(TIFF REQUIRED)
 
 # The virtual camera: a libgphoto2 camlib, alone in its own directory so that CAMLIBS can point
 # at it (libgphoto2 then loads no other camlib). Built as a module: libgphoto2 dlopen()s it.
@@ -27,22 +23,14 @@ m23_add_library(NAME camera
     camera_command.cc
     fake_camera.cc
     file_check.cc
-    image_decode.cc
     gphoto2_camera.cc
     gphoto2_util.cc
     usb_reset.cc
-    virtual/dng_writer.cc
   PUBLIC_LINK_LIBS
     m23::core
   PRIVATE_LINK_LIBS
     PkgConfig::GPHOTO2
     PkgConfig::LIBUSB
-    PkgConfig::LIBRAW
-    PkgConfig::LIBEXIF
-    OpenSSL::Crypto
-    TIFF::TIFF
-    opencv_imgproc
-    opencv_imgcodecs
     Threads::Threads
 )
 # The command's --virtual needs to know where the camlib is; $M23_VCAM_CAMLIBS overrides it.

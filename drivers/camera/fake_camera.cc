@@ -3,6 +3,7 @@
 #include <algorithm>
 
 #include "core/file_util.h"
+#include "core/hash.h"
 #include "drivers/camera/file_check.h"
 
 namespace m23 {

@@ -1,5 +1,4 @@
-// Checks of downloaded image files, shared by the gphoto2 camera and the fake. Private to
-// drivers/camera.
+// Checks of downloaded image files, shared by the gphoto2 camera and the fake (and their tests).
 #pragma once
 
 #include <cstdint>
@@ -9,12 +8,6 @@
 #include "core/status.h"
 
 namespace m23 {
-
-/// Hex SHA-256 of a file, read in chunks. IoError naming the file when it cannot be read.
-StatusOr<std::string> Sha256OfFile(const std::filesystem::path& path);
-
-/// Hex SHA-256 of bytes in memory.
-std::string Sha256OfBytes(const std::string& bytes);
 
 /// Checks a downloaded file: `expected_size` bytes when not negative, and for formats we know by
 /// their name (JPEG, TIFF-based RAW such as DNG/CR2/NEF/ARW, PNG) the signature at its start

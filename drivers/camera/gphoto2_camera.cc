@@ -24,6 +24,7 @@
 #include <thread>
 
 #include "core/file_util.h"
+#include "core/hash.h"
 #include "core/logging.h"
 #include "drivers/camera/file_check.h"
 #include "drivers/camera/gphoto2_util.h"

@@ -3,7 +3,6 @@
 m23_add_library(NAME baselines
   SRCS
     nehab.cc
-    paper_bench.cc
     poisson.cc
   PUBLIC_LINK_LIBS
     m23::reconstruct

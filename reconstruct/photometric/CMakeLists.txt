@@ -3,12 +3,11 @@
 # caller (ImageDecoder) because reconstruct depends on core only.
 m23_add_library(NAME photometric
   SRCS
-    lights.cc
     photometric_stereo.cc
     ps_block.cc
-    ps_command.cc
   PUBLIC_LINK_LIBS
     m23::core
+    m23::lights
   PRIVATE_LINK_LIBS
     opencv_imgcodecs
 )

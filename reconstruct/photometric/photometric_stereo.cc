@@ -20,7 +20,7 @@
 #include "core/file_util.h"
 #include "core/logging.h"
 #include "core/progress.h"
-#include "core/stopwatch.h"
+#include "core/time.h"
 #include "reconstruct/photometric/ps_block.h"
 
 namespace m23 {

@@ -23,7 +23,7 @@
 #include "core/camera.h"
 #include "core/image_io.h"
 #include "core/status.h"
-#include "reconstruct/photometric/lights.h"
+#include "lights/lights.h"
 
 namespace m23 {
 

@@ -43,7 +43,7 @@ TEST(RigConfig, ShippedProfilesLoad) {
   ASSERT_TRUE(handheld.ok()) << handheld.status().message();
   EXPECT_FALSE(handheld->use_controller);
   ASSERT_EQ(handheld->lights.size(), 24u);
-  EXPECT_EQ(handheld->lights[3].kind, "handheld");
+  EXPECT_EQ(handheld->lights[3].kind, LightKind::kHandheld);
   EXPECT_EQ(handheld->spheres.mirror_count, 2);
 }
 

@@ -18,7 +18,7 @@
 #include "capture/session/session.h"
 #include "capture/virtual/scene.h"
 #include "core/file_util.h"
-#include "drivers/camera/image_decode.h"
+#include "image/decode.h"
 #include "tests/testing/testing.h"
 #include "tests/testing/virtual_rig.h"
 

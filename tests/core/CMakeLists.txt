@@ -7,3 +7,16 @@ m23_add_test(NAME core/mesh_io SRCS mesh_io_test.cc ply_test.cc LINK_LIBS m23::c
 m23_add_test(NAME core/image_io SRCS image_io_test.cc LINK_LIBS m23::core)
 m23_add_test(NAME core/raycaster SRCS raycaster_test.cc LINK_LIBS m23::core)
 m23_add_test(NAME core/smoothing SRCS smoothing_test.cc LINK_LIBS m23::core)
+
+# The layering of cmake/layers.cmake holds for every include of the sources, and the check finds a
+# crossing: a generated tree where the service includes the session store.
+add_test(NAME core/layering
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P ${PROJECT_SOURCE_DIR}/cmake/check_layers.cmake)
+set(m23_layering_bad ${CMAKE_CURRENT_BINARY_DIR}/layering-bad)
+file(WRITE ${m23_layering_bad}/service/x.cc "#include \"core/status.h\"\n#include \"capture/session/session.h\"\n")
+file(WRITE ${m23_layering_bad}/capture/session/session.h "#include \"core/status.h\"\n")
+add_test(NAME core/layering_catches
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${m23_layering_bad} -P ${PROJECT_SOURCE_DIR}/cmake/check_layers.cmake)
+set_tests_properties(core/layering core/layering_catches PROPERTIES LABELS core TIMEOUT 60)
+set_tests_properties(core/layering_catches PROPERTIES
+  PASS_REGULAR_EXPRESSION "service/x.cc: includes \"capture/session/session.h\"")

@@ -4,7 +4,7 @@
 #include <cstddef>
 #include <cstdint>
 
-#include "reconstruct/photometric/lights.h"
+#include "lights/lights.h"
 #include "tests/fuzz/fuzz_util.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

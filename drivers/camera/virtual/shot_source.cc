@@ -7,7 +7,7 @@
 #include <cstdlib>
 #include <set>
 
-#include "drivers/camera/file_names.h"
+#include "core/file_names.h"
 
 namespace m23::vcam {
 namespace fs = std::filesystem;

@@ -29,7 +29,7 @@
 #include <thread>
 #include <vector>
 
-#include "drivers/camera/file_names.h"
+#include "core/file_names.h"
 #include "drivers/camera/virtual/shot_source.h"
 
 namespace fs = std::filesystem;

@@ -1,5 +1,5 @@
 // lights.json / lights.lp / spheres.json: what the calibration writes, read back by the
-// photometric stereo's reader (reconstruct/photometric/lights.h).
+// photometric stereo's reader (lights/lights.h).
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -7,7 +7,7 @@
 #include "capture/calibration/light_calibration.h"
 #include "core/file_util.h"
 #include "core/json.h"
-#include "reconstruct/photometric/lights.h"
+#include "lights/lights.h"
 #include "tests/testing/testing.h"
 
 namespace m23 {

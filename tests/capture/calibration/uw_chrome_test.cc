@@ -8,8 +8,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include "capture/calibration/light_calibration.h"
-#include "drivers/camera/image_decode.h"
-#include "reconstruct/photometric/lights.h"
+#include "image/decode.h"
+#include "lights/lights.h"
 #include "tests/testing/testing.h"
 
 namespace m23 {

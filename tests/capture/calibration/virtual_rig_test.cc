@@ -10,7 +10,7 @@
 #include "capture/calibration/light_calibration.h"
 #include "capture/virtual/scene.h"
 #include "core/logging.h"
-#include "reconstruct/photometric/lights.h"
+#include "lights/lights.h"
 #include "tests/testing/testing.h"
 
 namespace m23 {

@@ -48,7 +48,7 @@ CapturePlan FakeRigPlan(int views, int lights) {
   plan.views.clear();
   for (int v = 0; v < views; ++v) plan.views.push_back("view" + std::to_string(v));
   for (int c = 0; c < lights; ++c) {
-    PlanLight light;
+    LightInfo light;
     light.channel = c;
     plan.lights.push_back(light);
   }

@@ -6,7 +6,8 @@
 
 #include "capture/session/session.h"
 #include "core/file_util.h"
-#include "drivers/camera/file_check.h"
+#include "core/hash.h"
+#include "core/time.h"
 #include "tests/testing/testing.h"
 
 namespace m23 {

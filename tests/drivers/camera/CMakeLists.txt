@@ -7,9 +7,4 @@ m23_add_test(NAME drivers/camera_virtual SRCS gphoto2_virtual_test.cc
 target_compile_definitions(drivers_camera_virtual PRIVATE M23_VCAM_CAMLIBS_DIR="${M23_VCAM_CAMLIBS_DIR}")
 add_dependencies(drivers_camera_virtual m23_vcam)
 
-pkg_check_modules(LIBEXIF_TEST REQUIRED IMPORTED_TARGET libexif)
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgcodecs)
-m23_add_test(NAME drivers/camera_decode SRCS image_decode_test.cc
-  LINK_LIBS m23::camera PkgConfig::LIBEXIF_TEST opencv_imgcodecs TIMEOUT 60)
-
 m23_add_test(NAME drivers/camera_fake SRCS fake_camera_test.cc LINK_LIBS m23::camera TIMEOUT 60)

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/hash.h"
 #include "drivers/camera/file_check.h"
 #include "tests/testing/testing.h"
 

@@ -16,6 +16,7 @@
 #include <sstream>
 
 #include "core/file_util.h"
+#include "core/hash.h"
 #include "core/json.h"
 #include "drivers/camera/camera.h"
 #include "drivers/camera/camera_command.h"

@@ -1,3 +1,2 @@
 m23_add_test(NAME baselines/poisson SRCS poisson_test.cc LINK_LIBS m23::baselines)
 m23_add_test(NAME baselines/nehab SRCS nehab_test.cc LINK_LIBS m23::baselines)
-m23_add_test(NAME baselines/paper_bench SRCS paper_bench_test.cc LINK_LIBS m23::baselines)

@@ -2,7 +2,7 @@
 // library's ImageDecoder (the library itself depends on core only).
 #pragma once
 
-#include "drivers/camera/image_decode.h"
+#include "image/decode.h"
 #include "reconstruct/photometric/photometric_stereo.h"
 
 namespace m23::testing {

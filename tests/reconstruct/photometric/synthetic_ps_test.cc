@@ -14,8 +14,8 @@
 #include "core/json.h"
 #include "core/raycaster.h"
 #include "core/shapes.h"
+#include "pipeline/ps_files.h"
 #include "reconstruct/photometric/photometric_stereo.h"
-#include "reconstruct/photometric/ps_command.h"
 #include "tests/reconstruct/photometric/decoder.h"
 #include "tests/testing/testing.h"
 

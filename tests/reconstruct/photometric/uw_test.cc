@@ -5,8 +5,8 @@
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
+#include "pipeline/ps_files.h"
 #include "reconstruct/photometric/photometric_stereo.h"
-#include "reconstruct/photometric/ps_command.h"
 #include "tests/reconstruct/photometric/decoder.h"
 #include "tests/testing/testing.h"
 

@@ -3,7 +3,8 @@
 //   merge23d ps --images LIST --lights FILE [--mask M] [--ambient A] [--method l2|robust]
 //               --out DIR [--json] [--truth NORMALS]
 //
-// `merge23d ps SESSION` (every view of a capture session) waits for the session format.
+// A capture session's views go through `merge23d process` instead (pipeline/process.h), which
+// calibrates the lights from the spheres first.
 #pragma once
 
 #include <filesystem>

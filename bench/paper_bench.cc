@@ -1,4 +1,4 @@
-#include "reconstruct/baselines/paper_bench.h"
+#include "bench/paper_bench.h"
 
 #include <fmt/format.h>
 

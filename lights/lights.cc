@@ -1,4 +1,4 @@
-#include "reconstruct/photometric/lights.h"
+#include "lights/lights.h"
 
 #include <cmath>
 #include <sstream>
@@ -8,6 +8,23 @@
 
 namespace m23 {
 namespace fs = std::filesystem;
+
+const char* LightKindName(LightKind kind) {
+  switch (kind) {
+    case LightKind::kLed: return "led";
+    case LightKind::kFlash: return "flash";
+    case LightKind::kHandheld: return "handheld";
+  }
+  return "?";
+}
+
+StatusOr<LightKind> ParseLightKind(const std::string& name) {
+  if (name == "led") return LightKind::kLed;
+  if (name == "flash" || name == "xsync") return LightKind::kFlash;
+  if (name == "handheld") return LightKind::kHandheld;
+  return InvalidInput("unknown light kind '" + name + "' (led, flash or xsync, handheld)");
+}
+
 namespace {
 
 // A line of a text file with its 1-based number; blank lines and '#' comments are dropped.

@@ -1,4 +1,5 @@
-// Light sets for photometric stereo, and the readers of every light file we accept.
+// The light model shared by capture and reconstruction: how a light is fired, light sets for
+// photometric stereo, and the readers of every light file we accept.
 //
 // All directions are returned in our convention (core/conventions.h): unit vectors in the camera
 // frame (x right, y down, z forward) pointing from the surface toward the light. Files written in
@@ -23,6 +24,18 @@ namespace m23 {
 
 /// Name written into (and required in) the "frame" field of our lights.json.
 inline constexpr const char* kLightsFrameName = "opencv_camera: x right, y down, z forward; toward the light";
+
+/// How a light is fired.
+enum class LightKind {
+  kLed,       ///< "led": LightController::Light(channel) before the exposure, off after it.
+  kFlash,     ///< "flash": LightController::Arm(channel); the camera's X-sync contact fires it.
+  kHandheld,  ///< "handheld": no controller; the operator places and fires it.
+};
+
+/// "led", "flash", "handheld".
+const char* LightKindName(LightKind kind);
+/// Parses a kind name; "xsync" is accepted for "flash". InvalidInput listing the names otherwise.
+StatusOr<LightKind> ParseLightKind(const std::string& name);
 
 /// One light of a capture.
 struct Light {

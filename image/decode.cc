@@ -1,4 +1,4 @@
-#include "drivers/camera/image_decode.h"
+#include "image/decode.h"
 
 #include <libexif/exif-data.h>
 #include <libraw/libraw.h>
@@ -13,9 +13,9 @@
 #include <opencv2/imgproc.hpp>
 #include <set>
 
+#include "core/file_names.h"
 #include "core/file_util.h"
 #include "core/image_io.h"
-#include "drivers/camera/file_names.h"
 
 namespace m23 {
 namespace fs = std::filesystem;

@@ -1,5 +1,4 @@
-// File-name helpers shared by the camera library and the virtual camlib (header-only: the
-// camlib links nothing of ours).
+// File-name helpers (header-only: the virtual camlib, which links nothing of ours, uses them too).
 #pragma once
 
 #include <algorithm>

@@ -1,6 +1,6 @@
 // The decoders on files the tests write themselves: DNGs through libtiff (so LibRaw's real DNG
 // path runs), 8- and 16-bit PNG, JPEG with an EXIF block made by libexif, and TGA.
-#include "drivers/camera/image_decode.h"
+#include "image/decode.h"
 
 #include <gtest/gtest.h>
 #include <libexif/exif-data.h>
@@ -9,8 +9,8 @@
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 
+#include "capture/virtual/dng_writer.h"
 #include "core/file_util.h"
-#include "drivers/camera/virtual/dng_writer.h"
 #include "tests/testing/testing.h"
 
 namespace m23 {

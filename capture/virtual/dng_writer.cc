@@ -1,4 +1,4 @@
-#include "drivers/camera/virtual/dng_writer.h"
+#include "capture/virtual/dng_writer.h"
 
 #include <tiffio.h>
 

@@ -1,4 +1,4 @@
-#include "reconstruct/photometric/ps_command.h"
+#include "pipeline/ps_files.h"
 
 #include <fnmatch.h>
 

@@ -1,4 +1,4 @@
-#include "reconstruct/photometric/lights.h"
+#include "lights/lights.h"
 
 #include <gtest/gtest.h>
 
