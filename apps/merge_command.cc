@@ -8,6 +8,7 @@
 #include <iostream>
 
 #include "apps/command.h"
+#include "apps/option_flags.h"
 #include "core/logging.h"
 #include "core/mesh_io.h"
 #include "reconstruct/merge.h"
@@ -69,42 +70,6 @@ StatusOr<Inputs> LoadInputs(const ViewArgs& args) {
     }
   }
   return in;
-}
-
-void AddAlignmentOptions(CLI::App* cmd, AlignmentOptions* options) {
-  cmd->add_option("--init-rot-deg", options->initial_rot_deg, "expected initial rotation error")->capture_default_str();
-  cmd->add_option("--init-trans-frac", options->initial_trans_frac,
-                  "expected initial translation error (fraction of the size)")
-      ->capture_default_str();
-  cmd->add_option("--finest-level", options->finest_level, "finest pyramid level aligned (0 = full)")
-      ->capture_default_str();
-  cmd->add_option("--blur-edges", options->map_blur_edges, "map low-pass, mean edge lengths of the mesh")
-      ->capture_default_str();
-  cmd->add_option("--depth-prior", options->depth_prior_weight, "weight of the prior on the initial pose's depth")
-      ->capture_default_str();
-  cmd->add_flag("--tied", options->tied,
-                "views tied by the rig (turntable, one camera): align one object pose for all (also camera.json's "
-                "\"tied\")");
-}
-
-void AddBlendingOptions(CLI::App* cmd, BlendingOptions* options) {
-  cmd->add_option("--edge-weight", options->edge_weight, "blending gradient-term weight")->capture_default_str();
-}
-
-void AddEnhancementOptions(CLI::App* cmd, EnhancementOptions* options) {
-  cmd->add_option("--iterations", options->iterations, "enhancement steps (each re-blends the maps, in merge)")
-      ->capture_default_str();
-  cmd->add_option("--position-weight", options->position_weight, "final position weight of the schedule")
-      ->capture_default_str();
-  cmd->add_option("--position-weight-start", options->position_weight_start, "first position weight (halves per step)")
-      ->capture_default_str();
-  cmd->add_option("--tangential-weight", options->tangential_weight, "weight keeping vertices from sliding")
-      ->capture_default_str();
-  cmd->add_option("--anchor-wavelength", options->anchor_wavelength_frac,
-                  "displacements longer than this (fraction of the object size) come from the coarse mesh (0: none)")
-      ->capture_default_str();
-  cmd->add_option("--motion", options->motion, "free (3 DoF per vertex) or normal (along the vertex normal)")
-      ->capture_default_str();
 }
 
 struct MergeArgs {
@@ -216,17 +181,12 @@ void RegisterMerge(CLI::App& app, Runner* run) {
   AddViewOptions(cmd, &merge->in, true);
   cmd->add_option("--out", merge->out, "enhanced mesh (.ply)")->required();
   cmd->add_flag("--json", merge->json, "print per-view alignment, errors against true poses, timings");
-  cmd->add_flag("--skip-alignment", merge->options.skip_alignment, "use the initial poses as they are");
-  cmd->add_option("--subdivide-px", merge->options.subdivision.max_edge_px,
-                  "split edges longer than this in a view before blending (0: off)")
-      ->capture_default_str();
-  cmd->add_option("--passes", merge->options.passes,
-                  "passes of alignment then blend-enhance steps, each pass aligning on the previous one's mesh")
-      ->capture_default_str();
-  cmd->add_flag("!--no-snap", merge->options.snapping.enabled, "no snapping of vertices onto the maps' creases");
-  AddAlignmentOptions(cmd, &merge->options.alignment);
-  AddBlendingOptions(cmd, &merge->options.blending);
-  AddEnhancementOptions(cmd, &merge->options.enhancement);
+  AddOptionFlags(cmd, &merge->options, "merge");
+  AddOptionFlags(cmd, &merge->options.subdivision, "blend");
+  AddOptionFlags(cmd, &merge->options.snapping, "snap");
+  AddOptionFlags(cmd, &merge->options.alignment, "align");
+  AddOptionFlags(cmd, &merge->options.blending, "blend");
+  AddOptionFlags(cmd, &merge->options.enhancement, "enhance");
   cmd->callback([run, merge] { *run = [merge] { return RunMergeCommand(*merge); }; });
 
   auto align = std::make_shared<AlignArgs>();
@@ -234,7 +194,7 @@ void RegisterMerge(CLI::App& app, Runner* run) {
   AddViewOptions(cmd, &align->in, true);
   cmd->add_option("--out", align->out, "poses JSON {view name: {rotation, translation}}")->required();
   cmd->add_flag("--json", align->json, "print per-view energy, overlap, evaluations, errors against true poses");
-  AddAlignmentOptions(cmd, &align->options);
+  AddOptionFlags(cmd, &align->options, "align");
   cmd->callback([run, align] { *run = [align] { return RunAlignCommand(*align); }; });
 
   auto blend = std::make_shared<BlendArgs>();
@@ -243,10 +203,8 @@ void RegisterMerge(CLI::App& app, Runner* run) {
   cmd->add_option("--poses", blend->poses, "poses JSON, as `merge23d align` writes it")->required();
   cmd->add_option("--out", blend->out, "the mesh with the blended normals (.ply)")->required();
   cmd->add_flag("--json", blend->json, "print how many faces and vertices the maps saw, timing");
-  AddBlendingOptions(cmd, &blend->options);
-  cmd->add_option("--subdivide-px", blend->subdivision.max_edge_px,
-                  "split edges longer than this in a view before blending (0: off)")
-      ->capture_default_str();
+  AddOptionFlags(cmd, &blend->options, "blend");
+  AddOptionFlags(cmd, &blend->subdivision, "blend");
   cmd->callback([run, blend] { *run = [blend] { return RunBlendCommand(*blend); }; });
 
   auto enhance = std::make_shared<EnhanceArgs>();
@@ -257,7 +215,7 @@ void RegisterMerge(CLI::App& app, Runner* run) {
       ->required();
   cmd->add_option("--out", enhance->out, "enhanced mesh (.ply)")->required();
   cmd->add_flag("--json", enhance->json, "print each step's costs and timing");
-  AddEnhancementOptions(cmd, &enhance->options);
+  AddOptionFlags(cmd, &enhance->options, "enhance");
   cmd->callback([run, enhance] { *run = [enhance] { return RunEnhanceCommand(*enhance); }; });
 }
 

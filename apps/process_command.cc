@@ -19,6 +19,7 @@ struct ProcessArgs {
   std::string all;
   int jobs = 1;
   bool json = false;
+  bool help_config = false;  // print the config keys and exit
 };
 
 std::vector<std::string> Split(const std::string& list) {
@@ -113,6 +114,36 @@ Status RunAll(const ProcessArgs& args, const std::atomic<bool>* stop) {
 
 }  // namespace
 
+// The config keys, from the option tables: a table per TOML table, or JSON with --json.
+void PrintConfigHelp(bool json) {
+  const std::vector<ProcessConfigField> fields = ProcessConfigFields();
+  if (json) {
+    Json out = Json::array();
+    for (const ProcessConfigField& f : fields) {
+      out.push_back({{"table", f.table},
+                     {"key", f.field.key},
+                     {"default", f.field.value},
+                     {"expected", f.field.spec.Expected()},
+                     {"step", f.step},
+                     {"tracked", f.field.spec.tracked()},
+                     {"help", f.field.spec.help()}});
+    }
+    PrintJson(DumpJson(out));
+    return;
+  }
+  std::string table;
+  for (const ProcessConfigField& f : fields) {
+    if (f.table != table) {
+      table = f.table;
+      std::cout << (table == fields.front().table ? "" : "\n") << "[" << table << "]\n";
+    }
+    const std::string expected = f.field.spec.Expected();
+    std::cout << fmt::format("{} = {}  # {}{}; {}\n", f.field.key, f.field.value.dump(), f.field.spec.help(),
+                             expected.empty() ? "" : " (" + expected + ")",
+                             f.field.spec.tracked() ? "re-runs " + f.step : "speed only, no re-run");
+  }
+}
+
 void RegisterProcess(CLI::App& app, Runner* run) {
   auto args = std::make_shared<ProcessArgs>();
   CLI::App* cmd = app.add_subcommand(
@@ -131,9 +162,15 @@ void RegisterProcess(CLI::App& app, Runner* run) {
       ->capture_default_str();
   cmd->add_flag("--force", args->options.force, "redo the chosen steps even when up to date");
   cmd->add_flag("--json", args->json, "print a JSON result on stdout");
+  cmd->add_flag("--help-config", args->help_config,
+                "print every key a --config file may set: table, key, default, bounds, the step it re-runs, help");
   cmd->callback([run, args, steps] {
     const bool steps_given = steps->count() > 0;
     *run = [args, steps_given]() -> Status {
+      if (args->help_config) {
+        PrintConfigHelp(args->json);
+        return Status::Ok();
+      }
       if (steps_given && Split(args->steps).empty()) {
         return InvalidInput("process: --steps: expected step names separated by commas, got '" + args->steps + "'");
       }

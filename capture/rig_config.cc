@@ -70,6 +70,7 @@ void ReadSpheres(ConfigSection s, SphereSettings* o) {
   s.Read("min_radius_px", &o->min_radius_px);
   s.Read("max_radius_px", &o->max_radius_px);
   s.Read("disagreement_warn_deg", &o->disagreement_warn_deg);
+  s.Read("nominal_deviation_warn_deg", &o->nominal_deviation_warn_deg);
   for (ConfigSection h : s.Sections("hint")) {
     SphereHint hint;
     std::string kind = "mirror";
@@ -103,6 +104,9 @@ Status CheckSpheres(const SphereSettings& s) {
   if (!(s.min_radius_px > 0)) return InvalidInput("spheres.min_radius_px: expected > 0");
   if (!(s.max_radius_px > s.min_radius_px)) return InvalidInput("spheres.max_radius_px: expected > min_radius_px");
   if (!(s.disagreement_warn_deg > 0)) return InvalidInput("spheres.disagreement_warn_deg: expected > 0");
+  if (!(s.nominal_deviation_warn_deg > 0) || !std::isfinite(s.nominal_deviation_warn_deg)) {
+    return InvalidInput("spheres.nominal_deviation_warn_deg: expected > 0");
+  }
   return Status::Ok();
 }
 

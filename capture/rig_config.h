@@ -52,8 +52,11 @@ struct SphereSettings {
   double matte_radius_m = 0;         ///< ... of the matte spheres.
   double min_radius_px = 8;          ///< Smallest sphere outline radius to look for, px (> 0).
   double max_radius_px = 400;        ///< Largest, px (> min_radius_px).
-  double disagreement_warn_deg = 2;  ///< Warn when spheres or nominal directions disagree by more, degrees.
-  std::vector<SphereHint> hints;     ///< `[[spheres.hint]]`: kind, center_px, radius_px, fixed.
+  double disagreement_warn_deg = 2;  ///< Flag a light whose spheres' directions disagree by more, degrees (> 0).
+  /// Flag a light whose calibrated direction is further than this from the rig's nominal one,
+  /// degrees (> 0): the ring's geometry is only nominal, so this is looser than the spheres'.
+  double nominal_deviation_warn_deg = 5;
+  std::vector<SphereHint> hints;  ///< `[[spheres.hint]]`: kind, center_px, radius_px, fixed.
 };
 
 /// A whole rig profile.

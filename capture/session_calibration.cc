@@ -57,7 +57,7 @@ LightCalibrationOptions CalibrationOptionsFor(const RigConfig& rig) {
   options.spheres.matte_radius_m = s.matte_radius_m;
   options.spheres.hints = s.hints;
   options.max_sphere_disagreement_deg = s.disagreement_warn_deg;
-  options.max_nominal_deviation_deg = std::max(5.0, s.disagreement_warn_deg);
+  options.max_nominal_deviation_deg = s.nominal_deviation_warn_deg;
   // Nominal directions are set per view once the mirror's 3D centre is known (CalibrateSession):
   // the ring's directions at the object centre are not the directions at the sphere, 10 cm away.
   return options;

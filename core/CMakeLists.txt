@@ -14,6 +14,7 @@ m23_add_library(NAME core
     mesh_io.cc
     mesh_smoothing.cc
     open3d_util.cc
+    options.cc
     ply.cc
     progress.cc
     raycaster.cc

@@ -11,15 +11,9 @@
 //   s.Read("noise_deg", &options.noise_deg);
 //   M23_RETURN_IF_ERROR(doc->Finish());
 //
-// An option struct can list its fields once, and get its TOML reading and its JSON (what step
-// stamps hash and reports print) from that one list, so that no knob can be read but not hashed:
+// Option structs list their fields once (core/options.h); ReadOptionFields reads such a table:
 //
-//   template <typename Self, typename Visit>
-//   static void Fields(Self& self, Visit&& visit) {
-//     visit("edge_weight", self.edge_weight);
-//     visit("border_px", self.border_px);
-//   }
-//   ... ReadOptionFields(section, &options); Json j = OptionFieldsToJson(options);
+//   ReadOptionFields(doc->Root().Section("align"), &alignment_options);
 #pragma once
 
 #include <filesystem>
@@ -28,6 +22,7 @@
 #include <vector>
 
 #include "core/json.h"
+#include "core/options.h"
 #include "core/status.h"
 
 namespace m23 {
@@ -105,18 +100,15 @@ class ConfigDocument {
   std::string source_;
 };
 
-/// Reads every field `Options::Fields` lists from `section` (absent keys keep their defaults).
+/// Reads every field `Options::Fields` lists from `section` (absent keys keep their defaults;
+/// Runtime fields are not read). Values are not checked here: CheckOptionFields does that.
 template <typename Options>
 void ReadOptionFields(ConfigSection section, Options* options) {
-  Options::Fields(*options, [&section](const char* name, auto& value) { section.Read(name, &value); });
-}
-
-/// Every field `Options::Fields` lists, as a JSON object keyed by the same names.
-template <typename Options>
-Json OptionFieldsToJson(const Options& options) {
-  Json json = Json::object();
-  Options::Fields(options, [&json](const char* name, const auto& value) { json[name] = value; });
-  return json;
+  Options::Fields(*options, [&section](const char* key, auto& value, const Opt& spec) {
+    if constexpr (kIsOptionValue<std::decay_t<decltype(value)>>) {
+      if (!spec.runtime()) section.Read(key, &value);
+    }
+  });
 }
 
 }  // namespace m23

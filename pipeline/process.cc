@@ -67,62 +67,76 @@ StatusOr<CalibratedSpheres> ReadCalibratedSpheres(const fs::path& path) {
   return out;
 }
 
-// The parameters of each step, read from the config (every field optional) and recorded in its
-// stamp. The merge pipeline's knobs live in MergeOptions (ReadConfig, ToJson): one place each.
+// `[ps]` knobs of the ps step beyond PsOptions'.
+struct PsStepOptions {
+  double object_albedo_fraction = 0.25;  ///< Object pixels have albedo above this fraction of the 95th percentile.
+  double sphere_margin = 1.15;           ///< Sphere discs (times this) are left out of the object.
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("object_albedo_fraction", self.object_albedo_fraction,
+          Opt().AtLeast(0).Below(1).Help("object pixels have albedo above this fraction of the 95th percentile"));
+    visit("sphere_margin", self.sphere_margin, Opt().In(1, 10).Help("sphere discs (times this) are left out"));
+  }
+};
+
+// `[align]` knobs of the align step beyond AlignmentOptions'.
+struct AlignStepOptions {
+  std::string init_poses;  ///< {view: cam_from_world} file of initial poses (non-virtual rigs).
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("init_poses", self.init_poses, Opt().Help("{view name: cam_from_world} file of initial poses"));
+  }
+};
+
+// The parameters of each step: option tables (core/options.h), read from the config's tables
+// (every field optional), checked, and hashed into each step's stamp from the same tables, so a
+// knob added to a table re-runs its step. The merge pipeline's tables are MergeOptions'.
 struct Parameters {
   PsOptions ps;
-  double object_albedo_fraction = 0.25;  ///< ps: object pixels have albedo above this fraction of the 95th percentile.
-  double sphere_margin = 1.15;           ///< ps: sphere discs (times this) are left out of the object.
+  PsStepOptions ps_step;
+  AlignStepOptions align_step;
   MergeOptions merge;
-  std::string init_poses;  ///< align: {view: cam_from_world} file of initial poses (non-virtual rigs).
+
+  Parameters() { ps.near_light = true; }  // the rig's lights are near; `[ps] near_light = false` for far ones
 
   Json PsJson() const {
-    return {{"solver_revision", kPsSolverRevision},
-            {"method", ps.method},
-            {"near_light", ps.near_light},
-            {"saturation_fraction", ps.saturation_fraction},
-            {"min_inliers", ps.min_inliers},
-            {"tukey_c", ps.tukey_c},
-            {"object_albedo_fraction", object_albedo_fraction},
-            {"sphere_margin", sphere_margin}};
+    Json j = OptionFieldsToJson(ps, OptionFieldsJson::kTrackedOnly);
+    j.update(OptionFieldsToJson(ps_step, OptionFieldsJson::kTrackedOnly));
+    j["solver_revision"] = kPsSolverRevision;
+    return j;
   }
   Json AlignJson() const {
-    return {{"align", OptionFieldsToJson(merge.alignment)},
-            {"skip_alignment", merge.skip_alignment},
-            {"init_poses", init_poses}};
+    Json j = OptionFieldsToJson(align_step, OptionFieldsJson::kTrackedOnly);
+    j["align"] = OptionFieldsToJson(merge.alignment, OptionFieldsJson::kTrackedOnly);
+    j["skip_alignment"] = merge.skip_alignment;
+    return j;
   }
-  Json MergeJson() const { return merge.ToJson(); }
+  Json MergeJson() const { return merge.ToJson(OptionFieldsJson::kTrackedOnly); }
 };
 
 Status ReadParameters(const fs::path& path, Parameters* p, std::string* run) {
-  p->ps.near_light = true;
   if (path.empty()) return Status::Ok();
   M23_ASSIGN_OR_RETURN(auto doc, ConfigDocument::FromFile(path));
   ConfigSection root = doc->Root();
   root.Section("process").Read("run", run);
-  ConfigSection ps = root.Section("ps");
-  ps.Read("method", &p->ps.method);
-  ps.Read("near_light", &p->ps.near_light);
-  ps.Read("saturation_fraction", &p->ps.saturation_fraction);
-  ps.Read("min_inliers", &p->ps.min_inliers);
-  ps.Read("tukey_c", &p->ps.tukey_c);
-  ps.Read("object_albedo_fraction", &p->object_albedo_fraction);
-  ps.Read("sphere_margin", &p->sphere_margin);
+  ReadOptionFields(root.Section("ps"), &p->ps);
+  ReadOptionFields(root.Section("ps"), &p->ps_step);
   p->merge.ReadConfig(root);
-  root.Section("align").Read("init_poses", &p->init_poses);
+  ReadOptionFields(root.Section("align"), &p->align_step);
   M23_RETURN_IF_ERROR(doc->Finish());
   const std::string where = path.string() + ": ";
   PsOptions ps_check = p->ps;  // the camera and depth of near lights come from the rig, later
   ps_check.near_light = false;
-  if (Status s = ps_check.Check(); !s.ok()) return InvalidInput(where + "ps." + s.message());
-  if (!(p->object_albedo_fraction >= 0 && p->object_albedo_fraction < 1)) {
-    return InvalidInput(where + "ps.object_albedo_fraction: expected in [0, 1)");
-  }
-  if (!(p->sphere_margin >= 1 && p->sphere_margin <= 10)) {
-    return InvalidInput(where + "ps.sphere_margin: expected in [1, 10]");
-  }
+  if (Status s = ps_check.Check(); !s.ok()) return InvalidInput(where + s.message());
+  if (Status s = CheckOptionFields(p->ps_step); !s.ok()) return InvalidInput(where + "ps: " + s.message());
   if (Status s = p->merge.Check(); !s.ok()) return InvalidInput(where + s.message());
   return Status::Ok();
+}
+
+template <typename Options>
+void AppendFields(const Options& options, const std::string& table, const std::string& step,
+                  std::vector<ProcessConfigField>* out) {
+  for (OptionFieldInfo& f : DescribeOptionFields(options)) out->push_back({table, step, std::move(f)});
 }
 
 // Everything the steps share.
@@ -187,15 +201,15 @@ StatusOr<Json> RunCalibrate(Context& c, const fs::path& out) {
 
 // The initial pose of a view: the virtual turntable's, or the init_poses file's.
 StatusOr<std::optional<Rigid3d>> InitialPose(const Context& c, int view) {
-  if (!c.params.init_poses.empty()) {
+  if (!c.params.align_step.init_poses.empty()) {
     // The one pose-file form, {view name: cam_from_world}, keyed by the views' folder names.
-    M23_ASSIGN_OR_RETURN(const Json poses, ReadJsonFile(c.params.init_poses));
+    M23_ASSIGN_OR_RETURN(const Json poses, ReadJsonFile(c.params.align_step.init_poses));
     const std::string name = ViewDirName(view);
     if (!poses.is_object() || !poses.contains(name)) {
-      return InvalidInput(c.params.init_poses + ": expected an object {view name: cam_from_world} with view '" + name +
-                          "'");
+      return InvalidInput(c.params.align_step.init_poses +
+                          ": expected an object {view name: cam_from_world} with view '" + name + "'");
     }
-    M23_ASSIGN_OR_RETURN(Rigid3d pose, Rigid3dFromJson(poses[name], c.params.init_poses + " view " + name));
+    M23_ASSIGN_OR_RETURN(Rigid3d pose, Rigid3dFromJson(poses[name], c.params.align_step.init_poses + " view " + name));
     return std::optional<Rigid3d>(pose);
   }
   if (c.rig.is_virtual) return std::optional<Rigid3d>(virtual_rig::TurntablePose(c.rig.virtual_scene, view));
@@ -269,8 +283,8 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
     M23_ASSIGN_OR_RETURN(auto stack, OpenImageFiles(files, ambient, decoder, out / "scratch"));
     cv::Mat mask(stack->height(), stack->width(), CV_8U, cv::Scalar(255));
     for (const auto& [center, radius] : spheres.discs) {
-      cv::circle(mask, cv::Point(cvRound(center.x()), cvRound(center.y())), cvRound(radius * c.params.sphere_margin),
-                 cv::Scalar(0), cv::FILLED);
+      cv::circle(mask, cv::Point(cvRound(center.x()), cvRound(center.y())),
+                 cvRound(radius * c.params.ps_step.sphere_margin), cv::Scalar(0), cv::FILLED);
     }
     log->info("ps: view {}: {} lights ({} lights)", view.name, files.size(), near ? "near" : "distant");
     M23_ASSIGN_OR_RETURN(PsResult result, RunPhotometricStereo(*stack, lights, mask, ps));
@@ -285,7 +299,7 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
         if (result.normals.mask.at<uint8_t>(y, x)) values.push_back(albedo_mean.at<float>(y, x));
     if (values.empty()) return Failed("ps: view " + view.name + ": no pixel has a normal");
     std::nth_element(values.begin(), values.begin() + values.size() * 95 / 100, values.end());
-    const float threshold = c.params.object_albedo_fraction * values[values.size() * 95 / 100];
+    const float threshold = c.params.ps_step.object_albedo_fraction * values[values.size() * 95 / 100];
     cv::Mat object = (albedo_mean > threshold) & result.normals.mask;
     result.normals.mask = object;
     result.normals.normals.setTo(cv::Scalar::all(0), ~object);
@@ -296,7 +310,7 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
                    {"cam_from_world_init", Rigid3dToJson(init.value_or(Rigid3d()))},
                    {"init_known", init.has_value()},
                    // Poses from the turntable of the rig are tied: one object pose for all views.
-                   {"tied", c.params.init_poses.empty() && c.rig.is_virtual}};
+                   {"tied", c.params.align_step.init_poses.empty() && c.rig.is_virtual}};
     Json view_metrics = {{"pixels", cv::countNonZero(object)}, {"near_light", near}};
     if (!c.truth_dir.empty()) {
       const fs::path truth_view = c.truth_dir / "views" / ViewDirName(view.index);
@@ -442,15 +456,20 @@ std::vector<StepDef> Steps() {
        RunCalibrate},
       {"ps",
        [](Context& c) -> StatusOr<std::string> {
-         return HashOf("ps", c.params.PsJson(), {c.hashes["calibrate"], FramesDigest(c.session)});
+         // The ps step writes each view's initial pose (camera.json), so the pose file is an input.
+         std::string init;
+         if (!c.params.align_step.init_poses.empty()) {
+           M23_ASSIGN_OR_RETURN(init, Sha256OfFile(c.params.align_step.init_poses));
+         }
+         return HashOf("ps", c.params.PsJson(), {c.hashes["calibrate"], FramesDigest(c.session), init});
        },
        RunPs},
       {"align",
        [](Context& c) -> StatusOr<std::string> {
          M23_ASSIGN_OR_RETURN(const std::string mesh, MeshDigest(c));
          std::string init;
-         if (!c.params.init_poses.empty()) {
-           M23_ASSIGN_OR_RETURN(init, Sha256OfFile(c.params.init_poses));
+         if (!c.params.align_step.init_poses.empty()) {
+           M23_ASSIGN_OR_RETURN(init, Sha256OfFile(c.params.align_step.init_poses));
          }
          return HashOf("align", c.params.AlignJson(), {c.hashes["ps"], mesh, init});
        },
@@ -486,6 +505,35 @@ Status CommitStep(const fs::path& tmp, const fs::path& final) {
 }
 
 }  // namespace
+
+std::vector<ProcessConfigField> ProcessConfigFields() {
+  const Parameters p;
+  std::vector<ProcessConfigField> out;
+  AppendFields(p.ps, "ps", "ps", &out);
+  AppendFields(p.ps_step, "ps", "ps", &out);
+  AppendFields(p.merge.alignment, "align", "align", &out);
+  AppendFields(p.align_step, "align", "align", &out);
+  AppendFields(p.merge.blending, "blend", "merge", &out);
+  AppendFields(p.merge.subdivision, "blend", "merge", &out);
+  AppendFields(p.merge.enhancement, "enhance", "merge", &out);
+  AppendFields(p.merge.snapping, "snap", "merge", &out);
+  AppendFields(p.merge, "merge", "merge", &out);
+  for (ProcessConfigField& f : out) {
+    if (f.field.key == "skip_alignment") f.step = "align";  // the align step uses it (and merge after it)
+  }
+  return out;
+}
+
+StatusOr<Json> ProcessStepParameters(const fs::path& config) {
+  Parameters p;
+  std::string run;
+  M23_RETURN_IF_ERROR(ReadParameters(config, &p, &run));
+  return Json{{"calibrate", Json::object()},
+              {"ps", p.PsJson()},
+              {"align", p.AlignJson()},
+              {"merge", p.MergeJson()},
+              {"report", Json::object()}};
+}
 
 const std::vector<std::string>& ProcessSteps() {
   static const std::vector<std::string> steps = {"calibrate", "ps", "align", "merge", "report"};

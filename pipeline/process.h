@@ -18,6 +18,7 @@
 #include <vector>
 
 #include "core/json.h"
+#include "core/options.h"
 #include "core/status.h"
 
 namespace m23 {
@@ -61,6 +62,20 @@ struct ProcessResult {
   Json ToJson() const;
   std::string Summary() const;
 };
+
+/// One key a `--config` file may set, as its option table states it.
+struct ProcessConfigField {
+  std::string table;  ///< TOML table: "ps", "align", "blend", "enhance", "snap", "merge".
+  std::string step;   ///< The step whose stamp hashes it (later steps follow by the hash chain).
+  OptionFieldInfo field;
+};
+
+/// Every key of every table, with its default, bounds and help (`merge23d process --help-config`).
+std::vector<ProcessConfigField> ProcessConfigFields();
+
+/// The parameters each step's stamp hashes ({step: JSON}), as read from `config` (empty: the
+/// defaults). InvalidInput naming the file and field for a bad config.
+StatusOr<Json> ProcessStepParameters(const std::filesystem::path& config);
 
 /// Runs the chain. `progress(i, n, step)` is called as each step starts (may be empty).
 ProcessResult RunProcess(const ProcessOptions& options,

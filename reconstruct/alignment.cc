@@ -14,31 +14,7 @@
 namespace m23 {
 
 Status AlignmentOptions::Check() const {
-  if (!(initial_rot_deg > 0 && initial_rot_deg <= 90))
-    return InvalidInput("initial_rot_deg: must be in (0, 90] degrees");
-  if (!(initial_trans_frac > 0 && initial_trans_frac <= 1)) {
-    return InvalidInput("initial_trans_frac: must be in (0, 1] object sizes");
-  }
-  if (!(sigma_deg > 0 && sigma_deg < 90)) return InvalidInput("sigma_deg: must be in (0, 90) degrees");
-  if (coarsest_width < 32 || coarsest_width > 8192) {
-    return InvalidInput("coarsest_width: must be in [32, 8192] pixels");
-  }
-  if (finest_level < 0 || finest_level > 16) return InvalidInput("finest_level: must be in [0, 16]");
-  if (restarts < 0 || restarts > 100) return InvalidInput("restarts: must be in [0, 100]");
-  if (max_evaluations < 50 || max_evaluations > 1000000) {
-    return InvalidInput("max_evaluations: must be in [50, 1000000]");
-  }
-  if (!(map_blur_edges >= 0 && map_blur_edges <= 100)) return InvalidInput("map_blur_edges: must be in [0, 100]");
-  if (!(depth_prior_weight >= 0) || !std::isfinite(depth_prior_weight)) {
-    return InvalidInput("depth_prior_weight: must be >= 0 and finite");
-  }
-  if (!(min_initial_overlap > 0 && min_initial_overlap < 1))
-    return InvalidInput("min_initial_overlap: must be in (0, 1)");
-  if (fine_pixel_step < 1 || fine_pixel_step > 16) return InvalidInput("fine_pixel_step: must be in [1, 16]");
-  if (mesh_normals != "smooth" && mesh_normals != "face") {
-    return InvalidInput("mesh_normals: must be smooth or face, got '" + mesh_normals + "'");
-  }
-  return Status::Ok();
+  return CheckOptionFields(*this);
 }
 
 Json AlignmentResult::ToJson() const {

@@ -23,6 +23,7 @@
 #include "core/geometry.h"
 #include "core/image_io.h"
 #include "core/json.h"
+#include "core/options.h"
 #include "core/raycaster.h"
 #include "core/status.h"
 
@@ -72,23 +73,33 @@ struct AlignmentOptions {
   int fine_pixel_step = 1;
 
   Status Check() const;
-  /// The fields, once, for ReadOptionFields (an `[align]` table) and OptionFieldsToJson.
+  /// The fields, once (core/options.h): the `[align]` table, its CLI flags, bounds and help.
   template <typename Self, typename Visit>
   static void Fields(Self& self, Visit&& visit) {
-    visit("initial_rot_deg", self.initial_rot_deg);
-    visit("initial_trans_frac", self.initial_trans_frac);
-    visit("sigma_deg", self.sigma_deg);
-    visit("coarsest_width", self.coarsest_width);
-    visit("finest_level", self.finest_level);
-    visit("restarts", self.restarts);
-    visit("max_evaluations", self.max_evaluations);
-    visit("map_blur_edges", self.map_blur_edges);
-    visit("depth_prior_weight", self.depth_prior_weight);
-    visit("min_initial_overlap", self.min_initial_overlap);
-    visit("mesh_normals", self.mesh_normals);
-    visit("tied", self.tied);
-    visit("bounded_render", self.bounded_render);
-    visit("fine_pixel_step", self.fine_pixel_step);
+    visit("initial_rot_deg", self.initial_rot_deg,
+          Opt().Above(0).AtMost(90).Flag("--init-rot-deg").Help("expected initial rotation error, degrees"));
+    visit("initial_trans_frac", self.initial_trans_frac,
+          Opt().Above(0).AtMost(1).Flag("--init-trans-frac").Help("expected initial translation error, of the size"));
+    visit("sigma_deg", self.sigma_deg, Opt().Above(0).Below(90).Help("width of the robust loss, degrees"));
+    visit("coarsest_width", self.coarsest_width, Opt().In(32, 8192).Help("coarsest pyramid level's width, pixels"));
+    visit("finest_level", self.finest_level,
+          Opt().In(0, 16).Flag("--finest-level").Help("finest pyramid level aligned (0: full size)"));
+    visit("restarts", self.restarts, Opt().In(0, 100).Help("Nelder-Mead restarts per level"));
+    visit("max_evaluations", self.max_evaluations, Opt().In(50, 1000000).Help("evaluations per Nelder-Mead run"));
+    visit("map_blur_edges", self.map_blur_edges,
+          Opt().In(0, 100).Flag("--blur-edges").Help("map low-pass, mean edge lengths of the mesh"));
+    visit("depth_prior_weight", self.depth_prior_weight,
+          Opt().AtLeast(0).Flag("--depth-prior").Help("weight of the prior on the initial pose's depth"));
+    visit("min_initial_overlap", self.min_initial_overlap,
+          Opt().Above(0).Below(1).Help("fraction of the map the mesh must cover at the start"));
+    visit("mesh_normals", self.mesh_normals, Opt().OneOf({"smooth", "face"}).Help("normals of the rendered mesh"));
+    visit("tied", self.tied,
+          Opt().Flag("--tied").Help("views tied by the rig (turntable, one camera): one object pose for all (also "
+                                    "camera.json's \"tied\")"));
+    visit("bounded_render", self.bounded_render,
+          Opt().Untracked().Help("cast rays only where the mesh can appear (the same energy from fewer rays)"));
+    visit("fine_pixel_step", self.fine_pixel_step,
+          Opt().In(1, 16).Help("pixel subsampling of the finest level while Nelder-Mead runs"));
   }
 };
 

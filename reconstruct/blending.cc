@@ -12,24 +12,7 @@
 namespace m23 {
 
 Status BlendingOptions::Check() const {
-  auto finite = [](double v) { return std::isfinite(v); };
-  if (!(edge_weight >= 0) || !finite(edge_weight)) return InvalidInput("edge_weight: must be >= 0 and finite");
-  if (!(unseen_weight > 0) || !finite(unseen_weight)) return InvalidInput("unseen_weight: must be > 0 and finite");
-  if (!(regularization > 0) || !finite(regularization)) {
-    return InvalidInput("regularization: must be > 0 and finite");
-  }
-  if (!(visibility_tolerance > 0) || !finite(visibility_tolerance)) {
-    return InvalidInput("visibility_tolerance: must be > 0 edge lengths and finite");
-  }
-  if (!(border_px >= 0) || !finite(border_px)) return InvalidInput("border_px: must be >= 0 pixels and finite");
-  if (!(min_cosine >= 0 && min_cosine < 1)) return InvalidInput("min_cosine: must be in [0, 1)");
-  if (!(occlusion_margin_px >= 0 && occlusion_margin_px <= 1000)) {
-    return InvalidInput("occlusion_margin_px: must be in [0, 1000] pixels");
-  }
-  if (!(full_weight_pixels >= 1) || !finite(full_weight_pixels)) {
-    return InvalidInput("full_weight_pixels: must be >= 1 and finite");
-  }
-  return Status::Ok();
+  return CheckOptionFields(*this);
 }
 
 Json BlendResult::ToJson() const {

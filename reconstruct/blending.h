@@ -34,6 +34,7 @@
 #include "core/image_io.h"
 #include "core/json.h"
 #include "core/mesh.h"
+#include "core/options.h"
 #include "core/raycaster.h"
 #include "core/status.h"
 
@@ -62,17 +63,20 @@ struct BlendingOptions {
   double full_weight_pixels = 3.0;
 
   Status Check() const;
-  /// The fields, once, for ReadOptionFields (a `[blend]` table) and OptionFieldsToJson.
+  /// The fields, once (core/options.h): the a `[blend]` table, its CLI flags, bounds and help.
   template <typename Self, typename Visit>
   static void Fields(Self& self, Visit&& visit) {
-    visit("edge_weight", self.edge_weight);
-    visit("unseen_weight", self.unseen_weight);
-    visit("regularization", self.regularization);
-    visit("visibility_tolerance", self.visibility_tolerance);
-    visit("border_px", self.border_px);
-    visit("min_cosine", self.min_cosine);
-    visit("occlusion_margin_px", self.occlusion_margin_px);
-    visit("full_weight_pixels", self.full_weight_pixels);
+    visit("edge_weight", self.edge_weight, Opt().AtLeast(0).Flag("--edge-weight").Help("gradient (edge) term weight"));
+    visit("unseen_weight", self.unseen_weight, Opt().Above(0).Help("weight of the mesh's normal where no map sees"));
+    visit("regularization", self.regularization, Opt().Above(0).Help("pull of every normal to the mesh's"));
+    visit("visibility_tolerance", self.visibility_tolerance,
+          Opt().Above(0).Help("depth tolerance of the visibility test, mean edge lengths"));
+    visit("border_px", self.border_px, Opt().AtLeast(0).Help("distance to the mask border where weights reach 1"));
+    visit("min_cosine", self.min_cosine, Opt().AtLeast(0).Below(1).Help("samples seen more obliquely are dropped"));
+    visit("occlusion_margin_px", self.occlusion_margin_px,
+          Opt().In(0, 1000).Help("pixels this close to a depth discontinuity are dropped"));
+    visit("full_weight_pixels", self.full_weight_pixels,
+          Opt().AtLeast(1).Help("pixels a face needs in a view for that view's full weight"));
   }
 };
 

@@ -12,25 +12,10 @@
 namespace m23 {
 
 Status EnhancementOptions::Check() const {
-  if (iterations < 1) return InvalidInput("iterations: must be at least 1");
-  if (!(position_weight_start > 0)) return InvalidInput("position_weight_start: must be > 0");
-  if (!(position_weight > 0)) return InvalidInput("position_weight: must be > 0");
+  M23_RETURN_IF_ERROR(CheckOptionFields(*this));
   if (position_weight > position_weight_start) {
     return InvalidInput("position_weight: must be at most position_weight_start");
   }
-  if (!(tangential_weight >= 0) || !std::isfinite(tangential_weight)) {
-    return InvalidInput("tangential_weight: must be >= 0 and finite");
-  }
-  if (!(anchor_wavelength_frac >= 0 && anchor_wavelength_frac <= 10)) {
-    return InvalidInput("anchor_wavelength_frac: must be in [0, 10] object sizes");
-  }
-  if (motion != "free" && motion != "normal") {
-    return InvalidInput("motion: must be free or normal, got '" + motion + "'");
-  }
-  if (linear_solver != "cgnr" && linear_solver != "cholesky") {
-    return InvalidInput("linear_solver: must be cholesky or cgnr, got '" + linear_solver + "'");
-  }
-  if (threads < 0 || threads > 1024) return InvalidInput("threads: must be in [0, 1024] (0: all cores)");
   return Status::Ok();
 }
 

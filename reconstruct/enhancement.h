@@ -30,6 +30,7 @@
 #include "core/config.h"
 #include "core/json.h"
 #include "core/mesh.h"
+#include "core/options.h"
 #include "core/status.h"
 
 namespace m23 {
@@ -60,16 +61,29 @@ struct EnhancementOptions {
   Status Check() const;
   /// The position weight of step `step` (0-based).
   double PositionWeightAt(int step) const;
-  /// The fields, once, for ReadOptionFields (an `[enhance]` table) and OptionFieldsToJson.
+  /// The fields, once (core/options.h): the an `[enhance]` table, its CLI flags, bounds and help.
   template <typename Self, typename Visit>
   static void Fields(Self& self, Visit&& visit) {
-    visit("iterations", self.iterations);
-    visit("position_weight_start", self.position_weight_start);
-    visit("position_weight", self.position_weight);
-    visit("tangential_weight", self.tangential_weight);
-    visit("anchor_wavelength_frac", self.anchor_wavelength_frac);
-    visit("motion", self.motion);
-    visit("linear_solver", self.linear_solver);
+    visit("iterations", self.iterations,
+          Opt().AtLeast(1).Flag("--iterations").Help("enhancement steps (each re-blends the maps, in merge)"));
+    visit("position_weight_start", self.position_weight_start,
+          Opt().Above(0).Flag("--position-weight-start").Help("first position weight (halves per step)"));
+    visit("position_weight", self.position_weight,
+          Opt().Above(0).Flag("--position-weight").Help("final position weight of the schedule"));
+    visit("tangential_weight", self.tangential_weight,
+          Opt().AtLeast(0).Flag("--tangential-weight").Help("weight keeping vertices from sliding"));
+    visit("anchor_wavelength_frac", self.anchor_wavelength_frac,
+          Opt()
+              .In(0, 10)
+              .Flag("--anchor-wavelength")
+              .Help("displacements longer than this (of the object size) come from the coarse mesh (0: none)"));
+    visit("motion", self.motion,
+          Opt()
+              .OneOf({"free", "normal"})
+              .Flag("--motion")
+              .Help("free (3 DoF per vertex) or normal (along the vertex normal)"));
+    visit("linear_solver", self.linear_solver, Opt().OneOf({"cholesky", "cgnr"}).Help("Ceres' linear solver"));
+    visit("threads", self.threads, Opt().In(0, 1024).Untracked().Help("solver threads (0: all cores)"));
   }
 };
 

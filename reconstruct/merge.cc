@@ -51,17 +51,7 @@ Status MergeOptions::Check() const {
   M23_RETURN_IF_ERROR(subdivision.Check().WithContext("blend"));
   M23_RETURN_IF_ERROR(enhancement.Check().WithContext("enhance"));
   M23_RETURN_IF_ERROR(snapping.Check().WithContext("snap"));
-  if (passes < 1 || passes > 20) return InvalidInput("merge.passes: must be in [1, 20]");
-  if (!(refine_blur_edges >= 0 && refine_blur_edges <= 100)) {
-    return InvalidInput("merge.refine_blur_edges: must be in [0, 100]");
-  }
-  if (!(refine_rot_deg > 0 && refine_rot_deg <= 90)) return InvalidInput("merge.refine_rot_deg: must be in (0, 90]");
-  if (!(refine_trans_frac > 0 && refine_trans_frac <= 1)) {
-    return InvalidInput("merge.refine_trans_frac: must be in (0, 1]");
-  }
-  if (refine_mesh_normals != "smooth" && refine_mesh_normals != "face") {
-    return InvalidInput("merge.refine_mesh_normals: must be smooth or face, got '" + refine_mesh_normals + "'");
-  }
+  M23_RETURN_IF_ERROR(CheckOptionFields(*this).WithContext("merge"));
   return Status::Ok();
 }
 
@@ -75,14 +65,14 @@ void MergeOptions::ReadConfig(ConfigSection root) {
   ReadOptionFields(root.Section("merge"), this);
 }
 
-Json MergeOptions::ToJson() const {
-  Json blend = OptionFieldsToJson(blending);
-  blend.update(OptionFieldsToJson(subdivision));
-  return {{"align", OptionFieldsToJson(alignment)},
+Json MergeOptions::ToJson(OptionFieldsJson which) const {
+  Json blend = OptionFieldsToJson(blending, which);
+  blend.update(OptionFieldsToJson(subdivision, which));
+  return {{"align", OptionFieldsToJson(alignment, which)},
           {"blend", blend},
-          {"enhance", OptionFieldsToJson(enhancement)},
-          {"snap", OptionFieldsToJson(snapping)},
-          {"merge", OptionFieldsToJson(*this)}};
+          {"enhance", OptionFieldsToJson(enhancement, which)},
+          {"snap", OptionFieldsToJson(snapping, which)},
+          {"merge", OptionFieldsToJson(*this, which)}};
 }
 
 PoseError ComparePoses(const Rigid3d& estimate, const Rigid3d& truth, const Sphere& sphere) {

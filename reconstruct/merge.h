@@ -25,6 +25,7 @@
 #include "core/config.h"
 #include "core/json.h"
 #include "core/mesh.h"
+#include "core/options.h"
 #include "reconstruct/alignment.h"
 #include "reconstruct/blending.h"
 #include "reconstruct/enhancement.h"
@@ -71,17 +72,26 @@ struct MergeOptions {
   /// Reads `[align]`, `[blend]` (with `max_edge_px`, `max_subdivision_rounds`), `[enhance]`,
   /// `[snap]` and `[merge]` (the fields below) of a TOML document.
   void ReadConfig(ConfigSection root);
-  /// Every field, grouped as ReadConfig reads them: what a stamp hashes.
-  Json ToJson() const;
+  /// Every field, grouped as ReadConfig reads them; with kTrackedOnly, what a stamp hashes.
+  Json ToJson(OptionFieldsJson which = OptionFieldsJson::kAll) const;
   /// The `[merge]` table's fields, once.
   template <typename Self, typename Visit>
   static void Fields(Self& self, Visit&& visit) {
-    visit("passes", self.passes);
-    visit("skip_alignment", self.skip_alignment);
-    visit("refine_blur_edges", self.refine_blur_edges);
-    visit("refine_rot_deg", self.refine_rot_deg);
-    visit("refine_trans_frac", self.refine_trans_frac);
-    visit("refine_mesh_normals", self.refine_mesh_normals);
+    visit("passes", self.passes,
+          Opt()
+              .In(1, 20)
+              .Flag("--passes")
+              .Help("passes of alignment then blend-enhance steps, each aligning on the previous pass's mesh"));
+    visit("skip_alignment", self.skip_alignment,
+          Opt().Flag("--skip-alignment").Help("use the initial poses as they are"));
+    visit("refine_blur_edges", self.refine_blur_edges,
+          Opt().In(0, 100).Help("later passes' map low-pass, mean edge lengths"));
+    visit("refine_rot_deg", self.refine_rot_deg,
+          Opt().Above(0).AtMost(90).Help("later passes' expected rotation error, degrees"));
+    visit("refine_trans_frac", self.refine_trans_frac,
+          Opt().Above(0).AtMost(1).Help("later passes' expected translation error, of the size"));
+    visit("refine_mesh_normals", self.refine_mesh_normals,
+          Opt().OneOf({"smooth", "face"}).Help("normals rendered in the later passes' alignment"));
   }
 };
 

@@ -11,16 +11,8 @@
 namespace m23 {
 
 Status SnappingOptions::Check() const {
-  if (!(step_edges > 0) || !std::isfinite(step_edges)) return InvalidInput("step_edges: must be > 0 and finite");
-  if (!(min_step_edges > 0) || min_step_edges > step_edges) {
-    return InvalidInput("min_step_edges: must be > 0 and at most step_edges");
-  }
-  if (!(sigma_deg > 0 && sigma_deg < 90)) return InvalidInput("sigma_deg: must be in (0, 90) degrees");
-  if (min_pixels < 1) return InvalidInput("min_pixels: must be at least 1");
-  if (!(proximity_weight >= 0) || !std::isfinite(proximity_weight)) {
-    return InvalidInput("proximity_weight: must be >= 0 and finite");
-  }
-  if (max_pixels_per_face < 1) return InvalidInput("max_pixels_per_face: must be at least 1");
+  M23_RETURN_IF_ERROR(CheckOptionFields(*this));
+  if (min_step_edges > step_edges) return InvalidInput("min_step_edges: must be at most step_edges");
   return Status::Ok();
 }
 

@@ -23,6 +23,7 @@
 
 #include "core/json.h"
 #include "core/mesh.h"
+#include "core/options.h"
 #include "core/status.h"
 #include "reconstruct/blending.h"
 
@@ -41,16 +42,16 @@ struct SnappingOptions {
   int max_pixels_per_face = 16;
 
   Status Check() const;
-  /// The fields, once, for ReadOptionFields (a `[snap]` table) and OptionFieldsToJson.
+  /// The fields, once (core/options.h): the a `[snap]` table, its CLI flags, bounds and help.
   template <typename Self, typename Visit>
   static void Fields(Self& self, Visit&& visit) {
-    visit("enabled", self.enabled);
-    visit("step_edges", self.step_edges);
-    visit("min_step_edges", self.min_step_edges);
-    visit("sigma_deg", self.sigma_deg);
-    visit("min_pixels", self.min_pixels);
-    visit("proximity_weight", self.proximity_weight);
-    visit("max_pixels_per_face", self.max_pixels_per_face);
+    visit("enabled", self.enabled, Opt().Flag("!--no-snap").Help("snap vertices onto the maps' creases"));
+    visit("step_edges", self.step_edges, Opt().Above(0).Help("first compass step, mean edge lengths"));
+    visit("min_step_edges", self.min_step_edges, Opt().Above(0).Help("last compass step, mean edge lengths"));
+    visit("sigma_deg", self.sigma_deg, Opt().Above(0).Below(90).Help("scale of the robust pixel cost, degrees"));
+    visit("min_pixels", self.min_pixels, Opt().AtLeast(1).Help("a vertex whose one-ring covers fewer pixels stays"));
+    visit("proximity_weight", self.proximity_weight, Opt().AtLeast(0).Help("pull toward the vertex's place"));
+    visit("max_pixels_per_face", self.max_pixels_per_face, Opt().AtLeast(1).Help("pixels sampled per face"));
   }
 };
 

@@ -10,11 +10,8 @@
 namespace m23 {
 
 Status SubdivisionOptions::Check() const {
-  if (!(max_edge_px >= 0) || !std::isfinite(max_edge_px)) {
-    return InvalidInput("max_edge_px: must be >= 0 pixels (0: off) and finite");
-  }
+  M23_RETURN_IF_ERROR(CheckOptionFields(*this));
   if (max_edge_px > 0 && max_edge_px < 0.5) return InvalidInput("max_edge_px: must be 0 (off) or at least 0.5 pixels");
-  if (max_rounds < 1 || max_rounds > 8) return InvalidInput("max_rounds: must be in [1, 8]");
   return Status::Ok();
 }
 

@@ -8,6 +8,7 @@
 #include "core/config.h"
 #include "core/json.h"
 #include "core/mesh.h"
+#include "core/options.h"
 #include "core/raycaster.h"
 #include "core/status.h"
 #include "reconstruct/blending.h"
@@ -24,8 +25,12 @@ struct SubdivisionOptions {
   /// The fields, once (in `[blend]`, as max_edge_px and max_subdivision_rounds).
   template <typename Self, typename Visit>
   static void Fields(Self& self, Visit&& visit) {
-    visit("max_edge_px", self.max_edge_px);
-    visit("max_subdivision_rounds", self.max_rounds);
+    visit("max_edge_px", self.max_edge_px,
+          Opt()
+              .AtLeast(0)
+              .Flag("--subdivide-px")
+              .Help("split edges longer than this in a view before blending (0: off)"));
+    visit("max_subdivision_rounds", self.max_rounds, Opt().In(1, 8).Help("rounds of edge splitting"));
   }
 };
 

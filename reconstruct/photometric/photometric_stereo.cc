@@ -270,25 +270,13 @@ StatusOr<std::unique_ptr<ImageStack>> OpenImageFiles(const std::vector<fs::path>
 }
 
 Status PsOptions::Check() const {
-  auto bad = [](const std::string& field, const std::string& expected) {
-    return InvalidInput("photometric option '" + field + "' must be " + expected);
-  };
-  if (method != "l2" && method != "robust") return bad("method", "'l2' or 'robust', got '" + method + "'");
-  if (!(saturation_fraction > 0 && saturation_fraction <= 1)) return bad("saturation_fraction", "in (0, 1]");
-  if (!(noise_floor_fraction >= 0 && noise_floor_fraction < 1)) return bad("noise_floor_fraction", "in [0, 1)");
-  if (min_inliers < 3) return bad("min_inliers", ">= 3");
-  if (!(drop_dark_fraction >= 0 && drop_dark_fraction <= 0.8)) return bad("drop_dark_fraction", "in [0, 0.8]");
-  if (!(drop_bright_fraction >= 0 && drop_bright_fraction <= 0.8)) return bad("drop_bright_fraction", "in [0, 0.8]");
-  if (irls_iterations < 0 || irls_iterations > 50) return bad("irls_iterations", "in [0, 50]");
-  if (!(tukey_c > 0) || !std::isfinite(tukey_c)) return bad("tukey_c", "> 0");
-  if (!(min_scale_fraction > 0) || !std::isfinite(min_scale_fraction)) return bad("min_scale_fraction", "> 0");
-  if (consensus_triples < 0 || consensus_triples > 1000) return bad("consensus_triples", "in [0, 1000]");
-  if (tile_rows < 1) return bad("tile_rows", ">= 1");
-  if (threads < 0) return bad("threads", ">= 0");
+  M23_RETURN_IF_ERROR(CheckOptionFields(*this).WithContext("ps"));
   if (near_light) {
     Status s = intrinsics.Check();
-    if (!s.ok()) return s.WithContext("photometric option 'intrinsics' (needed by near_light)");
-    if (!(near_depth >= 0) || !std::isfinite(near_depth)) return bad("near_depth", ">= 0 (0: depth map only)");
+    if (!s.ok()) return s.WithContext("ps: intrinsics (needed by near_light)");
+    if (!(near_depth >= 0) || !std::isfinite(near_depth)) {
+      return InvalidInput("ps: near_depth: must be >= 0 (0: depth map only), got " + std::to_string(near_depth));
+    }
   }
   return Status::Ok();
 }

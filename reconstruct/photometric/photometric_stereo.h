@@ -22,6 +22,7 @@
 
 #include "core/camera.h"
 #include "core/image_io.h"
+#include "core/options.h"
 #include "core/status.h"
 #include "lights/lights.h"
 
@@ -136,6 +137,32 @@ struct PsOptions {
   double near_depth = 0;
 
   Status Check() const;
+  /// The fields, once (core/options.h): the `[ps]` table of `process`, bounds and help.
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("method", self.method, Opt().OneOf({"l2", "robust"}).Help("l2 (Woodham) or robust (Tukey IRLS)"));
+    visit("saturation_fraction", self.saturation_fraction,
+          Opt().Above(0).AtMost(1).Help("a sample reaching this fraction of saturation is unusable"));
+    visit("noise_floor_fraction", self.noise_floor_fraction,
+          Opt().AtLeast(0).Below(1).Help("a sample below this fraction of saturation is unusable"));
+    visit("min_inliers", self.min_inliers, Opt().AtLeast(3).Help("pixels with fewer inliers are masked out"));
+    visit("drop_dark_fraction", self.drop_dark_fraction,
+          Opt().In(0, 0.8).Help("robust: darkest samples left out of the initial fit"));
+    visit("drop_bright_fraction", self.drop_bright_fraction,
+          Opt().In(0, 0.8).Help("robust: brightest samples left out of the initial fit"));
+    visit("irls_iterations", self.irls_iterations, Opt().In(0, 50).Help("robust: reweighting iterations"));
+    visit("tukey_c", self.tukey_c, Opt().Above(0).Help("robust: Tukey's constant, residual scales"));
+    visit("min_scale_fraction", self.min_scale_fraction,
+          Opt().Above(0).Help("robust: lower bound of the residual scale, of the albedo"));
+    visit("consensus_triples", self.consensus_triples,
+          Opt().In(0, 1000).Help("robust: sample triples tried for the consensus start"));
+    visit("tile_rows", self.tile_rows, Opt().AtLeast(1).Untracked().Help("rows per band streamed through memory"));
+    visit("threads", self.threads, Opt().AtLeast(0).Untracked().Help("worker threads (0: all cores)"));
+    visit("prefetch_bands", self.prefetch_bands, Opt().Untracked().Help("read the next band while this one is solved"));
+    visit("near_light", self.near_light, Opt().Help("near lights: per-pixel directions and fall-off"));
+    visit("intrinsics", self.intrinsics, Opt().Runtime());
+    visit("near_depth", self.near_depth, Opt().Runtime());
+  }
 };
 
 /// What a run produced, and how it went.

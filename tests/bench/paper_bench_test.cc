@@ -42,12 +42,34 @@ void ExpectMethodKeys(const Json& out, bool dihedral, const std::vector<std::str
   EXPECT_TRUE(out["ratios"]["ours_over_nehab_rms"].is_number());
 }
 
-TEST(PaperBench, JsonHasTheKeysWithMaps) {
-  const auto out = RunPaperBench(Tiny("bumpy"));
+TEST(PaperBench, WithMapsOursBeatsTheCoarseMeshAndBothBaselines) {
+  PaperBenchOptions options = Tiny("bumpy");
+  options.ours.skip_alignment = true;  // the true poses: the geometry step alone
+  options.width = 320;
+  options.height = 240;
+  const auto out = RunPaperBench(options);
   ASSERT_TRUE(out.ok()) << out.status().ToString();
   ExpectMethodKeys(*out, false, {"ours", "poisson", "nehab"});
   EXPECT_EQ((*out)["input"]["views"].size(), 2u);
   EXPECT_EQ((*out)["methods"][0]["details"]["passes"].size(), 1u);
+  // Errors against the truth: every method's, and the coarse mesh's.
+  const Json& coarse = (*out)["coarse"];
+  for (const Json& m : (*out)["methods"]) {
+    std::printf("measured %s: rms %.5f (coarse %.5f), normals %.2f deg (coarse %.2f)\n",
+                m["name"].get<std::string>().c_str(), m["rms_over_radius"].get<double>(),
+                coarse["rms_over_radius"].get<double>(), m["normal_mean_deg"].get<double>(),
+                coarse["normal_mean_deg"].get<double>());
+  }
+  // At the true poses (measured: ours 0.88 of the coarse rms and 0.49 of its normal error; Nehab
+  // 0.74, Poisson 0.85 of the normal error) ours must beat the coarse mesh and both baselines.
+  const Json& ours = (*out)["methods"][0];
+  EXPECT_LT(ours["rms_over_radius"].get<double>(), 0.95 * coarse["rms_over_radius"].get<double>());
+  EXPECT_LT(ours["normal_mean_deg"].get<double>(), 0.6 * coarse["normal_mean_deg"].get<double>());
+  for (int i : {1, 2}) {
+    const Json& baseline = (*out)["methods"][i];
+    EXPECT_LT(baseline["normal_mean_deg"].get<double>(), coarse["normal_mean_deg"].get<double>()) << baseline["name"];
+    EXPECT_LT(ours["normal_mean_deg"].get<double>(), baseline["normal_mean_deg"].get<double>()) << baseline["name"];
+  }
 }
 
 TEST(PaperBench, CubeReportsEdgeDihedralErrorsAndWritesTheReport) {

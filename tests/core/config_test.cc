@@ -33,9 +33,9 @@ struct Listed {
   std::string scene = "bumpy";
   template <typename Self, typename Visit>
   static void Fields(Self& self, Visit&& visit) {
-    visit("views", self.views);
-    visit("noise_deg", self.noise_deg);
-    visit("scene", self.scene);
+    visit("views", self.views, Opt().AtLeast(1).Help("views"));
+    visit("noise_deg", self.noise_deg, Opt().AtLeast(0).Help("noise, degrees"));
+    visit("scene", self.scene, Opt().OneOf({"bumpy", "cube"}).Help("scene"));
   }
 };
 

@@ -4,3 +4,7 @@ m23_add_test(NAME pipeline/process SRCS process_test.cc
   LINK_LIBS m23::pipeline m23::capture LABELS virtual-rig TIMEOUT 900)
 target_compile_definitions(pipeline_process PRIVATE M23_MERGE23D="$<TARGET_FILE:merge23d>")
 add_dependencies(pipeline_process merge23d)
+
+# The option tables: every member in its table, every config key re-runs its step.
+m23_add_test(NAME pipeline/option_tables SRCS options_test.cc
+  LINK_LIBS m23::pipeline m23::reconstruct m23::photometric TIMEOUT 60)

@@ -91,13 +91,30 @@ TEST_F(ProcessTest, WholeChainAgainstTheTruthThenSkipsThenRedoesOnlyWhatChanged)
   EXPECT_EQ(Step(changed, "merge").state, "done");
   EXPECT_EQ(Step(changed, "report").state, "done");
 
-  // A run that fails at align leaves the good align outputs as they were.
+  // A config value out of bounds is refused before any step runs.
   const std::string align_stamp = *ReadTextFile(first.run_dir / "align" / "stamp.json");
   ASSERT_TRUE(WriteFileAtomic(config, "[align]\nmax_evaluations = 10\n").ok());  // below the minimum of 50
+  const ProcessResult refused = RunProcess(options);
+  EXPECT_EQ(refused.status.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(refused.status.message().find("max_evaluations"), std::string::npos) << refused.status.message();
+  EXPECT_TRUE(refused.steps.empty());
+
+  // A run that fails inside align (its coarse mesh does not parse: the hash of the file is fine,
+  // reading it is not) leaves the good align outputs as they were and no temporary folder.
+  ASSERT_TRUE(WriteFileAtomic(config, "[enhance]\nposition_weight = 0.001\n").ok());
+  const fs::path broken = *dir_ / "broken.ply";
+  ASSERT_TRUE(WriteFileAtomic(broken, "ply\nformat ascii 1.0\nelement vertex 3\nend_header\n0 0\n").ok());
+  options.mesh = broken;
   const ProcessResult bad = RunProcess(options);
   EXPECT_FALSE(bad.status.ok());
-  EXPECT_NE(bad.status.message().find("max_evaluations"), std::string::npos) << bad.status.message();
+  EXPECT_EQ(Step(bad, "calibrate").state, "skipped");
+  EXPECT_EQ(Step(bad, "ps").state, "skipped");
+  EXPECT_EQ(Step(bad, "align").state, "failed") << bad.status.message();
+  EXPECT_NE(bad.status.message().find("broken.ply"), std::string::npos) << bad.status.message();
   EXPECT_EQ(*ReadTextFile(first.run_dir / "align" / "stamp.json"), align_stamp);
+  for (const auto& entry : fs::directory_iterator(first.run_dir)) {
+    EXPECT_EQ(entry.path().filename().string().find(".align.tmp"), std::string::npos) << entry.path();
+  }
 }
 
 // `merge23d merge` on what process's steps read (its coarse mesh, its photometric views with

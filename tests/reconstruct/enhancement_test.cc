@@ -194,11 +194,13 @@ TEST(Enhancement, BadInputs) {
   const Mesh sphere = MakeSphere(2);
   const FaceTargets own{FaceNormals(sphere), {}};
   EXPECT_EQ(EnhanceGeometry(sphere, {{Eigen::Vector3d::UnitZ()}, {}}, {}).status().code(), StatusCode::kInvalidInput);
-  EXPECT_EQ(EnhanceGeometry(sphere, own, {.position_weight = 0}).status().message(), "position_weight: must be > 0");
-  EXPECT_EQ(EnhanceGeometry(sphere, own, {.iterations = 0}).status().message(), "iterations: must be at least 1");
+  EXPECT_EQ(EnhanceGeometry(sphere, own, {.position_weight = 0}).status().message(),
+            "position_weight: must be > 0, got 0.0");
+  EXPECT_EQ(EnhanceGeometry(sphere, own, {.iterations = 0}).status().message(), "iterations: must be >= 1, got 0");
   EnhancementOptions motion;
   motion.motion = "sideways";
-  EXPECT_EQ(EnhanceGeometry(sphere, own, motion).status().message(), "motion: must be free or normal, got 'sideways'");
+  EXPECT_EQ(EnhanceGeometry(sphere, own, motion).status().message(),
+            "motion: must be 'free' or 'normal', got 'sideways'");
   FaceTargets not_unit = own;
   not_unit.normals[3] *= 2;
   EXPECT_EQ(EnhanceGeometry(sphere, not_unit, {}).status().message(),

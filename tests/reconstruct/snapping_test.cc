@@ -119,10 +119,9 @@ TEST(Snapping, LeavesFlatFacesAlone) {
 }
 
 TEST(Snapping, BadOptions) {
-  EXPECT_EQ(SnappingOptions{.step_edges = 0}.Check().message(), "step_edges: must be > 0 and finite");
-  EXPECT_EQ(SnappingOptions{.min_step_edges = 1}.Check().message(),
-            "min_step_edges: must be > 0 and at most step_edges");
-  EXPECT_EQ(SnappingOptions{.sigma_deg = 90}.Check().message(), "sigma_deg: must be in (0, 90) degrees");
+  EXPECT_EQ(SnappingOptions{.step_edges = 0}.Check().message(), "step_edges: must be > 0, got 0.0");
+  EXPECT_EQ(SnappingOptions{.min_step_edges = 1}.Check().message(), "min_step_edges: must be at most step_edges");
+  EXPECT_EQ(SnappingOptions{.sigma_deg = 90}.Check().message(), "sigma_deg: must be in (0, 90), got 90.0");
 }
 
 }  // namespace

@@ -106,11 +106,10 @@ TEST(Subdivision, GivesTheDetailVerticesToLiveOn) {
 }
 
 TEST(Subdivision, BadOptions) {
-  EXPECT_EQ(SubdivisionOptions{.max_edge_px = -1}.Check().message(),
-            "max_edge_px: must be >= 0 pixels (0: off) and finite");
+  EXPECT_EQ(SubdivisionOptions{.max_edge_px = -1}.Check().message(), "max_edge_px: must be >= 0, got -1.0");
   EXPECT_EQ(SubdivisionOptions{.max_edge_px = 0.1}.Check().message(),
             "max_edge_px: must be 0 (off) or at least 0.5 pixels");
-  EXPECT_EQ(SubdivisionOptions{.max_rounds = 0}.Check().message(), "max_rounds: must be in [1, 8]");
+  EXPECT_EQ(SubdivisionOptions{.max_rounds = 0}.Check().message(), "max_subdivision_rounds: must be in [1, 8], got 0");
 }
 
 }  // namespace

@@ -305,13 +305,16 @@ TEST(PhotometricSynthetic, NearLightsNeedTheNearModel) {
 TEST(PhotometricSynthetic, OptionsNameTheBadField) {
   PsOptions o;
   o.method = "l1";
-  EXPECT_NE(o.Check().message().find("'method'"), std::string::npos);
+  EXPECT_EQ(o.Check().message(), "ps: method: must be 'l2' or 'robust', got 'l1'");
   o = PsOptions();
   o.tile_rows = 0;
-  EXPECT_NE(o.Check().message().find("'tile_rows'"), std::string::npos);
+  EXPECT_EQ(o.Check().message(), "ps: tile_rows: must be >= 1, got 0");
   o = PsOptions();
   o.min_inliers = 2;
-  EXPECT_NE(o.Check().message().find("'min_inliers'"), std::string::npos);
+  EXPECT_EQ(o.Check().message(), "ps: min_inliers: must be >= 3, got 2");
+  o = PsOptions();
+  o.tukey_c = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(o.Check().code(), StatusCode::kInvalidInput);
 }
 
 // Writes the capture as 16-bit PNGs, a list, our lights.json and the truth; returns the list.
