@@ -104,6 +104,12 @@ CapturePlan MakeCapturePlan(const RigConfig& rig) {
   plan.decode = rig.capture.decode;
   plan.frame_retries = rig.capture.frame_retries;
   plan.handheld_interval_ms = rig.capture.handheld_interval_ms;
+  if (rig.is_virtual) {
+    // The virtual turntable's positions: what a real rig's stage will record (issue 19).
+    for (int v = 0; v < rig.capture.views; ++v)
+      plan.nominal_poses.push_back(virtual_rig::TurntablePose(rig.virtual_scene, v));
+    plan.views_tied = true;
+  }
   return plan;
 }
 

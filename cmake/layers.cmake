@@ -21,10 +21,9 @@ set(M23_LAYER_session core image lights camera light)
 set(M23_LAYER_calibration core lights)
 set(M23_LAYER_virtual_rig core image lights camera reconstruct firmware_sim)
 set(M23_LAYER_capture core image lights camera light reconstruct session calibration virtual_rig)
-# The pipeline reads a session's rig profile and calibrates its lights (capture); it still takes
-# the virtual rig's turntable poses from capture/virtual until sessions record each view's
-# nominal pose (issue 18).
-set(M23_LAYER_pipeline core image lights reconstruct photometric session calibration capture virtual_rig)
+# The pipeline reads a session's rig profile and calibrates its lights (capture); each view's
+# nominal pose comes from the session, never from the virtual rig.
+set(M23_LAYER_pipeline core image lights reconstruct photometric session calibration capture)
 # The service knows processing only through the processor contract (a child process, its JSON).
 set(M23_LAYER_service core)
 set(M23_LAYER_bench core image lights reconstruct photometric baselines)

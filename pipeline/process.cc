@@ -11,7 +11,6 @@
 #include "capture/rig_config.h"
 #include "capture/session/session.h"
 #include "capture/session_calibration.h"
-#include "capture/virtual/scene.h"
 #include "core/config.h"
 #include "core/file_util.h"
 #include "core/hash.h"
@@ -158,6 +157,18 @@ std::string FramesDigest(const Session& session) {
   return Sha256OfBytes(all);
 }
 
+// The views as the session records them (names, nominal poses, tied): the ps step copies the
+// poses into each view's camera.json.
+std::string ViewsDigest(const Session& session) {
+  Json views = Json::array();
+  for (const ViewInfo& v : session.views()) {
+    views.push_back({{"name", v.name},
+                     {"tied", v.tied},
+                     {"nominal", v.nominal_cam_from_world ? Rigid3dToJson(*v.nominal_cam_from_world) : Json()}});
+  }
+  return Sha256OfBytes(DumpJson(views));
+}
+
 StatusOr<std::string> MeshDigest(const Context& c) {
   if (!c.options.mesh.empty()) return Sha256OfFile(c.options.mesh);
   if (!c.truth_dir.empty()) {
@@ -212,8 +223,8 @@ StatusOr<std::optional<Rigid3d>> InitialPose(const Context& c, int view) {
     M23_ASSIGN_OR_RETURN(Rigid3d pose, Rigid3dFromJson(poses[name], c.params.align_step.init_poses + " view " + name));
     return std::optional<Rigid3d>(pose);
   }
-  if (c.rig.is_virtual) return std::optional<Rigid3d>(virtual_rig::TurntablePose(c.rig.virtual_scene, view));
-  return std::optional<Rigid3d>();
+  // The rig's nominal pose, recorded in the session at capture time.
+  return c.session.views()[view].nominal_cam_from_world;
 }
 
 StatusOr<Json> RunPs(Context& c, const fs::path& out) {
@@ -310,7 +321,7 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
                    {"cam_from_world_init", Rigid3dToJson(init.value_or(Rigid3d()))},
                    {"init_known", init.has_value()},
                    // Poses from the turntable of the rig are tied: one object pose for all views.
-                   {"tied", c.params.align_step.init_poses.empty() && c.rig.is_virtual}};
+                   {"tied", c.params.align_step.init_poses.empty() && view.tied}};
     Json view_metrics = {{"pixels", cv::countNonZero(object)}, {"near_light", near}};
     if (!c.truth_dir.empty()) {
       const fs::path truth_view = c.truth_dir / "views" / ViewDirName(view.index);
@@ -461,7 +472,8 @@ std::vector<StepDef> Steps() {
          if (!c.params.align_step.init_poses.empty()) {
            M23_ASSIGN_OR_RETURN(init, Sha256OfFile(c.params.align_step.init_poses));
          }
-         return HashOf("ps", c.params.PsJson(), {c.hashes["calibrate"], FramesDigest(c.session), init});
+         return HashOf("ps", c.params.PsJson(),
+                       {c.hashes["calibrate"], FramesDigest(c.session), ViewsDigest(c.session), init});
        },
        RunPs},
       {"align",

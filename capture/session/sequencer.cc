@@ -102,6 +102,10 @@ extern "C" void HandleStopSignal(int) {
 
 Status CapturePlan::Check() const {
   if (views.empty()) return InvalidInput("plan.views: at least one view is needed");
+  if (!nominal_poses.empty() && nominal_poses.size() != views.size()) {
+    return InvalidInput("plan.nominal_poses: " + std::to_string(nominal_poses.size()) + " poses for " +
+                        std::to_string(views.size()) + " views (give one per view, or none)");
+  }
   std::set<std::string> view_names;
   for (size_t i = 0; i < views.size(); ++i) {
     if (views[i].empty()) return InvalidInput("plan.views[" + std::to_string(i) + "]: empty name");
@@ -243,7 +247,12 @@ SessionHeader MakeSessionHeader(const CapturePlan& plan, const Camera& camera, c
   header.camera.model = camera.info().model;
   header.camera.port = camera.info().port;
   header.camera.settings = plan.camera_settings;
-  for (size_t i = 0; i < plan.views.size(); ++i) header.views.push_back({static_cast<int>(i), plan.views[i]});
+  for (size_t i = 0; i < plan.views.size(); ++i) {
+    ViewInfo view{static_cast<int>(i), plan.views[i]};
+    if (!plan.nominal_poses.empty()) view.nominal_cam_from_world = plan.nominal_poses[i];
+    view.tied = plan.views_tied;
+    header.views.push_back(view);
+  }
   for (const LightInfo& light : plan.lights) {
     header.lights.push_back({light.channel, LightName(light), light.kind, light.nominal_direction});
   }
@@ -562,9 +571,26 @@ Status Sequencer::StoreFrame(int view, const LightInfo* light, const CaptureResu
   return writer_->AppendFrame(std::move(record));
 }
 
+// Whether two view lists are the same views: names, order, tied, and nominal poses within 1e-9
+// (the manifest stores a pose's rotation as a matrix, so a pose read back is not bit for bit the
+// one planned).
+bool SameViews(const std::vector<ViewInfo>& a, const std::vector<ViewInfo>& b) {
+  if (a.size() != b.size()) return false;
+  for (size_t i = 0; i < a.size(); ++i) {
+    if (a[i].index != b[i].index || a[i].name != b[i].name || a[i].tied != b[i].tied) return false;
+    const auto &pa = a[i].nominal_cam_from_world, &pb = b[i].nominal_cam_from_world;
+    if (pa.has_value() != pb.has_value()) return false;
+    if (pa &&
+        (pa->rotation.angularDistance(pb->rotation) > 1e-9 || (pa->translation - pb->translation).norm() > 1e-9)) {
+      return false;
+    }
+  }
+  return true;
+}
+
 // Whether the plan's views, lights and settings are those of the session being resumed.
 Status CheckResumable(const SessionHeader& stored, const SessionHeader& planned) {
-  if (stored.views != planned.views) {
+  if (!SameViews(stored.views, planned.views)) {
     return InvalidInput("the plan's views differ from the session's (session.json: views); resume with the same rig");
   }
   if (stored.lights != planned.lights) {

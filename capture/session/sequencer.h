@@ -31,7 +31,11 @@ namespace m23 {
 /// What to capture and how to check it. Every field has a default; Check() names a bad field.
 struct CapturePlan {
   std::vector<std::string> views = {"view0"};  ///< View names in capture order (>= 1, unique).
-  std::vector<LightInfo> lights;               ///< Lights in capture order (>= 1); an empty name: "l" + the channel.
+  /// Each view's nominal pose (ViewInfo::nominal_cam_from_world), recorded in the session; empty
+  /// when the rig does not know them, else one per view.
+  std::vector<Rigid3d> nominal_poses;
+  bool views_tied = false;        ///< ViewInfo::tied: the nominal poses come from one fixed rig.
+  std::vector<LightInfo> lights;  ///< Lights in capture order (>= 1); an empty name: "l" + the channel.
   /// Camera settings by logical (or widget) name, applied with Camera::SetSetting before the
   /// first frame of every run, in name order.
   std::map<std::string, std::string> camera_settings;

@@ -217,6 +217,11 @@ Status ParseHeader(const Json& j, const std::string& context, SessionHeader* hea
     ViewInfo view;
     M23_RETURN_IF_ERROR(GetJsonField(views[i], "index", c, &view.index));
     M23_RETURN_IF_ERROR(GetJsonField(views[i], "name", c, &view.name));
+    if (views[i].contains("nominal_cam_from_world")) {
+      M23_ASSIGN_OR_RETURN(view.nominal_cam_from_world,
+                           Rigid3dFromJson(views[i]["nominal_cam_from_world"], c + ": nominal_cam_from_world"));
+    }
+    if (views[i].contains("tied")) M23_RETURN_IF_ERROR(GetJsonField(views[i], "tied", c, &view.tied));
     if (view.index != static_cast<int>(i)) {
       return InvalidInput(c + ": index " + std::to_string(view.index) + ", expected " + std::to_string(i));
     }
@@ -306,7 +311,12 @@ std::vector<const FrameRecord*> Session::FramesOfView(int view) const {
 
 Json Session::ToJson() const {
   Json views = Json::array(), lights = Json::array(), frames = Json::array();
-  for (const ViewInfo& v : header_.views) views.push_back({{"index", v.index}, {"name", v.name}});
+  for (const ViewInfo& v : header_.views) {
+    Json view = {{"index", v.index}, {"name", v.name}};
+    if (v.nominal_cam_from_world) view["nominal_cam_from_world"] = Rigid3dToJson(*v.nominal_cam_from_world);
+    if (v.tied) view["tied"] = true;
+    views.push_back(view);
+  }
   for (const LightInfo& l : header_.lights) lights.push_back(LightToJson(l));
   for (const FrameRecord& f : frames_) frames.push_back(FrameToJson(f));
   return {{"schema_version", header_.schema_version},

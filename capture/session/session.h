@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "capture/session/journal.h"
+#include "core/geometry.h"
 #include "core/json.h"
 #include "core/status.h"
 #include "lights/lights.h"
@@ -48,6 +49,12 @@ struct LightInfo {
 struct ViewInfo {
   int index = 0;     ///< 0, 1, ... in capture order.
   std::string name;  ///< e.g. "front"; unique in the session.
+  /// The view's pose as the rig knew it at capture time (cam_from_object: a turntable's angle and
+  /// the object's place on it), the starting point of alignment; absent when the rig does not know.
+  std::optional<Rigid3d> nominal_cam_from_world;
+  /// The views' nominal poses are related by a fixed rig (one object pose on a turntable, one
+  /// camera), so alignment may move them together.
+  bool tied = false;
 
   bool operator==(const ViewInfo&) const = default;
 };

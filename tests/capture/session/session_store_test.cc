@@ -18,7 +18,11 @@ SessionHeader TestHeader() {
   SessionHeader header;
   header.rig_name = "test-rig";
   header.camera = {"merge23d Fake DSLR", "fake:", {{"iso", "200"}}};
-  header.views = {{0, "front"}, {1, "back"}};
+  header.views = {
+      {0, "front",
+       Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY())), Eigen::Vector3d(0.01, -0.02, 0.6)),
+       true},
+      {1, "back", std::nullopt, true}};
   header.lights = {{0, "led00", LightKind::kLed, std::array<double, 3>{0, 0, -1}},
                    {5, "led05", LightKind::kLed, std::nullopt},
                    {7, "flash", LightKind::kFlash, std::nullopt}};
@@ -76,6 +80,15 @@ TEST(SessionStore, RoundTrip) {
   EXPECT_EQ(session->lights()[0].nominal_direction->at(2), -1);
   EXPECT_FALSE(session->lights()[1].nominal_direction);
   EXPECT_EQ(session->FindLight(7)->kind, LightKind::kFlash);
+  // Each view's nominal pose as the rig knew it (to 1e-12: the file holds a rotation matrix).
+  const ViewInfo& front = session->views()[0];
+  ASSERT_TRUE(front.nominal_cam_from_world);
+  EXPECT_LT(
+      front.nominal_cam_from_world->rotation.angularDistance(TestHeader().views[0].nominal_cam_from_world->rotation),
+      1e-12);
+  EXPECT_LT((front.nominal_cam_from_world->translation - Eigen::Vector3d(0.01, -0.02, 0.6)).norm(), 1e-15);
+  EXPECT_TRUE(front.tied);
+  EXPECT_FALSE(session->views()[1].nominal_cam_from_world);
   ASSERT_EQ(session->frames().size(), 8u);
   EXPECT_EQ(session->FramesOfView(1).size(), 4u);
   const FrameRecord* frame = session->FindFrame(1, 5);
@@ -193,6 +206,8 @@ TEST(SessionStore, BadLightsAndViews) {
   EXPECT_NE(error.find("session.json: lights[2]: kind: unknown light kind 'laser'"), std::string::npos) << error;
   error = LoadAfterEdit(dir, [](Json& j) { j["views"][1]["index"] = 3; });
   EXPECT_NE(error.find("session.json: views[1]: index 3, expected 1"), std::string::npos) << error;
+  error = LoadAfterEdit(dir, [](Json& j) { j["views"][0]["nominal_cam_from_world"]["translation"] = "far"; });
+  EXPECT_NE(error.find("session.json: views[0]: nominal_cam_from_world"), std::string::npos) << error;
 }
 
 TEST(SessionStore, TornJournalLineIsIgnoredAndDroppedOnResume) {
