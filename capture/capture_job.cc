@@ -99,10 +99,7 @@ CapturePlan MakeCapturePlan(const RigConfig& rig) {
   }
   for (const auto& [name, value] : rig.camera_settings) plan.camera_settings[name] = value;
   plan.ambient_frame = rig.capture.ambient_frame;
-  plan.min_lit_over_ambient = rig.capture.min_lit_over_ambient;
-  plan.max_saturated_fraction = rig.capture.max_saturated_fraction;
-  plan.decode = rig.capture.decode;
-  plan.frame_retries = rig.capture.frame_retries;
+  plan.frame_check = rig.capture.frames;
   plan.handheld_interval_ms = rig.capture.handheld_interval_ms;
   if (rig.is_virtual) {
     // The virtual turntable's positions: what a real rig's stage will record (issue 19).

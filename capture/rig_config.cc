@@ -29,12 +29,10 @@ void ReadCapture(ConfigSection s, CaptureSettings* c) {
   s.Read("views", &c->views);
   s.Read("view_names", &c->view_names);
   s.Read("ambient_frame", &c->ambient_frame);
-  s.Read("frame_retries", &c->frame_retries);
-  s.Read("min_lit_over_ambient", &c->min_lit_over_ambient);
-  s.Read("max_saturated_fraction", &c->max_saturated_fraction);
+  ReadOptionFields(s, &c->frames);
   s.Read("handheld_interval_ms", &c->handheld_interval_ms);
   s.Read("expected_frame_mb", &c->expected_frame_mb);
-  ReadDecodeOptions(s.Section("decode"), &c->decode);
+  ReadDecodeOptions(s.Section("decode"), &c->frames.decode);
 }
 
 Status CheckCapture(const CaptureSettings& c) {
@@ -50,15 +48,9 @@ Status CheckCapture(const CaptureSettings& c) {
     }
     if (!names.insert(n).second) return InvalidInput("capture.view_names: '" + n + "' appears twice");
   }
-  if (c.frame_retries < 0) return InvalidInput("capture.frame_retries: expected >= 0");
-  if (!(c.min_lit_over_ambient > 1)) return InvalidInput("capture.min_lit_over_ambient: expected > 1");
-  if (!(c.max_saturated_fraction >= 0 && c.max_saturated_fraction <= 1)) {
-    return InvalidInput("capture.max_saturated_fraction: expected in [0, 1]");
-  }
+  M23_RETURN_IF_ERROR(c.frames.Check().WithContext("capture"));
   if (c.handheld_interval_ms < 0) return InvalidInput("capture.handheld_interval_ms: expected >= 0");
   if (!(c.expected_frame_mb > 0)) return InvalidInput("capture.expected_frame_mb: expected > 0");
-  Status decode = c.decode.Check();
-  if (!decode.ok()) return InvalidInput("capture.decode." + decode.message());
   return Status::Ok();
 }
 
@@ -182,9 +174,9 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   ConfigSection controller = lights.Section("controller");
   rig.use_controller = controller.present() || light_mode != "handheld";
   rig.controller.ReadConfig(controller);
-  std::vector<virtual_rig::LedRing> rings;
+  std::vector<LedRing> rings;
   for (ConfigSection r : lights.Sections("ring")) {
-    virtual_rig::LedRing ring;
+    LedRing ring;
     ring.ReadConfig(r);
     rings.push_back(ring);
   }

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "capture/calibration/spheres.h"
+#include "capture/session/sequencer.h"
 #include "capture/virtual/scene.h"
 #include "core/camera.h"
 #include "core/status.h"
@@ -36,12 +37,9 @@ struct CaptureSettings {
   int views = 1;                        ///< Turntable positions (>= 1).
   std::vector<std::string> view_names;  ///< Optional names (one per view); default "v00", "v01", ...
   bool ambient_frame = true;            ///< An ambient (all-off) frame per view.
-  int frame_retries = 2;                ///< Retakes of a frame that fails its checks (>= 0).
-  double min_lit_over_ambient = 1.5;  ///< A lit frame's 99th percentile must exceed the ambient's by this factor (> 1).
-  double max_saturated_fraction = 0.02;  ///< Largest fraction of saturated pixels in a frame, in [0, 1].
-  int handheld_interval_ms = 0;          ///< Hand-held mode: wait this long between exposures; 0 prompts instead.
-  double expected_frame_mb = 8;          ///< Size of one frame on disk, MB (for the free-space check; > 0).
-  DecodeOptions decode;                  ///< `[capture.decode]`: how frames are decoded for the checks.
+  FrameCheckOptions frames;             ///< The frame checks: `frame_retries`, `min_lit_over_ambient`, ...
+  int handheld_interval_ms = 0;         ///< Hand-held mode: wait this long between exposures; 0 prompts instead.
+  double expected_frame_mb = 8;         ///< Size of one frame on disk, MB (for the free-space check; > 0).
 };
 
 /// `[spheres]`: what calibration should find in the frame.

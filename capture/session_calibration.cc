@@ -148,7 +148,7 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
     for (const FrameRecord* f : lit) frames.push_back({f->light, fs::path(f->files.front().path).filename().string()});
     int saturation = 65535;
     auto decode = [&](const FrameRecord& f) -> StatusOr<cv::Mat> {
-      M23_ASSIGN_OR_RETURN(DecodedImage d, DecodeImage(session.PathOf(f.files.front()), rig.capture.decode));
+      M23_ASSIGN_OR_RETURN(DecodedImage d, DecodeImage(session.PathOf(f.files.front()), rig.capture.frames.decode));
       saturation = d.metadata.saturation_level;
       return d.image;
     };

@@ -25,6 +25,14 @@ StatusOr<LightKind> ParseLightKind(const std::string& name) {
   return InvalidInput("unknown light kind '" + name + "' (led, flash or xsync, handheld)");
 }
 
+void PlaceNearLight(const Eigen::Vector3d& ray_origin, double distance, const Eigen::Vector3d& measured_at,
+                    const Eigen::Vector3d& scene_centre, Light* light) {
+  const Eigen::Vector3d position = ray_origin + distance * light->direction.normalized();
+  light->intensity_rgb *= RadiantIntensity(1.0, position, measured_at);
+  light->position = position;
+  light->direction = (position - scene_centre).normalized();
+}
+
 namespace {
 
 // A line of a text file with its 1-based number; blank lines and '#' comments are dropped.

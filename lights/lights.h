@@ -62,6 +62,20 @@ struct LightSet {
   bool HasPositions() const;
 };
 
+/// The near-light model, in one place (docs/light-calibration.md): a light's radiant intensity
+/// from the irradiance `irradiance` it gives at `at` (a matte sphere's centre) from `position`,
+/// by the inverse-square law.
+inline double RadiantIntensity(double irradiance, const Eigen::Vector3d& position, const Eigen::Vector3d& at) {
+  return irradiance * (position - at).squaredNorm();
+}
+
+/// Places a near light on its calibrated ray: from `ray_origin` (the mirror sphere's centre,
+/// where its direction was measured) along `light->direction`, `distance` away. Its intensity
+/// (measured at `measured_at`) becomes radiant intensity (RadiantIntensity, per channel) and its
+/// direction is re-taken from `scene_centre`.
+void PlaceNearLight(const Eigen::Vector3d& ray_origin, double distance, const Eigen::Vector3d& measured_at,
+                    const Eigen::Vector3d& scene_centre, Light* light);
+
 /// Reads a light file, choosing the format by name: `*.json` (ours), `*.lp` (RTI), a file named
 /// `light_directions.txt` (DiLiGenT; `light_intensities.txt` beside it is read when present),
 /// any other text file as a count followed by that many unit vectors (UW). Errors name the file and

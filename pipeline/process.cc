@@ -227,113 +227,143 @@ StatusOr<std::optional<Rigid3d>> InitialPose(const Context& c, int view) {
   return c.session.views()[view].nominal_cam_from_world;
 }
 
+// A view's frames in its lights' order (matched by file name), their channels, and its ambient frame.
+struct ViewFrames {
+  std::vector<fs::path> files;
+  std::vector<int> channels;
+  fs::path ambient;
+};
+
+StatusOr<ViewFrames> MatchFramesToLights(const Context& c, const ViewInfo& view, const LightSet& lights,
+                                         const fs::path& lights_file) {
+  ViewFrames out;
+  const auto view_frames = c.session.FramesOfView(view.index);
+  for (const FrameRecord* f : view_frames) {
+    if (f->light == kAmbientLight) out.ambient = c.session.PathOf(f->files.front());
+  }
+  for (const Light& l : lights.lights) {
+    const FrameRecord* match = nullptr;
+    for (const FrameRecord* f : view_frames) {
+      if (fs::path(f->files.front().path).filename() == l.image) match = f;
+    }
+    if (!match) {
+      return InvalidInput(lights_file.string() + ": image '" + l.image + "' is not a frame of view " + view.name);
+    }
+    out.files.push_back(c.session.PathOf(match->files.front()));
+    out.channels.push_back(match->light);
+  }
+  return out;
+}
+
+// Near lights: each LED on its calibrated ray from the mirror, at the rig's nominal distance
+// (PlaceNearLight). Returns false, leaving the lights distant, when the spheres' centres or an
+// LED's nominal position are unknown.
+bool PlaceNearLights(const Context& c, const CalibratedSpheres& spheres, const std::vector<int>& channels,
+                     LightSet* lights) {
+  if (!spheres.mirror || !spheres.matte) return false;
+  std::vector<const RigLight*> rig_lights;
+  for (int channel : channels) {
+    const RigLight* found = nullptr;
+    for (const RigLight& r : c.rig.lights) {
+      if (r.channel == channel) found = &r;
+    }
+    if (!found || !found->nominal_position) return false;
+    rig_lights.push_back(found);
+  }
+  for (size_t i = 0; i < lights->lights.size(); ++i) {
+    PlaceNearLight(*spheres.mirror, (*rig_lights[i]->nominal_position - *spheres.mirror).norm(), *spheres.matte,
+                   Eigen::Vector3d(0, 0, c.rig.object_distance_m), &lights->lights[i]);
+  }
+  return true;
+}
+
+// Everything but the spheres (their discs times `margin`).
+cv::Mat MaskWithoutSpheres(cv::Size size, const CalibratedSpheres& spheres, double margin) {
+  cv::Mat mask(size, CV_8U, cv::Scalar(255));
+  for (const auto& [center, radius] : spheres.discs) {
+    cv::circle(mask, cv::Point(cvRound(center.x()), cvRound(center.y())), cvRound(radius * margin), cv::Scalar(0),
+               cv::FILLED);
+  }
+  return mask;
+}
+
+// Keeps the object in `result`: pixels of bright albedo (the backdrop is black velvet), above
+// `fraction` of the 95th percentile. Returns the object mask.
+StatusOr<cv::Mat> KeepObject(double fraction, const std::string& view, PsResult* result) {
+  cv::Mat albedo_mean;
+  cv::transform(result->albedo, albedo_mean, cv::Matx13f(1.f / 3, 1.f / 3, 1.f / 3));
+  std::vector<float> values;
+  for (int y = 0; y < albedo_mean.rows; ++y)
+    for (int x = 0; x < albedo_mean.cols; ++x)
+      if (result->normals.mask.at<uint8_t>(y, x)) values.push_back(albedo_mean.at<float>(y, x));
+  if (values.empty()) return Failed("ps: view " + view + ": no pixel has a normal");
+  std::nth_element(values.begin(), values.begin() + values.size() * 95 / 100, values.end());
+  const float threshold = fraction * values[values.size() * 95 / 100];
+  cv::Mat object = (albedo_mean > threshold) & result->normals.mask;
+  result->normals.mask = object;
+  result->normals.normals.setTo(cv::Scalar::all(0), ~object);
+  return object;
+}
+
+// The view's camera.json (intrinsics, initial pose, tied, the true pose when simulated), and
+// into `metrics` the normals' errors against the truth when there is one.
+StatusOr<Json> ViewCameraJson(const Context& c, const ViewInfo& view, const NormalMap& normals, Json* metrics) {
+  M23_ASSIGN_OR_RETURN(const std::optional<Rigid3d> init, InitialPose(c, view.index));
+  Json camera = {{"intrinsics", CameraIntrinsicsToJson(*c.rig.intrinsics)},
+                 {"cam_from_world_init", Rigid3dToJson(init.value_or(Rigid3d()))},
+                 {"init_known", init.has_value()},
+                 // Poses from the turntable of the rig are tied: one object pose for all views.
+                 {"tied", c.params.align_step.init_poses.empty() && view.tied}};
+  if (c.truth_dir.empty()) return camera;
+  const fs::path truth_view = c.truth_dir / "views" / ViewDirName(view.index);
+  M23_ASSIGN_OR_RETURN(const ViewCamera truth_camera, ReadViewCamera(truth_view / "camera.json"));
+  if (truth_camera.cam_from_world_true)
+    camera["cam_from_world_true"] = Rigid3dToJson(*truth_camera.cam_from_world_true);
+  M23_ASSIGN_OR_RETURN(const NormalMap truth, ReadNormalMap(truth_view / "normals.exr", truth_view / "mask.png"));
+  const AngularErrorStats errors = CompareNormalMaps(normals, truth);
+  (*metrics)["normal_error_mean_deg"] = errors.mean_deg;
+  (*metrics)["normal_error_median_deg"] = errors.median_deg;
+  (*metrics)["normal_error_p95_deg"] = errors.p95_deg;
+  return camera;
+}
+
 StatusOr<Json> RunPs(Context& c, const fs::path& out) {
   auto log = GetLogger("process");
   if (!c.rig.intrinsics)
     return InvalidInput("ps: the rig profile gives no [intrinsics] (needed for near lights and the merge)");
-  const CameraIntrinsics& k = *c.rig.intrinsics;
-  const fs::path calib = c.run_dir / "calibrate";
+  const DecodeOptions decode = c.rig.capture.frames.decode;
+  const ImageDecoder decoder = [decode](const fs::path& path) -> StatusOr<LinearImage> {
+    M23_ASSIGN_OR_RETURN(DecodedImage d, DecodeImage(path, decode));
+    return LinearImage{d.image, d.metadata.saturation_level};
+  };
   Json metrics = Json::object();
   for (const ViewInfo& view : c.session.views()) {
-    const fs::path view_calib = calib / view.name;
+    const fs::path view_calib = c.run_dir / "calibrate" / view.name;
     M23_ASSIGN_OR_RETURN(LightSet lights, ReadLightFile(view_calib / "lights.json"));
     M23_ASSIGN_OR_RETURN(const CalibratedSpheres spheres, ReadCalibratedSpheres(view_calib / "spheres.json"));
-    // Frames in the lights' order (matched by file name), and the ambient frame.
-    std::vector<fs::path> files;
-    fs::path ambient;
-    std::vector<int> channels;
-    const auto view_frames = c.session.FramesOfView(view.index);
-    for (const FrameRecord* f : view_frames) {
-      if (f->light == kAmbientLight) ambient = c.session.PathOf(f->files.front());
-    }
-    for (const Light& l : lights.lights) {
-      const std::string& image = l.image;
-      const FrameRecord* match = nullptr;
-      for (const FrameRecord* f : view_frames) {
-        if (fs::path(f->files.front().path).filename() == image) match = f;
-      }
-      if (!match)
-        return InvalidInput(view_calib.string() + "/lights.json: image '" + image + "' is not a frame of view " +
-                            view.name);
-      files.push_back(c.session.PathOf(match->files.front()));
-      channels.push_back(match->light);
-    }
-    // Near lights: each LED along its calibrated ray from the mirror, at the rig's nominal
-    // distance; radiant intensity from the matte sphere's irradiance and that distance.
+    M23_ASSIGN_OR_RETURN(const ViewFrames frames, MatchFramesToLights(c, view, lights, view_calib / "lights.json"));
     PsOptions ps = c.params.ps;
-    bool near = ps.near_light && spheres.mirror && spheres.matte;
-    for (size_t i = 0; near && i < lights.lights.size(); ++i) {
-      const RigLight* rig_light = nullptr;
-      for (const RigLight& r : c.rig.lights) {
-        if (r.channel == channels[i]) rig_light = &r;
-      }
-      if (!rig_light || !rig_light->nominal_position) {
-        near = false;
-        break;
-      }
-      Light& light = lights.lights[i];
-      const Eigen::Vector3d position =
-          *spheres.mirror + (*rig_light->nominal_position - *spheres.mirror).norm() * light.direction.normalized();
-      light.intensity_rgb *= (position - *spheres.matte).squaredNorm();
-      light.position = position;
-      light.direction = (position - Eigen::Vector3d(0, 0, c.rig.object_distance_m)).normalized();
-    }
-    if (!near) {
-      for (Light& light : lights.lights) light.position.reset();
-      ps.near_light = false;
-    } else {
-      ps.intrinsics = k;
+    const bool near = ps.near_light && PlaceNearLights(c, spheres, frames.channels, &lights);
+    ps.near_light = near;
+    if (near) {
+      ps.intrinsics = *c.rig.intrinsics;
       ps.near_depth = c.rig.object_distance_m;
+    } else {
+      for (Light& light : lights.lights) light.position.reset();  // distant: directions only
     }
-    const DecodeOptions decode = c.rig.capture.decode;
-    const ImageDecoder decoder = [decode](const fs::path& path) -> StatusOr<LinearImage> {
-      M23_ASSIGN_OR_RETURN(DecodedImage d, DecodeImage(path, decode));
-      return LinearImage{d.image, d.metadata.saturation_level};
-    };
     M23_RETURN_IF_ERROR(EnsureDirectory(out / "scratch"));
-    M23_ASSIGN_OR_RETURN(auto stack, OpenImageFiles(files, ambient, decoder, out / "scratch"));
-    cv::Mat mask(stack->height(), stack->width(), CV_8U, cv::Scalar(255));
-    for (const auto& [center, radius] : spheres.discs) {
-      cv::circle(mask, cv::Point(cvRound(center.x()), cvRound(center.y())),
-                 cvRound(radius * c.params.ps_step.sphere_margin), cv::Scalar(0), cv::FILLED);
-    }
-    log->info("ps: view {}: {} lights ({} lights)", view.name, files.size(), near ? "near" : "distant");
+    M23_ASSIGN_OR_RETURN(auto stack, OpenImageFiles(frames.files, frames.ambient, decoder, out / "scratch"));
+    const cv::Mat mask =
+        MaskWithoutSpheres(cv::Size(stack->width(), stack->height()), spheres, c.params.ps_step.sphere_margin);
+    log->info("ps: view {}: {} lights ({} lights)", view.name, frames.files.size(), near ? "near" : "distant");
     M23_ASSIGN_OR_RETURN(PsResult result, RunPhotometricStereo(*stack, lights, mask, ps));
     stack.reset();
     fs::remove_all(out / "scratch");
-    // The object: bright albedo (the backdrop is black velvet).
-    cv::Mat albedo_mean;
-    cv::transform(result.albedo, albedo_mean, cv::Matx13f(1.f / 3, 1.f / 3, 1.f / 3));
-    std::vector<float> values;
-    for (int y = 0; y < albedo_mean.rows; ++y)
-      for (int x = 0; x < albedo_mean.cols; ++x)
-        if (result.normals.mask.at<uint8_t>(y, x)) values.push_back(albedo_mean.at<float>(y, x));
-    if (values.empty()) return Failed("ps: view " + view.name + ": no pixel has a normal");
-    std::nth_element(values.begin(), values.begin() + values.size() * 95 / 100, values.end());
-    const float threshold = c.params.ps_step.object_albedo_fraction * values[values.size() * 95 / 100];
-    cv::Mat object = (albedo_mean > threshold) & result.normals.mask;
-    result.normals.mask = object;
-    result.normals.normals.setTo(cv::Scalar::all(0), ~object);
+    M23_ASSIGN_OR_RETURN(const cv::Mat object, KeepObject(c.params.ps_step.object_albedo_fraction, view.name, &result));
     const fs::path view_dir = out / "views" / ViewDirName(view.index);
     M23_RETURN_IF_ERROR(WritePsOutputs(result, view_dir));
-    M23_ASSIGN_OR_RETURN(const std::optional<Rigid3d> init, InitialPose(c, view.index));
-    Json camera = {{"intrinsics", CameraIntrinsicsToJson(k)},
-                   {"cam_from_world_init", Rigid3dToJson(init.value_or(Rigid3d()))},
-                   {"init_known", init.has_value()},
-                   // Poses from the turntable of the rig are tied: one object pose for all views.
-                   {"tied", c.params.align_step.init_poses.empty() && view.tied}};
     Json view_metrics = {{"pixels", cv::countNonZero(object)}, {"near_light", near}};
-    if (!c.truth_dir.empty()) {
-      const fs::path truth_view = c.truth_dir / "views" / ViewDirName(view.index);
-      M23_ASSIGN_OR_RETURN(const ViewCamera truth_camera, ReadViewCamera(truth_view / "camera.json"));
-      if (truth_camera.cam_from_world_true)
-        camera["cam_from_world_true"] = Rigid3dToJson(*truth_camera.cam_from_world_true);
-      M23_ASSIGN_OR_RETURN(const NormalMap truth, ReadNormalMap(truth_view / "normals.exr", truth_view / "mask.png"));
-      const AngularErrorStats errors = CompareNormalMaps(result.normals, truth);
-      view_metrics["normal_error_mean_deg"] = errors.mean_deg;
-      view_metrics["normal_error_median_deg"] = errors.median_deg;
-      view_metrics["normal_error_p95_deg"] = errors.p95_deg;
-    }
+    M23_ASSIGN_OR_RETURN(const Json camera, ViewCameraJson(c, view, result.normals, &view_metrics));
     M23_RETURN_IF_ERROR(WriteJsonFile(view_dir / "camera.json", camera));
     metrics[view.name] = view_metrics;
   }

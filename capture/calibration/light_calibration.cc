@@ -502,7 +502,7 @@ StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<Ca
   const bool matte_centre = !mattes.empty() && mattes[0]->center_in_cam.has_value();
   for (auto& light : result.lights) {
     if (light.intensity > 0 && light.position_in_cam && matte_centre) {
-      light.radiant_intensity = light.intensity * (*light.position_in_cam - *mattes[0]->center_in_cam).squaredNorm();
+      light.radiant_intensity = RadiantIntensity(light.intensity, *light.position_in_cam, *mattes[0]->center_in_cam);
       sum_radiant += light.radiant_intensity;
       ++n_radiant;
     }

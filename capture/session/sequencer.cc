@@ -100,6 +100,11 @@ extern "C" void HandleStopSignal(int) {
 
 // ---- Plan -------------------------------------------------------------------------------------
 
+Status FrameCheckOptions::Check() const {
+  M23_RETURN_IF_ERROR(CheckOptionFields(*this));
+  return decode.Check().WithContext("decode");
+}
+
 Status CapturePlan::Check() const {
   if (views.empty()) return InvalidInput("plan.views: at least one view is needed");
   if (!nominal_poses.empty() && nominal_poses.size() != views.size()) {
@@ -138,21 +143,7 @@ Status CapturePlan::Check() const {
   for (const auto& [name, value] : camera_settings) {
     if (name.empty()) return InvalidInput("plan.camera_settings: empty setting name");
   }
-  if (!(check_percentile > 0 && check_percentile <= 100)) {
-    return InvalidInput("plan.check_percentile: must be in (0, 100], got " + std::to_string(check_percentile));
-  }
-  if (!(min_lit_over_ambient >= 1)) {
-    return InvalidInput("plan.min_lit_over_ambient: must be >= 1, got " + std::to_string(min_lit_over_ambient));
-  }
-  if (!(min_lit_increase >= 0)) {
-    return InvalidInput("plan.min_lit_increase: must be >= 0, got " + std::to_string(min_lit_increase));
-  }
-  if (!(max_saturated_fraction > 0 && max_saturated_fraction <= 1)) {
-    return InvalidInput("plan.max_saturated_fraction: must be in (0, 1], got " +
-                        std::to_string(max_saturated_fraction));
-  }
-  M23_RETURN_IF_ERROR(decode.Check().WithContext("plan.decode"));
-  if (frame_retries < 0) return InvalidInput("plan.frame_retries: must be >= 0, got " + std::to_string(frame_retries));
+  M23_RETURN_IF_ERROR(frame_check.Check().WithContext("plan"));
   if (device_retries < 0) {
     return InvalidInput("plan.device_retries: must be >= 0, got " + std::to_string(device_retries));
   }
@@ -405,11 +396,12 @@ Status Sequencer::TakeFrame(int view, const LightInfo* light, const FrameExposur
   const std::string frame_name = FrameName(view, light);
   FrameTimings t;
   std::string last_failure;
-  for (int attempt = 0; attempt <= plan_.frame_retries; ++attempt) {
+  for (int attempt = 0; attempt <= plan_.frame_check.frame_retries; ++attempt) {
     if (StopRequested(devices_.stop)) return Cancelled("stopped before " + frame_name);
     if (attempt > 0) {
       ++result_->frame_retries;
-      log_->warn("{}: {}; taking it again ({} of {})", frame_name, last_failure, attempt, plan_.frame_retries);
+      log_->warn("{}: {}; taking it again ({} of {})", frame_name, last_failure, attempt,
+                 plan_.frame_check.frame_retries);
     }
     // Light (or arm, or ask the operator).
     Clock::time_point start = Clock::now();
@@ -495,7 +487,7 @@ Status Sequencer::TakeFrame(int view, const LightInfo* light, const FrameExposur
                              sums_.check_ms / n, sums_.store_ms / n,   sums_.total_ms / n};
     return Status::Ok();
   }
-  const int exposures = plan_.frame_retries + 1;
+  const int exposures = plan_.frame_check.frame_retries + 1;
   return Failed(frame_name + ": " + last_failure + " (" +
                 (exposures == 1 ? std::string("the exposure was rejected; frame_retries is 0)")
                                 : "all " + std::to_string(exposures) + " exposures rejected)"));
@@ -509,10 +501,10 @@ std::optional<CheckFailure> Sequencer::CheckFrame(const CaptureResult& capture, 
     if (*sha != file.sha256) return CheckFailure{"checksum of " + file.camera_name + " changed after its download"};
   }
   // The first file (RAW when there are several) is the one the reconstruction uses.
-  auto decoded = DecodeImage(capture.files.front().path, plan_.decode);
+  auto decoded = DecodeImage(capture.files.front().path, plan_.frame_check.decode);
   if (!decoded.ok()) return CheckFailure{"does not decode: " + decoded.status().message()};
   const FrameMetadata& meta = decoded->metadata;
-  const FrameStats stats = MeasureFrame(decoded->image, meta.saturation_level, plan_.check_percentile);
+  const FrameStats stats = MeasureFrame(decoded->image, meta.saturation_level, plan_.frame_check.check_percentile);
   exposure->exposure_s = meta.exposure_s;
   exposure->iso = meta.iso;
   exposure->aperture_f = meta.aperture_f;
@@ -520,16 +512,16 @@ std::optional<CheckFailure> Sequencer::CheckFrame(const CaptureResult& capture, 
   exposure->mean_level = stats.mean;
   exposure->high_level = stats.high;
   exposure->saturated_fraction = stats.saturated_fraction;
-  if (stats.saturated_fraction > plan_.max_saturated_fraction) {
+  if (stats.saturated_fraction > plan_.frame_check.max_saturated_fraction) {
     char text[160];
     std::snprintf(text, sizeof text, "saturated: %.1f%% of the pixels are clipped (at most %.1f%% allowed)",
-                  stats.saturated_fraction * 100, plan_.max_saturated_fraction * 100);
+                  stats.saturated_fraction * 100, plan_.frame_check.max_saturated_fraction * 100);
     return CheckFailure{text};
   }
-  const bool black_check = !(plan_.min_lit_over_ambient == 1 && plan_.min_lit_increase == 0);
+  const bool black_check = !(plan_.frame_check.min_lit_over_ambient == 1 && plan_.frame_check.min_lit_increase == 0);
   if (light != nullptr && black_check) {
     const double ambient_high = ambient != nullptr ? ambient->high_level : 0;
-    const double needed = ambient_high * plan_.min_lit_over_ambient + plan_.min_lit_increase;
+    const double needed = ambient_high * plan_.frame_check.min_lit_over_ambient + plan_.frame_check.min_lit_increase;
     if (stats.high <= needed) {
       const char* what = light->kind == LightKind::kLed     ? "LED %d (%s) did not light?"
                          : light->kind == LightKind::kFlash ? "flash %d (%s) did not fire?"
@@ -538,7 +530,7 @@ std::optional<CheckFailure> Sequencer::CheckFrame(const CaptureResult& capture, 
       std::snprintf(question, sizeof question, what, light->channel, light->name.c_str());
       char text[256];
       std::snprintf(text, sizeof text, "black frame: %s its %g%% level is %.0f, the ambient's %.0f (needs > %.0f)",
-                    question, plan_.check_percentile, stats.high, ambient_high, needed);
+                    question, plan_.frame_check.check_percentile, stats.high, ambient_high, needed);
       return CheckFailure{text};
     }
   }

@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "capture/session/session.h"
+#include "core/options.h"
 #include "core/status.h"
 #include "drivers/camera/camera.h"
 #include "drivers/light/light_controller.h"
@@ -29,6 +30,34 @@
 namespace m23 {
 
 /// What to capture and how to check it. Every field has a default; Check() names a bad field.
+/// How a captured frame is checked (on the decoded frame, linear 0..65535) and retaken when it
+/// fails: the one definition, read from a rig profile's `[capture]` table (its keys are the
+/// fields' names; `[capture.decode]` for `decode`) and used by the sequencer.
+struct FrameCheckOptions {
+  double check_percentile = 99;  ///< The "high level" of a frame: this percentile of its pixels, (0, 100].
+  /// A lit frame's high level must exceed min_lit_over_ambient * the ambient's plus
+  /// min_lit_increase, else it is black ("did LED N light?"). Factor (>= 1); 1 with 0 disables.
+  double min_lit_over_ambient = 1.5;
+  double min_lit_increase = 256;         ///< Counts of 65535 (>= 0), see min_lit_over_ambient.
+  double max_saturated_fraction = 0.02;  ///< Largest fraction of saturated pixels, [0, 1]; 1 disables.
+  int frame_retries = 2;                 ///< Exposures retaken after a failed frame check (>= 0).
+  DecodeOptions decode;                  ///< How frames are decoded for the check.
+
+  Status Check() const;
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("check_percentile", self.check_percentile,
+          Opt().Above(0).AtMost(100).Help("a frame's high level: this percentile"));
+    visit("min_lit_over_ambient", self.min_lit_over_ambient,
+          Opt().AtLeast(1).Help("a lit frame's high level over the ambient's, at least (1 with 0 disables)"));
+    visit("min_lit_increase", self.min_lit_increase, Opt().AtLeast(0).Help("... plus this many counts of 65535"));
+    visit("max_saturated_fraction", self.max_saturated_fraction,
+          Opt().In(0, 1).Help("largest fraction of saturated pixels (1 disables)"));
+    visit("frame_retries", self.frame_retries, Opt().AtLeast(0).Help("exposures retaken after a failed check"));
+    visit("decode", self.decode, Opt().Runtime());  // `[capture.decode]`: ReadDecodeOptions
+  }
+};
+
 struct CapturePlan {
   std::vector<std::string> views = {"view0"};  ///< View names in capture order (>= 1, unique).
   /// Each view's nominal pose (ViewInfo::nominal_cam_from_world), recorded in the session; empty
@@ -41,17 +70,9 @@ struct CapturePlan {
   std::map<std::string, std::string> camera_settings;
   bool ambient_frame = true;  ///< Take a frame with every light off first in each view.
 
-  // Frame checks (on the decoded frame, linear 0..65535).
-  double check_percentile = 99;  ///< The "high level" of a frame: this percentile of its pixels (0, 100].
-  /// A lit frame's high level must exceed min_lit_over_ambient * the ambient's plus
-  /// min_lit_increase, else it is black ("did LED N light?"). Factor (>= 1); 1 with 0 disables.
-  double min_lit_over_ambient = 1.5;
-  double min_lit_increase = 256;         ///< Counts of 65535 (>= 0), see min_lit_over_ambient.
-  double max_saturated_fraction = 0.05;  ///< Largest fraction of saturated pixels (0, 1]; 1 disables.
-  DecodeOptions decode;                  ///< How frames are decoded for the check.
+  FrameCheckOptions frame_check;  ///< How each frame is checked, and retaken when it fails.
 
-  // Retries.
-  int frame_retries = 2;       ///< Exposures retaken after a failed frame check (>= 0).
+  // Retries of devices.
   int device_retries = 3;      ///< Retries of a camera or light call that is Busy or timed out (>= 0).
   int retry_backoff_ms = 200;  ///< Wait before a device retry, doubled each time, ms (>= 0).
 

@@ -10,6 +10,7 @@ m23_add_library(NAME virtual_rig
     virtual_rig.cc
   PUBLIC_LINK_LIBS
     m23::core
+    m23::lights
     m23::camera
   PRIVATE_LINK_LIBS
     m23::reconstruct

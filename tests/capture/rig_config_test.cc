@@ -70,7 +70,7 @@ TEST(RigConfig, MistakesAreNamedByFileLineAndField) {
   EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nviews = 0\n").find("capture.views: expected >= 1"),
             std::string::npos);
   EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nmax_saturated_fraction = 1.5\n")
-                .find("capture.max_saturated_fraction"),
+                .find("capture: max_saturated_fraction: must be in [0, 1], got 1.5"),
             std::string::npos);
   EXPECT_NE(ErrorOf("[lights]\nchannels = [0, 64]\n[lights.controller]\nkind = \"fake\"\n").find("64 is not a channel"),
             std::string::npos);

@@ -188,7 +188,7 @@ TEST(Sequencer, BlackFrameIsRetakenThenFails) {
   FakeRig rig(options);
   RecordingStage stage;
   CapturePlan plan = FakeRigPlan(1, 4);
-  plan.frame_retries = 2;
+  plan.frame_check.frame_retries = 2;
   const CaptureSessionResult result = RunOn(rig, plan, dir, &stage);
   ASSERT_EQ(result.outcome, CaptureOutcome::kFailed);
   EXPECT_EQ(result.frame_retries, 2);
@@ -224,10 +224,10 @@ TEST(Sequencer, SaturatedFrameFails) {
   FakeRig rig(options);
   RecordingStage stage;
   CapturePlan plan = FakeRigPlan(1, 3);
-  plan.frame_retries = 0;
+  plan.frame_check.frame_retries = 0;
   const CaptureSessionResult result = RunOn(rig, plan, dir, &stage);
   ASSERT_EQ(result.outcome, CaptureOutcome::kFailed);
-  EXPECT_NE(result.message.find("light 1 (l01): saturated: 100.0% of the pixels are clipped (at most 5.0% allowed)"),
+  EXPECT_NE(result.message.find("light 1 (l01): saturated: 100.0% of the pixels are clipped (at most 2.0% allowed)"),
             std::string::npos)
       << result.message;
   EXPECT_EQ(rig.lights().lit_channel(), -1);
@@ -289,8 +289,8 @@ TEST(Sequencer, FlashIsArmedAndHandheldWaitsForTheOperator) {
   devices.lights = &rig.lights();
   devices.person = &person;
   // The fake scene lights nothing for a hand-held light: its frame is dark, so the check is off.
-  plan.min_lit_over_ambient = 1;
-  plan.min_lit_increase = 0;
+  plan.frame_check.min_lit_over_ambient = 1;
+  plan.frame_check.min_lit_increase = 0;
   const CaptureSessionResult result = RunSequencer(plan, devices, {dir, "fake-rig", ""});
   ASSERT_TRUE(result.usable()) << result.BriefReport();
   EXPECT_EQ(rig.lit_at_shot(), (std::vector<int>{-1, 0, -1}));
@@ -316,8 +316,8 @@ TEST(Sequencer, IntervalOperatorAndPromptStage) {
   CapturePlan plan = FakeRigPlan(2, 0);
   plan.lights = {{0, "", LightKind::kHandheld, std::nullopt}};
   plan.ambient_frame = false;
-  plan.min_lit_over_ambient = 1;
-  plan.min_lit_increase = 0;
+  plan.frame_check.min_lit_over_ambient = 1;
+  plan.frame_check.min_lit_increase = 0;
   plan.handheld_interval_ms = 30;
   std::istringstream in("\n");
   std::ostringstream out;
@@ -360,11 +360,11 @@ TEST(Sequencer, PlanCheckNamesTheField) {
   plan.lights[1].channel = 0;
   EXPECT_NE(plan.Check().message().find("plan.lights[1].channel: duplicate channel 0"), std::string::npos);
   plan = FakeRigPlan(1, 2);
-  plan.max_saturated_fraction = 0;
-  EXPECT_NE(plan.Check().message().find("plan.max_saturated_fraction"), std::string::npos);
+  plan.frame_check.max_saturated_fraction = 1.5;
+  EXPECT_EQ(plan.Check().message(), "plan: max_saturated_fraction: must be in [0, 1], got 1.5");
   plan = FakeRigPlan(1, 2);
-  plan.frame_retries = -1;
-  EXPECT_NE(plan.Check().message().find("plan.frame_retries"), std::string::npos);
+  plan.frame_check.frame_retries = -1;
+  EXPECT_EQ(plan.Check().message(), "plan: frame_retries: must be >= 0, got -1");
   plan = FakeRigPlan(1, 2);
   plan.lights[0].nominal_direction = std::array<double, 3>{1, 1, 0};
   EXPECT_NE(plan.Check().message().find("plan.lights[0].nominal_direction"), std::string::npos);
