@@ -1,5 +1,7 @@
 #include "capture/calibration/light_calibration.h"
 
+#include <fmt/format.h>
+
 #include <Eigen/Dense>
 #include <algorithm>
 #include <chrono>
@@ -12,6 +14,7 @@
 #include "core/file_util.h"
 #include "core/geometry.h"
 #include "core/logging.h"
+#include "core/time.h"
 #include "lights/lights.h"
 
 namespace m23 {
@@ -336,12 +339,172 @@ StatusOr<LightCalibrationResult> CalibrateLights(const std::vector<CalibrationFr
   return CalibrateLightsWithSpheres(frames, load, ambient, intrinsics, spheres, options);
 }
 
+namespace {
+
+int ValidMirrors(const CalibratedLight& light) {
+  int valid = 0;
+  for (const auto& obs : light.mirrors) valid += obs.valid ? 1 : 0;
+  return valid;
+}
+
+// The rays reflected toward one light by the mirror spheres that saw its highlight.
+struct ReflectedRays {
+  std::vector<Eigen::Vector3d> origins, directions;  // surface points and directions, camera frame
+};
+
+// Each mirror sphere's highlight of the light in `frame`, its reflected direction (re-aimed from
+// the sphere's centre at the nominal distance when one is given), into `light`: the mean
+// direction, `usable` when any mirror saw it. Returns the rays for triangulation (perspective
+// only, spheres of known centre).
+ReflectedRays ObserveMirrors(const cv::Mat& frame, const cv::Mat& ambient, const SphereDetectionResult& spheres,
+                             const std::vector<const DetectedSphere*>& mirrors, const CameraIntrinsics* camera,
+                             const LightCalibrationOptions& options, CalibratedLight* light) {
+  ReflectedRays rays;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (const DetectedSphere* sphere : mirrors) {
+    MirrorObservation obs;
+    obs.sphere = static_cast<int>(sphere - spheres.spheres.data());
+    obs.highlight = FindHighlight(frame, ambient, *sphere, options.highlight);
+    if (obs.highlight.found) {
+      Eigen::Vector3d view, point;
+      const auto n = sphere->NormalAt(obs.highlight.pixel, camera, &view, &point);
+      if (n) {
+        obs.direction = ReflectViewRay(view, *n);
+        obs.valid = true;
+        if (camera && sphere->center_in_cam) {
+          obs.surface_point_in_cam = point;
+          rays.origins.push_back(point);
+          rays.directions.push_back(obs.direction);
+          if (options.nominal_light_distance_m > 0) {
+            // Re-aim from the sphere's centre to the light placed at the nominal distance.
+            const Eigen::Vector3d light_at = point + options.nominal_light_distance_m * obs.direction;
+            obs.direction = (light_at - *sphere->center_in_cam).normalized();
+          }
+        }
+        if (obs.highlight.saturated) light->flags.push_back("saturated");
+      } else {
+        obs.highlight.message = "highlight centroid off the sphere";
+      }
+    }
+    if (obs.valid) sum += obs.direction;
+    light->mirrors.push_back(obs);
+  }
+  if (ValidMirrors(*light) > 0) {
+    light->direction = sum.normalized();
+    light->usable = true;
+  } else if (!mirrors.empty()) {
+    light->flags.push_back("no_highlight");
+  }
+  return rays;
+}
+
+// Near light: the point closest to the reflected rays (two or more), when it lies in front of
+// every mirror.
+void TriangulateNearLight(const ReflectedRays& rays, CalibratedLight* light) {
+  if (rays.origins.size() < 2) return;
+  double rms = 0;
+  const auto p = ClosestPointToLines(rays.origins, rays.directions, &rms);
+  if (!p) return;
+  bool in_front = true;
+  for (size_t k = 0; k < rays.origins.size(); ++k) in_front &= (*p - rays.origins[k]).dot(rays.directions[k]) > 0;
+  if (in_front) {
+    light->position_in_cam = *p;
+    light->position_residual_m = rms;
+  } else {
+    light->flags.push_back("position_behind");
+  }
+}
+
+// Disagreement between mirror spheres (two or more saw the light): the angular residual to the
+// near-light position, else the pairwise angles. A warning when beyond the limit.
+std::optional<std::string> CheckMirrorAgreement(const ReflectedRays& rays, const LightCalibrationOptions& options,
+                                                CalibratedLight* light) {
+  if (ValidMirrors(*light) < 2) return std::nullopt;
+  double worst = 0;
+  if (light->position_in_cam) {
+    for (size_t k = 0; k < rays.origins.size(); ++k) {
+      worst = std::max(worst, AngleBetweenDeg(*light->position_in_cam - rays.origins[k], rays.directions[k]));
+    }
+  } else {
+    for (size_t a = 0; a < light->mirrors.size(); ++a) {
+      for (size_t b = a + 1; b < light->mirrors.size(); ++b) {
+        if (light->mirrors[a].valid && light->mirrors[b].valid) {
+          worst = std::max(worst, AngleBetweenDeg(light->mirrors[a].direction, light->mirrors[b].direction));
+        }
+      }
+    }
+  }
+  if (worst <= options.max_sphere_disagreement_deg) return std::nullopt;
+  light->flags.push_back("spheres_disagree");
+  return fmt::format("light {} ({}): mirror spheres disagree by {:.2f} degrees (limit {:.2f})", light->channel,
+                     light->image, worst, options.max_sphere_disagreement_deg);
+}
+
+// Matte sphere: the light's intensity and colour, and a check of its direction (or the direction
+// itself when no mirror saw it).
+void FitMatteForLight(const cv::Mat& frame, const cv::Mat& ambient, const DetectedSphere& matte,
+                      const std::vector<DiscPixel>& matte_disc, const LightCalibrationOptions& options,
+                      CalibratedLight* light) {
+  const cv::Mat f = Subtracted(frame, ambient);
+  Eigen::Vector3d seed = light->usable ? light->direction : Eigen::Vector3d(0, 0, -1);
+  if (light->usable && light->position_in_cam && matte.center_in_cam) {
+    seed = (*light->position_in_cam - *matte.center_in_cam).normalized();
+  }
+  LightCalibrationOptions matte_options = options;
+  if (!light->usable) matte_options.refine_direction_on_matte = true;
+  const MatteFit fit = FitMatte(f, frame, matte_disc, seed, matte_options);
+  if (!fit.ok) {
+    light->flags.push_back("matte_fit_failed");
+    return;
+  }
+  light->intensity = fit.intensity;
+  light->color_rgb = fit.rgb / fit.intensity;
+  light->matte_residual = fit.residual;
+  light->matte_pixels = fit.pixels;
+  if (options.refine_direction_on_matte || !light->usable) {
+    light->matte_direction = fit.direction;
+    light->matte_mirror_angle_deg = light->usable ? AngleBetweenDeg(fit.direction, seed) : 0;
+  }
+  if (!light->usable) {
+    light->direction = fit.direction;
+    light->usable = true;
+    light->flags.push_back("direction_from_matte");
+  }
+}
+
+// Intensities relative to the mean over the lights with a matte fit (= 1); radiant intensities
+// likewise, for the lights with a position when the matte's centre is known.
+void NormaliseIntensities(const DetectedSphere* matte, LightCalibrationResult* result) {
+  double sum_i = 0, sum_radiant = 0;
+  int n_i = 0, n_radiant = 0;
+  for (const auto& light : result->lights) {
+    if (light.intensity > 0) {
+      sum_i += light.intensity;
+      ++n_i;
+    }
+  }
+  const bool matte_centre = matte != nullptr && matte->center_in_cam.has_value();
+  for (auto& light : result->lights) {
+    if (light.intensity > 0 && light.position_in_cam && matte_centre) {
+      light.radiant_intensity = RadiantIntensity(light.intensity, *light.position_in_cam, *matte->center_in_cam);
+      sum_radiant += light.radiant_intensity;
+      ++n_radiant;
+    }
+  }
+  for (auto& light : result->lights) {
+    if (n_i > 0 && light.intensity > 0) light.intensity /= sum_i / n_i;
+    if (n_radiant > 0 && light.radiant_intensity > 0) light.radiant_intensity /= sum_radiant / n_radiant;
+  }
+}
+
+}  // namespace
+
 StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<CalibrationFrame>& frames,
                                                             const FrameLoader& load, const cv::Mat& ambient,
                                                             const CameraIntrinsics* intrinsics,
                                                             const SphereDetectionResult& spheres,
                                                             const LightCalibrationOptions& options) {
-  const auto start = std::chrono::steady_clock::now();
+  const auto start = SteadyClock::now();
   M23_RETURN_IF_ERROR(options.Check());
   if (!options.nominal_directions.empty() && options.nominal_directions.size() != frames.size()) {
     return InvalidInput("LightCalibrationOptions.nominal_directions has " +
@@ -354,7 +517,6 @@ StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<Ca
   result.perspective = camera != nullptr;
   const std::vector<const DetectedSphere*> mirrors = spheres.OfKind(SphereKind::kMirror);
   const std::vector<const DetectedSphere*> mattes = spheres.OfKind(SphereKind::kMatte);
-  auto sphere_index = [&](const DetectedSphere* s) { return static_cast<int>(s - spheres.spheres.data()); };
   std::vector<DiscPixel> matte_disc;
 
   for (size_t i = 0; i < frames.size(); ++i) {
@@ -369,120 +531,16 @@ StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<Ca
     light.index = static_cast<int>(i);
     light.channel = frames[i].channel >= 0 ? frames[i].channel : static_cast<int>(i);
     light.image = frames[i].image;
-    std::vector<Eigen::Vector3d> origins, directions;
-    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    for (const DetectedSphere* sphere : mirrors) {
-      MirrorObservation obs;
-      obs.sphere = sphere_index(sphere);
-      obs.highlight = FindHighlight(frame, ambient, *sphere, options.highlight);
-      if (obs.highlight.found) {
-        Eigen::Vector3d view, point;
-        const auto n = sphere->NormalAt(obs.highlight.pixel, camera, &view, &point);
-        if (n) {
-          obs.direction = ReflectViewRay(view, *n);
-          obs.valid = true;
-          if (camera && sphere->center_in_cam) {
-            obs.surface_point_in_cam = point;
-            origins.push_back(point);
-            directions.push_back(obs.direction);
-            if (options.nominal_light_distance_m > 0) {
-              // Re-aim from the sphere's centre to the light placed at the nominal distance.
-              const Eigen::Vector3d light_at = point + options.nominal_light_distance_m * obs.direction;
-              obs.direction = (light_at - *sphere->center_in_cam).normalized();
-            }
-          }
-          if (obs.highlight.saturated) light.flags.push_back("saturated");
-        } else {
-          obs.highlight.message = "highlight centroid off the sphere";
-        }
-      }
-      if (obs.valid) sum += obs.direction;
-      light.mirrors.push_back(obs);
-    }
-    int valid = 0;
-    for (const auto& obs : light.mirrors) valid += obs.valid ? 1 : 0;
-    if (valid > 0) {
-      light.direction = sum.normalized();
-      light.usable = true;
-    } else if (!mirrors.empty()) {
-      light.flags.push_back("no_highlight");
-    }
-    // Near light: the point closest to the reflected rays.
-    if (origins.size() >= 2) {
-      double rms = 0;
-      const auto p = ClosestPointToLines(origins, directions, &rms);
-      if (p) {
-        bool in_front = true;
-        for (size_t k = 0; k < origins.size(); ++k) in_front &= (*p - origins[k]).dot(directions[k]) > 0;
-        if (in_front) {
-          light.position_in_cam = *p;
-          light.position_residual_m = rms;
-        } else {
-          light.flags.push_back("position_behind");
-        }
-      }
-    }
-    // Disagreement between mirror spheres: angular residual to the near-light position, else
-    // pairwise angles.
-    if (valid >= 2) {
-      double worst = 0;
-      if (light.position_in_cam) {
-        for (size_t k = 0; k < origins.size(); ++k) {
-          worst = std::max(worst, AngleBetweenDeg(*light.position_in_cam - origins[k], directions[k]));
-        }
-      } else {
-        for (size_t a = 0; a < light.mirrors.size(); ++a) {
-          for (size_t b = a + 1; b < light.mirrors.size(); ++b) {
-            if (light.mirrors[a].valid && light.mirrors[b].valid) {
-              worst = std::max(worst, AngleBetweenDeg(light.mirrors[a].direction, light.mirrors[b].direction));
-            }
-          }
-        }
-      }
-      if (worst > options.max_sphere_disagreement_deg) {
-        light.flags.push_back("spheres_disagree");
-        char buffer[200];
-        std::snprintf(buffer, sizeof(buffer), "light %d (%s): mirror spheres disagree by %.2f degrees (limit %.2f)",
-                      light.channel, light.image.c_str(), worst, options.max_sphere_disagreement_deg);
-        result.warnings.push_back(buffer);
-      }
-    }
-    // Matte sphere: intensity, colour, and a check of the direction.
-    if (!mattes.empty()) {
-      const cv::Mat f = Subtracted(frame, ambient);
-      Eigen::Vector3d seed = light.usable ? light.direction : Eigen::Vector3d(0, 0, -1);
-      if (light.usable && light.position_in_cam && mattes[0]->center_in_cam) {
-        seed = (*light.position_in_cam - *mattes[0]->center_in_cam).normalized();
-      }
-      LightCalibrationOptions matte_options = options;
-      if (!light.usable) matte_options.refine_direction_on_matte = true;
-      const MatteFit fit = FitMatte(f, frame, matte_disc, seed, matte_options);
-      if (fit.ok) {
-        light.intensity = fit.intensity;
-        light.color_rgb = fit.rgb / fit.intensity;
-        light.matte_residual = fit.residual;
-        light.matte_pixels = fit.pixels;
-        if (options.refine_direction_on_matte || !light.usable) {
-          light.matte_direction = fit.direction;
-          light.matte_mirror_angle_deg = light.usable ? AngleBetweenDeg(fit.direction, seed) : 0;
-        }
-        if (!light.usable) {
-          light.direction = fit.direction;
-          light.usable = true;
-          light.flags.push_back("direction_from_matte");
-        }
-      } else {
-        light.flags.push_back("matte_fit_failed");
-      }
-    }
+    const ReflectedRays rays = ObserveMirrors(frame, ambient, spheres, mirrors, camera, options, &light);
+    TriangulateNearLight(rays, &light);
+    if (auto warning = CheckMirrorAgreement(rays, options, &light)) result.warnings.push_back(*warning);
+    if (!mattes.empty()) FitMatteForLight(frame, ambient, *mattes[0], matte_disc, options, &light);
     if (!options.nominal_directions.empty() && light.usable) {
       const double angle = AngleBetweenDeg(light.direction, options.nominal_directions[i].normalized());
       if (angle > options.max_nominal_deviation_deg) {
         light.flags.push_back("off_nominal");
-        char buffer[200];
-        std::snprintf(buffer, sizeof(buffer), "light %d (%s): %.2f degrees from its nominal direction (limit %.2f)",
-                      light.channel, light.image.c_str(), angle, options.max_nominal_deviation_deg);
-        result.warnings.push_back(buffer);
+        result.warnings.push_back(fmt::format("light {} ({}): {:.2f} degrees from its nominal direction (limit {:.2f})",
+                                              light.channel, light.image, angle, options.max_nominal_deviation_deg));
       }
     }
     Log()->debug("light {}: direction ({:.4f}, {:.4f}, {:.4f}), intensity {:.4f}", light.channel, light.direction.x(),
@@ -490,32 +548,14 @@ StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<Ca
     result.lights.push_back(light);
   }
 
-  // Normalise intensities: mean over the lights with a matte fit = 1.
-  double sum_i = 0, sum_radiant = 0;
-  int n_i = 0, n_radiant = 0;
-  for (const auto& light : result.lights) {
-    if (light.intensity > 0) {
-      sum_i += light.intensity;
-      ++n_i;
-    }
-  }
-  const bool matte_centre = !mattes.empty() && mattes[0]->center_in_cam.has_value();
-  for (auto& light : result.lights) {
-    if (light.intensity > 0 && light.position_in_cam && matte_centre) {
-      light.radiant_intensity = RadiantIntensity(light.intensity, *light.position_in_cam, *mattes[0]->center_in_cam);
-      sum_radiant += light.radiant_intensity;
-      ++n_radiant;
-    }
-  }
+  NormaliseIntensities(mattes.empty() ? nullptr : mattes[0], &result);
   double sum_residual = 0;
-  for (auto& light : result.lights) {
-    if (n_i > 0 && light.intensity > 0) light.intensity /= sum_i / n_i;
-    if (n_radiant > 0 && light.radiant_intensity > 0) light.radiant_intensity /= sum_radiant / n_radiant;
+  for (const auto& light : result.lights) {
     sum_residual += light.matte_residual;
     if (light.usable) ++result.lights_calibrated;
   }
   result.mean_matte_residual = result.lights.empty() ? 0 : sum_residual / result.lights.size();
-  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  result.seconds = SecondsSince(start);
   result.usable_ = result.lights_calibrated == static_cast<int>(result.lights.size());
   result.message = std::to_string(result.lights_calibrated) + " of " + std::to_string(result.lights.size()) +
                    " lights calibrated in view " + std::to_string(spheres.view) + " (" +
