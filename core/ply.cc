@@ -58,7 +58,9 @@ class BodyReader {
       if (!(in_ >> token)) return false;
       char* end = nullptr;
       *value = std::strtod(token.c_str(), &end);
-      return end && *end == '\0';
+      // The whole token: a NUL inside it ("4\0" "0") ends strtod early, and Open3D's reader
+      // splits such a token differently, shifting every value after it (found by fuzz/mesh_ply).
+      return end == token.c_str() + token.size();
     }
     unsigned char bytes[8];
     const int size = TypeSize(type);

@@ -117,6 +117,10 @@ TEST(MeshIo, BadInputsNameTheFileAndTheProblem) {
        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
        "element face 1\nproperty list uchar int vertex_indices\nend_header grr\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
        StatusCode::kInvalidInput, "PLY header line 9: 'end_header' must stand alone on its line"},
+      // Found by tests/fuzz: a NUL inside an ASCII token ("4\0" "0") made Open3D's reader shift every
+      // value after it, and its ear clipping crash on the resulting face.
+      {"nul_token.ply", header + std::string("0 0 4\0" "0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n3 1 3 2\n", 42),
+       StatusCode::kInvalidInput, "element 'vertex' entry 0 of 4, property 'z': file truncated or value malformed"},
       {"short_faces.ply", header + "0 0 0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n", StatusCode::kInvalidInput,
        "element 'face' entry 1 of 2, property 'vertex_indices': file truncated"},
       {"short_vertices.ply", header + "0 0 0\n1 0 0\n", StatusCode::kInvalidInput,
