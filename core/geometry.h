@@ -29,10 +29,6 @@ struct Rigid3d {
     return Rigid3d(inv, -(inv * translation));
   }
   Eigen::Matrix3d RotationMatrix() const { return rotation.toRotationMatrix(); }
-  /// Exactly the same coefficients (not the same motion up to the quaternion's sign).
-  bool operator==(const Rigid3d& other) const {
-    return rotation.coeffs() == other.rotation.coeffs() && translation == other.translation;
-  }
 };
 
 /// Angle of the rotation a^-1 * b, in degrees.

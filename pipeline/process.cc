@@ -101,6 +101,7 @@ struct Parameters {
   Json PsJson() const {
     Json j = OptionFieldsToJson(ps, OptionFieldsJson::kTrackedOnly);
     j.update(OptionFieldsToJson(ps_step, OptionFieldsJson::kTrackedOnly));
+    j.update(OptionFieldsToJson(align_step, OptionFieldsJson::kTrackedOnly));  // ps writes the initial poses
     j["solver_revision"] = kPsSolverRevision;
     return j;
   }
@@ -167,6 +168,12 @@ std::string ViewsDigest(const Session& session) {
                      {"nominal", v.nominal_cam_from_world ? Rigid3dToJson(*v.nominal_cam_from_world) : Json()}});
   }
   return Sha256OfBytes(DumpJson(views));
+}
+
+// The initial-pose file's SHA-256, or "" when none is given.
+StatusOr<std::string> InitPosesDigest(const Context& c) {
+  if (c.params.align_step.init_poses.empty()) return std::string();
+  return Sha256OfFile(c.params.align_step.init_poses);
 }
 
 StatusOr<std::string> MeshDigest(const Context& c) {
@@ -498,10 +505,7 @@ std::vector<StepDef> Steps() {
       {"ps",
        [](Context& c) -> StatusOr<std::string> {
          // The ps step writes each view's initial pose (camera.json), so the pose file is an input.
-         std::string init;
-         if (!c.params.align_step.init_poses.empty()) {
-           M23_ASSIGN_OR_RETURN(init, Sha256OfFile(c.params.align_step.init_poses));
-         }
+         M23_ASSIGN_OR_RETURN(const std::string init, InitPosesDigest(c));
          return HashOf("ps", c.params.PsJson(),
                        {c.hashes["calibrate"], FramesDigest(c.session), ViewsDigest(c.session), init});
        },
@@ -509,10 +513,7 @@ std::vector<StepDef> Steps() {
       {"align",
        [](Context& c) -> StatusOr<std::string> {
          M23_ASSIGN_OR_RETURN(const std::string mesh, MeshDigest(c));
-         std::string init;
-         if (!c.params.align_step.init_poses.empty()) {
-           M23_ASSIGN_OR_RETURN(init, Sha256OfFile(c.params.align_step.init_poses));
-         }
+         M23_ASSIGN_OR_RETURN(const std::string init, InitPosesDigest(c));
          return HashOf("align", c.params.AlignJson(), {c.hashes["ps"], mesh, init});
        },
        RunAlign},
@@ -554,7 +555,7 @@ std::vector<ProcessConfigField> ProcessConfigFields() {
   AppendFields(p.ps, "ps", "ps", &out);
   AppendFields(p.ps_step, "ps", "ps", &out);
   AppendFields(p.merge.alignment, "align", "align", &out);
-  AppendFields(p.align_step, "align", "align", &out);
+  AppendFields(p.align_step, "align", "ps", &out);  // ps copies the initial poses into camera.json
   AppendFields(p.merge.blending, "blend", "merge", &out);
   AppendFields(p.merge.subdivision, "blend", "merge", &out);
   AppendFields(p.merge.enhancement, "enhance", "merge", &out);

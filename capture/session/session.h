@@ -55,8 +55,8 @@ struct ViewInfo {
   /// The views' nominal poses are related by a fixed rig (one object pose on a turntable, one
   /// camera), so alignment may move them together.
   bool tied = false;
-
-  bool operator==(const ViewInfo&) const = default;
+  // No operator==: a pose read back from the manifest is not bit for bit the one written (the
+  // sequencer's SameViews compares views within a tolerance).
 };
 
 /// The camera as it was when the session was created.

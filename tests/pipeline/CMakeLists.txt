@@ -7,4 +7,4 @@ add_dependencies(pipeline_process merge23d)
 
 # The option tables: every member in its table, every config key re-runs its step.
 m23_add_test(NAME pipeline/option_tables SRCS options_test.cc
-  LINK_LIBS m23::pipeline m23::reconstruct m23::photometric TIMEOUT 60)
+  LINK_LIBS m23::pipeline m23::reconstruct m23::photometric m23::session TIMEOUT 60)

@@ -5,6 +5,7 @@
 
 #include <fstream>
 
+#include "capture/session/sequencer.h"
 #include "core/file_util.h"
 #include "pipeline/process.h"
 #include "reconstruct/merge.h"
@@ -23,6 +24,7 @@ TEST(OptionTables, EveryMemberOfEveryOptionStructIsInItsTable) {
   EXPECT_EQ(TableSize(SubdivisionOptions{}), kMemberCount<SubdivisionOptions>);
   EXPECT_EQ(TableSize(SnappingOptions{}), kMemberCount<SnappingOptions>);
   EXPECT_EQ(TableSize(EnhancementOptions{}), kMemberCount<EnhancementOptions>);
+  EXPECT_EQ(TableSize(FrameCheckOptions{}), kMemberCount<FrameCheckOptions>);
   // MergeOptions' own table, and its five option structs (each with its table above).
   EXPECT_EQ(TableSize(MergeOptions{}) + 5, kMemberCount<MergeOptions>);
 }
