@@ -184,7 +184,7 @@ Status RunRenderShot(const RenderShotArgs& args) {
   if (out.empty()) return InvalidInput("rig render-shot: give --out or set M23_VCAM_OUT");
   M23_ASSIGN_OR_RETURN(virtual_rig::ShotRequest request, virtual_rig::ShotRequestFromEnvironment(env, args.rig_dir));
   request.png = args.png;
-  M23_ASSIGN_OR_RETURN(const auto scene, virtual_rig::VirtualScene::Create(rig.virtual_scene));
+  M23_ASSIGN_OR_RETURN(const auto scene, virtual_rig::VirtualScene::Create(*rig.virtual_scene));
   char stem[32];
   std::snprintf(stem, sizeof stem, "%04llu", static_cast<unsigned long long>(request.shot));
   return virtual_rig::WriteShot(*scene, request, out, stem);

@@ -85,18 +85,7 @@ CapturePlan MakeCapturePlan(const RigConfig& rig) {
       plan.views.push_back(name);
     }
   }
-  for (size_t i = 0; i < rig.lights.size(); ++i) {
-    const RigLight& light = rig.lights[i];
-    LightInfo p;
-    p.channel = light.kind == LightKind::kHandheld ? static_cast<int>(i) : light.channel;
-    p.name = light.name;
-    p.kind = light.kind;
-    if (light.nominal_direction) {
-      p.nominal_direction = std::array<double, 3>{light.nominal_direction->x(), light.nominal_direction->y(),
-                                                  light.nominal_direction->z()};
-    }
-    plan.lights.push_back(p);
-  }
+  plan.lights = rig.lights;
   for (const auto& [name, value] : rig.camera_settings) plan.camera_settings[name] = value;
   plan.ambient_frame = rig.capture.ambient_frame;
   plan.frame_check = rig.capture.frames;
@@ -104,7 +93,7 @@ CapturePlan MakeCapturePlan(const RigConfig& rig) {
   if (rig.is_virtual) {
     // The virtual turntable's positions: what a real rig's stage will record (issue 19).
     for (int v = 0; v < rig.capture.views; ++v)
-      plan.nominal_poses.push_back(virtual_rig::TurntablePose(rig.virtual_scene, v));
+      plan.nominal_poses.push_back(virtual_rig::TurntablePose(*rig.virtual_scene, v));
     plan.views_tied = true;
   }
   return plan;
@@ -204,7 +193,7 @@ CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
 
   if (result.usable() && virtual_rig) {
     // The scene's truth, for evaluation: light directions and intensities, object pose, normals.
-    auto scene = virtual_rig::VirtualScene::Create(rig.virtual_scene);
+    auto scene = virtual_rig::VirtualScene::Create(*rig.virtual_scene);
     Status truth = scene.ok() ? (*scene)->WriteTruth(options.session_dir) : scene.status();
     if (!truth.ok()) {
       log->warn("the session is complete, but its truth could not be written: {}", truth.message());

@@ -231,8 +231,8 @@ DoctorReport RunRigDoctor(const DoctorOptions& options) {
       checks.push_back(
           Pass("controller hello", fmt::format("firmware {} (protocol {}), {} channels on {}", info.firmware_version,
                                                info.protocol_version, info.channel_count, info.port)));
-      for (const RigLight& light : rig.lights) {
-        if (light.channel < 0) continue;
+      for (const LightInfo& light : rig.lights) {
+        if (light.kind == LightKind::kHandheld) continue;
         const std::string name = "channel " + std::to_string(light.channel) + " lights";
         Status lit = (*controller)->Light(light.channel);
         std::string detail;

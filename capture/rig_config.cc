@@ -1,5 +1,6 @@
 #include "capture/rig_config.h"
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <set>
@@ -186,12 +187,11 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   M23_RETURN_IF_ERROR(ReadIntrinsics(root.Section("intrinsics"), &rig.intrinsics));
 
   ConfigSection virtual_section = root.Section("virtual");
-  if (!rings.empty()) rig.virtual_scene.rings = rings;  // the scene's LEDs are the rig's, unless overridden
+  virtual_rig::VirtualSceneOptions scene;
+  if (!rings.empty()) scene.rings = rings;  // the scene's LEDs are the rig's, unless overridden
   if (virtual_section.present()) {
-    M23_RETURN_IF_ERROR(virtual_rig::ReadVirtualSceneOptions(virtual_section, &rig.virtual_scene));
-    if (!virtual_section.Has("views") && root.Section("capture").Has("views")) {
-      rig.virtual_scene.views = rig.capture.views;
-    }
+    M23_RETURN_IF_ERROR(virtual_rig::ReadVirtualSceneOptions(virtual_section, &scene));
+    if (!virtual_section.Has("views") && root.Section("capture").Has("views")) scene.views = rig.capture.views;
   }
   M23_RETURN_IF_ERROR(doc->Finish());
 
@@ -208,23 +208,16 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
     if (rig.light_mode == LightKind::kHandheld) {
       return InvalidInput(source + ": lights.mode: the virtual rig lights its LEDs through the controller (\"led\")");
     }
-    M23_RETURN_IF_ERROR(InFile(source, rig.virtual_scene.Check()));
-    if (!root.Section("capture").Has("views")) rig.capture.views = rig.virtual_scene.views;
-    if (rig.capture.views != rig.virtual_scene.views) {
+    M23_RETURN_IF_ERROR(InFile(source, scene.Check()));
+    if (!root.Section("capture").Has("views")) rig.capture.views = scene.views;
+    if (rig.capture.views != scene.views) {
       return InvalidInput(source + ": capture.views (" + std::to_string(rig.capture.views) +
-                          ") differs from virtual.views (" + std::to_string(rig.virtual_scene.views) + ")");
+                          ") differs from virtual.views (" + std::to_string(scene.views) + ")");
     }
-    if (rings.empty()) rings = rig.virtual_scene.rings;
-    object_distance_m = rig.virtual_scene.object_distance_m;
-    if (!rig.intrinsics) {
-      CameraIntrinsics k;
-      k.width = rig.virtual_scene.width_px;
-      k.height = rig.virtual_scene.height_px;
-      k.fx = k.fy = rig.virtual_scene.focal_px;
-      k.cx = (k.width - 1) / 2.0;
-      k.cy = (k.height - 1) / 2.0;
-      rig.intrinsics = k;
-    }
+    if (rings.empty()) rings = scene.rings;
+    object_distance_m = scene.object_distance_m;
+    if (!rig.intrinsics) rig.intrinsics = scene.Intrinsics();
+    rig.virtual_scene = scene;
   }
   M23_RETURN_IF_ERROR(InFile(source, rig.camera.Check()));
   if (rig.use_controller) M23_RETURN_IF_ERROR(InFile(source, rig.controller.Check()));
@@ -242,7 +235,7 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
                           std::to_string(handheld_count));
     }
     for (int i = 0; i < handheld_count; ++i)
-      rig.lights.push_back({-1, "flash" + TwoDigits(i), LightKind::kHandheld, {}, {}});
+      rig.lights.push_back({i, "flash" + TwoDigits(i), LightKind::kHandheld, {}, {}});
     rig.object_distance_m = object_distance_m;
     return rig;
   }
@@ -272,7 +265,7 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
     if (!seen.insert(channel).second) {
       return InvalidInput(source + ": lights.channels: channel " + std::to_string(channel) + " appears twice");
     }
-    RigLight light{channel, "led" + TwoDigits(channel), rig.light_mode, {}, {}};
+    LightInfo light{channel, "led" + TwoDigits(channel), rig.light_mode, {}, {}};
     if (auto it = positions.find(channel); it != positions.end()) {
       light.nominal_position = it->second;
       light.nominal_direction = (it->second - Eigen::Vector3d(0, 0, object_distance_m)).normalized();
@@ -281,6 +274,19 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   }
   rig.object_distance_m = object_distance_m;
   return rig;
+}
+
+std::vector<LightInfo> SessionLights(const Session& session, const RigConfig& rig) {
+  std::vector<LightInfo> lights = session.lights();
+  const bool recorded =
+      std::any_of(lights.begin(), lights.end(), [](const LightInfo& l) { return l.nominal_position.has_value(); });
+  if (recorded) return lights;
+  for (LightInfo& light : lights) {
+    for (const LightInfo& r : rig.lights) {
+      if (r.channel == light.channel && r.kind == light.kind) light.nominal_position = r.nominal_position;
+    }
+  }
+  return lights;
 }
 
 StatusOr<RigConfig> LoadRigConfig(const fs::path& path) {

@@ -13,6 +13,7 @@
 
 #include "capture/calibration/spheres.h"
 #include "capture/session/sequencer.h"
+#include "capture/session/session.h"
 #include "capture/virtual/scene.h"
 #include "core/camera.h"
 #include "core/status.h"
@@ -22,15 +23,6 @@
 #include "lights/lights.h"
 
 namespace m23 {
-
-/// One light of the rig, as the session records it.
-struct RigLight {
-  int channel = -1;                  ///< Controller channel (-1 for a hand-held flash).
-  std::string name;                  ///< "led05", "flash03".
-  LightKind kind = LightKind::kLed;  ///< How it is fired: by the controller, by the camera's X-sync, by hand.
-  std::optional<Eigen::Vector3d> nominal_direction;  ///< Toward the light from the object centre, camera frame.
-  std::optional<Eigen::Vector3d> nominal_position;   ///< The LED's position from the ring geometry, camera frame, m.
-};
 
 /// `[capture]`: how a session is taken.
 struct CaptureSettings {
@@ -70,13 +62,20 @@ struct RigConfig {
   LightKind light_mode = LightKind::kLed;  ///< `[lights] mode`: "led", "xsync" (kFlash) or "handheld".
   double object_distance_m = 0.6;  ///< `[lights] object_distance_m` (virtual: the scene's): lens to object centre, m.
   bool use_controller = true;      ///< False in hand-held mode without `[lights.controller]`.
-  LightControllerOptions controller;               ///< `[lights.controller]`.
-  std::vector<RigLight> lights;                    ///< In capture order.
-  CaptureSettings capture;                         ///< `[capture]`.
-  SphereSettings spheres;                          ///< `[spheres]`.
-  std::optional<CameraIntrinsics> intrinsics;      ///< `[intrinsics]`, when given.
-  virtual_rig::VirtualSceneOptions virtual_scene;  ///< `[virtual]` (virtual rigs only).
+  LightControllerOptions controller;           ///< `[lights.controller]`.
+  std::vector<LightInfo> lights;               ///< In capture order, as each session records them.
+  CaptureSettings capture;                     ///< `[capture]`.
+  SphereSettings spheres;                      ///< `[spheres]`.
+  std::optional<CameraIntrinsics> intrinsics;  ///< `[intrinsics]`, when given.
+  /// `[virtual]`, parsed by capture/virtual: present exactly on a virtual rig (`is_virtual`), whose
+  /// scene stands in for the hardware (its rings, distance and camera are the rig's).
+  std::optional<virtual_rig::VirtualSceneOptions> virtual_scene;
 };
+
+/// The session's lights with their nominal geometry, as session.json records them; a session
+/// written before the nominal positions were recorded there (2026-12) takes them from its rig
+/// profile `rig`, matched by channel.
+std::vector<LightInfo> SessionLights(const Session& session, const RigConfig& rig);
 
 /// Reads and validates a rig profile. InvalidInput naming the file, line and field.
 StatusOr<RigConfig> LoadRigConfig(const std::filesystem::path& path);

@@ -126,6 +126,7 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
   const auto start = std::chrono::steady_clock::now();
   SessionCalibrationResult out;
   const LightCalibrationOptions base = CalibrationOptionsFor(rig);
+  const std::vector<LightInfo> lights = SessionLights(session, rig);
   const CameraIntrinsics* intrinsics = rig.intrinsics ? &*rig.intrinsics : nullptr;
   if (!intrinsics) out.warnings.push_back("no [intrinsics] in the rig profile: orthographic calibration");
   const fs::path final_dir = calib_dir.empty() ? session.dir() / "calib" : calib_dir;
@@ -171,7 +172,7 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
     }
     double distance = 0;
     int n = 0;
-    for (const RigLight& light : rig.lights) {
+    for (const LightInfo& light : lights) {
       if (light.nominal_position && mirror_center) {
         distance += (*light.nominal_position - *mirror_center).norm();
         ++n;
@@ -182,7 +183,7 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
       // Compare each light with its nominal direction where it is measured: at the mirror.
       options.nominal_directions.clear();
       for (const FrameRecord* f : lit) {
-        for (const RigLight& light : rig.lights) {
+        for (const LightInfo& light : lights) {
           if (light.channel == f->light && light.nominal_position) {
             options.nominal_directions.push_back((*light.nominal_position - *mirror_center).normalized());
           }

@@ -1,7 +1,9 @@
 # Scans the sources for includes that cross the layering of cmake/layers.cmake:
 #   cmake -DSOURCE_DIR=<source root> -P cmake/check_layers.cmake
 # Every #include "module/..." in a library's .h/.cc/.c must name a header of that library or of
-# one it may use. Prints each offence as file:line and fails when there is one. Tests, fuzzers and
+# one it may use, and a header in an `internal/` folder may be included only from the folder that
+# holds that `internal/` (as Ceres keeps its internal headers). Prints each offence as file:line and
+# fails when there is one. Tests, fuzzers and
 # the firmware's own sources (built by avr-gcc, not by m23_add_library) are not scanned.
 cmake_minimum_required(VERSION 3.25)
 if(NOT SOURCE_DIR)
@@ -50,6 +52,17 @@ foreach(file ${files})
     set(header ${CMAKE_MATCH_1})
     if(NOT header MATCHES "/")
       continue()  # a header beside the file
+    endif()
+    string(FIND "${header}" "/internal/" at)
+    if(at GREATER -1)
+      string(SUBSTRING "${header}" 0 ${at} home)
+      string(LENGTH "${home}/" n)
+      string(SUBSTRING "${file}" 0 ${n} head)
+      if(NOT head STREQUAL "${home}/")
+        message(SEND_ERROR "${file}: includes \"${header}\": a header internal to ${home}/")
+        math(EXPR offences "${offences} + 1")
+        continue()
+      endif()
     endif()
     m23_owner(${header} target)
     if(target STREQUAL "" OR target STREQUAL owner)

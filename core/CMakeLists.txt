@@ -15,7 +15,7 @@ m23_add_library(NAME core
     mesh_smoothing.cc
     open3d_util.cc
     options.cc
-    ply.cc
+    internal/ply.cc
     progress.cc
     raycaster.cc
     shapes.cc

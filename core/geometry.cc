@@ -33,6 +33,24 @@ Rigid3d LookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& target, const 
   return Rigid3d(Eigen::Quaterniond(cam_from_world_rotation), -(cam_from_world_rotation * eye));
 }
 
+Json Vector3ToJson(const Eigen::Vector3d& v) {
+  return Json::array({v.x(), v.y(), v.z()});
+}
+
+Status GetJsonVector3(const Json& object, const std::string& key, const std::string& context, Eigen::Vector3d* out) {
+  if (!object.is_object()) return InvalidInput(context + ": expected a JSON object");
+  auto it = object.find(key);
+  if (it == object.end()) return InvalidInput(context + ": missing field '" + key + "'");
+  if (!it->is_array() || it->size() != 3)
+    return InvalidInput(context + ": '" + key + "' must be an array of 3 numbers");
+  for (int k = 0; k < 3; ++k) {
+    if (!(*it)[k].is_number()) return InvalidInput(context + ": '" + key + "' must be an array of 3 numbers");
+    (*out)[k] = (*it)[k].get<double>();
+    if (!std::isfinite((*out)[k])) return InvalidInput(context + ": '" + key + "' is not finite");
+  }
+  return Status::Ok();
+}
+
 Json Rigid3dToJson(const Rigid3d& pose) {
   const Eigen::Matrix3d r = pose.RotationMatrix();
   Json rows = Json::array();

@@ -41,6 +41,13 @@ Eigen::Quaterniond QuaternionFromAxisAngle(const Eigen::Vector3d& axis_angle);
 /// camera z toward the target, y down (OpenCV).
 Rigid3d LookAt(const Eigen::Vector3d& eye, const Eigen::Vector3d& target, const Eigen::Vector3d& up);
 
+/// [x, y, z].
+Json Vector3ToJson(const Eigen::Vector3d& v);
+
+/// Reads a required field `key` of `object` as an array of 3 finite numbers; the error names
+/// `context` and the field.
+Status GetJsonVector3(const Json& object, const std::string& key, const std::string& context, Eigen::Vector3d* out);
+
 /// {"rotation": 3x3 rows, "translation": [x, y, z]}.
 Json Rigid3dToJson(const Rigid3d& pose);
 /// Checks the rotation is orthonormal with determinant +1 (within 1e-6); errors name `context`.

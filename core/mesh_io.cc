@@ -15,9 +15,9 @@
 
 #include "core/file_names.h"
 #include "core/file_util.h"
+#include "core/internal/ply.h"
 #include "core/logging.h"
 #include "core/open3d_util.h"
-#include "core/ply.h"
 
 namespace m23 {
 namespace fs = std::filesystem;

@@ -111,19 +111,6 @@ Status CheckIntensity(const Eigen::Vector3d& intensity, const std::string& where
   return Status::Ok();
 }
 
-StatusOr<Eigen::Vector3d> JsonVector(const Json& object, const std::string& key, const std::string& where) {
-  const Json& value = object.at(key);
-  if (!value.is_array() || value.size() != 3)
-    return InvalidInput(where + ": '" + key + "' must be an array of 3 numbers");
-  Eigen::Vector3d v;
-  for (int k = 0; k < 3; ++k) {
-    if (!value[k].is_number()) return InvalidInput(where + ": '" + key + "' must be an array of 3 numbers");
-    v[k] = value[k].get<double>();
-    if (!std::isfinite(v[k])) return InvalidInput(where + ": '" + key + "' is not finite");
-  }
-  return v;
-}
-
 }  // namespace
 
 bool LightSet::HasPositions() const {
@@ -162,18 +149,17 @@ StatusOr<LightSet> ReadLightsJson(const fs::path& path) {
   for (size_t i = 0; i < list.size(); ++i) {
     const std::string where = context + ": lights[" + std::to_string(i) + "]";
     const Json& entry = list[i];
-    if (!entry.is_object() || !entry.contains("direction")) return InvalidInput(where + ": missing field 'direction'");
     Light light;
-    M23_ASSIGN_OR_RETURN(Eigen::Vector3d direction, JsonVector(entry, "direction", where));
+    Eigen::Vector3d direction;
+    M23_RETURN_IF_ERROR(GetJsonVector3(entry, "direction", where, &direction));
     if (!(direction.norm() > 1e-9)) return InvalidInput(where + ": 'direction' has zero length");
     light.direction = direction.normalized();
     if (entry.contains("intensity")) {
-      M23_ASSIGN_OR_RETURN(light.intensity_rgb, JsonVector(entry, "intensity", where));
+      M23_RETURN_IF_ERROR(GetJsonVector3(entry, "intensity", where, &light.intensity_rgb));
       M23_RETURN_IF_ERROR(CheckIntensity(light.intensity_rgb, where));
     }
     if (entry.contains("position")) {
-      M23_ASSIGN_OR_RETURN(Eigen::Vector3d position, JsonVector(entry, "position", where));
-      light.position = position;
+      M23_RETURN_IF_ERROR(GetJsonVector3(entry, "position", where, &light.position.emplace()));
     }
     if (entry.contains("image")) {
       if (!entry["image"].is_string()) return InvalidInput(where + ": 'image' must be a string");
@@ -187,9 +173,8 @@ StatusOr<LightSet> ReadLightsJson(const fs::path& path) {
 Json LightsToJson(const LightSet& set) {
   Json list = Json::array();
   for (const Light& light : set.lights) {
-    Json entry = {{"direction", {light.direction.x(), light.direction.y(), light.direction.z()}},
-                  {"intensity", {light.intensity_rgb[0], light.intensity_rgb[1], light.intensity_rgb[2]}}};
-    if (light.position) entry["position"] = {light.position->x(), light.position->y(), light.position->z()};
+    Json entry = {{"direction", Vector3ToJson(light.direction)}, {"intensity", Vector3ToJson(light.intensity_rgb)}};
+    if (light.position) entry["position"] = Vector3ToJson(*light.position);
     if (!light.image.empty()) entry["image"] = light.image;
     list.push_back(entry);
   }

@@ -17,6 +17,7 @@
 #include <string>
 #include <vector>
 
+#include "core/geometry.h"
 #include "core/json.h"
 #include "core/status.h"
 
@@ -37,7 +38,25 @@ const char* LightKindName(LightKind kind);
 /// Parses a kind name; "xsync" is accepted for "flash". InvalidInput listing the names otherwise.
 StatusOr<LightKind> ParseLightKind(const std::string& name);
 
-/// One light of a capture.
+/// One light of a rig and of the sessions it takes: which it is, how it is fired, and where the
+/// rig's geometry says it is. Read from the rig profile (capture/rig_config.h), recorded in
+/// session.json at capture time, and what calibration and photometric stereo start from. What
+/// calibration measures of it is a `Light` (below).
+struct LightInfo {
+  /// Controller channel (>= 0); for hand-held lights the index of the exposure.
+  int channel = 0;
+  std::string name;  ///< e.g. "led05"; unique in the session.
+  LightKind kind = LightKind::kLed;
+  /// Nominal direction (unit, from the object centre toward the light, camera frame) when the rig
+  /// knows it, e.g. from the ring geometry.
+  std::optional<Eigen::Vector3d> nominal_direction;
+  /// Nominal position (camera frame, m) when the rig knows it: the near-light model's distance.
+  std::optional<Eigen::Vector3d> nominal_position;
+
+  bool operator==(const LightInfo&) const = default;
+};
+
+/// One light of a capture, as measured (or as a light file gives it).
 struct Light {
   /// Unit vector from the surface toward the light, camera frame. For a near light, the direction
   /// from the scene centre; per-pixel directions come from `position`.

@@ -3,7 +3,7 @@ m23_add_library(NAME pipeline
   SRCS
     process.cc
     ps_files.cc
-    report.cc
+    internal/report.cc
   PUBLIC_LINK_LIBS
     m23::core
     m23::photometric

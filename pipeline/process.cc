@@ -21,7 +21,7 @@
 #include "core/raycaster.h"
 #include "core/time.h"
 #include "image/decode.h"
-#include "pipeline/report.h"
+#include "pipeline/internal/report.h"
 #include "reconstruct/evaluation.h"
 #include "reconstruct/merge.h"
 #include "reconstruct/photometric/photometric_stereo.h"
@@ -268,17 +268,18 @@ StatusOr<ViewFrames> MatchFramesToLights(const Context& c, const ViewInfo& view,
 bool PlaceNearLights(const Context& c, const CalibratedSpheres& spheres, const std::vector<int>& channels,
                      LightSet* lights) {
   if (!spheres.mirror || !spheres.matte) return false;
-  std::vector<const RigLight*> rig_lights;
+  const std::vector<LightInfo> session_lights = SessionLights(c.session, c.rig);
+  std::vector<Eigen::Vector3d> positions;
   for (int channel : channels) {
-    const RigLight* found = nullptr;
-    for (const RigLight& r : c.rig.lights) {
-      if (r.channel == channel) found = &r;
+    const LightInfo* found = nullptr;
+    for (const LightInfo& l : session_lights) {
+      if (l.channel == channel) found = &l;
     }
     if (!found || !found->nominal_position) return false;
-    rig_lights.push_back(found);
+    positions.push_back(*found->nominal_position);
   }
   for (size_t i = 0; i < lights->lights.size(); ++i) {
-    PlaceNearLight(*spheres.mirror, (*rig_lights[i]->nominal_position - *spheres.mirror).norm(), *spheres.matte,
+    PlaceNearLight(*spheres.mirror, (positions[i] - *spheres.mirror).norm(), *spheres.matte,
                    Eigen::Vector3d(0, 0, c.rig.object_distance_m), &lights->lights[i]);
   }
   return true;

@@ -7,7 +7,7 @@
 #include <thread>
 
 #include "core/logging.h"
-#include "reconstruct/enhancement_costs.h"
+#include "reconstruct/internal/enhancement_costs.h"
 
 namespace m23 {
 

@@ -7,10 +7,10 @@ pkg_check_modules(CPP_HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 m23_add_library(NAME service
   SRCS
     job.cc
-    job_store.cc
-    paths.cc
-    processor.cc
-    scheduler.cc
+    internal/job_store.cc
+    internal/paths.cc
+    internal/processor.cc
+    internal/scheduler.cc
     service.cc
   PUBLIC_LINK_LIBS
     m23::core

@@ -23,10 +23,10 @@
 #include "core/file_util.h"
 #include "core/json.h"
 #include "core/logging.h"
-#include "service/job_store.h"
-#include "service/paths.h"
-#include "service/processor.h"
-#include "service/scheduler.h"
+#include "service/internal/job_store.h"
+#include "service/internal/paths.h"
+#include "service/internal/processor.h"
+#include "service/internal/scheduler.h"
 
 namespace m23 {
 namespace fs = std::filesystem;

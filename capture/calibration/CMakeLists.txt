@@ -2,7 +2,7 @@
 # spheres, camera intrinsics from chessboards (docs/light-calibration.md).
 m23_add_library(NAME calibration
   SRCS
-    sphere_fit.cc
+    internal/sphere_fit.cc
     spheres.cc
     light_calibration.cc
     camera_calibration.cc

@@ -9,7 +9,7 @@
 #include <cstdio>
 #include <deque>
 
-#include "capture/calibration/sphere_fit.h"
+#include "capture/calibration/internal/sphere_fit.h"
 #include "core/conventions.h"
 #include "core/file_util.h"
 #include "core/geometry.h"

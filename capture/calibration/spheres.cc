@@ -5,7 +5,7 @@
 #include <cmath>
 #include <opencv2/imgproc.hpp>
 
-#include "capture/calibration/sphere_fit.h"
+#include "capture/calibration/internal/sphere_fit.h"
 #include "core/logging.h"
 
 namespace m23 {

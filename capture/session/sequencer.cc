@@ -133,11 +133,13 @@ Status CapturePlan::Check() const {
       return InvalidInput(field + ".name: duplicate name '" + LightName(lights[i]) + "'");
     }
     if (lights[i].nominal_direction) {
-      const auto& d = *lights[i].nominal_direction;
-      const double norm = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+      const double norm = lights[i].nominal_direction->norm();
       if (std::abs(norm - 1) > 1e-3) {
         return InvalidInput(field + ".nominal_direction: must be a unit vector, its norm is " + std::to_string(norm));
       }
+    }
+    if (lights[i].nominal_position && !lights[i].nominal_position->allFinite()) {
+      return InvalidInput(field + ".nominal_position: must be finite");
     }
   }
   for (const auto& [name, value] : camera_settings) {
@@ -245,7 +247,9 @@ SessionHeader MakeSessionHeader(const CapturePlan& plan, const Camera& camera, c
     header.views.push_back(view);
   }
   for (const LightInfo& light : plan.lights) {
-    header.lights.push_back({light.channel, LightName(light), light.kind, light.nominal_direction});
+    LightInfo recorded = light;
+    recorded.name = LightName(light);
+    header.lights.push_back(recorded);
   }
   return header;
 }

@@ -54,7 +54,8 @@ constexpr std::pair<const char*, double FrameExposure::*> kExposureFields[] = {
 
 Json LightToJson(const LightInfo& light) {
   Json j = {{"channel", light.channel}, {"name", light.name}, {"kind", LightKindName(light.kind)}};
-  if (light.nominal_direction) j["nominal_direction"] = *light.nominal_direction;
+  if (light.nominal_direction) j["nominal_direction"] = Vector3ToJson(*light.nominal_direction);
+  if (light.nominal_position) j["nominal_position"] = Vector3ToJson(*light.nominal_position);
   return j;
 }
 
@@ -82,9 +83,10 @@ Status ParseLight(const Json& j, const std::string& context, LightInfo* light) {
   if (!parsed.ok()) return parsed.status().WithContext(context + ": kind");
   light->kind = *parsed;
   if (j.contains("nominal_direction")) {
-    std::array<double, 3> d;
-    M23_RETURN_IF_ERROR(GetJsonField(j, "nominal_direction", context, &d));
-    light->nominal_direction = d;
+    M23_RETURN_IF_ERROR(GetJsonVector3(j, "nominal_direction", context, &light->nominal_direction.emplace()));
+  }
+  if (j.contains("nominal_position")) {
+    M23_RETURN_IF_ERROR(GetJsonVector3(j, "nominal_position", context, &light->nominal_position.emplace()));
   }
   if (light->channel < 0)
     return InvalidInput(context + ": channel must be >= 0, got " + std::to_string(light->channel));

@@ -33,18 +33,6 @@ inline constexpr int kSessionSchemaVersion = 1;
 /// The light index of a frame taken with every light off (ambient / dark frame).
 inline constexpr int kAmbientLight = -1;
 
-/// One light of the session.
-struct LightInfo {
-  int channel = 0;   ///< Controller channel (>= 0); for hand-held lights an index of the position.
-  std::string name;  ///< e.g. "led05"; unique in the session.
-  LightKind kind = LightKind::kLed;
-  /// Nominal direction (unit, from the surface toward the light, camera frame) when the rig
-  /// knows it, e.g. from the ring geometry.
-  std::optional<std::array<double, 3>> nominal_direction;
-
-  bool operator==(const LightInfo&) const = default;
-};
-
 /// One view (turntable position or object placement).
 struct ViewInfo {
   int index = 0;     ///< 0, 1, ... in capture order.

@@ -4,7 +4,7 @@
 find_package(TIFF REQUIRED)
 m23_add_library(NAME virtual_rig
   SRCS
-    dng_writer.cc
+    internal/dng_writer.cc
     scene.cc
     shot.cc
     virtual_rig.cc

@@ -178,6 +178,16 @@ Status ReadPoint(ConfigSection& section, const std::string& key, Vector3d* out) 
 
 }  // namespace
 
+CameraIntrinsics VirtualSceneOptions::Intrinsics() const {
+  CameraIntrinsics k;
+  k.width = width_px;
+  k.height = height_px;
+  k.fx = k.fy = focal_px;
+  k.cx = (width_px - 1) / 2.0;
+  k.cy = (height_px - 1) / 2.0;
+  return k;
+}
+
 Status ReadVirtualSceneOptions(ConfigSection section, VirtualSceneOptions* options) {
   VirtualSceneOptions& o = *options;
   section.Read("object", &o.object);
@@ -253,11 +263,7 @@ StatusOr<std::unique_ptr<VirtualScene>> VirtualScene::Create(const VirtualSceneO
   scene->object_ = mesh;
   M23_ASSIGN_OR_RETURN(scene->impl_->caster, RayCaster::Create(scene->object_));
 
-  scene->intrinsics_.width = options.width_px;
-  scene->intrinsics_.height = options.height_px;
-  scene->intrinsics_.fx = scene->intrinsics_.fy = options.focal_px;
-  scene->intrinsics_.cx = (options.width_px - 1) / 2.0;
-  scene->intrinsics_.cy = (options.height_px - 1) / 2.0;
+  scene->intrinsics_ = options.Intrinsics();
 
   int index = 0;
   for (const LedRing& ring : options.rings) {

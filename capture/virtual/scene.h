@@ -85,6 +85,8 @@ struct VirtualSceneOptions {
   static std::vector<SphereTarget> DefaultSpheres();
   static std::vector<LedRing> DefaultRings();
   Status Check() const;
+  /// The virtual camera: an ideal pinhole, principal point at the image centre.
+  CameraIntrinsics Intrinsics() const;
 };
 
 /// Reads VirtualSceneOptions from a TOML table (`[virtual]` of a rig config): the scalar fields

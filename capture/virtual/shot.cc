@@ -4,7 +4,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
-#include "capture/virtual/dng_writer.h"
+#include "capture/virtual/internal/dng_writer.h"
 #include "core/file_util.h"
 #include "image/decode.h"
 

@@ -23,9 +23,9 @@ m23_add_library(NAME camera
     camera_command.cc
     fake_camera.cc
     file_check.cc
-    gphoto2_camera.cc
-    gphoto2_util.cc
-    usb_reset.cc
+    internal/gphoto2_camera.cc
+    internal/gphoto2_util.cc
+    internal/usb_reset.cc
   PUBLIC_LINK_LIBS
     m23::core
   PRIVATE_LINK_LIBS

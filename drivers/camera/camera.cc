@@ -3,7 +3,7 @@
 #include <map>
 
 #include "drivers/camera/fake_camera.h"
-#include "drivers/camera/gphoto2_camera.h"
+#include "drivers/camera/internal/gphoto2_camera.h"
 
 namespace m23 {
 

@@ -6,8 +6,8 @@ m23_add_library(NAME light
     fake_light_controller.cc
     light_controller.cc
     port_list.cc
-    serial_light_controller.cc
-    serial_port.cc
+    internal/serial_light_controller.cc
+    internal/serial_port.cc
   PUBLIC_LINK_LIBS
     m23::core
   PRIVATE_LINK_LIBS

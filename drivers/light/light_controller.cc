@@ -1,8 +1,8 @@
 #include "drivers/light/light_controller.h"
 
 #include "drivers/light/fake_light_controller.h"
+#include "drivers/light/internal/serial_light_controller.h"
 #include "drivers/light/port_list.h"
-#include "drivers/light/serial_light_controller.h"
 
 namespace m23 {
 

@@ -4,7 +4,7 @@
 m23_add_library(NAME photometric
   SRCS
     photometric_stereo.cc
-    ps_block.cc
+    internal/ps_block.cc
   PUBLIC_LINK_LIBS
     m23::core
     m23::lights
@@ -13,4 +13,4 @@ m23_add_library(NAME photometric
 )
 # The block solver's loops are what the solver's speed is: -O3 lets GCC vectorise them fully, and
 # -fno-math-errno lets a square root of 8 lanes be one instruction (nothing there reads errno).
-set_source_files_properties(ps_block.cc PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno")
+set_source_files_properties(internal/ps_block.cc PROPERTIES COMPILE_OPTIONS "-O3;-fno-math-errno")

@@ -21,7 +21,7 @@
 #include "core/logging.h"
 #include "core/progress.h"
 #include "core/time.h"
-#include "reconstruct/photometric/ps_block.h"
+#include "reconstruct/photometric/internal/ps_block.h"
 
 namespace m23 {
 namespace fs = std::filesystem;

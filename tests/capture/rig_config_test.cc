@@ -19,13 +19,15 @@ TEST(RigConfig, ShippedProfilesLoad) {
   EXPECT_TRUE(virtual_rig->is_virtual);
   EXPECT_EQ(virtual_rig->capture.views, 2);
   ASSERT_EQ(virtual_rig->lights.size(), 24u);  // two rings of 12
-  EXPECT_EQ(virtual_rig->virtual_scene.rings.size(), 2u);
+  EXPECT_EQ(virtual_rig->virtual_scene->rings.size(), 2u);
   ASSERT_TRUE(virtual_rig->intrinsics.has_value());
   EXPECT_EQ(virtual_rig->intrinsics->fx, 2400);
   // Nominal direction of LED 0 (inner ring, +x): from the object centre (0, 0, 0.6) to (0.25, 0, 0.1).
   const Eigen::Vector3d expected = Eigen::Vector3d(0.25, 0, -0.5).normalized();
   ASSERT_TRUE(virtual_rig->lights[0].nominal_direction.has_value());
   EXPECT_LT((*virtual_rig->lights[0].nominal_direction - expected).norm(), 1e-12);
+  ASSERT_TRUE(virtual_rig->lights[0].nominal_position.has_value());  // recorded in each session
+  EXPECT_LT((*virtual_rig->lights[0].nominal_position - Eigen::Vector3d(0.25, 0, 0.1)).norm(), 1e-12);
   EXPECT_EQ(virtual_rig->camera_settings.size(), 3u);
   EXPECT_NE(std::find(virtual_rig->camera_settings.begin(), virtual_rig->camera_settings.end(),
                       std::pair<std::string, std::string>("shutter", "1/30")),
@@ -34,6 +36,7 @@ TEST(RigConfig, ShippedProfilesLoad) {
   auto ring = LoadRigConfig(kConfigDir + "led-ring-32.toml");
   ASSERT_TRUE(ring.ok()) << ring.status().message();
   EXPECT_EQ(ring->lights.size(), 32u);
+  EXPECT_FALSE(ring->virtual_scene.has_value());  // a real rig carries no virtual scene
   EXPECT_EQ(ring->controller.usb_vid, 0x2341);
   EXPECT_EQ(ring->capture.view_names.size(), 8u);
   ASSERT_TRUE(ring->intrinsics.has_value());
@@ -44,6 +47,7 @@ TEST(RigConfig, ShippedProfilesLoad) {
   EXPECT_FALSE(handheld->use_controller);
   ASSERT_EQ(handheld->lights.size(), 24u);
   EXPECT_EQ(handheld->lights[3].kind, LightKind::kHandheld);
+  EXPECT_EQ(handheld->lights[3].channel, 3);  // the exposure's index: the session's channel
   EXPECT_EQ(handheld->spheres.mirror_count, 2);
 }
 

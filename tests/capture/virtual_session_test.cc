@@ -105,9 +105,9 @@ TEST(VirtualSession, CapturesEveryFrameAndEachShowsTheLedTheFirmwareLit) {
   // times the sensor's gain; decoded to 0..65535 with the black level removed.
   auto rig = LoadRigConfig(rig_file);
   ASSERT_TRUE(rig.ok());
-  auto scene = virtual_rig::VirtualScene::Create(rig->virtual_scene);
+  auto scene = virtual_rig::VirtualScene::Create(*rig->virtual_scene);
   ASSERT_TRUE(scene.ok());
-  const auto& o = rig->virtual_scene;
+  const auto& o = *rig->virtual_scene;
   const double to_decoded = 65535.0 / (o.white_level - o.black_level);
   for (int view = 0; view < 2; ++view) {
     const FrameRecord* ambient = session->FindFrame(view, kAmbientLight);

@@ -17,6 +17,14 @@ file(WRITE ${m23_layering_bad}/service/x.cc "#include \"core/status.h\"\n#includ
 file(WRITE ${m23_layering_bad}/capture/session/session.h "#include \"core/status.h\"\n")
 add_test(NAME core/layering_catches
   COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${m23_layering_bad} -P ${PROJECT_SOURCE_DIR}/cmake/check_layers.cmake)
-set_tests_properties(core/layering core/layering_catches PROPERTIES LABELS core TIMEOUT 60)
+# ... and an include of another folder's internal header (reconstruct/internal/ from the pipeline).
+set(m23_internal_bad ${CMAKE_CURRENT_BINARY_DIR}/internal-bad)
+file(WRITE ${m23_internal_bad}/pipeline/y.cc "#include \"reconstruct/internal/enhancement_costs.h\"\n")
+file(WRITE ${m23_internal_bad}/reconstruct/internal/enhancement_costs.h "#include \"core/status.h\"\n")
+add_test(NAME core/layering_catches_internal
+  COMMAND ${CMAKE_COMMAND} -DSOURCE_DIR=${m23_internal_bad} -P ${PROJECT_SOURCE_DIR}/cmake/check_layers.cmake)
+set_tests_properties(core/layering_catches_internal PROPERTIES PASS_REGULAR_EXPRESSION
+  "pipeline/y.cc: includes \"reconstruct/internal/enhancement_costs.h\": a")
+set_tests_properties(core/layering core/layering_catches core/layering_catches_internal PROPERTIES LABELS core TIMEOUT 60)
 set_tests_properties(core/layering_catches PROPERTIES
   PASS_REGULAR_EXPRESSION "service/x.cc: includes \"capture/session/session.h\"")

@@ -1,5 +1,5 @@
 // Tristrips: the part of PLY reading that is ours, tested hardest.
-#include "core/ply.h"
+#include "core/internal/ply.h"
 
 #include <gtest/gtest.h>
 

@@ -9,7 +9,7 @@
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 
-#include "capture/virtual/dng_writer.h"
+#include "capture/virtual/internal/dng_writer.h"
 #include "core/file_util.h"
 #include "tests/testing/testing.h"
 

@@ -8,8 +8,8 @@
 
 #include "core/mesh_smoothing.h"
 #include "core/shapes.h"
-#include "reconstruct/enhancement_costs.h"
 #include "reconstruct/evaluation.h"
+#include "reconstruct/internal/enhancement_costs.h"
 
 namespace m23 {
 namespace {

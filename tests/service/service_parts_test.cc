@@ -6,9 +6,9 @@
 #include <fstream>
 
 #include "core/config.h"
+#include "service/internal/job_store.h"
+#include "service/internal/paths.h"
 #include "service/job.h"
-#include "service/job_store.h"
-#include "service/paths.h"
 #include "service/service.h"
 #include "tests/testing/testing.h"
 

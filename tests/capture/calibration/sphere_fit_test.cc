@@ -1,5 +1,5 @@
 // The geometric fits on synthetic points with known truth.
-#include "capture/calibration/sphere_fit.h"
+#include "capture/calibration/internal/sphere_fit.h"
 
 #include <gtest/gtest.h>
 

@@ -366,7 +366,7 @@ TEST(Sequencer, PlanCheckNamesTheField) {
   plan.frame_check.frame_retries = -1;
   EXPECT_EQ(plan.Check().message(), "plan: frame_retries: must be >= 0, got -1");
   plan = FakeRigPlan(1, 2);
-  plan.lights[0].nominal_direction = std::array<double, 3>{1, 1, 0};
+  plan.lights[0].nominal_direction = Eigen::Vector3d(1, 1, 0);
   EXPECT_NE(plan.Check().message().find("plan.lights[0].nominal_direction"), std::string::npos);
   // A bad camera setting is refused before the first frame, naming it.
   const fs::path dir = testing::MakeTempDir("seq");

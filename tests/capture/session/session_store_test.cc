@@ -23,9 +23,9 @@ SessionHeader TestHeader() {
        Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY())), Eigen::Vector3d(0.01, -0.02, 0.6)),
        true},
       {1, "back", std::nullopt, true}};
-  header.lights = {{0, "led00", LightKind::kLed, std::array<double, 3>{0, 0, -1}},
-                   {5, "led05", LightKind::kLed, std::nullopt},
-                   {7, "flash", LightKind::kFlash, std::nullopt}};
+  header.lights = {{0, "led00", LightKind::kLed, Eigen::Vector3d(0, 0, -1), Eigen::Vector3d(0.1, -0.2, 0.3)},
+                   {5, "led05", LightKind::kLed, std::nullopt, std::nullopt},
+                   {7, "flash", LightKind::kFlash, std::nullopt, std::nullopt}};
   return header;
 }
 
@@ -77,8 +77,11 @@ TEST(SessionStore, RoundTrip) {
   EXPECT_EQ(session->header().rig_name, "test-rig");
   EXPECT_EQ(session->header().camera.settings.at("iso"), "200");
   ASSERT_EQ(session->lights().size(), 3u);
-  EXPECT_EQ(session->lights()[0].nominal_direction->at(2), -1);
+  EXPECT_EQ(session->lights()[0].nominal_direction->z(), -1);
+  ASSERT_TRUE(session->lights()[0].nominal_position);  // the near-light model's distance, recorded
+  EXPECT_EQ(*session->lights()[0].nominal_position, Eigen::Vector3d(0.1, -0.2, 0.3));
   EXPECT_FALSE(session->lights()[1].nominal_direction);
+  EXPECT_FALSE(session->lights()[1].nominal_position);
   EXPECT_EQ(session->FindLight(7)->kind, LightKind::kFlash);
   // Each view's nominal pose as the rig knew it (to 1e-12: the file holds a rotation matrix).
   const ViewInfo& front = session->views()[0];
@@ -204,6 +207,9 @@ TEST(SessionStore, BadLightsAndViews) {
   EXPECT_NE(error.find("session.json: lights[1]: duplicate channel 0"), std::string::npos) << error;
   error = LoadAfterEdit(dir, [](Json& j) { j["lights"][2]["kind"] = "laser"; });
   EXPECT_NE(error.find("session.json: lights[2]: kind: unknown light kind 'laser'"), std::string::npos) << error;
+  error = LoadAfterEdit(dir, [](Json& j) { j["lights"][0]["nominal_position"] = {0.1, "up", 0.3}; });
+  EXPECT_NE(error.find("session.json: lights[0]: 'nominal_position' must be an array of 3 numbers"), std::string::npos)
+      << error;
   error = LoadAfterEdit(dir, [](Json& j) { j["views"][1]["index"] = 3; });
   EXPECT_NE(error.find("session.json: views[1]: index 3, expected 1"), std::string::npos) << error;
   error = LoadAfterEdit(dir, [](Json& j) { j["views"][0]["nominal_cam_from_world"]["translation"] = "far"; });

@@ -21,8 +21,8 @@
 #include "drivers/camera/camera.h"
 #include "drivers/camera/camera_command.h"
 #include "drivers/camera/file_check.h"
-#include "drivers/camera/gphoto2_util.h"
-#include "drivers/camera/usb_reset.h"
+#include "drivers/camera/internal/gphoto2_util.h"
+#include "drivers/camera/internal/usb_reset.h"
 #include "tests/testing/testing.h"
 
 namespace m23 {

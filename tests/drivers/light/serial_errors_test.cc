@@ -8,8 +8,8 @@
 #include <cerrno>
 #include <thread>
 
+#include "drivers/light/internal/serial_light_controller.h"
 #include "drivers/light/port_list.h"
-#include "drivers/light/serial_light_controller.h"
 #include "firmware/protocol/protocol.h"
 
 namespace m23 {

@@ -3,8 +3,8 @@
 
 #include <thread>
 
+#include "drivers/light/internal/serial_light_controller.h"
 #include "drivers/light/light_controller.h"
-#include "drivers/light/serial_light_controller.h"
 #include "firmware/sim/light_sim.h"
 
 namespace m23 {

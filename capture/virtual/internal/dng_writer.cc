@@ -1,4 +1,4 @@
-#include "capture/virtual/dng_writer.h"
+#include "capture/virtual/internal/dng_writer.h"
 
 #include <tiffio.h>
 

@@ -1,4 +1,4 @@
-#include "capture/calibration/sphere_fit.h"
+#include "capture/calibration/internal/sphere_fit.h"
 
 #include <Eigen/Dense>
 #include <algorithm>

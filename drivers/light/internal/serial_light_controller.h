@@ -3,8 +3,8 @@
 
 #include <memory>
 
+#include "drivers/light/internal/serial_port.h"
 #include "drivers/light/light_controller.h"
-#include "drivers/light/serial_port.h"
 
 namespace m23 {
 

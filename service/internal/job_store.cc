@@ -1,4 +1,4 @@
-#include "service/job_store.h"
+#include "service/internal/job_store.h"
 
 #include <sqlite3.h>
 

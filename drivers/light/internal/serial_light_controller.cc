@@ -1,4 +1,4 @@
-#include "drivers/light/serial_light_controller.h"
+#include "drivers/light/internal/serial_light_controller.h"
 
 #include <fmt/format.h>
 

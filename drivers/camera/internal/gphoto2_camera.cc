@@ -6,7 +6,7 @@
 // call is reported as kTimeout. Around each call, Call() retries Busy with a doubling back-off,
 // and answers a lost link (I/O error, "could not find the USB device") by re-initialising the
 // camera, then by a libusb reset of its port's bus/device, then gives up with a clear message.
-#include "drivers/camera/gphoto2_camera.h"
+#include "drivers/camera/internal/gphoto2_camera.h"
 
 #include <fcntl.h>
 #include <unistd.h>
@@ -27,8 +27,8 @@
 #include "core/hash.h"
 #include "core/logging.h"
 #include "drivers/camera/file_check.h"
-#include "drivers/camera/gphoto2_util.h"
-#include "drivers/camera/usb_reset.h"
+#include "drivers/camera/internal/gphoto2_util.h"
+#include "drivers/camera/internal/usb_reset.h"
 
 namespace m23 {
 namespace {

@@ -1,4 +1,4 @@
-#include "service/paths.h"
+#include "service/internal/paths.h"
 
 #include <algorithm>
 

@@ -1,4 +1,4 @@
-#include "core/ply.h"
+#include "core/internal/ply.h"
 
 #include <bit>
 #include <cmath>

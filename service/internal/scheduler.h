@@ -13,8 +13,8 @@
 #include <thread>
 #include <vector>
 
+#include "service/internal/job_store.h"
 #include "service/job.h"
-#include "service/job_store.h"
 
 namespace m23 {
 

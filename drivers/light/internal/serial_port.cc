@@ -1,4 +1,4 @@
-#include "drivers/light/serial_port.h"
+#include "drivers/light/internal/serial_port.h"
 
 #include <fcntl.h>
 #include <grp.h>

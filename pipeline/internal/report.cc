@@ -1,4 +1,4 @@
-#include "pipeline/report.h"
+#include "pipeline/internal/report.h"
 
 #include <fmt/format.h>
 

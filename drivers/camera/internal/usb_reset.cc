@@ -1,4 +1,4 @@
-#include "drivers/camera/usb_reset.h"
+#include "drivers/camera/internal/usb_reset.h"
 
 #include <libusb.h>
 

@@ -1,4 +1,4 @@
-#include "reconstruct/photometric/ps_block.h"
+#include "reconstruct/photometric/internal/ps_block.h"
 
 #include <Eigen/Dense>
 #include <algorithm>

@@ -1,12 +1,12 @@
-#include "service/scheduler.h"
+#include "service/internal/scheduler.h"
 
 #include <signal.h>
 
 #include "core/file_util.h"
 #include "core/logging.h"
 #include "core/time.h"
-#include "service/paths.h"
-#include "service/processor.h"
+#include "service/internal/paths.h"
+#include "service/internal/processor.h"
 
 namespace m23 {
 namespace fs = std::filesystem;

@@ -1,4 +1,4 @@
-#include "service/processor.h"
+#include "service/internal/processor.h"
 
 #include <fcntl.h>
 #include <poll.h>

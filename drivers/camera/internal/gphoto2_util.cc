@@ -1,4 +1,4 @@
-#include "drivers/camera/gphoto2_util.h"
+#include "drivers/camera/internal/gphoto2_util.h"
 
 namespace m23::gphoto2 {
 
