@@ -98,44 +98,16 @@ std::vector<std::string> ProcessesHolding(const fs::path& device) {
   return holders;
 }
 
-DoctorReport RunRigDoctor(const DoctorOptions& options) {
-  DoctorReport report;
-  auto& checks = report.checks;
-  auto loaded = LoadRigConfig(options.rig_file);
-  if (!loaded.ok()) {
-    checks.push_back(Fail("rig profile", loaded.status().message(), "fix the field named above"));
-    return report;
-  }
-  const RigConfig& rig = *loaded;
-  checks.push_back(Pass("rig profile", options.rig_file.string() + (rig.is_virtual ? " (virtual rig)" : "")));
+namespace {
 
-  std::unique_ptr<virtual_rig::VirtualRig> virtual_rig;
-  CameraOptions camera_options = rig.camera;
-  LightControllerOptions controller_options = rig.controller;
-  fs::path work_dir;
-  if (rig.is_virtual) {
-    work_dir = fs::temp_directory_path() / fmt::format("merge23d-doctor-{}", getpid());
-    virtual_rig::VirtualRigOptions v;
-    v.dir = work_dir;
-    v.rig_file = fs::absolute(options.rig_file);
-    v.render_executable = options.render_executable;
-    v.firmware_elf = options.firmware_elf;
-    auto started = virtual_rig::VirtualRig::Start(v);
-    if (!started.ok()) {
-      checks.push_back(Fail("virtual rig", started.status().message(), "run scripts/install-deps, then rebuild"));
-      return report;
-    }
-    virtual_rig = std::move(*started);
-    checks.push_back(Pass("virtual rig", "firmware in simavr on " + virtual_rig->light_port()));
-    camera_options = virtual_rig->camera_options(rig.camera);
-    controller_options.port = virtual_rig->light_port();
-  }
+using Checks = std::vector<DoctorCheck>;
 
-  // Camera.
+// Detection, a port no other process holds; true when the configured camera is among those found.
+bool CheckCameraFound(const CameraOptions& camera_options, Checks* checks) {
   auto detected = DetectCameras(camera_options);
   bool camera_found = false;
   if (!detected.ok()) {
-    checks.push_back(Fail("camera detected", detected.status().message(), "check libgphoto2's installation"));
+    checks->push_back(Fail("camera detected", detected.status().message(), "check libgphoto2's installation"));
   } else {
     std::string names;
     for (const CameraInfo& c : *detected) {
@@ -145,145 +117,211 @@ DoctorReport RunRigDoctor(const DoctorOptions& options) {
       names += (names.empty() ? "" : ", ") + c.model + " on " + c.port;
     }
     if (camera_found) {
-      checks.push_back(Pass("camera detected", names));
+      checks->push_back(Pass("camera detected", names));
     } else {
-      checks.push_back(Fail("camera detected", names.empty() ? "no camera found" : "found only: " + names,
-                            "connect the camera by USB, switch it on, set it to PC/PTP mode and disable auto "
-                            "power-off; `merge23d rig camera list` shows what libgphoto2 sees"));
+      checks->push_back(Fail("camera detected", names.empty() ? "no camera found" : "found only: " + names,
+                             "connect the camera by USB, switch it on, set it to PC/PTP mode and disable auto "
+                             "power-off; `merge23d rig camera list` shows what libgphoto2 sees"));
     }
   }
   if (const auto node = UsbDeviceNode(camera_options.port)) {
     const auto holders = ProcessesHolding(*node);
     if (holders.empty()) {
-      checks.push_back(Pass("camera not claimed", "no other process holds " + node->string()));
+      checks->push_back(Pass("camera not claimed", "no other process holds " + node->string()));
     } else {
       std::string list;
       for (const std::string& h : holders) list += (list.empty() ? "" : ", ") + h;
-      checks.push_back(Fail("camera not claimed", node->string() + " is held by " + list,
-                            "close that program (a desktop's gvfs-gphoto2-volume-monitor or gvfsd-gphoto2 mounts "
-                            "cameras: unmount it in the file manager or stop those services)"));
+      checks->push_back(Fail("camera not claimed", node->string() + " is held by " + list,
+                             "close that program (a desktop's gvfs-gphoto2-volume-monitor or gvfsd-gphoto2 mounts "
+                             "cameras: unmount it in the file manager or stop those services)"));
     }
   } else {
-    checks.push_back(Skip("camera not claimed", camera_options.port.empty()
-                                                    ? "no fixed USB port configured"
-                                                    : camera_options.port + " is not a USB port"));
+    checks->push_back(Skip("camera not claimed", camera_options.port.empty()
+                                                     ? "no fixed USB port configured"
+                                                     : camera_options.port + " is not a USB port"));
   }
-  if (camera_found) {
-    auto camera = OpenCamera(camera_options);
-    if (!camera.ok()) {
-      checks.push_back(Fail("camera opens", camera.status().message(), "see the message; then retry"));
-    } else {
-      checks.push_back(Pass("camera opens", (*camera)->info().model + " on " + (*camera)->info().port));
-      auto battery = (*camera)->GetSetting("batterylevel");
-      if (battery.ok()) {
-        checks.push_back(Pass("camera battery", battery->value));
-      } else {
-        checks.push_back(Skip("camera battery", "not reported by this camera"));
-      }
-      auto summary = (*camera)->Summary();
-      std::string free_space;
-      if (summary.ok()) {
-        std::istringstream lines(*summary);
-        for (std::string line; std::getline(lines, line);) {
-          if (line.find("Free Space") != std::string::npos) free_space += (free_space.empty() ? "" : "; ") + line;
-        }
-      }
-      if (!free_space.empty()) {
-        checks.push_back(Pass("camera card", free_space));
-      } else {
-        checks.push_back(Skip("camera card", "free space not reported by this camera"));
-      }
-      for (const auto& [name, value] : rig.camera_settings) {
-        const Status set = (*camera)->SetSetting(name, value);
-        if (set.ok()) {
-          checks.push_back(Pass("camera setting " + name, value));
-        } else {
-          checks.push_back(Fail("camera setting " + name, set.message(),
-                                "change [camera.settings] " + name + " in " + options.rig_file.string() +
-                                    " to a value the camera offers"));
-        }
-      }
+  return camera_found;
+}
+
+// Opens the camera: battery, card, and each of the profile's settings applied.
+void CheckCameraOpens(const CameraOptions& camera_options, const RigConfig& rig, const fs::path& rig_file,
+                      Checks* checks) {
+  auto camera = OpenCamera(camera_options);
+  if (!camera.ok()) {
+    checks->push_back(Fail("camera opens", camera.status().message(), "see the message; then retry"));
+    return;
+  }
+  checks->push_back(Pass("camera opens", (*camera)->info().model + " on " + (*camera)->info().port));
+  auto battery = (*camera)->GetSetting("batterylevel");
+  if (battery.ok()) {
+    checks->push_back(Pass("camera battery", battery->value));
+  } else {
+    checks->push_back(Skip("camera battery", "not reported by this camera"));
+  }
+  auto summary = (*camera)->Summary();
+  std::string free_space;
+  if (summary.ok()) {
+    std::istringstream lines(*summary);
+    for (std::string line; std::getline(lines, line);) {
+      if (line.find("Free Space") != std::string::npos) free_space += (free_space.empty() ? "" : "; ") + line;
     }
   }
+  if (!free_space.empty()) {
+    checks->push_back(Pass("camera card", free_space));
+  } else {
+    checks->push_back(Skip("camera card", "free space not reported by this camera"));
+  }
+  for (const auto& [name, value] : rig.camera_settings) {
+    const Status set = (*camera)->SetSetting(name, value);
+    if (set.ok()) {
+      checks->push_back(Pass("camera setting " + name, value));
+    } else {
+      checks->push_back(
+          Fail("camera setting " + name, set.message(),
+               "change [camera.settings] " + name + " in " + rig_file.string() + " to a value the camera offers"));
+    }
+  }
+}
 
-  // Light controller.
+// A serial port that exists and that this user may open.
+void CheckControllerPort(const LightControllerOptions& controller_options, Checks* checks) {
+  if (controller_options.port.empty() || controller_options.kind != "serial") return;
+  const fs::path port = controller_options.port;
+  if (!fs::exists(port)) {
+    checks->push_back(Fail("controller port", port.string() + " does not exist",
+                           "plug the controller in; `merge23d rig ports` lists the serial ports"));
+  } else if (access(port.c_str(), R_OK | W_OK) != 0) {
+    const std::string group = GroupOf(port);
+    checks->push_back(Fail("controller port", port.string() + " is not readable and writable by this user",
+                           "join its group: sudo usermod -aG " + group + " $USER, then log in again"));
+  } else {
+    checks->push_back(Pass("controller port", port.string()));
+  }
+}
+
+// Lights one channel and asks the controller (and on the virtual rig the simulated pin) whether it is lit.
+Status CheckChannelLights(LightController* controller, int channel, virtual_rig::VirtualRig* virtual_rig,
+                          std::string* detail) {
+  Status lit = controller->Light(channel);
+  if (lit.ok()) {
+    auto status = controller->GetStatus();
+    if (!status.ok()) {
+      lit = status.status();
+    } else if (status->lit_channel != channel) {
+      lit = DeviceError(fmt::format("the controller reports channel {} lit", status->lit_channel), 0);
+    }
+  }
+  if (lit.ok() && virtual_rig) {  // the pin itself
+    const std::string line = virtual_rig->StateLine();
+    auto mask = virtual_rig::ParseLitMask(line);
+    if (!mask.ok()) {
+      lit = mask.status();
+    } else if (!((*mask >> channel) & 1u)) {
+      lit = DeviceError("the simulated pin stayed low: " + line, 0);
+    }
+    *detail = "pin high";
+  }
+  (void)controller->AllOff();
+  return lit;
+}
+
+// The controller answers, and each of the rig's controlled lights lights.
+void CheckController(const RigConfig& rig, const LightControllerOptions& controller_options,
+                     virtual_rig::VirtualRig* virtual_rig, Checks* checks) {
   if (!rig.use_controller) {
-    checks.push_back(Skip("light controller", "hand-held mode without a controller"));
-  } else {
-    if (!controller_options.port.empty() && controller_options.kind == "serial") {
-      const fs::path port = controller_options.port;
-      if (!fs::exists(port)) {
-        checks.push_back(Fail("controller port", port.string() + " does not exist",
-                              "plug the controller in; `merge23d rig ports` lists the serial ports"));
-      } else if (access(port.c_str(), R_OK | W_OK) != 0) {
-        const std::string group = GroupOf(port);
-        checks.push_back(Fail("controller port", port.string() + " is not readable and writable by this user",
-                              "join its group: sudo usermod -aG " + group + " $USER, then log in again"));
-      } else {
-        checks.push_back(Pass("controller port", port.string()));
-      }
-    }
-    auto controller = OpenLightController(controller_options);
-    if (!controller.ok()) {
-      checks.push_back(Fail("controller hello", controller.status().message(), "see the message above"));
+    checks->push_back(Skip("light controller", "hand-held mode without a controller"));
+    return;
+  }
+  CheckControllerPort(controller_options, checks);
+  auto controller = OpenLightController(controller_options);
+  if (!controller.ok()) {
+    checks->push_back(Fail("controller hello", controller.status().message(), "see the message above"));
+    return;
+  }
+  const LightControllerInfo& info = (*controller)->info();
+  checks->push_back(
+      Pass("controller hello", fmt::format("firmware {} (protocol {}), {} channels on {}", info.firmware_version,
+                                           info.protocol_version, info.channel_count, info.port)));
+  for (const LightInfo& light : rig.lights) {
+    if (light.kind == LightKind::kHandheld) continue;
+    const std::string name = "channel " + std::to_string(light.channel) + " lights";
+    std::string detail;
+    const Status lit = CheckChannelLights(controller->get(), light.channel, virtual_rig, &detail);
+    if (lit.ok()) {
+      checks->push_back(Pass(name, detail.empty() ? "the controller reports it lit" : detail));
     } else {
-      const LightControllerInfo& info = (*controller)->info();
-      checks.push_back(
-          Pass("controller hello", fmt::format("firmware {} (protocol {}), {} channels on {}", info.firmware_version,
-                                               info.protocol_version, info.channel_count, info.port)));
-      for (const LightInfo& light : rig.lights) {
-        if (light.kind == LightKind::kHandheld) continue;
-        const std::string name = "channel " + std::to_string(light.channel) + " lights";
-        Status lit = (*controller)->Light(light.channel);
-        std::string detail;
-        if (lit.ok()) {
-          auto status = (*controller)->GetStatus();
-          if (!status.ok()) {
-            lit = status.status();
-          } else if (status->lit_channel != light.channel) {
-            lit = DeviceError(fmt::format("the controller reports channel {} lit", status->lit_channel), 0);
-          }
-        }
-        if (lit.ok() && virtual_rig) {  // the pin itself
-          const std::string line = virtual_rig->StateLine();
-          auto mask = virtual_rig::ParseLitMask(line);
-          if (!mask.ok()) {
-            lit = mask.status();
-          } else if (!((*mask >> light.channel) & 1u)) {
-            lit = DeviceError("the simulated pin stayed low: " + line, 0);
-          }
-          detail = "pin high";
-        }
-        (void)(*controller)->AllOff();
-        if (lit.ok()) {
-          checks.push_back(Pass(name, detail.empty() ? "the controller reports it lit" : detail));
-        } else {
-          checks.push_back(Fail(name, lit.message(), "check the LED's wiring and the channel in [lights]"));
-        }
-      }
+      checks->push_back(Fail(name, lit.message(), "check the LED's wiring and the channel in [lights]"));
     }
   }
+}
 
-  // Disk.
+// Room for a whole session (its frames at the profile's expected size, plus 10 %) where it will be written.
+void CheckDisk(const RigConfig& rig, const fs::path& session_parent, Checks* checks) {
   const int frames = rig.capture.views * (static_cast<int>(rig.lights.size()) + (rig.capture.ambient_frame ? 1 : 0));
   const double needed_mb = frames * rig.capture.expected_frame_mb * 1.1;
   std::error_code error;
-  const fs::path where = fs::absolute(options.session_parent, error);
+  const fs::path where = fs::absolute(session_parent, error);
   const StatusOr<uint64_t> free_bytes = FreeBytes(where);
   if (!free_bytes.ok()) {
-    checks.push_back(Fail("disk space", free_bytes.status().message(), "check the folder exists"));
-  } else {
-    const double free_mb = static_cast<double>(*free_bytes) / 1e6;
-    const std::string detail = fmt::format("{:.0f} MB free in {}, the session needs about {:.0f} MB ({} frames)",
-                                           free_mb, where.string(), needed_mb, frames);
-    if (free_mb >= needed_mb) {
-      checks.push_back(Pass("disk space", detail));
-    } else {
-      checks.push_back(Fail("disk space", detail, "free some space or write the session elsewhere"));
-    }
+    checks->push_back(Fail("disk space", free_bytes.status().message(), "check the folder exists"));
+    return;
   }
-  virtual_rig.reset();
-  if (!work_dir.empty()) fs::remove_all(work_dir, error);
+  const double free_mb = static_cast<double>(*free_bytes) / 1e6;
+  const std::string detail = fmt::format("{:.0f} MB free in {}, the session needs about {:.0f} MB ({} frames)", free_mb,
+                                         where.string(), needed_mb, frames);
+  if (free_mb >= needed_mb) {
+    checks->push_back(Pass("disk space", detail));
+  } else {
+    checks->push_back(Fail("disk space", detail, "free some space or write the session elsewhere"));
+  }
+}
+
+// Removes the virtual rig's working folder however the doctor returns.
+struct RemoveOnExit {
+  fs::path dir;
+  ~RemoveOnExit() {
+    std::error_code error;
+    if (!dir.empty()) fs::remove_all(dir, error);
+  }
+};
+
+}  // namespace
+
+DoctorReport RunRigDoctor(const DoctorOptions& options) {
+  DoctorReport report;
+  Checks* checks = &report.checks;
+  auto loaded = LoadRigConfig(options.rig_file);
+  if (!loaded.ok()) {
+    checks->push_back(Fail("rig profile", loaded.status().message(), "fix the field named above"));
+    return report;
+  }
+  const RigConfig& rig = *loaded;
+  checks->push_back(Pass("rig profile", options.rig_file.string() + (rig.is_virtual ? " (virtual rig)" : "")));
+
+  RemoveOnExit work_dir;  // declared before the rig: removed after it stops
+  std::unique_ptr<virtual_rig::VirtualRig> virtual_rig;
+  CameraOptions camera_options = rig.camera;
+  LightControllerOptions controller_options = rig.controller;
+  if (rig.is_virtual) {
+    work_dir.dir = fs::temp_directory_path() / fmt::format("merge23d-doctor-{}", getpid());
+    virtual_rig::VirtualRigOptions v;
+    v.dir = work_dir.dir;
+    v.rig_file = fs::absolute(options.rig_file);
+    v.render_executable = options.render_executable;
+    v.firmware_elf = options.firmware_elf;
+    auto started = virtual_rig::VirtualRig::Start(v);
+    if (!started.ok()) {
+      checks->push_back(Fail("virtual rig", started.status().message(), "run scripts/install-deps, then rebuild"));
+      return report;
+    }
+    virtual_rig = std::move(*started);
+    checks->push_back(Pass("virtual rig", "firmware in simavr on " + virtual_rig->light_port()));
+    camera_options = virtual_rig->camera_options(rig.camera);
+    controller_options.port = virtual_rig->light_port();
+  }
+  if (CheckCameraFound(camera_options, checks)) CheckCameraOpens(camera_options, rig, options.rig_file, checks);
+  CheckController(rig, controller_options, virtual_rig.get(), checks);
+  CheckDisk(rig, options.session_parent, checks);
   return report;
 }
 

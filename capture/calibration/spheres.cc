@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 
 #include "capture/calibration/internal/sphere_fit.h"
 #include "core/logging.h"
@@ -374,10 +375,9 @@ bool RefineSphere(const cv::Mat& image, const Eigen::Vector2d& center_px, double
   return true;
 }
 
-StatusOr<SphereDetectionResult> DetectSpheres(const ViewStats& stats, const CameraIntrinsics* intrinsics,
-                                              const SphereDetectionOptions& options, int view) {
-  const auto start = std::chrono::steady_clock::now();
-  M23_RETURN_IF_ERROR(options.Check());
+namespace {
+
+Status CheckDetectionInputs(const ViewStats& stats, const CameraIntrinsics* intrinsics) {
   if (stats.max.empty() || stats.max.type() != CV_32FC1 || stats.median.size() != stats.max.size()) {
     return InvalidInput("DetectSpheres: view statistics must hold CV_32FC1 max and median images of one size");
   }
@@ -389,167 +389,209 @@ StatusOr<SphereDetectionResult> DetectSpheres(const ViewStats& stats, const Came
                           "x" + std::to_string(stats.max.rows));
     }
   }
+  return Status::Ok();
+}
+
+double PhysicalRadius(const SphereDetectionOptions& options, SphereKind kind) {
+  return kind == SphereKind::kMirror ? options.mirror_radius_m : options.matte_radius_m;
+}
+
+// The sphere hints[i] says: a fixed one as given, another refined near where it says (nullopt
+// when no outline is there). InvalidInput when a fixed hint is not a sphere's outline.
+StatusOr<std::optional<DetectedSphere>> SphereAtHint(const ViewStats& stats, const CameraIntrinsics* intrinsics,
+                                                     const SphereDetectionOptions& options, size_t i) {
+  const SphereHint& hint = options.hints[i];
+  DetectedSphere sphere;
+  sphere.kind = hint.kind;
+  sphere.radius_m = PhysicalRadius(options, hint.kind);
+  if (hint.fixed) {
+    sphere.source = "fixed";
+    sphere.outline_center_px = hint.center_px;
+    sphere.outline_radius_px = hint.radius_px;
+    sphere.confidence = 1;
+    CircleFit circle;
+    circle.center = hint.center_px;
+    circle.radius = hint.radius_px;
+    FillOrthographic(circle, &sphere);
+    if (intrinsics) {
+      std::vector<Eigen::Vector2d> outline;
+      for (int k = 0; k < 64; ++k) {
+        outline.push_back(hint.center_px +
+                          hint.radius_px * Eigen::Vector2d(std::cos(2 * M_PI * k / 64), std::sin(2 * M_PI * k / 64)));
+      }
+      if (!FitCone(outline, *intrinsics, options, &sphere)) {
+        return InvalidInput("SphereDetectionOptions.hints[" + std::to_string(i) + "]: not a sphere's outline");
+      }
+    }
+  } else {
+    sphere.source = "hint";
+    if (!RefineSphere(stats.max, hint.center_px, hint.radius_px, intrinsics, options, &sphere))
+      return std::optional<DetectedSphere>();
+    sphere.confidence = static_cast<double>(sphere.edge_inliers) / options.profiles;
+  }
+  Classify(stats, &sphere);
+  return std::optional<DetectedSphere>(sphere);
+}
+
+// Circles found by Hough on the maximum and the median image, each clipped at its 90th
+// percentile (so that highlights do not dominate the gradients) and log-compressed, shrunk to
+// max_hough_side_px (`*scale`); both of OpenCV's methods. The candidates of every run are pooled
+// by rank, near-duplicates dropped, at most max_candidates. In the shrunk image's pixels.
+std::vector<cv::Vec3f> HoughCandidates(const ViewStats& stats, const SphereDetectionOptions& options, double* scale) {
+  const int side = std::max(stats.max.cols, stats.max.rows);
+  *scale = std::min(1.0, static_cast<double>(options.max_hough_side_px) / side);
+  const double max_radius =
+      options.max_radius_px > 0 ? options.max_radius_px : 0.5 * std::min(stats.max.cols, stats.max.rows);
+  const int min_r = std::max(2, static_cast<int>(options.min_radius_px * *scale));
+  const int max_r = std::max(min_r + 1, static_cast<int>(std::ceil(max_radius * *scale)));
+  std::vector<std::vector<cv::Vec3f>> runs;
+  for (const cv::Mat* source : {&stats.max, &stats.median}) {
+    std::vector<float> all(source->begin<float>(), source->end<float>());
+    const double p90 = Percentile(all, 0.90);
+    const double knee = std::max(1e-6, 0.05 * p90);
+    cv::Mat clipped, compressed, small, img8;
+    cv::min(*source, std::max(p90, 1e-6), clipped);
+    cv::log(cv::max(clipped, 0.0) / knee + 1.0, compressed);
+    cv::resize(compressed, small, cv::Size(), *scale, *scale, cv::INTER_AREA);
+    cv::normalize(small, img8, 0, 255, cv::NORM_MINMAX, CV_8U);
+    cv::GaussianBlur(img8, img8, cv::Size(), 1.0);
+    runs.emplace_back();
+    cv::HoughCircles(img8, runs.back(), cv::HOUGH_GRADIENT_ALT, 1.5, 2.0 * min_r, 300, 0.5, min_r, max_r);
+    runs.emplace_back();
+    cv::HoughCircles(img8, runs.back(), cv::HOUGH_GRADIENT, 1.0, 2.0 * min_r, 100, 20, min_r, max_r);
+  }
+  std::vector<cv::Vec3f> circles;
+  for (size_t rank = 0; static_cast<int>(circles.size()) < options.max_candidates; ++rank) {
+    bool any = false;
+    for (const auto& run : runs) {
+      if (rank >= run.size() || static_cast<int>(circles.size()) >= options.max_candidates) continue;
+      any = true;
+      const cv::Vec3f c = run[rank];
+      bool seen = false;
+      for (const cv::Vec3f& d : circles) {
+        seen |= std::hypot(c[0] - d[0], c[1] - d[1]) < 0.1 * d[2] && std::abs(c[2] - d[2]) < 0.1 * d[2];
+      }
+      if (!seen) circles.push_back(c);
+    }
+    if (!any) break;
+  }
+  return circles;
+}
+
+// Each Hough circle (shrunk by `scale`) refined to an outline on the full-size maximum image and
+// classified; dropped when no outline is there, when it repeats a sphere already `placed`, or
+// when it lies inside a larger candidate (a smaller circle inside a sphere is a feature of it,
+// e.g. the ring of an LED ring's highlights on a mirror).
+std::vector<DetectedSphere> RefineCandidates(const ViewStats& stats, const std::vector<cv::Vec3f>& circles,
+                                             double scale, const CameraIntrinsics* intrinsics,
+                                             const SphereDetectionOptions& options,
+                                             const std::vector<DetectedSphere>& placed) {
+  std::vector<DetectedSphere> refined;
+  for (const cv::Vec3f& circle : circles) {
+    DetectedSphere sphere;
+    sphere.source = "hough";
+    if (!RefineSphere(stats.max, Eigen::Vector2d(circle[0], circle[1]) / scale, circle[2] / scale, intrinsics, options,
+                      &sphere)) {
+      Log()->debug("Hough candidate ({:.1f}, {:.1f}) r {:.1f} px: no outline ({} edge points)", circle[0] / scale,
+                   circle[1] / scale, circle[2] / scale, sphere.edge_points);
+      continue;
+    }
+    bool duplicate = false;
+    for (const auto& other : placed) {
+      duplicate |= (other.outline_center_px - sphere.outline_center_px).norm() <
+                   0.5 * (other.outline_radius_px + sphere.outline_radius_px);
+    }
+    if (duplicate) continue;
+    bool inside_larger = false;
+    for (auto it = refined.begin(); it != refined.end();) {
+      const bool overlap = (it->outline_center_px - sphere.outline_center_px).norm() <
+                           0.5 * (it->outline_radius_px + sphere.outline_radius_px);
+      if (overlap && it->outline_radius_px >= sphere.outline_radius_px) inside_larger = true;
+      it = overlap && it->outline_radius_px < sphere.outline_radius_px ? refined.erase(it) : it + 1;
+    }
+    if (inside_larger) continue;
+    Classify(stats, &sphere);
+    Log()->debug(
+        "Hough candidate ({:.1f}, {:.1f}) r {:.1f} px -> ({:.2f}, {:.2f}) r {:.2f}, {} of {} edge points, median "
+        "in {:.1f} around {:.1f}, bright fraction {:.3f}",
+        circle[0] / scale, circle[1] / scale, circle[2] / scale, sphere.outline_center_px.x(),
+        sphere.outline_center_px.y(), sphere.outline_radius_px, sphere.edge_inliers, sphere.edge_points,
+        sphere.median_inside, sphere.median_around, sphere.bright_fraction);
+    refined.push_back(sphere);
+  }
+  return refined;
+}
+
+// Greedy assignment of the refined candidates to the spheres still `wanted` (mirror, matte): the
+// best-scoring candidate of each kind first, a candidate to one kind. Appends to `spheres`.
+void AssignKinds(const std::vector<DetectedSphere>& refined, const SphereDetectionOptions& options, int wanted[2],
+                 std::vector<DetectedSphere>* spheres) {
+  std::vector<bool> taken(refined.size(), false);
+  for (int k = 0; k < 2; ++k) {
+    const SphereKind kind = k == 0 ? SphereKind::kMirror : SphereKind::kMatte;
+    while (wanted[k] > 0) {
+      int best = -1;
+      double best_score = 0;
+      for (size_t i = 0; i < refined.size(); ++i) {
+        if (taken[i]) continue;
+        const double mirror = MirrorScore(refined[i]), matte = MatteScore(refined[i]);
+        const double own = kind == SphereKind::kMirror ? mirror : matte;
+        const double other = kind == SphereKind::kMirror ? matte : mirror;
+        const double edge = static_cast<double>(refined[i].edge_inliers) / options.profiles;
+        const double score = own * edge;
+        if (own > other && own > 0.2 && score > best_score) {
+          best = static_cast<int>(i);
+          best_score = score;
+        }
+      }
+      if (best < 0) break;
+      taken[best] = true;
+      DetectedSphere sphere = refined[best];
+      sphere.kind = kind;
+      sphere.radius_m = PhysicalRadius(options, kind);
+      if (sphere.perspective && sphere.radius_m > 0) {
+        sphere.center_in_cam = sphere.direction_in_cam * (sphere.radius_m / std::sin(sphere.angular_radius_rad));
+      }
+      const double own = kind == SphereKind::kMirror ? MirrorScore(sphere) : MatteScore(sphere);
+      const double other = kind == SphereKind::kMirror ? MatteScore(sphere) : MirrorScore(sphere);
+      sphere.confidence = std::min(1.0, static_cast<double>(sphere.edge_inliers) / options.profiles) * (own - other);
+      spheres->push_back(sphere);
+      --wanted[k];
+    }
+  }
+}
+
+}  // namespace
+
+StatusOr<SphereDetectionResult> DetectSpheres(const ViewStats& stats, const CameraIntrinsics* intrinsics,
+                                              const SphereDetectionOptions& options, int view) {
+  const auto start = std::chrono::steady_clock::now();
+  M23_RETURN_IF_ERROR(options.Check());
+  M23_RETURN_IF_ERROR(CheckDetectionInputs(stats, intrinsics));
   SphereDetectionResult result;
   result.view = view;
   const std::string where = "view " + std::to_string(view);
   int wanted[2] = {options.mirror_count, options.matte_count};
-  auto radius_m = [&](SphereKind kind) {
-    return kind == SphereKind::kMirror ? options.mirror_radius_m : options.matte_radius_m;
-  };
 
-  // Hints first: fixed ones as given, the others refined near where they say.
   for (size_t i = 0; i < options.hints.size(); ++i) {
+    M23_ASSIGN_OR_RETURN(std::optional<DetectedSphere> sphere, SphereAtHint(stats, intrinsics, options, i));
     const SphereHint& hint = options.hints[i];
-    DetectedSphere sphere;
-    sphere.kind = hint.kind;
-    sphere.radius_m = radius_m(hint.kind);
-    if (hint.fixed) {
-      sphere.source = "fixed";
-      sphere.outline_center_px = hint.center_px;
-      sphere.outline_radius_px = hint.radius_px;
-      sphere.confidence = 1;
-      CircleFit circle;
-      circle.center = hint.center_px;
-      circle.radius = hint.radius_px;
-      FillOrthographic(circle, &sphere);
-      if (intrinsics) {
-        std::vector<Eigen::Vector2d> outline;
-        for (int k = 0; k < 64; ++k) {
-          outline.push_back(hint.center_px +
-                            hint.radius_px * Eigen::Vector2d(std::cos(2 * M_PI * k / 64), std::sin(2 * M_PI * k / 64)));
-        }
-        if (!FitCone(outline, *intrinsics, options, &sphere)) {
-          return InvalidInput("SphereDetectionOptions.hints[" + std::to_string(i) + "]: not a sphere's outline");
-        }
-      }
-    } else {
-      sphere.source = "hint";
-      if (!RefineSphere(stats.max, hint.center_px, hint.radius_px, intrinsics, options, &sphere)) {
-        result.message = std::string("no ") + SphereKindName(hint.kind) + " sphere found in " + where +
-                         ": no outline near hints[" + std::to_string(i) + "] (centre " +
-                         std::to_string(hint.center_px.x()) + ", " + std::to_string(hint.center_px.y()) + ", radius " +
-                         std::to_string(hint.radius_px) + " px)";
-        return result;
-      }
-      sphere.confidence = static_cast<double>(sphere.edge_inliers) / options.profiles;
+    if (!sphere) {
+      result.message = std::string("no ") + SphereKindName(hint.kind) + " sphere found in " + where +
+                       ": no outline near hints[" + std::to_string(i) + "] (centre " +
+                       std::to_string(hint.center_px.x()) + ", " + std::to_string(hint.center_px.y()) + ", radius " +
+                       std::to_string(hint.radius_px) + " px)";
+      return result;
     }
-    Classify(stats, &sphere);
-    result.spheres.push_back(sphere);
+    result.spheres.push_back(*sphere);
     --wanted[hint.kind == SphereKind::kMirror ? 0 : 1];
   }
-
   if (wanted[0] > 0 || wanted[1] > 0) {
-    // Hough on the maximum and the median image, each clipped at its 90th percentile (so that
-    // highlights do not dominate the gradients) and log-compressed, shrunk to max_hough_side_px;
-    // both of OpenCV's methods. The candidates of every run are pooled, near-duplicates dropped.
-    const int side = std::max(stats.max.cols, stats.max.rows);
-    const double scale = std::min(1.0, static_cast<double>(options.max_hough_side_px) / side);
-    const double max_radius =
-        options.max_radius_px > 0 ? options.max_radius_px : 0.5 * std::min(stats.max.cols, stats.max.rows);
-    const int min_r = std::max(2, static_cast<int>(options.min_radius_px * scale));
-    const int max_r = std::max(min_r + 1, static_cast<int>(std::ceil(max_radius * scale)));
-    std::vector<std::vector<cv::Vec3f>> runs;
-    for (const cv::Mat* source : {&stats.max, &stats.median}) {
-      std::vector<float> all(source->begin<float>(), source->end<float>());
-      const double p90 = Percentile(all, 0.90);
-      const double knee = std::max(1e-6, 0.05 * p90);
-      cv::Mat clipped, compressed, small, img8;
-      cv::min(*source, std::max(p90, 1e-6), clipped);
-      cv::log(cv::max(clipped, 0.0) / knee + 1.0, compressed);
-      cv::resize(compressed, small, cv::Size(), scale, scale, cv::INTER_AREA);
-      cv::normalize(small, img8, 0, 255, cv::NORM_MINMAX, CV_8U);
-      cv::GaussianBlur(img8, img8, cv::Size(), 1.0);
-      runs.emplace_back();
-      cv::HoughCircles(img8, runs.back(), cv::HOUGH_GRADIENT_ALT, 1.5, 2.0 * min_r, 300, 0.5, min_r, max_r);
-      runs.emplace_back();
-      cv::HoughCircles(img8, runs.back(), cv::HOUGH_GRADIENT, 1.0, 2.0 * min_r, 100, 20, min_r, max_r);
-    }
-    std::vector<cv::Vec3f> circles;
-    for (size_t rank = 0; static_cast<int>(circles.size()) < options.max_candidates; ++rank) {
-      bool any = false;
-      for (const auto& run : runs) {
-        if (rank >= run.size() || static_cast<int>(circles.size()) >= options.max_candidates) continue;
-        any = true;
-        const cv::Vec3f c = run[rank];
-        bool seen = false;
-        for (const cv::Vec3f& d : circles) {
-          seen |= std::hypot(c[0] - d[0], c[1] - d[1]) < 0.1 * d[2] && std::abs(c[2] - d[2]) < 0.1 * d[2];
-        }
-        if (!seen) circles.push_back(c);
-      }
-      if (!any) break;
-    }
-
-    std::vector<DetectedSphere> refined;
-    for (const cv::Vec3f& circle : circles) {
-      ++result.candidates;
-      DetectedSphere sphere;
-      sphere.source = "hough";
-      if (!RefineSphere(stats.max, Eigen::Vector2d(circle[0], circle[1]) / scale, circle[2] / scale, intrinsics,
-                        options, &sphere)) {
-        Log()->debug("Hough candidate ({:.1f}, {:.1f}) r {:.1f} px: no outline ({} edge points)", circle[0] / scale,
-                     circle[1] / scale, circle[2] / scale, sphere.edge_points);
-        continue;
-      }
-      bool duplicate = false;
-      for (const auto& other : result.spheres) {
-        duplicate |= (other.outline_center_px - sphere.outline_center_px).norm() <
-                     0.5 * (other.outline_radius_px + sphere.outline_radius_px);
-      }
-      if (duplicate) continue;
-      // Overlapping candidates: the larger outline wins (a smaller circle inside a sphere is a
-      // feature of it, e.g. the ring of an LED ring's highlights on a mirror).
-      bool inside_larger = false;
-      for (auto it = refined.begin(); it != refined.end();) {
-        const bool overlap = (it->outline_center_px - sphere.outline_center_px).norm() <
-                             0.5 * (it->outline_radius_px + sphere.outline_radius_px);
-        if (overlap && it->outline_radius_px >= sphere.outline_radius_px) inside_larger = true;
-        it = overlap && it->outline_radius_px < sphere.outline_radius_px ? refined.erase(it) : it + 1;
-      }
-      if (inside_larger) continue;
-      Classify(stats, &sphere);
-      Log()->debug(
-          "Hough candidate ({:.1f}, {:.1f}) r {:.1f} px -> ({:.2f}, {:.2f}) r {:.2f}, {} of {} edge points, median "
-          "in {:.1f} around {:.1f}, bright fraction {:.3f}",
-          circle[0] / scale, circle[1] / scale, circle[2] / scale, sphere.outline_center_px.x(),
-          sphere.outline_center_px.y(), sphere.outline_radius_px, sphere.edge_inliers, sphere.edge_points,
-          sphere.median_inside, sphere.median_around, sphere.bright_fraction);
-      refined.push_back(sphere);
-    }
-    // Greedy assignment: the best-scoring candidate of each kind first, a candidate to one kind.
-    std::vector<bool> taken(refined.size(), false);
-    for (int k = 0; k < 2; ++k) {
-      const SphereKind kind = k == 0 ? SphereKind::kMirror : SphereKind::kMatte;
-      while (wanted[k] > 0) {
-        int best = -1;
-        double best_score = 0;
-        for (size_t i = 0; i < refined.size(); ++i) {
-          if (taken[i]) continue;
-          const double mirror = MirrorScore(refined[i]), matte = MatteScore(refined[i]);
-          const double own = kind == SphereKind::kMirror ? mirror : matte;
-          const double other = kind == SphereKind::kMirror ? matte : mirror;
-          const double edge = static_cast<double>(refined[i].edge_inliers) / options.profiles;
-          const double score = own * edge;
-          if (own > other && own > 0.2 && score > best_score) {
-            best = static_cast<int>(i);
-            best_score = score;
-          }
-        }
-        if (best < 0) break;
-        taken[best] = true;
-        DetectedSphere sphere = refined[best];
-        sphere.kind = kind;
-        sphere.radius_m = radius_m(kind);
-        if (sphere.perspective && sphere.radius_m > 0) {
-          sphere.center_in_cam = sphere.direction_in_cam * (sphere.radius_m / std::sin(sphere.angular_radius_rad));
-        }
-        const double own = kind == SphereKind::kMirror ? MirrorScore(sphere) : MatteScore(sphere);
-        const double other = kind == SphereKind::kMirror ? MatteScore(sphere) : MirrorScore(sphere);
-        sphere.confidence = std::min(1.0, static_cast<double>(sphere.edge_inliers) / options.profiles) * (own - other);
-        result.spheres.push_back(sphere);
-        --wanted[k];
-      }
-    }
+    double scale = 1;
+    const std::vector<cv::Vec3f> circles = HoughCandidates(stats, options, &scale);
+    result.candidates = static_cast<int>(circles.size());
+    AssignKinds(RefineCandidates(stats, circles, scale, intrinsics, options, result.spheres), options, wanted,
+                &result.spheres);
   }
   std::stable_sort(result.spheres.begin(), result.spheres.end(),
                    [](const DetectedSphere& a, const DetectedSphere& b) { return a.kind < b.kind; });
