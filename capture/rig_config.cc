@@ -27,43 +27,13 @@ std::string TwoDigits(int i) {
 }
 
 void ReadCapture(ConfigSection s, CaptureSettings* c) {
-  s.Read("views", &c->views);
-  s.Read("view_names", &c->view_names);
-  s.Read("ambient_frame", &c->ambient_frame);
+  ReadOptionFields(s, c);
   ReadOptionFields(s, &c->frames);
-  s.Read("handheld_interval_ms", &c->handheld_interval_ms);
-  s.Read("expected_frame_mb", &c->expected_frame_mb);
   ReadDecodeOptions(s.Section("decode"), &c->frames.decode);
 }
 
-Status CheckCapture(const CaptureSettings& c) {
-  if (c.views < 1) return InvalidInput("capture.views: expected >= 1, got " + std::to_string(c.views));
-  if (!c.view_names.empty() && static_cast<int>(c.view_names.size()) != c.views) {
-    return InvalidInput("capture.view_names: expected one name per view (" + std::to_string(c.views) + "), got " +
-                        std::to_string(c.view_names.size()));
-  }
-  std::set<std::string> names;
-  for (const std::string& n : c.view_names) {
-    if (n.empty() || n.find('/') != std::string::npos || n == "." || n == "..") {
-      return InvalidInput("capture.view_names: '" + n + "' is not a valid folder name");
-    }
-    if (!names.insert(n).second) return InvalidInput("capture.view_names: '" + n + "' appears twice");
-  }
-  M23_RETURN_IF_ERROR(c.frames.Check().WithContext("capture"));
-  if (c.handheld_interval_ms < 0) return InvalidInput("capture.handheld_interval_ms: expected >= 0");
-  if (!(c.expected_frame_mb > 0)) return InvalidInput("capture.expected_frame_mb: expected > 0");
-  return Status::Ok();
-}
-
 void ReadSpheres(ConfigSection s, SphereSettings* o) {
-  s.Read("mirror_count", &o->mirror_count);
-  s.Read("matte_count", &o->matte_count);
-  s.Read("mirror_radius_m", &o->mirror_radius_m);
-  s.Read("matte_radius_m", &o->matte_radius_m);
-  s.Read("min_radius_px", &o->min_radius_px);
-  s.Read("max_radius_px", &o->max_radius_px);
-  s.Read("disagreement_warn_deg", &o->disagreement_warn_deg);
-  s.Read("nominal_deviation_warn_deg", &o->nominal_deviation_warn_deg);
+  ReadOptionFields(s, o);
   for (ConfigSection h : s.Sections("hint")) {
     SphereHint hint;
     std::string kind = "mirror";
@@ -87,20 +57,6 @@ void ReadSpheres(ConfigSection s, SphereSettings* o) {
     if (!(hint.radius_px > 0)) h.Fail("radius_px", "expected > 0");
     o->hints.push_back(hint);
   }
-}
-
-Status CheckSpheres(const SphereSettings& s) {
-  if (s.mirror_count < 0) return InvalidInput("spheres.mirror_count: expected >= 0");
-  if (s.matte_count < 0) return InvalidInput("spheres.matte_count: expected >= 0");
-  if (!(s.mirror_radius_m >= 0)) return InvalidInput("spheres.mirror_radius_m: expected >= 0 (0: unknown)");
-  if (!(s.matte_radius_m >= 0)) return InvalidInput("spheres.matte_radius_m: expected >= 0 (0: unknown)");
-  if (!(s.min_radius_px > 0)) return InvalidInput("spheres.min_radius_px: expected > 0");
-  if (!(s.max_radius_px > s.min_radius_px)) return InvalidInput("spheres.max_radius_px: expected > min_radius_px");
-  if (!(s.disagreement_warn_deg > 0)) return InvalidInput("spheres.disagreement_warn_deg: expected > 0");
-  if (!(s.nominal_deviation_warn_deg > 0) || !std::isfinite(s.nominal_deviation_warn_deg)) {
-    return InvalidInput("spheres.nominal_deviation_warn_deg: expected > 0");
-  }
-  return Status::Ok();
 }
 
 // `[intrinsics]`: either fx, fy, cx, cy (+ distortion), or focal_mm + sensor_width_mm (the
@@ -143,6 +99,28 @@ Status ReadIntrinsics(ConfigSection s, std::optional<CameraIntrinsics>* out) {
 }
 
 }  // namespace
+
+Status CaptureSettings::Check() const {
+  M23_RETURN_IF_ERROR(CheckOptionFields(*this));
+  if (!view_names.empty() && static_cast<int>(view_names.size()) != views) {
+    return InvalidInput("view_names: expected one name per view (" + std::to_string(views) + "), got " +
+                        std::to_string(view_names.size()));
+  }
+  std::set<std::string> names;
+  for (const std::string& n : view_names) {
+    if (n.empty() || n.find('/') != std::string::npos || n == "." || n == "..") {
+      return InvalidInput("view_names: '" + n + "' is not a valid folder name");
+    }
+    if (!names.insert(n).second) return InvalidInput("view_names: '" + n + "' appears twice");
+  }
+  return frames.Check();
+}
+
+Status SphereSettings::Check() const {
+  M23_RETURN_IF_ERROR(CheckOptionFields(*this));
+  if (!(max_radius_px > min_radius_px)) return InvalidInput("max_radius_px: expected > min_radius_px");
+  return Status::Ok();
+}
 
 StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& source) {
   M23_ASSIGN_OR_RETURN(auto doc, ConfigDocument::FromString(text, source));
@@ -221,8 +199,8 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   }
   M23_RETURN_IF_ERROR(InFile(source, rig.camera.Check()));
   if (rig.use_controller) M23_RETURN_IF_ERROR(InFile(source, rig.controller.Check()));
-  M23_RETURN_IF_ERROR(InFile(source, CheckCapture(rig.capture)));
-  M23_RETURN_IF_ERROR(InFile(source, CheckSpheres(rig.spheres)));
+  M23_RETURN_IF_ERROR(InFile(source, rig.capture.Check().InTable("capture")));
+  M23_RETURN_IF_ERROR(InFile(source, rig.spheres.Check().InTable("spheres")));
   if (rig.intrinsics) {
     Status k = rig.intrinsics->Check();
     if (!k.ok()) return InvalidInput(source + ": intrinsics: " + k.message());

@@ -16,6 +16,7 @@
 #include "capture/session/session.h"
 #include "capture/virtual/scene.h"
 #include "core/camera.h"
+#include "core/options.h"
 #include "core/status.h"
 #include "drivers/camera/camera.h"
 #include "drivers/light/light_controller.h"
@@ -24,7 +25,8 @@
 
 namespace m23 {
 
-/// `[capture]`: how a session is taken.
+/// `[capture]`: how a session is taken. The scalars are its table; `Check()` adds the checks
+/// across fields (one name per view, names that are folder names).
 struct CaptureSettings {
   int views = 1;                        ///< Turntable positions (>= 1).
   std::vector<std::string> view_names;  ///< Optional names (one per view); default "v00", "v01", ...
@@ -32,9 +34,22 @@ struct CaptureSettings {
   FrameCheckOptions frames;             ///< The frame checks: `frame_retries`, `min_lit_over_ambient`, ...
   int handheld_interval_ms = 0;         ///< Hand-held mode: wait this long between exposures; 0 prompts instead.
   double expected_frame_mb = 8;         ///< Size of one frame on disk, MB (for the free-space check; > 0).
+
+  Status Check() const;
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("views", self.views, Opt().AtLeast(1).Help("turntable positions"));
+    visit("view_names", self.view_names, Opt().Help("one folder name per view"));
+    visit("ambient_frame", self.ambient_frame, Opt().Help("an ambient (all lights off) frame per view"));
+    visit("frames", self.frames, Opt().Runtime());  // FrameCheckOptions' keys, in this same table
+    visit("handheld_interval_ms", self.handheld_interval_ms,
+          Opt().AtLeast(0).Help("hand-held mode: ms between exposures (0 prompts)"));
+    visit("expected_frame_mb", self.expected_frame_mb, Opt().Above(0).Help("one frame on disk, MB"));
+  }
 };
 
-/// `[spheres]`: what calibration should find in the frame.
+/// `[spheres]`: what calibration should find in the frame. The scalars are its table; `Check()`
+/// adds max_radius_px > min_radius_px. `[[spheres.hint]]` is read beside it.
 struct SphereSettings {
   int mirror_count = 1;              ///< Mirror (chrome) spheres in the frame (>= 0).
   int matte_count = 1;               ///< Matte (white) spheres (>= 0).
@@ -47,6 +62,22 @@ struct SphereSettings {
   /// degrees (> 0): the ring's geometry is only nominal, so this is looser than the spheres'.
   double nominal_deviation_warn_deg = 5;
   std::vector<SphereHint> hints;  ///< `[[spheres.hint]]`: kind, center_px, radius_px, fixed.
+
+  Status Check() const;
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("mirror_count", self.mirror_count, Opt().AtLeast(0).Help("mirror (chrome) spheres in the frame"));
+    visit("matte_count", self.matte_count, Opt().AtLeast(0).Help("matte (white) spheres in the frame"));
+    visit("mirror_radius_m", self.mirror_radius_m, Opt().AtLeast(0).Help("mirror spheres' radius, m (0: unknown)"));
+    visit("matte_radius_m", self.matte_radius_m, Opt().AtLeast(0).Help("matte spheres' radius, m (0: unknown)"));
+    visit("min_radius_px", self.min_radius_px, Opt().Above(0).Help("smallest outline radius to look for, px"));
+    visit("max_radius_px", self.max_radius_px, Opt().Above(0).Help("largest outline radius, px (> min_radius_px)"));
+    visit("disagreement_warn_deg", self.disagreement_warn_deg,
+          Opt().Above(0).Help("flag a light whose spheres disagree by more, degrees"));
+    visit("nominal_deviation_warn_deg", self.nominal_deviation_warn_deg,
+          Opt().Above(0).Help("flag a light this far from its nominal direction, degrees"));
+    visit("hints", self.hints, Opt().Runtime());  // `[[spheres.hint]]`, read beside the table
+  }
 };
 
 /// A whole rig profile.

@@ -35,6 +35,11 @@ Status Status::WithContext(const std::string& context) const {
   return Status(code_, context + ": " + message_, device_code_);
 }
 
+Status Status::InTable(const std::string& table) const {
+  if (ok()) return *this;
+  return Status(code_, table + "." + message_, device_code_);
+}
+
 namespace internal {
 
 CheckFailure::CheckFailure(const char* file, int line, const char* condition) {

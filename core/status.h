@@ -55,6 +55,9 @@ class [[nodiscard]] Status {
 
   /// The same status with "context: " in front of its message (no-op when ok).
   Status WithContext(const std::string& context) const;
+  /// The same status with "table." in front of its message: a field's "views: expected >= 1"
+  /// becomes "capture.views: expected >= 1", the way a TOML file names it (no-op when ok).
+  Status InTable(const std::string& table) const;
 
  private:
   StatusCode code_ = StatusCode::kOk;

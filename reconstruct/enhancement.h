@@ -18,8 +18,8 @@
 // integrated normal of a flat face (the mean normal over a surface patch is its vector area, the
 // normal of the triangle through the patch's corners). The maps say where the surface bends, not
 // where along the surface a vertex sits, so the tangential term keeps vertices from sliding:
-// without it the mesh drifts sideways and its faces straddle the maps' creases (measured: 10.7
-// against 6.1 degrees). The coarse scan is metrically right at large scales and the maps are
+// without it the mesh drifts sideways and its faces straddle the maps' creases (docs/algorithms.md
+// measures each term). The coarse scan is metrically right at large scales and the maps are
 // not (integrating their small biases drifts the surface), hence the position term and the
 // low-band projection.
 #pragma once

@@ -71,10 +71,10 @@ TEST(RigConfig, MistakesAreNamedByFileLineAndField) {
   EXPECT_EQ(ErrorOf(std::string(kMinimal) + "[capture]\nviews = \"two\"\n"),
             "rig.toml:9:9: field 'capture.views': expected an integer, got a string ('two')");
   EXPECT_EQ(ErrorOf(std::string(kMinimal) + "[capture]\nveiws = 2\n"), "rig.toml:9:9: unknown field 'capture.veiws'");
-  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nviews = 0\n").find("capture.views: expected >= 1"),
+  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nviews = 0\n").find("capture.views: must be >= 1, got 0"),
             std::string::npos);
   EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nmax_saturated_fraction = 1.5\n")
-                .find("capture: max_saturated_fraction: must be in [0, 1], got 1.5"),
+                .find("capture.max_saturated_fraction: must be in [0, 1], got 1.5"),
             std::string::npos);
   EXPECT_NE(ErrorOf("[lights]\nchannels = [0, 64]\n[lights.controller]\nkind = \"fake\"\n").find("64 is not a channel"),
             std::string::npos);
@@ -91,6 +91,12 @@ TEST(RigConfig, MistakesAreNamedByFileLineAndField) {
             std::string::npos);
   EXPECT_NE(ErrorOf(std::string(kMinimal) + "[intrinsics]\nwidth = 100\nheight = 100\nfocal_mm = 50\n")
                 .find("sensor_width_mm"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[spheres]\nmin_radius_px = 50\nmax_radius_px = 40\n")
+                .find("spheres.max_radius_px: expected > min_radius_px"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[spheres]\nmatte_radius_m = -0.01\n")
+                .find("spheres.matte_radius_m: must be >= 0, got -0.01"),
             std::string::npos);
   EXPECT_NE(ErrorOf(std::string(kMinimal) + "[[spheres.hint]]\nkind = \"chrome\"\ncenter_px = [1, 2]\nradius_px = 3\n")
                 .find("spheres.hint[0].kind"),

@@ -5,6 +5,7 @@
 
 #include <fstream>
 
+#include "capture/rig_config.h"
 #include "capture/session/sequencer.h"
 #include "core/file_util.h"
 #include "pipeline/process.h"
@@ -25,6 +26,8 @@ TEST(OptionTables, EveryMemberOfEveryOptionStructIsInItsTable) {
   EXPECT_EQ(TableSize(SnappingOptions{}), kMemberCount<SnappingOptions>);
   EXPECT_EQ(TableSize(EnhancementOptions{}), kMemberCount<EnhancementOptions>);
   EXPECT_EQ(TableSize(FrameCheckOptions{}), kMemberCount<FrameCheckOptions>);
+  EXPECT_EQ(TableSize(CaptureSettings{}), kMemberCount<CaptureSettings>);  // the rig profile's [capture]
+  EXPECT_EQ(TableSize(SphereSettings{}), kMemberCount<SphereSettings>);    // ... and [spheres]
   // MergeOptions' own table, and its five option structs (each with its table above).
   EXPECT_EQ(TableSize(MergeOptions{}) + 5, kMemberCount<MergeOptions>);
 }
