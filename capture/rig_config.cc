@@ -198,7 +198,7 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
     rig.virtual_scene = scene;
   }
   M23_RETURN_IF_ERROR(InFile(source, rig.camera.Check()));
-  if (rig.use_controller) M23_RETURN_IF_ERROR(InFile(source, rig.controller.Check()));
+  if (rig.use_controller) M23_RETURN_IF_ERROR(InFile(source, rig.controller.Check().InTable("lights.controller")));
   M23_RETURN_IF_ERROR(InFile(source, rig.capture.Check().InTable("capture")));
   M23_RETURN_IF_ERROR(InFile(source, rig.spheres.Check().InTable("spheres")));
   if (rig.intrinsics) {

@@ -27,23 +27,10 @@ const std::vector<std::string>& WidgetNamesFor(const std::string& logical_name) 
 }
 
 Status CameraOptions::Check() const {
-  if (driver != "gphoto2" && driver != "fake") {
-    return InvalidInput("camera.driver: expected \"gphoto2\" or \"fake\", got \"" + driver + "\"");
-  }
-  const std::pair<const char*, int> positive[] = {
-      {"call_timeout_ms", call_timeout_ms},         {"capture_timeout_ms", capture_timeout_ms},
-      {"download_timeout_ms", download_timeout_ms}, {"event_timeout_ms", event_timeout_ms},
-      {"busy_backoff_ms", busy_backoff_ms},         {"busy_backoff_max_ms", busy_backoff_max_ms}};
-  for (const auto& [name, value] : positive) {
-    if (value <= 0) return InvalidInput(std::string("camera.") + name + ": must be > 0, got " + std::to_string(value));
-  }
+  M23_RETURN_IF_ERROR(CheckOptionFields(*this).InTable("camera"));
   if (busy_backoff_max_ms < busy_backoff_ms) {
     return InvalidInput("camera.busy_backoff_max_ms: must be >= busy_backoff_ms (" + std::to_string(busy_backoff_ms) +
                         "), got " + std::to_string(busy_backoff_max_ms));
-  }
-  if (busy_retries < 0) return InvalidInput("camera.busy_retries: must be >= 0, got " + std::to_string(busy_retries));
-  if (reinit_attempts < 0) {
-    return InvalidInput("camera.reinit_attempts: must be >= 0, got " + std::to_string(reinit_attempts));
   }
   for (const std::string& port : extra_ports) {
     if (port.find(':') == std::string::npos) {
@@ -54,20 +41,7 @@ Status CameraOptions::Check() const {
 }
 
 void ReadCameraOptions(ConfigSection s, CameraOptions* o) {
-  s.Read("driver", &o->driver);
-  s.Read("model", &o->model);
-  s.Read("port", &o->port);
-  s.Read("camlibs_dir", &o->camlibs_dir);
-  s.Read("extra_ports", &o->extra_ports);
-  s.Read("call_timeout_ms", &o->call_timeout_ms);
-  s.Read("capture_timeout_ms", &o->capture_timeout_ms);
-  s.Read("download_timeout_ms", &o->download_timeout_ms);
-  s.Read("event_timeout_ms", &o->event_timeout_ms);
-  s.Read("busy_retries", &o->busy_retries);
-  s.Read("busy_backoff_ms", &o->busy_backoff_ms);
-  s.Read("busy_backoff_max_ms", &o->busy_backoff_max_ms);
-  s.Read("reinit_attempts", &o->reinit_attempts);
-  s.Read("usb_reset", &o->usb_reset);
+  ReadOptionFields(s, o);
 }
 
 StatusOr<std::vector<CameraInfo>> DetectCameras(const CameraOptions& options) {

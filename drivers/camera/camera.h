@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "core/config.h"
+#include "core/options.h"
 #include "core/status.h"
 
 namespace m23 {
@@ -46,8 +47,25 @@ struct CameraOptions {
   int reinit_attempts = 2;          ///< Re-initialisations after an I/O or "device not found" error.
   bool usb_reset = true;            ///< Reset the USB device (libusb) when re-initialising fails.
 
-  /// Ok, or InvalidInput naming the first bad field and what was expected.
+  /// Ok, or InvalidInput naming the first bad field ("camera.busy_retries: ...") and what was expected.
   Status Check() const;
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("driver", self.driver, Opt().OneOf({"gphoto2", "fake"}).Help("libgphoto2, or the in-process fake"));
+    visit("model", self.model, Opt().Help("model as libgphoto2 names it (empty: the first found)"));
+    visit("port", self.port, Opt().Help("e.g. usb:001,007 (empty: any)"));
+    visit("camlibs_dir", self.camlibs_dir, Opt().Help("where libgphoto2 loads camlibs from (empty: the system's)"));
+    visit("extra_ports", self.extra_ports, Opt().Help("ports to probe besides autodetection, type:path"));
+    visit("call_timeout_ms", self.call_timeout_ms, Opt().Above(0).Help("deadline of one libgphoto2 call, ms"));
+    visit("capture_timeout_ms", self.capture_timeout_ms, Opt().Above(0).Help("deadline of one capture, ms"));
+    visit("download_timeout_ms", self.download_timeout_ms, Opt().Above(0).Help("deadline of one download, ms"));
+    visit("event_timeout_ms", self.event_timeout_ms, Opt().Above(0).Help("wait for a camera event, ms"));
+    visit("busy_retries", self.busy_retries, Opt().AtLeast(0).Help("retries of a call answered Busy"));
+    visit("busy_backoff_ms", self.busy_backoff_ms, Opt().Above(0).Help("first wait before a Busy retry, ms"));
+    visit("busy_backoff_max_ms", self.busy_backoff_max_ms, Opt().Above(0).Help("longest wait between retries, ms"));
+    visit("reinit_attempts", self.reinit_attempts, Opt().AtLeast(0).Help("re-initialisations after an I/O error"));
+    visit("usb_reset", self.usb_reset, Opt().Help("reset the USB device when re-initialising fails"));
+  }
 };
 
 /// Reads CameraOptions from a TOML table (keys as the field names). Check() is not called.

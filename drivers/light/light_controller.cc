@@ -7,29 +7,11 @@
 namespace m23 {
 
 Status LightControllerOptions::Check() const {
-  if (kind != "serial" && kind != "fake") return InvalidInput("kind: must be serial or fake, got '" + kind + "'");
-  if (usb_vid < -1 || usb_vid > 0xffff) return InvalidInput("usb_vid: must be a 16-bit USB vendor id");
-  if (usb_pid < -1 || usb_pid > 0xffff) return InvalidInput("usb_pid: must be a 16-bit USB product id");
-  if (banner_timeout_ms < 0) return InvalidInput("banner_timeout_ms: must be >= 0");
-  if (reply_timeout_ms <= 0) return InvalidInput("reply_timeout_ms: must be > 0");
-  if (attempts < 1) return InvalidInput("attempts: must be at least 1");
-  if (keepalive_ms < 0) return InvalidInput("keepalive_ms: must be >= 0 (0 disables it)");
-  if (fake_channels < 1 || fake_channels > 64) return InvalidInput("fake_channels: must be in [1, 64]");
-  return Status::Ok();
+  return CheckOptionFields(*this);
 }
 
 void LightControllerOptions::ReadConfig(ConfigSection s) {
-  s.Read("kind", &kind);
-  s.Read("port", &port);
-  s.Read("usb_vid", &usb_vid);
-  s.Read("usb_pid", &usb_pid);
-  s.Read("serial_number", &serial_number);
-  s.Read("baud", &baud);
-  s.Read("banner_timeout_ms", &banner_timeout_ms);
-  s.Read("reply_timeout_ms", &reply_timeout_ms);
-  s.Read("attempts", &attempts);
-  s.Read("keepalive_ms", &keepalive_ms);
-  s.Read("fake_channels", &fake_channels);
+  ReadOptionFields(s, this);
 }
 
 StatusOr<std::unique_ptr<LightController>> OpenLightController(const LightControllerOptions& options) {

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "core/config.h"
+#include "core/options.h"
 #include "core/status.h"
 
 namespace m23 {
@@ -80,8 +81,24 @@ struct LightControllerOptions {
   /// Channels of the fake controller.
   int fake_channels = 32;
 
+  /// Ok, or InvalidInput naming the first field out of its bounds (the table below).
   Status Check() const;
+  /// Reads the table's fields from `section` (a rig profile's `[lights.controller]`).
   void ReadConfig(ConfigSection section);
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("kind", self.kind, Opt().OneOf({"serial", "fake"}).Help("our firmware on a serial port, or in process"));
+    visit("port", self.port, Opt().Help("serial device; empty: found by usb_vid/usb_pid/serial_number"));
+    visit("usb_vid", self.usb_vid, Opt().In(-1, 0xffff).Help("USB vendor id to find the port by (-1: any)"));
+    visit("usb_pid", self.usb_pid, Opt().In(-1, 0xffff).Help("USB product id (-1: any)"));
+    visit("serial_number", self.serial_number, Opt().Help("USB serial number (empty: any)"));
+    visit("baud", self.baud, Opt().AtLeast(1).Help("serial line speed"));
+    visit("banner_timeout_ms", self.banner_timeout_ms, Opt().AtLeast(0).Help("wait for the boot banner, ms (0: none)"));
+    visit("reply_timeout_ms", self.reply_timeout_ms, Opt().Above(0).Help("deadline of one exchange, ms"));
+    visit("attempts", self.attempts, Opt().AtLeast(1).Help("attempts of one request"));
+    visit("keepalive_ms", self.keepalive_ms, Opt().AtLeast(0).Help("talk this often while lit, ms (0 disables)"));
+    visit("fake_channels", self.fake_channels, Opt().In(1, 64).Help("channels of the fake controller"));
+  }
 };
 
 /// Opens the controller the options describe and completes the handshake (hello and version

@@ -87,7 +87,10 @@ TEST(RigConfig, MistakesAreNamedByFileLineAndField) {
                       "flash exposures (1 to 1000)"),
             std::string::npos);
   EXPECT_NE(ErrorOf("[lights]\n").find("give the channels"), std::string::npos);
-  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[camera]\nbusy_retries = -1\n").find("camera.busy_retries"),
+  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[camera]\nbusy_retries = -1\n")
+                .find("camera.busy_retries: must be >= 0, got -1"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(std::string(kMinimal) + "attempts = 0\n").find("lights.controller.attempts: must be >= 1, got 0"),
             std::string::npos);
   EXPECT_NE(ErrorOf(std::string(kMinimal) + "[intrinsics]\nwidth = 100\nheight = 100\nfocal_mm = 50\n")
                 .find("sensor_width_mm"),

@@ -27,10 +27,10 @@ TEST(FakeLightController, OneChannelAtATimeAndFailures) {
 TEST(LightControllerOptions, ErrorsNameTheField) {
   LightControllerOptions o;
   o.kind = "usb";
-  EXPECT_EQ(o.Check().message(), "kind: must be serial or fake, got 'usb'");
+  EXPECT_EQ(o.Check().message(), "kind: must be 'serial' or 'fake', got 'usb'");
   o = {};
   o.attempts = 0;
-  EXPECT_EQ(o.Check().message(), "attempts: must be at least 1");
+  EXPECT_EQ(o.Check().message(), "attempts: must be >= 1, got 0");
 }
 
 }  // namespace
