@@ -130,6 +130,11 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
   const CameraIntrinsics* intrinsics = rig.intrinsics ? &*rig.intrinsics : nullptr;
   if (!intrinsics) out.warnings.push_back("no [intrinsics] in the rig profile: orthographic calibration");
   const fs::path final_dir = calib_dir.empty() ? session.dir() / "calib" : calib_dir;
+  const fs::path failed_dir = fs::path(final_dir.string() + ".failed");
+  if (calib_dir.empty()) {  // in the session: calib/ and calib.failed/ must not lead out of it
+    M23_RETURN_IF_ERROR(CheckConfinedTo(session.dir(), final_dir));
+    M23_RETURN_IF_ERROR(CheckConfinedTo(session.dir(), failed_dir));
+  }
   // Written aside and moved into place whole at the end: an error, or a calibration that is not
   // usable, leaves a previous good calibration as it was (an unusable one goes to calib.failed/).
   M23_ASSIGN_OR_RETURN(StagedOutputDir staged, StagedOutputDir::Make(final_dir, StagedOutputDir::Mode::kReplaceFolder));
@@ -229,7 +234,6 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
     }
   }
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  const fs::path failed_dir = fs::path(final_dir.string() + ".failed");
   out.message = out.usable() ? "calibrated " + std::to_string(out.views.size()) + " view(s)"
                              : "some views could not be calibrated (see " + (failed_dir / "calibration.json").string() +
                                    "; " + final_dir.string() + " left as it was)";

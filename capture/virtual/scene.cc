@@ -619,8 +619,12 @@ void VirtualScene::RenderObjectNormals(int view, cv::Mat* normals, cv::Mat* mask
 }
 
 Status VirtualScene::WriteTruth(const fs::path& dir) const {
-  const fs::path truth = dir / "truth";
-  M23_RETURN_IF_ERROR(EnsureDirectory(truth));
+  // Written aside and moved into place whole: a truth/ left by an earlier run (or a link out of
+  // the session in its place) is replaced, never written through.
+  M23_RETURN_IF_ERROR(CheckConfinedTo(dir, dir / "truth"));
+  M23_ASSIGN_OR_RETURN(StagedOutputDir staged,
+                       StagedOutputDir::Make(dir / "truth", StagedOutputDir::Mode::kReplaceFolder));
+  const fs::path truth = staged.path();
   M23_RETURN_IF_ERROR(WriteMeshPly(truth / "object.ply", object_));
   Json views = Json::array();
   for (int v = 0; v < options_.views; ++v) {
@@ -672,7 +676,8 @@ Status VirtualScene::WriteTruth(const fs::path& dir) const {
                       {"views", views},
                       {"spheres", spheres},
                       {"lights", lights}};
-  return WriteJsonFile(truth / "scene.json", scene);
+  M23_RETURN_IF_ERROR(WriteJsonFile(truth / "scene.json", scene));
+  return staged.Commit();
 }
 
 }  // namespace m23::virtual_rig

@@ -143,7 +143,8 @@ class VirtualScene {
 
   /// Writes the scene's truth beside a session: truth/scene.json (intrinsics, per view
   /// cam_from_object, spheres, LEDs with their direction and irradiance at each sphere's centre),
-  /// truth/object.ply, truth/views/<v>/normals.exr + mask.png.
+  /// truth/object.ply, truth/views/<v>/normals.exr + mask.png. Written aside and moved into
+  /// place whole; InvalidInput (nothing written) when dir/truth leads out of `dir`.
   Status WriteTruth(const std::filesystem::path& dir) const;
 
  private:

@@ -13,6 +13,9 @@
 #include <thread>
 
 #include "capture/capture_job.h"
+#include "capture/rig_config.h"
+#include "capture/session/session.h"
+#include "capture/session_calibration.h"
 #include "core/file_util.h"
 #include "core/mesh_io.h"
 #include "tests/testing/testing.h"
@@ -168,6 +171,45 @@ TEST_F(ProcessTest, ARunFolderLinkedOutOfTheSessionIsRefusedAndNothingThereChang
   EXPECT_NE(r.status.message().find("outside"), std::string::npos) << r.status.message();
   EXPECT_EQ(*ReadTextFile(outside / "calibrate" / "stamp.json"), "someone's file");
   EXPECT_EQ(std::distance(fs::recursive_directory_iterator(outside), fs::recursive_directory_iterator()), 2);
+}
+
+// Issue 16: symlinks at the other levels of a session. `calibrate` writes calib/ (or
+// calib.failed/) in the session: a link out in either place is refused before any work, and the
+// files over there stay as they were. A rig.toml that is a link is only read.
+TEST_F(ProcessTest, CalibrationNeverWritesThroughALinkOutOfTheSession) {
+  auto session = LoadSession(Session());
+  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  auto rig = LoadRigConfig(Session() / "rig.toml");
+  ASSERT_TRUE(rig.ok()) << rig.status().ToString();
+  const fs::path outside = *dir_ / "someone-elses-calib";
+  ASSERT_TRUE(WriteFileAtomic(outside / "calibration.json", "someone's file").ok());
+  for (const char* name : {"calib", "calib.failed"}) {
+    fs::remove_all(Session() / name);
+    fs::create_directory_symlink(outside, Session() / name);
+    auto result = CalibrateSession(*session, *rig);
+    fs::remove(Session() / name);
+    ASSERT_FALSE(result.ok()) << name;
+    EXPECT_EQ(result.status().code(), StatusCode::kInvalidInput) << result.status().ToString();
+    EXPECT_NE(result.status().message().find("outside"), std::string::npos) << result.status().message();
+    EXPECT_EQ(*ReadTextFile(outside / "calibration.json"), "someone's file");
+    EXPECT_EQ(std::distance(fs::directory_iterator(outside), fs::directory_iterator()), 1);
+  }
+  // The profile through a link: read, never written (nothing in the session writes rig.toml but
+  // the capture that creates it).
+  const fs::path rig_copy = *dir_ / "rig-elsewhere.toml";
+  fs::copy_file(Session() / "rig.toml", rig_copy, fs::copy_options::overwrite_existing);
+  const std::string before = *ReadTextFile(rig_copy);
+  fs::rename(Session() / "rig.toml", *dir_ / "rig-original.toml");
+  fs::create_symlink(rig_copy, Session() / "rig.toml");
+  ProcessOptions options;
+  options.session = Session();
+  options.run = "linked-rig";
+  options.steps = {"calibrate"};
+  const ProcessResult r = RunProcess(options);
+  fs::remove(Session() / "rig.toml");
+  fs::rename(*dir_ / "rig-original.toml", Session() / "rig.toml");
+  EXPECT_TRUE(r.status.ok()) << r.status.ToString();
+  EXPECT_EQ(*ReadTextFile(rig_copy), before);
 }
 
 // Issue 16: a malformed calibrate/<view>/spheres.json (edited by hand, or another tool's) is bad

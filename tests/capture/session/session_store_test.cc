@@ -307,6 +307,36 @@ TEST(SessionStore, ResumeAndCreateNeverFollowALinkOutOfTheSession) {
   EXPECT_TRUE(fs::is_empty(base / "empty-elsewhere"));
 }
 
+// The files a session rewrites whole (session.json, and rig.toml at creation) are replaced by
+// rename: a link in their place is replaced, never written through.
+TEST(SessionStore, ManifestAndProfileLinksAreReplacedNotWrittenThrough) {
+  const fs::path base = testing::MakeTempDir("store");
+  const fs::path dir = base / "session";
+  MakeSession(dir);
+  const fs::path outside = base / "elsewhere";
+  fs::create_directories(outside);
+  fs::copy_file(dir / "session.json", outside / "session.json");
+  const std::string manifest = *ReadTextFile(outside / "session.json");
+  fs::remove(dir / "session.json");
+  fs::create_symlink(outside / "session.json", dir / "session.json");
+  {
+    auto resumed = SessionWriter::Resume(dir);  // reads through the link, then rewrites the manifest
+    ASSERT_TRUE(resumed.ok()) << resumed.status().ToString();
+    ASSERT_TRUE((*resumed)->SetStatus(SessionStatus::kComplete).ok());
+  }
+  EXPECT_FALSE(fs::is_symlink(dir / "session.json"));
+  EXPECT_EQ(*ReadTextFile(outside / "session.json"), manifest);
+  ASSERT_TRUE(LoadSession(dir).ok());
+
+  const fs::path fresh = base / "fresh";
+  fs::create_directories(fresh);
+  ASSERT_TRUE(WriteFileAtomic(outside / "rig.toml", "someone's profile").ok());
+  fs::create_symlink(outside / "rig.toml", fresh / "rig.toml");
+  ASSERT_TRUE(SessionWriter::Create(fresh, TestHeader(), "ours").ok());
+  EXPECT_EQ(*ReadTextFile(fresh / "rig.toml"), "ours");
+  EXPECT_EQ(*ReadTextFile(outside / "rig.toml"), "someone's profile");
+}
+
 TEST(SessionStore, AppendFrameRejectsDuplicatesAndUnknownLights) {
   const fs::path dir = testing::MakeTempDir("store");
   auto writer = SessionWriter::Create(dir, TestHeader(), "");

@@ -10,6 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <random>
 
+#include "core/file_util.h"
 #include "tests/testing/testing.h"
 
 namespace m23::virtual_rig {
@@ -202,6 +203,35 @@ TEST(VirtualScene, BadOptionsNameTheField) {
   o = SmallOptions();
   o.led_intensities = {1.0, 2.0};
   EXPECT_NE(VirtualScene::Create(o).status().message().find("virtual.led_intensities"), std::string::npos);
+}
+
+// Issue 16: the truth is written aside and moved into place whole, so a second write replaces the
+// first (nothing stale stays), and a truth/ that leads out of the session is refused before
+// anything is written: the files over there stay as they were.
+TEST(VirtualScene, TruthReplacesItselfWholeAndNeverWritesThroughALinkOut) {
+  VirtualSceneOptions o = SmallOptions();
+  o.views = 1;
+  const auto scene = MakeScene(o);
+  namespace fs = std::filesystem;
+  const fs::path root = m23::testing::MakeTempDir("truth");
+  const fs::path session = root / "session";
+  ASSERT_TRUE(scene->WriteTruth(session).ok());
+  ASSERT_TRUE(fs::exists(session / "truth" / "scene.json"));
+  ASSERT_TRUE(WriteFileAtomic(session / "truth" / "stale.txt", "from an earlier run").ok());
+  ASSERT_TRUE(scene->WriteTruth(session).ok());
+  EXPECT_FALSE(fs::exists(session / "truth" / "stale.txt"));
+  EXPECT_TRUE(fs::exists(session / "truth" / "views" / "000" / "normals.exr"));
+
+  const fs::path outside = root / "someone-elses";
+  ASSERT_TRUE(WriteFileAtomic(outside / "scene.json", "someone's file").ok());
+  fs::remove_all(session / "truth");
+  fs::create_directory_symlink(outside, session / "truth");
+  const Status refused = scene->WriteTruth(session);
+  EXPECT_EQ(refused.code(), StatusCode::kInvalidInput) << refused.ToString();
+  EXPECT_NE(refused.message().find("outside"), std::string::npos) << refused.message();
+  EXPECT_EQ(*ReadTextFile(outside / "scene.json"), "someone's file");
+  EXPECT_EQ(std::distance(fs::directory_iterator(outside), fs::directory_iterator()), 1);
+  EXPECT_TRUE(fs::is_symlink(session / "truth"));
 }
 
 }  // namespace
