@@ -98,6 +98,7 @@ std::vector<LedRing> VirtualSceneOptions::DefaultRings() {
 }
 
 Status VirtualSceneOptions::Check() const {
+  M23_RETURN_IF_ERROR(CheckOptionFields(*this).InTable("virtual"));
   if (object.empty()) return InvalidInput("virtual.object: expected a scene name or a mesh path");
   if (object != "bumpy" && object != "sphere" && object != "cube") {
     // Checked here, so that `rig doctor` says it, not the renderer mid-capture.
@@ -105,17 +106,9 @@ Status VirtualSceneOptions::Check() const {
       return InvalidInput("virtual.object: not bumpy, sphere or cube, and " + exists.message());
     }
   }
-  if (object_level < 1 || object_level > 8) return InvalidInput("virtual.object_level: expected 1..8");
-  if (!(object_radius_m > 0)) return InvalidInput("virtual.object_radius_m: expected > 0");
   if (!(object_distance_m > object_radius_m)) {
     return InvalidInput("virtual.object_distance_m: expected more than object_radius_m (the camera would be inside)");
   }
-  if (views < 1 || views > 360) return InvalidInput("virtual.views: expected 1..360, got " + std::to_string(views));
-  if (!(object_albedo > 0 && object_albedo <= 1)) return InvalidInput("virtual.object_albedo: expected in (0, 1]");
-  if (!(object_specular >= 0)) return InvalidInput("virtual.object_specular: expected >= 0");
-  if (!(object_shininess > 0)) return InvalidInput("virtual.object_shininess: expected > 0");
-  if (!(backdrop_albedo >= 0 && backdrop_albedo < 1))
-    return InvalidInput("virtual.backdrop_albedo: expected in [0, 1)");
   if (!(backdrop_z_m > object_distance_m + object_radius_m)) {
     return InvalidInput("virtual.backdrop_z_m: expected behind the object (> object_distance_m + object_radius_m)");
   }
@@ -145,20 +138,7 @@ Status VirtualSceneOptions::Check() const {
       return InvalidInput("virtual.led_intensities[" + std::to_string(i) + "]: expected > 0");
     }
   }
-  if (width_px < 16 || width_px > 8192 || height_px < 16 || height_px > 8192) {
-    return InvalidInput("virtual.width_px/height_px: expected 16..8192 pixels each");
-  }
-  if (!(focal_px > 0)) return InvalidInput("virtual.focal_px: expected > 0");
-  if (samples_per_pixel < 1 || samples_per_pixel > 16) return InvalidInput("virtual.samples_per_pixel: expected 1..16");
-  if (!(blur_sigma_px >= 0)) return InvalidInput("virtual.blur_sigma_px: expected >= 0");
-  if (!(gain_counts > 0)) return InvalidInput("virtual.gain_counts: expected > 0");
-  if (!(electrons_per_count > 0)) return InvalidInput("virtual.electrons_per_count: expected > 0");
-  if (!(read_noise_counts >= 0)) return InvalidInput("virtual.read_noise_counts: expected >= 0");
-  if (black_level < 0) return InvalidInput("virtual.black_level: expected >= 0");
-  if (white_level <= black_level || white_level > 65535) {
-    return InvalidInput("virtual.white_level: expected more than black_level and at most 65535");
-  }
-  if (!(ambient >= 0)) return InvalidInput("virtual.ambient: expected >= 0");
+  if (white_level <= black_level) return InvalidInput("virtual.white_level: expected more than black_level");
   return Status::Ok();
 }
 
@@ -190,28 +170,7 @@ CameraIntrinsics VirtualSceneOptions::Intrinsics() const {
 
 Status ReadVirtualSceneOptions(ConfigSection section, VirtualSceneOptions* options) {
   VirtualSceneOptions& o = *options;
-  section.Read("object", &o.object);
-  section.Read("object_level", &o.object_level);
-  section.Read("object_radius_m", &o.object_radius_m);
-  section.Read("object_distance_m", &o.object_distance_m);
-  section.Read("views", &o.views);
-  section.Read("object_albedo", &o.object_albedo);
-  section.Read("object_specular", &o.object_specular);
-  section.Read("object_shininess", &o.object_shininess);
-  section.Read("backdrop_albedo", &o.backdrop_albedo);
-  section.Read("backdrop_z_m", &o.backdrop_z_m);
-  section.Read("led_intensities", &o.led_intensities);
-  section.Read("width_px", &o.width_px);
-  section.Read("height_px", &o.height_px);
-  section.Read("focal_px", &o.focal_px);
-  section.Read("samples_per_pixel", &o.samples_per_pixel);
-  section.Read("blur_sigma_px", &o.blur_sigma_px);
-  section.Read("gain_counts", &o.gain_counts);
-  section.Read("electrons_per_count", &o.electrons_per_count);
-  section.Read("read_noise_counts", &o.read_noise_counts);
-  section.Read("black_level", &o.black_level);
-  section.Read("white_level", &o.white_level);
-  section.Read("ambient", &o.ambient);
+  ReadOptionFields(section, &o);
   int seed = static_cast<int>(o.seed);
   section.Read("seed", &seed);
   if (seed < 0) section.Fail("seed", "expected a seed >= 0, got " + std::to_string(seed));

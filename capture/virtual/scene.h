@@ -28,6 +28,7 @@
 #include "core/config.h"
 #include "core/geometry.h"
 #include "core/mesh.h"
+#include "core/options.h"
 #include "core/status.h"
 #include "lights/led_ring.h"
 
@@ -84,7 +85,37 @@ struct VirtualSceneOptions {
 
   static std::vector<SphereTarget> DefaultSpheres();
   static std::vector<LedRing> DefaultRings();
+  /// The table's bounds ("virtual.views: must be in [1, 360], got 0"), then the rules across
+  /// fields (distances, one intensity per LED, rings without shared channels).
   Status Check() const;
+  template <typename Self, typename Visit>
+  static void Fields(Self& self, Visit&& visit) {
+    visit("object", self.object, Opt().Help("bumpy, sphere, cube, or a mesh file"));
+    visit("object_level", self.object_level, Opt().In(1, 8).Help("subdivision level of a procedural object"));
+    visit("object_radius_m", self.object_radius_m, Opt().Above(0).Help("bounding-sphere radius, m"));
+    visit("object_distance_m", self.object_distance_m, Opt().Above(0).Help("camera to object centre, m"));
+    visit("views", self.views, Opt().In(1, 360).Help("turntable positions"));
+    visit("object_albedo", self.object_albedo, Opt().Above(0).AtMost(1).Help("Lambertian albedo"));
+    visit("object_specular", self.object_specular, Opt().AtLeast(0).Help("Blinn-Phong lobe weight"));
+    visit("object_shininess", self.object_shininess, Opt().Above(0).Help("Blinn-Phong exponent"));
+    visit("backdrop_albedo", self.backdrop_albedo, Opt().AtLeast(0).Below(1).Help("the backdrop's albedo"));
+    visit("backdrop_z_m", self.backdrop_z_m, Opt().Above(0).Help("the backdrop plane's depth, m"));
+    visit("spheres", self.spheres, Opt().Runtime());  // [[virtual.spheres]], read beside the table
+    visit("rings", self.rings, Opt().Runtime());      // [[virtual.rings]], LedRing's own fields
+    visit("led_intensities", self.led_intensities, Opt().Help("per LED radiant intensity (empty: all 1)"));
+    visit("width_px", self.width_px, Opt().In(16, 8192).Help("image width, pixels"));
+    visit("height_px", self.height_px, Opt().In(16, 8192).Help("image height, pixels"));
+    visit("focal_px", self.focal_px, Opt().Above(0).Help("focal length, pixels"));
+    visit("samples_per_pixel", self.samples_per_pixel, Opt().In(1, 16).Help("n x n rays per pixel"));
+    visit("blur_sigma_px", self.blur_sigma_px, Opt().AtLeast(0).Help("optical blur sigma, pixels"));
+    visit("gain_counts", self.gain_counts, Opt().Above(0).Help("counts per unit radiance at 1 s"));
+    visit("electrons_per_count", self.electrons_per_count, Opt().Above(0).Help("for shot noise"));
+    visit("read_noise_counts", self.read_noise_counts, Opt().AtLeast(0).Help("read noise sigma, counts"));
+    visit("black_level", self.black_level, Opt().AtLeast(0).Help("sensor black level, counts"));
+    visit("white_level", self.white_level, Opt().AtMost(65535).Help("sensor saturation, counts (> black_level)"));
+    visit("ambient", self.ambient, Opt().AtLeast(0).Help("stray light, relative radiance"));
+    visit("seed", self.seed, Opt().Runtime());  // read as an int >= 0 beside the table
+  }
   /// The virtual camera: an ideal pinhole, principal point at the image centre.
   CameraIntrinsics Intrinsics() const;
 };

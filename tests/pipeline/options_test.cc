@@ -26,8 +26,10 @@ TEST(OptionTables, EveryMemberOfEveryOptionStructIsInItsTable) {
   EXPECT_EQ(TableSize(SnappingOptions{}), kMemberCount<SnappingOptions>);
   EXPECT_EQ(TableSize(EnhancementOptions{}), kMemberCount<EnhancementOptions>);
   EXPECT_EQ(TableSize(FrameCheckOptions{}), kMemberCount<FrameCheckOptions>);
-  EXPECT_EQ(TableSize(CaptureSettings{}), kMemberCount<CaptureSettings>);                // the rig profile's [capture]
-  EXPECT_EQ(TableSize(SphereSettings{}), kMemberCount<SphereSettings>);                  // ... and [spheres]
+  EXPECT_EQ(TableSize(CaptureSettings{}), kMemberCount<CaptureSettings>);  // the rig profile's [capture]
+  EXPECT_EQ(TableSize(SphereSettings{}), kMemberCount<SphereSettings>);    // ... and [spheres]
+  EXPECT_EQ(TableSize(virtual_rig::VirtualSceneOptions{}),
+            kMemberCount<virtual_rig::VirtualSceneOptions>);                             // [virtual]
   EXPECT_EQ(TableSize(CameraOptions{}), kMemberCount<CameraOptions>);                    // ... [camera]
   EXPECT_EQ(TableSize(LightControllerOptions{}), kMemberCount<LightControllerOptions>);  // [lights.controller]
   // MergeOptions' own table, and its five option structs (each with its table above).

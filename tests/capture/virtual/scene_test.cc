@@ -203,6 +203,12 @@ TEST(VirtualScene, BadOptionsNameTheField) {
   o = SmallOptions();
   o.led_intensities = {1.0, 2.0};
   EXPECT_NE(VirtualScene::Create(o).status().message().find("virtual.led_intensities"), std::string::npos);
+  o = SmallOptions();
+  o.views = 0;  // a bound of the table
+  EXPECT_EQ(VirtualScene::Create(o).status().message(), "virtual.views: must be in [1, 360], got 0");
+  o = SmallOptions();
+  o.white_level = o.black_level;  // a rule across fields
+  EXPECT_EQ(VirtualScene::Create(o).status().message(), "virtual.white_level: expected more than black_level");
 }
 
 // Issue 16: the truth is written aside and moved into place whole, so a second write replaces the
