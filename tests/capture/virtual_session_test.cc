@@ -5,6 +5,7 @@
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <signal.h>
+#include <stdlib.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -191,6 +192,105 @@ TEST(VirtualSession, KillNineThenResumeCompletesWithoutLossOrDuplicates) {
     if (owner > 0 && kill(owner, 0) != 0) ++left;
   }
   EXPECT_EQ(left, 0) << "virtual-rig folders of dead captures left in " << fs::temp_directory_path();
+}
+
+// Issue 16: SIGTERM early in a capture, while the firmware boots in simavr, during the
+// controller's handshake (banner wait and HELLO) or at the first frames: the capture ends by
+// itself within its handshake's own timeouts (2.5 s banner, 4 x 200 ms HELLO) plus a frame, with
+// exit 1 and a message, its virtual-rig folder removed, and whatever session it made loadable.
+// A signal in the first milliseconds, before the handler is installed, ends it by the default
+// action, and it has made nothing by then.
+TEST(VirtualSession, SigtermWhileStartingEndsCleanlyWithinTheHandshakeTimeouts) {
+  const fs::path dir = testing::MakeTempDir("virtual_sigterm");
+  const fs::path rig_file = WriteRig(dir, 2);
+  for (int delay_ms : {20, 50, 100, 150, 200, 300, 700, 1200, 2000}) {
+    const fs::path session = dir / ("session-" + std::to_string(delay_ms));
+    const fs::path log = dir / ("capture-" + std::to_string(delay_ms) + ".log");
+    const pid_t pid = Spawn({M23_MERGE23D, "capture", "--rig", rig_file.string(), "--out", session.string()}, log);
+    std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+    kill(pid, SIGTERM);
+    const auto signalled = std::chrono::steady_clock::now();
+    int status = 0;
+    while (waitpid(pid, &status, WNOHANG) == 0 &&
+           std::chrono::steady_clock::now() - signalled < std::chrono::seconds(15))
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - signalled).count();
+    if (seconds >= 15) {
+      kill(pid, SIGKILL);
+      waitpid(pid, &status, 0);
+    }
+    const std::string text = *ReadTextFile(log);
+    std::printf("SIGTERM at %d ms: %s %d after %.2f s%s\n", delay_ms, WIFEXITED(status) ? "exit" : "signal",
+                WIFEXITED(status) ? WEXITSTATUS(status) : WTERMSIG(status), seconds,
+                fs::exists(session / "session.json") ? ", session created" : ", no session yet");
+    ASSERT_LT(seconds, 6.0) << "SIGTERM at " << delay_ms << " ms took " << seconds << " s:\n" << text;
+    if (WIFSIGNALED(status)) {  // before the capture installed its handler: it had made nothing yet
+      EXPECT_EQ(WTERMSIG(status), SIGTERM);
+      EXPECT_FALSE(fs::exists(session / "session.json")) << text;
+      for (const auto& entry : fs::directory_iterator(fs::temp_directory_path())) {
+        EXPECT_NE(entry.path().filename().string().rfind("merge23d-virtual-rig-" + std::to_string(pid) + "-", 0), 0u)
+            << entry.path() << " made before the handler";
+      }
+      continue;
+    }
+    if (WEXITSTATUS(status) == 0) {  // it had finished before the signal
+      EXPECT_EQ(LoadSession(session)->status(), SessionStatus::kComplete);
+      continue;
+    }
+    EXPECT_EQ(WEXITSTATUS(status), 1) << text;
+    EXPECT_NE(text.find("interrupted"), std::string::npos) << "SIGTERM at " << delay_ms << " ms:\n" << text;
+    EXPECT_FALSE(fs::exists(fs::temp_directory_path() / ("merge23d-virtual-rig-" + std::to_string(pid))));
+    for (const auto& entry : fs::directory_iterator(fs::temp_directory_path())) {
+      EXPECT_NE(entry.path().filename().string().rfind("merge23d-virtual-rig-" + std::to_string(pid) + "-", 0), 0u)
+          << entry.path() << " left behind";
+    }
+    if (fs::exists(session / "session.json")) {
+      auto loaded = LoadSession(session);
+      ASSERT_TRUE(loaded.ok()) << loaded.status().message();
+      EXPECT_NE(loaded->status(), SessionStatus::kComplete);
+    }
+  }
+}
+
+// ... and a signal during a handshake that gets no answer (a port where nothing speaks our
+// protocol: a pseudo-terminal nobody reads): the capture still ends by itself once the
+// handshake's timeouts run out (banner 2.5 s, then 4 HELLOs of 200 ms), exit 1, naming the port.
+TEST(VirtualSession, SigtermDuringAHandshakeNobodyAnswersEndsWithinItsTimeouts) {
+  const fs::path dir = testing::MakeTempDir("handshake_sigterm");
+  const int master = posix_openpt(O_RDWR | O_NOCTTY);
+  ASSERT_GE(master, 0);
+  ASSERT_EQ(grantpt(master), 0);
+  ASSERT_EQ(unlockpt(master), 0);
+  const std::string port = ptsname(master);
+  const fs::path rig_file = dir / "rig.toml";
+  ASSERT_TRUE(WriteFileAtomic(rig_file,
+                              "[rig]\nname = \"silent\"\n[camera]\ndriver = \"fake\"\n[lights]\n"
+                              "channels = [0]\n[lights.controller]\nkind = \"serial\"\nport = \"" +
+                                  port + "\"\n[capture]\nviews = 1\n")
+                  .ok());
+  const fs::path log = dir / "capture.log";
+  const auto started = std::chrono::steady_clock::now();
+  const pid_t pid = Spawn({M23_MERGE23D, "capture", "--rig", rig_file.string(), "--out", (dir / "s").string()}, log);
+  std::this_thread::sleep_for(std::chrono::milliseconds(800));  // inside the 2.5 s banner wait
+  kill(pid, SIGTERM);
+  int status = 0;
+  while (waitpid(pid, &status, WNOHANG) == 0 && std::chrono::steady_clock::now() - started < std::chrono::seconds(20))
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  if (seconds >= 20) {
+    kill(pid, SIGKILL);
+    waitpid(pid, &status, 0);
+  }
+  close(master);
+  const std::string text = *ReadTextFile(log);
+  std::printf("SIGTERM during a silent handshake: %s %d after %.2f s from the start\n",
+              WIFEXITED(status) ? "exit" : "signal", WIFEXITED(status) ? WEXITSTATUS(status) : WTERMSIG(status),
+              seconds);
+  ASSERT_LT(seconds, 2.5 + 4 * 0.2 + 2.0) << text;  // the handshake's own timeouts, and a margin to start
+  ASSERT_TRUE(WIFEXITED(status)) << text;
+  EXPECT_EQ(WEXITSTATUS(status), 1) << text;
+  EXPECT_NE(text.find(port), std::string::npos) << text;
+  EXPECT_FALSE(fs::exists(dir / "s" / "session.json"));
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <map>
 #include <thread>
 
 #include "capture/capture_job.h"
@@ -210,6 +211,41 @@ TEST_F(ProcessTest, CalibrationNeverWritesThroughALinkOutOfTheSession) {
   fs::rename(*dir_ / "rig-original.toml", Session() / "rig.toml");
   EXPECT_TRUE(r.status.ok()) << r.status.ToString();
   EXPECT_EQ(*ReadTextFile(rig_copy), before);
+}
+
+// Issue 16: a calibration that is not usable (here the profile expects three mirror spheres
+// where the session shows one) goes to calib.failed/, and the good calib/ of an earlier run stays
+// byte for byte as it was.
+TEST_F(ProcessTest, UnusableCalibrationLeavesTheGoodOneAsItWas) {
+  auto session = LoadSession(Session());
+  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  auto rig = LoadRigConfig(Session() / "rig.toml");
+  ASSERT_TRUE(rig.ok()) << rig.status().ToString();
+  fs::remove_all(Session() / "calib");
+  fs::remove_all(Session() / "calib.failed");
+  auto good = CalibrateSession(*session, *rig);
+  ASSERT_TRUE(good.ok()) << good.status().ToString();
+  ASSERT_TRUE(good->usable()) << good->message;
+  std::map<std::string, std::string> before;
+  for (const auto& entry : fs::recursive_directory_iterator(Session() / "calib")) {
+    if (entry.is_regular_file()) before[entry.path().string()] = *ReadTextFile(entry.path());
+  }
+  ASSERT_FALSE(before.empty());
+
+  RigConfig wrong = *rig;
+  wrong.spheres.mirror_count = 3;
+  auto bad = CalibrateSession(*session, wrong);
+  ASSERT_TRUE(bad.ok()) << bad.status().ToString();  // it ran, and says it is not usable
+  EXPECT_FALSE(bad->usable());
+  EXPECT_NE(bad->message.find("left as it was"), std::string::npos) << bad->message;
+  EXPECT_TRUE(fs::exists(Session() / "calib.failed" / "calibration.json"));
+  std::map<std::string, std::string> after;
+  for (const auto& entry : fs::recursive_directory_iterator(Session() / "calib")) {
+    if (entry.is_regular_file()) after[entry.path().string()] = *ReadTextFile(entry.path());
+  }
+  EXPECT_EQ(after, before);
+  fs::remove_all(Session() / "calib");
+  fs::remove_all(Session() / "calib.failed");
 }
 
 // Issue 16: a malformed calibrate/<view>/spheres.json (edited by hand, or another tool's) is bad
