@@ -584,12 +584,23 @@ bool SameViews(const std::vector<ViewInfo>& a, const std::vector<ViewInfo>& b) {
   return true;
 }
 
+// Whether the plan's lights are the session's. A session written before nominal positions were
+// recorded in session.json (2026-12-20) has none: its lights match a plan's that differ only in them.
+bool SameLights(const std::vector<LightInfo>& stored, std::vector<LightInfo> planned) {
+  const bool recorded =
+      std::any_of(stored.begin(), stored.end(), [](const LightInfo& l) { return l.nominal_position.has_value(); });
+  if (!recorded) {
+    for (LightInfo& l : planned) l.nominal_position.reset();
+  }
+  return stored == planned;
+}
+
 // Whether the plan's views, lights and settings are those of the session being resumed.
 Status CheckResumable(const SessionHeader& stored, const SessionHeader& planned) {
   if (!SameViews(stored.views, planned.views)) {
     return InvalidInput("the plan's views differ from the session's (session.json: views); resume with the same rig");
   }
-  if (stored.lights != planned.lights) {
+  if (!SameLights(stored.lights, planned.lights)) {
     return InvalidInput("the plan's lights differ from the session's (session.json: lights); resume with the same rig");
   }
   if (stored.camera.settings != planned.camera.settings) {

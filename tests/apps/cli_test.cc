@@ -1,8 +1,11 @@
 // The merge23d binary end to end: exit statuses, messages, --json outputs.
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <array>
 #include <cstdio>
+#include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <string>
 
@@ -281,6 +284,44 @@ TEST(CliRig, LightsOnTheSimulatedController) {
   EXPECT_NE(run.out.find("unknown action 'dance'"), std::string::npos) << run.out;
 }
 #endif
+
+// Issue 16: permission problems say so and name the path, never "no such file". The tests run as
+// root, for whom permissions do not apply, so these run merge23d as nobody (util-linux's setpriv).
+TEST(CliRig, PermissionProblemsAreNamedAsSuch) {
+  if (::geteuid() != 0) GTEST_SKIP() << "needs root to run merge23d as nobody (setpriv)";
+  const std::filesystem::path dir = testing::MakeTempDir("permissions");
+  std::filesystem::permissions(dir, std::filesystem::perms::owner_all | std::filesystem::perms::group_read |
+                                        std::filesystem::perms::group_exec | std::filesystem::perms::others_read |
+                                        std::filesystem::perms::others_exec);
+  const std::string as_nobody = "setpriv --reuid=65534 --regid=65534 --clear-groups ";
+  if (std::system((as_nobody + "test -x " + std::string(M23_BINARY)).c_str()) != 0) {
+    GTEST_SKIP() << "nobody cannot run " << M23_BINARY << " (a build under a private folder)";
+  }
+  const std::string profile = "[rig]\nname = \"perm\"\n[camera]\ndriver = \"fake\"\n[lights]\nchannels = [0]\n";
+  ASSERT_TRUE(WriteFileAtomic(dir / "fake.toml", profile + "[lights.controller]\nkind = \"fake\"\n").ok());
+  // A session folder this user may not create.
+  CommandResult run = RunMerge23d_Env(
+      as_nobody, "capture --rig " + (dir / "fake.toml").string() + " --out " + (dir / "session").string());
+  EXPECT_EQ(run.exit_code, 1) << run.out;
+  EXPECT_NE(run.out.find((dir / "session").string()), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find("Permission denied"), std::string::npos) << run.out;
+  EXPECT_FALSE(std::filesystem::exists(dir / "session"));
+  // A controller port this user may not open: the doctor and the driver say which group to join.
+  const std::filesystem::path port = dir / "ttyM23";
+  ASSERT_TRUE(WriteFileAtomic(port, "").ok());
+  std::filesystem::permissions(port, std::filesystem::perms::owner_read | std::filesystem::perms::owner_write);
+  ASSERT_TRUE(WriteFileAtomic(dir / "serial.toml",
+                              profile + "[lights.controller]\nkind = \"serial\"\nport = \"" + port.string() + "\"\n")
+                  .ok());
+  run = RunMerge23d_Env(as_nobody, "rig doctor --rig " + (dir / "serial.toml").string());
+  EXPECT_EQ(run.exit_code, 1) << run.out;
+  EXPECT_NE(run.out.find(port.string() + " is not readable and writable by this user"), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find("sudo usermod -aG"), std::string::npos) << run.out;
+  run = RunMerge23d_Env(as_nobody, "rig lights --port " + port.string() + " status");
+  EXPECT_NE(run.exit_code, 0) << run.out;
+  EXPECT_NE(run.out.find(port.string() + ": permission denied"), std::string::npos) << run.out;
+  EXPECT_EQ(run.out.find("no such"), std::string::npos) << run.out;
+}
 
 TEST(CliRig, MissingPortIsNamed) {
   const CommandResult run = RunMerge23d("rig lights --port /dev/ttyM23NONE status");

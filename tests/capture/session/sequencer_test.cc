@@ -276,6 +276,35 @@ TEST(Sequencer, ResumeWithAnotherPlanIsRefused) {
   EXPECT_NE(result.message.find("the plan's lights differ from the session's"), std::string::npos) << result.message;
 }
 
+// A session written before the lights' nominal positions were recorded resumes with a plan that
+// has them; a plan whose positions differ from recorded ones does not.
+TEST(Sequencer, ResumeOfASessionWithoutRecordedPositions) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  std::atomic<bool> stop{false};
+  FakeRigOptions options;
+  options.stop_at_shot = 2;
+  options.stop = &stop;
+  FakeRig rig(options);
+  RecordingStage stage;
+  ASSERT_EQ(RunOn(rig, FakeRigPlan(1, 3), dir, &stage, &stop).outcome, CaptureOutcome::kInterrupted);
+  CapturePlan with_positions = FakeRigPlan(1, 3);
+  for (LightInfo& l : with_positions.lights) l.nominal_position = Eigen::Vector3d(0.1 * l.channel, 0, 0.1);
+  stop = false;
+  FakeRig rig2;
+  const CaptureSessionResult resumed = RunOn(rig2, with_positions, dir, &stage, &stop);
+  ASSERT_TRUE(resumed.usable()) << resumed.BriefReport();
+  EXPECT_FALSE(LoadSession(dir)->lights()[0].nominal_position);  // the session keeps what it recorded
+
+  const fs::path dir2 = testing::MakeTempDir("seq");
+  FakeRig rig3;
+  ASSERT_TRUE(RunOn(rig3, with_positions, dir2, &stage).usable());
+  with_positions.lights[1].nominal_position = Eigen::Vector3d(0.5, 0, 0.1);
+  FakeRig rig4;
+  const CaptureSessionResult moved = RunOn(rig4, with_positions, dir2, &stage);
+  EXPECT_EQ(moved.outcome, CaptureOutcome::kFailed);
+  EXPECT_NE(moved.message.find("the plan's lights differ from the session's"), std::string::npos) << moved.message;
+}
+
 TEST(Sequencer, FlashIsArmedAndHandheldWaitsForTheOperator) {
   const fs::path dir = testing::MakeTempDir("seq");
   FakeRig rig;
