@@ -1,6 +1,5 @@
 #include "capture/rig_config.h"
 
-#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <set>
@@ -256,9 +255,7 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
 
 std::vector<LightInfo> SessionLights(const Session& session, const RigConfig& rig) {
   std::vector<LightInfo> lights = session.lights();
-  const bool recorded =
-      std::any_of(lights.begin(), lights.end(), [](const LightInfo& l) { return l.nominal_position.has_value(); });
-  if (recorded) return lights;
+  if (RecordsNominalPositions(lights)) return lights;
   for (LightInfo& light : lights) {
     for (const LightInfo& r : rig.lights) {
       if (r.channel == light.channel && r.kind == light.kind) light.nominal_position = r.nominal_position;

@@ -587,9 +587,7 @@ bool SameViews(const std::vector<ViewInfo>& a, const std::vector<ViewInfo>& b) {
 // Whether the plan's lights are the session's. A session written before nominal positions were
 // recorded in session.json (2026-12-20) has none: its lights match a plan's that differ only in them.
 bool SameLights(const std::vector<LightInfo>& stored, std::vector<LightInfo> planned) {
-  const bool recorded =
-      std::any_of(stored.begin(), stored.end(), [](const LightInfo& l) { return l.nominal_position.has_value(); });
-  if (!recorded) {
+  if (!RecordsNominalPositions(stored)) {
     for (LightInfo& l : planned) l.nominal_position.reset();
   }
   return stored == planned;

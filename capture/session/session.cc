@@ -292,6 +292,10 @@ std::string FrameRecord::Key() const {
 
 // ---- Session ----------------------------------------------------------------------------------
 
+bool RecordsNominalPositions(const std::vector<LightInfo>& lights) {
+  return std::any_of(lights.begin(), lights.end(), [](const LightInfo& l) { return l.nominal_position.has_value(); });
+}
+
 const LightInfo* Session::FindLight(int channel) const {
   for (const LightInfo& light : header_.lights)
     if (light.channel == channel) return &light;

@@ -30,6 +30,11 @@ namespace m23 {
 /// The manifest's schema version this code reads and writes.
 inline constexpr int kSessionSchemaVersion = 1;
 
+/// Whether `lights` (a session's) record their nominal positions. False for a session written
+/// before positions were recorded in session.json (2026-12-20): readers take them from its
+/// rig.toml (SessionLights) and resume ignores them (the sequencer's SameLights).
+bool RecordsNominalPositions(const std::vector<LightInfo>& lights);
+
 /// The light index of a frame taken with every light off (ambient / dark frame).
 inline constexpr int kAmbientLight = -1;
 

@@ -141,6 +141,21 @@ pid_t Spawn(const std::vector<std::string>& args, const fs::path& log) {
   return pid;
 }
 
+// Waits for `pid` until `limit` seconds after `since`; kills it (SIGKILL) if it is still running
+// then. Returns its wait status.
+int WaitAtMost(pid_t pid, std::chrono::steady_clock::time_point since, double limit) {
+  int status = 0;
+  while (waitpid(pid, &status, WNOHANG) == 0) {
+    if (std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count() >= limit) {
+      kill(pid, SIGKILL);
+      waitpid(pid, &status, 0);
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return status;
+}
+
 TEST(VirtualSession, KillNineThenResumeCompletesWithoutLossOrDuplicates) {
   const fs::path dir = testing::MakeTempDir("virtual_resume");
   const fs::path rig_file = WriteRig(dir, 2);
@@ -210,15 +225,8 @@ TEST(VirtualSession, SigtermWhileStartingEndsCleanlyWithinTheHandshakeTimeouts) 
     std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
     kill(pid, SIGTERM);
     const auto signalled = std::chrono::steady_clock::now();
-    int status = 0;
-    while (waitpid(pid, &status, WNOHANG) == 0 &&
-           std::chrono::steady_clock::now() - signalled < std::chrono::seconds(15))
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    const int status = WaitAtMost(pid, signalled, 15);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - signalled).count();
-    if (seconds >= 15) {
-      kill(pid, SIGKILL);
-      waitpid(pid, &status, 0);
-    }
     const std::string text = *ReadTextFile(log);
     std::printf("SIGTERM at %d ms: %s %d after %.2f s%s\n", delay_ms, WIFEXITED(status) ? "exit" : "signal",
                 WIFEXITED(status) ? WEXITSTATUS(status) : WTERMSIG(status), seconds,
@@ -273,14 +281,8 @@ TEST(VirtualSession, SigtermDuringAHandshakeNobodyAnswersEndsWithinItsTimeouts) 
   const pid_t pid = Spawn({M23_MERGE23D, "capture", "--rig", rig_file.string(), "--out", (dir / "s").string()}, log);
   std::this_thread::sleep_for(std::chrono::milliseconds(800));  // inside the 2.5 s banner wait
   kill(pid, SIGTERM);
-  int status = 0;
-  while (waitpid(pid, &status, WNOHANG) == 0 && std::chrono::steady_clock::now() - started < std::chrono::seconds(20))
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  const int status = WaitAtMost(pid, started, 20);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-  if (seconds >= 20) {
-    kill(pid, SIGKILL);
-    waitpid(pid, &status, 0);
-  }
   close(master);
   const std::string text = *ReadTextFile(log);
   std::printf("SIGTERM during a silent handshake: %s %d after %.2f s from the start\n",
