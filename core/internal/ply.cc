@@ -279,6 +279,12 @@ StatusOr<Header> ReadHeader(const std::filesystem::path& path) {
   if (ec) return IoError(path.string() + ": cannot read its size: " + ec.message());
   const int64_t body = file_size - header.body_offset;
   for (const Element& element : header.elements) {
+    // An entry of no properties takes no bytes, so no body bounds its count: walking a claimed
+    // 900000000000000 of them took hours (found by fuzz/mesh_ply in CI).
+    if (element.count > 0 && element.properties.empty()) {
+      return InvalidInput(path.string() + ": element '" + element.name + "' declares " +
+                          std::to_string(element.count) + " entries but no properties");
+    }
     int64_t least = 0;
     for (const Property& p : element.properties) {
       least += header.format == Format::kAscii ? 2 : TypeSize(p.is_list ? p.count_type : p.type);

@@ -125,6 +125,9 @@ TEST(MeshIo, BadInputsNameTheFileAndTheProblem) {
        "element 'face' entry 1 of 2, property 'vertex_indices': file truncated"},
       {"short_vertices.ply", header + "0 0 0\n1 0 0\n", StatusCode::kInvalidInput,
        "declares 4 vertex entries but the body (12 bytes) can hold at most 2"},
+      // Found by tests/fuzz: entries of no properties take no bytes, and walking them never ended.
+      {"no_properties.ply", "ply\nformat ascii 1.0\nelement vertex 900000000000000\nend_header\n",
+       StatusCode::kInvalidInput, "element 'vertex' declares 900000000000000 entries but no properties"},
       {"noface.ply",
        "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\n"
        "end_header\n0 0 0\n",
