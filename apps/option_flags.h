@@ -12,7 +12,7 @@
 namespace m23::apps {
 
 /// Adds the flags `Options::Fields` names to `cmd`, bound to `options`' fields; their help names
-/// the key in the config's `[table]`.
+/// the key in the config's `[table]` (none when `table` is empty: flags only).
 template <typename Options>
 void AddOptionFlags(CLI::App* cmd, Options* options, const std::string& table) {
   Options::Fields(*options, [cmd, &table](const char* key, auto& value, const Opt& spec) {
@@ -20,7 +20,10 @@ void AddOptionFlags(CLI::App* cmd, Options* options, const std::string& table) {
     if (spec.flag().empty() || spec.runtime()) return;
     std::string help = (spec.flag()[0] == '!' ? "turn off: " : "") + spec.help();
     const std::string expected = spec.Expected();
-    help += " (config: [" + table + "] " + key + (expected.empty() ? "" : "; " + expected) + ")";
+    if (!table.empty())
+      help += " (config: [" + table + "] " + key + (expected.empty() ? "" : "; " + expected) + ")";
+    else if (!expected.empty())
+      help += " (" + expected + ")";
     if constexpr (std::is_same_v<T, bool>) {
       cmd->add_flag(spec.flag(), value, help);
     } else if constexpr (kIsOptionValue<T>) {

@@ -2,12 +2,17 @@
 #include <fmt/format.h>
 
 #include <atomic>
+#include <chrono>
 #include <iostream>
-#include <mutex>
 #include <sstream>
 #include <thread>
 
 #include "apps/command.h"
+#include "apps/option_flags.h"
+#include "cluster/slurm.h"
+#include "core/logging.h"
+#include "core/progress.h"
+#include "pipeline/batch.h"
 #include "pipeline/process.h"
 
 namespace m23::apps {
@@ -18,6 +23,10 @@ struct ProcessArgs {
   std::string steps;
   std::string all;
   int jobs = 1;
+  bool slurm_submit = false;  // --slurm
+  SlurmOptions slurm;
+  bool wait = false;
+  std::string status;  // --status JOBID
   bool json = false;
   bool help_config = false;  // print the config keys and exit
 };
@@ -27,25 +36,6 @@ std::vector<std::string> Split(const std::string& list) {
   std::stringstream in(list);
   for (std::string item; std::getline(in, item, ',');) {
     if (!item.empty()) out.push_back(item);
-  }
-  return out;
-}
-
-// One short line of key numbers for the summary table.
-std::string KeyMetrics(const Json& m) {
-  std::string out;
-  if (m.contains("merge") && m["merge"].contains("rms_ratio")) {
-    out += fmt::format("rms x{:.2f} normals x{:.2f}", m["merge"]["rms_ratio"].get<double>(),
-                       m["merge"]["normal_ratio"].get<double>());
-  }
-  if (m.contains("ps")) {
-    for (const auto& [view, v] : m["ps"].items()) {
-      if (v.contains("normal_error_mean_deg")) {
-        out +=
-            fmt::format("{}ps {} {:.1f} deg", out.empty() ? "" : ", ", view, v["normal_error_mean_deg"].get<double>());
-        break;
-      }
-    }
   }
   return out;
 }
@@ -65,51 +55,84 @@ Status RunOne(const ProcessArgs& args, const std::atomic<bool>* stop) {
   return result.status;
 }
 
+Status PrintRows(const std::vector<BatchRow>& rows, bool json) {
+  if (json)
+    PrintJson(DumpJson(BatchTableJson(rows)));
+  else
+    std::cout << FormatBatchTable(rows);
+  return BatchStatus(rows);
+}
+
+BatchOptions Batch(const ProcessArgs& args) {
+  BatchOptions batch;
+  batch.root = args.all;
+  batch.process = args.options;
+  batch.process.steps = Split(args.steps);
+  batch.jobs = args.jobs;
+  return batch;
+}
+
 Status RunAll(const ProcessArgs& args, const std::atomic<bool>* stop) {
-  std::vector<std::filesystem::path> sessions;
-  std::error_code error;
-  for (auto it = std::filesystem::recursive_directory_iterator(args.all, error);
-       it != std::filesystem::recursive_directory_iterator(); it.increment(error)) {
-    if (error) break;
-    if (it->is_directory() && std::filesystem::exists(it->path() / "session.json")) {
-      sessions.push_back(it->path());
-      it.disable_recursion_pending();
+  M23_ASSIGN_OR_RETURN(const std::vector<BatchRow> rows, RunLocalBatch(Batch(args), stop));
+  return PrintRows(rows, args.json);
+}
+
+// Follows a batch until every task has ended, with a progress bar (plain lines in a log), then
+// prints the summary table.
+Status WaitForBatch(const SlurmBatch& batch, SlurmClient* client, bool json) {
+  Progress progress("Slurm job " + batch.job_id, static_cast<int64_t>(batch.sessions.size()));
+  // A controller that does not answer for a while (a restart, a busy moment) is waited out for a
+  // minute before giving up; the job goes on either way.
+  constexpr int kMaxFailedPolls = 30;
+  for (int failed_polls = 0;; std::this_thread::sleep_for(std::chrono::seconds(2))) {
+    StatusOr<SlurmBatchState> polled = PollSlurmBatch(batch, client);
+    if (!polled.ok()) {
+      if (++failed_polls < kMaxFailedPolls) {
+        GetLogger("process")->warn("Slurm job {}: {} (trying again)", batch.job_id, polled.status().message());
+        continue;
+      }
+      return Failed(polled.status().message() + "; the job goes on: merge23d process --status " + batch.job_id);
+    }
+    failed_polls = 0;
+    const SlurmBatchState& state = *polled;
+    progress.Update(state.finished);
+    if (state.done()) {
+      progress.Finish();
+      return PrintRows(state.rows, json);
     }
   }
-  if (error) return IoError("process --all: cannot list " + args.all + ": " + error.message());
-  std::sort(sessions.begin(), sessions.end());
-  if (sessions.empty()) return NotFound("process --all: no session (a folder with session.json) under " + args.all);
-  struct Row {
-    std::string session, status, metrics;
-    double seconds = 0;
-  };
-  std::vector<Row> rows(sessions.size());
-  std::atomic<size_t> next{0};
-  auto worker = [&] {
-    for (size_t i; (i = next++) < sessions.size();) {
-      if (stop->load()) break;
-      ProcessOptions options = args.options;
-      options.session = sessions[i];
-      options.steps = Split(args.steps);
-      options.stop = stop;
-      const ProcessResult r = RunProcess(options);
-      rows[i] = {sessions[i].string(), r.status.ok() ? "ok" : "failed: " + r.status.message(), KeyMetrics(r.metrics),
-                 r.seconds};
-    }
-  };
-  std::vector<std::thread> threads;
-  for (int j = 0; j < std::max(1, args.jobs); ++j) threads.emplace_back(worker);
-  for (auto& t : threads) t.join();
-  int failed = 0;
-  Json table = Json::array();
-  std::cout << fmt::format("{:<50} {:>8}  {:<40} {}\n", "session", "time s", "key metrics", "status");
-  for (const Row& r : rows) {
-    failed += r.status.rfind("ok", 0) == 0 ? 0 : 1;
-    table.push_back({{"session", r.session}, {"status", r.status}, {"seconds", r.seconds}, {"metrics", r.metrics}});
-    if (!args.json) std::cout << fmt::format("{:<50} {:>8.1f}  {:<40} {}\n", r.session, r.seconds, r.metrics, r.status);
+}
+
+Status RunAllOnSlurm(const ProcessArgs& args) {
+  const std::unique_ptr<SlurmClient> client = MakeSlurmCommands(args.slurm.command_timeout_ms);
+  M23_ASSIGN_OR_RETURN(const SlurmBatch batch, SubmitSlurmBatch(Batch(args), args.slurm, client.get()));
+  if (batch.job_id.empty()) {
+    std::cerr << "process --all --slurm: every session is up to date; nothing submitted\n";
+    return PrintRows(batch.up_to_date, args.json);
   }
-  if (args.json) PrintJson(DumpJson(table));
-  return failed ? Failed(fmt::format("process --all: {} of {} sessions failed", failed, rows.size())) : Status::Ok();
+  std::cerr << fmt::format("submitted Slurm job {}: {} sessions to process, {} up to date; batch folder {}\n",
+                           batch.job_id, batch.sessions.size(), batch.up_to_date.size(), batch.dir.string());
+  if (args.wait) return WaitForBatch(batch, client.get(), args.json);
+  std::cerr << fmt::format("follow it with: merge23d process --status {} (--wait to wait for it)\n", batch.job_id);
+  if (args.json) PrintJson(DumpJson(Json{{"job_id", batch.job_id}, {"dir", batch.dir.string()}}));
+  return Status::Ok();
+}
+
+Status ShowStatus(const ProcessArgs& args) {
+  M23_ASSIGN_OR_RETURN(const SlurmBatch batch, FindSlurmBatch(args.status, args.all));
+  const std::unique_ptr<SlurmClient> client = MakeSlurmCommands(args.slurm.command_timeout_ms);
+  if (args.wait) return WaitForBatch(batch, client.get(), args.json);
+  M23_ASSIGN_OR_RETURN(const SlurmBatchState state, PollSlurmBatch(batch, client.get()));
+  if (args.json) {
+    PrintJson(DumpJson(Json{{"job_id", batch.job_id},
+                            {"queued", state.queued},
+                            {"running", state.running},
+                            {"finished", state.finished},
+                            {"rows", BatchTableJson(state.rows)}}));
+  } else {
+    std::cout << state.Describe(batch);
+  }
+  return Status::Ok();
 }
 
 }  // namespace
@@ -153,6 +176,11 @@ void RegisterProcess(CLI::App& app, Runner* run) {
   cmd->add_option("--jobs", args->jobs, "--all: sessions processed at once, 1 to 64")
       ->check(CLI::Range(1, 64))
       ->capture_default_str();
+  cmd->add_flag("--slurm", args->slurm_submit,
+                "--all: submit one Slurm job array (a task per session not up to date) instead of processing here");
+  cmd->add_flag("--wait", args->wait, "--slurm, --status: follow the job until it ends, then print the summary");
+  cmd->add_option("--status", args->status, "report each task of the Slurm job JOBID that --all --slurm submitted");
+  AddOptionFlags(cmd, &args->slurm, "");  // flags only: the --config file holds what the steps hash
   cmd->add_option("--mesh", args->options.mesh,
                   "the coarse scan (PLY/OBJ); default for virtual sessions: the truth smoothed");
   CLI::Option* steps = cmd->add_option("--steps", args->steps, "comma-separated steps to run (default: all)");
@@ -182,6 +210,12 @@ void RegisterProcess(CLI::App& app, Runner* run) {
       // step is committed by one rename; the next run removes the abandoned temporary folder and
       // resumes), and it lets the service cancel a job, or its death stop an orphan, promptly.
       std::atomic<bool> stop{false};
+      if (!args->status.empty()) return ShowStatus(*args);
+      if (args->slurm_submit) {
+        if (args->all.empty()) return InvalidInput("process: --slurm needs --all ROOT");
+        return RunAllOnSlurm(*args);
+      }
+      if (args->wait) return InvalidInput("process: --wait goes with --slurm or --status");
       if (!args->all.empty()) return RunAll(*args, &stop);
       if (args->options.session.empty()) return InvalidInput("process: give a session folder or --all ROOT");
       return RunOne(*args, &stop);

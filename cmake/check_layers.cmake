@@ -27,7 +27,7 @@ function(m23_owner path out)
   set(${out} "" PARENT_SCOPE)
 endfunction()
 
-set(folders core image lights drivers reconstruct capture pipeline service bench apps firmware/protocol firmware/sim)
+set(folders core image lights drivers reconstruct capture cluster pipeline service bench apps firmware/protocol firmware/sim)
 set(files)
 foreach(folder ${folders})
   file(GLOB_RECURSE found RELATIVE ${SOURCE_DIR} ${SOURCE_DIR}/${folder}/*.h ${SOURCE_DIR}/${folder}/*.cc

@@ -5,7 +5,7 @@
 #  - the test `core/layering` (cmake/check_layers.cmake) scans every #include "module/..." of the
 #    sources and fails on one that is not allowed, naming the file and line.
 # From the bottom: core; image, lights; drivers (camera, light) and reconstruct, which never see
-# each other; capture; pipeline and service; bench and apps on top.
+# each other; capture; cluster (batch schedulers); pipeline and service; bench and apps on top.
 
 set(M23_LAYER_core "")
 set(M23_LAYER_image core)
@@ -23,13 +23,14 @@ set(M23_LAYER_virtual_rig core image lights camera reconstruct firmware_sim)
 set(M23_LAYER_capture core image lights camera light reconstruct session calibration virtual_rig)
 # The pipeline reads a session's rig profile and calibrates its lights (capture); each view's
 # nominal pose comes from the session, never from the virtual rig.
-set(M23_LAYER_pipeline core image lights reconstruct photometric session calibration capture)
+set(M23_LAYER_cluster core)
+set(M23_LAYER_pipeline core image lights reconstruct photometric session calibration capture cluster)
 # The service knows processing only through the processor contract (a child process, its JSON).
-set(M23_LAYER_service core)
+set(M23_LAYER_service core cluster)
 set(M23_LAYER_bench core image lights reconstruct photometric baselines)
 set(M23_LAYER_soak_bench core camera light session firmware_sim)
 set(M23_LAYER_apps core image lights camera light reconstruct photometric baselines session calibration
-  virtual_rig capture pipeline service bench soak_bench firmware_sim)
+  virtual_rig capture cluster pipeline service bench soak_bench firmware_sim)
 
 # Which library a source file belongs to, by its path from the source root (longest prefix first).
 set(M23_LAYER_FOLDERS
@@ -50,6 +51,7 @@ set(M23_LAYER_FOLDERS
   "core/=core"
   "image/=image"
   "lights/=lights"
+  "cluster/=cluster"
   "pipeline/=pipeline"
   "service/=service"
   "apps/=apps"

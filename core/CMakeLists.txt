@@ -20,6 +20,7 @@ m23_add_library(NAME core
     raycaster.cc
     shapes.cc
     status.cc
+    subprocess.cc
     time.cc
   PUBLIC_LINK_LIBS
     Eigen3::Eigen

@@ -1,11 +1,13 @@
 # pipeline: headless processing of stored sessions (merge23d process) and its HTML report.
 m23_add_library(NAME pipeline
   SRCS
+    batch.cc
     process.cc
     ps_files.cc
     internal/report.cc
   PUBLIC_LINK_LIBS
     m23::core
+    m23::cluster
     m23::photometric
   PRIVATE_LINK_LIBS
     m23::capture

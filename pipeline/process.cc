@@ -530,6 +530,23 @@ std::vector<StepDef> Steps() {
   };
 }
 
+// Leftovers of a run that was killed: temporary step folders of processes no longer alive.
+void RemoveLeftovers(const fs::path& run_dir) {
+  std::error_code list_error;
+  for (const auto& entry : fs::directory_iterator(run_dir, list_error)) {
+    const std::string name = entry.path().filename().string();
+    size_t at = name.rfind(".tmp-");
+    if (at == std::string::npos) at = name.rfind(".old-");
+    if (name.empty() || name[0] != '.' || at == std::string::npos || at == 0) continue;
+    const pid_t pid = static_cast<pid_t>(std::atol(name.c_str() + at + 5));
+    if (pid > 0 && pid != getpid() && kill(pid, 0) != 0) {
+      std::error_code ignored;
+      fs::remove_all(entry.path(), ignored);
+      GetLogger("process")->info("removed {} left by an interrupted run", name);
+    }
+  }
+}
+
 // Moves `tmp` into place as `final`, keeping the old outputs until the new ones are there.
 Status CommitStep(const fs::path& tmp, const fs::path& final) {
   std::error_code error;
@@ -600,6 +617,10 @@ Status ProcessOptions::Check() const {
   return Status::Ok();
 }
 
+bool ProcessResult::HasStepsToRun() const {
+  return std::any_of(steps.begin(), steps.end(), [](const StepOutcome& s) { return s.state == "to run"; });
+}
+
 Json ProcessResult::ToJson() const {
   Json list = Json::array();
   for (const StepOutcome& s : steps) {
@@ -660,25 +681,13 @@ ProcessResult RunProcess(const ProcessOptions& options_in,
   result.run_dir = c.run_dir;
   // Nothing is written or replaced outside the session, whatever links processed/ holds.
   if (Status s = CheckConfinedTo(c.session.dir(), c.run_dir); !s.ok()) return fail(s);
-  if (Status s = EnsureDirectory(c.run_dir); !s.ok()) return fail(s);
-  if (!options.config.empty()) {
+  if (!options.plan_only) {
+    if (Status s = EnsureDirectory(c.run_dir); !s.ok()) return fail(s);
+    RemoveLeftovers(c.run_dir);
+  }
+  if (!options.config.empty() && !options.plan_only) {
     auto text = ReadTextFile(options.config);
     if (text.ok()) (void)WriteFileAtomic(c.run_dir / "config.toml", *text);
-  }
-
-  // Leftovers of a run that was killed: temporary step folders of processes no longer alive.
-  std::error_code list_error;
-  for (const auto& entry : fs::directory_iterator(c.run_dir, list_error)) {
-    const std::string name = entry.path().filename().string();
-    size_t at = name.rfind(".tmp-");
-    if (at == std::string::npos) at = name.rfind(".old-");
-    if (name.empty() || name[0] != '.' || at == std::string::npos || at == 0) continue;
-    const pid_t pid = static_cast<pid_t>(std::atol(name.c_str() + at + 5));
-    if (pid > 0 && pid != getpid() && kill(pid, 0) != 0) {
-      std::error_code ignored;
-      fs::remove_all(entry.path(), ignored);
-      log->info("removed {} left by an interrupted run", name);
-    }
   }
 
   const std::vector<StepDef> steps = Steps();
@@ -737,6 +746,12 @@ ProcessResult RunProcess(const ProcessOptions& options_in,
       }
       continue;
     }
+    if (options.plan_only) {
+      outcome.state = "to run";
+      outcome.message = fresh ? "forced" : stamp.ok() ? "stale: its inputs or parameters changed" : "not run yet";
+      result.steps.push_back(outcome);
+      continue;
+    }
     if (options.stop && options.stop->load()) return fail(Cancelled("process: stopped before step " + step.name));
     if (progress) progress(i + 1, n, step.name);
     log->info("progress: step {} {}/{}", step.name, i + 1, n);
@@ -773,7 +788,7 @@ ProcessResult RunProcess(const ProcessOptions& options_in,
     log->info("{}: done in {:.1f} s", step.name, outcome.seconds);
   }
   result.seconds = SecondsSince(start);
-  (void)WriteJsonFile(c.run_dir / "metrics.json", result.ToJson());
+  if (!options.plan_only) (void)WriteJsonFile(c.run_dir / "metrics.json", result.ToJson());
   return result;
 }
 

@@ -35,7 +35,10 @@ struct ProcessOptions {
   /// TOML with [ps], [align], [blend], [enhance], [snap], [merge] tables (the option structs'
   /// fields) and [process] run = "name". Its effective values are recorded in each stamp.
   std::filesystem::path config;
-  bool force = false;           ///< Redo the chosen steps even when their stamps match.
+  bool force = false;  ///< Redo the chosen steps even when their stamps match.
+  /// Only find which steps would run (state "to run"); read the stamps, write nothing. What
+  /// batch runs use to submit only the sessions that are not up to date.
+  bool plan_only = false;
   std::string run = "default";  ///< SESSION/processed/<run>/ (a folder name).
   /// Set from outside to stop between steps (the step in progress finishes or is abandoned whole).
   const std::atomic<bool>* stop = nullptr;
@@ -46,7 +49,7 @@ struct ProcessOptions {
 /// What one step did.
 struct StepOutcome {
   std::string name;
-  std::string state;  ///< "done", "skipped" (stamp matched), "failed", "not run".
+  std::string state;  ///< "done", "skipped" (stamp matched), "failed", "not run", "to run" (plan_only).
   std::string hash;   ///< Its input hash.
   double seconds = 0;
   std::string message;
@@ -59,6 +62,8 @@ struct ProcessResult {
   Status status;  ///< Ok when every chosen step is done or skipped.
   double seconds = 0;
   Json metrics;  ///< Key numbers of the run (calibration, ps, alignment, enhancement errors).
+  /// A plan_only result with a step that would run.
+  bool HasStepsToRun() const;
   Json ToJson() const;
   std::string Summary() const;
 };

@@ -8,3 +8,9 @@ add_dependencies(pipeline_process merge23d)
 # The option tables: every member in its table, every config key re-runs its step.
 m23_add_test(NAME pipeline/option_tables SRCS options_test.cc
   LINK_LIBS m23::pipeline m23::reconstruct m23::photometric m23::session TIMEOUT 60)
+
+# process --all --slurm on a private single-node Slurm cluster the test starts (label slurm).
+m23_add_test(NAME pipeline/slurm SRCS slurm_test.cc ../testing/slurm_cluster.cc
+  LINK_LIBS m23::pipeline m23::capture LABELS slurm virtual-rig TIMEOUT 900)
+target_compile_definitions(pipeline_slurm PRIVATE M23_MERGE23D="$<TARGET_FILE:merge23d>")
+add_dependencies(pipeline_slurm merge23d)

@@ -27,10 +27,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-const std::string kRig = testing::SmallVirtualRig(
-    "[0, 3, 6, 9, 12, 15, 18, 21]", 2,
-    "object = \"bumpy\"\nobject_level = 4\nwidth_px = 480\nheight_px = 360\nfocal_px = 1125\nsamples_per_pixel = 2\n",
-    "[spheres]\nmirror_radius_m = 0.0125\nmatte_radius_m = 0.0125\nmin_radius_px = 10\nmax_radius_px = 40\n");
+const std::string kRig = testing::ProcessingTestRig();
 
 class ProcessTest : public ::testing::Test {
  protected:

@@ -21,7 +21,8 @@ shutter = "1/30"
 image_format = "RAW"
 [lights]
 mode = "led"
-channels = )" + channels +
+channels = )" +
+         channels +
          R"(
 [lights.controller]
 kind = "serial"
@@ -39,8 +40,17 @@ radius_m = 0.45
 z_m = 0.3
 phase_deg = 15
 [capture]
-views = )" + std::to_string(views) +
-         "\n" + extra_tables + "[virtual]\n" + virtual_fields;
+views = )" +
+         std::to_string(views) + "\n" + extra_tables + "[virtual]\n" + virtual_fields;
+}
+
+/// The rig the processing tests capture on: 8 LEDs, 2 views of the bumpy object at 480x360, a
+/// mirror and a matte sphere in the frame (a session in about 10 s, processed in about 7 s).
+inline std::string ProcessingTestRig() {
+  return SmallVirtualRig(
+      "[0, 3, 6, 9, 12, 15, 18, 21]", 2,
+      "object = \"bumpy\"\nobject_level = 4\nwidth_px = 480\nheight_px = 360\nfocal_px = 1125\nsamples_per_pixel = 2\n",
+      "[spheres]\nmirror_radius_m = 0.0125\nmatte_radius_m = 0.0125\nmin_radius_px = 10\nmax_radius_px = 40\n");
 }
 
 }  // namespace m23::testing
