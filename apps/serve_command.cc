@@ -4,6 +4,7 @@
 #include <cstdlib>
 
 #include "apps/command.h"
+#include "apps/option_flags.h"
 #include "core/file_util.h"
 #include "core/logging.h"
 #include "service/service.h"
@@ -70,6 +71,12 @@ void RegisterServe(CLI::App& app, Runner* run) {
   cmd->add_option("--jobs-dir", o.jobs_dir, "per-job config and logs (default: ROOT/.merge23d-serve-jobs)");
   cmd->add_option("--cancel-grace-ms", o.cancel_grace_ms, "SIGTERM to SIGKILL when stopping a processor, ms")
       ->capture_default_str();
+  cmd->add_option("--executor", o.executor, "where jobs run: local (processes here) or slurm (an sbatch job each)")
+      ->check(CLI::IsMember({"local", "slurm"}))
+      ->capture_default_str();
+  cmd->add_option("--slurm-poll-ms", o.slurm_poll_ms, "--executor slurm: how often a job's state is asked for, ms")
+      ->capture_default_str();
+  AddOptionFlags(cmd, &o.slurm, "");
   cmd->callback([run, args] { *run = [args] { return RunServe(*args); }; });
 }
 

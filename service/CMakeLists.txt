@@ -11,9 +11,11 @@ m23_add_library(NAME service
     internal/paths.cc
     internal/processor.cc
     internal/scheduler.cc
+    internal/slurm_run.cc
     service.cc
   PUBLIC_LINK_LIBS
     m23::core
+    m23::cluster
   PRIVATE_LINK_LIBS
     SQLite::SQLite3
     PkgConfig::CPP_HTTPLIB

@@ -178,6 +178,7 @@ Json Job::ToJson() const {
       {"created_time", created_time},
       {"started_time", started_time},
       {"finished_time", finished_time},
+      {"slurm_job_id", slurm_job_id.empty() ? Json() : Json(slurm_job_id)},
   };
   return json;
 }

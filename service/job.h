@@ -71,6 +71,7 @@ struct Job {
   std::string created_time;       ///< ISO 8601 UTC, when submitted.
   std::string started_time;       ///< When the last attempt started (empty before).
   std::string finished_time;      ///< When it ended (empty before).
+  std::string slurm_job_id;       ///< serve --executor slurm: the Slurm job of its latest attempt, else empty.
 
   /// The API's job object (without the log tail, which the service adds).
   Json ToJson() const;

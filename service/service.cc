@@ -225,7 +225,17 @@ Status ServiceOptions::Check() const {
   }
   if (token.find_first_of(" \t\r\n") != std::string::npos) return InvalidInput("token: must not contain white space");
   if (workers < 1 || workers > 64) return InvalidInput("workers: expected 1 to 64, got " + std::to_string(workers));
-  if (!processor.empty() && ::access(processor.c_str(), X_OK) != 0) {
+  if (executor != "local" && executor != "slurm") {
+    return InvalidInput("executor: expected 'local' or 'slurm', got '" + executor + "'");
+  }
+  if (executor == "slurm") {
+    M23_RETURN_IF_ERROR(slurm.Check());
+    if (slurm_poll_ms < 100 || slurm_poll_ms > 60000) {
+      return InvalidInput("slurm_poll_ms: expected 100 to 60000, got " + std::to_string(slurm_poll_ms));
+    }
+  }
+  // The nodes' processor (slurm.command) need not exist here.
+  if (executor == "local" && !processor.empty() && ::access(processor.c_str(), X_OK) != 0) {
     return InvalidInput("processor: " + processor.string() + " is not an executable file");
   }
   if (max_body_bytes == 0) return InvalidInput("max_body_bytes: expected > 0");
@@ -249,6 +259,7 @@ struct ProcessingService::Impl {
   fs::path root;  // canonical
   std::unique_ptr<DatabaseLock> db_lock;
   std::unique_ptr<JobStore> store;
+  std::unique_ptr<SlurmClient> slurm;  // executor slurm; declared before the scheduler that uses it
   std::unique_ptr<Scheduler> scheduler;
   httplib::Server server;
   std::thread listener;
@@ -496,6 +507,7 @@ StatusOr<std::unique_ptr<ProcessingService>> ProcessingService::Start(ServiceOpt
   std::error_code ec;
   impl->root = fs::canonical(options.root, ec);
   if (ec) return InvalidInput("root: cannot resolve " + options.root.string() + ": " + ec.message());
+  if (options.executor == "slurm" && !options.slurm.command.empty()) options.processor = options.slurm.command;
   if (options.processor.empty()) {
     options.processor = fs::read_symlink("/proc/self/exe", ec);
     if (ec) return IoError("processor: cannot find this executable (/proc/self/exe): " + ec.message());
@@ -521,9 +533,16 @@ StatusOr<std::unique_ptr<ProcessingService>> ProcessingService::Start(ServiceOpt
   } else if (!impl->server.bind_to_port(impl->address.host, impl->address.port)) {
     return IoError("listen: cannot bind " + options.listen + " (in use? not an address of this machine?)");
   }
-  impl->scheduler = std::make_unique<Scheduler>(
-      impl->store.get(), SchedulerOptions{options.processor, options.jobs_dir, options.workers, options.cancel_grace_ms,
-                                          options.poll_interval_ms});
+  SchedulerOptions scheduling{options.processor, options.jobs_dir, options.workers, options.cancel_grace_ms,
+                              options.poll_interval_ms};
+  if (options.executor == "slurm") {
+    impl->slurm = MakeSlurmCommands(options.slurm.command_timeout_ms);
+    scheduling.executor = "slurm";
+    scheduling.slurm = options.slurm;
+    scheduling.slurm_client = impl->slurm.get();
+    scheduling.slurm_poll_ms = options.slurm_poll_ms;
+  }
+  impl->scheduler = std::make_unique<Scheduler>(impl->store.get(), std::move(scheduling));
   impl->listener = std::thread([impl = impl.get()] {
     impl->server.listen_after_bind();
     impl->listener_done = true;
@@ -532,9 +551,10 @@ StatusOr<std::unique_ptr<ProcessingService>> ProcessingService::Start(ServiceOpt
   // right after Start() cannot be lost.
   while (!impl->server.is_running() && !impl->listener_done) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   auto service = std::unique_ptr<ProcessingService>(new ProcessingService(std::move(impl)));
-  log->info("listening on {} (sessions under {}, {} worker(s), processor {}{})", service->url(),
-            service->impl_->root.string(), options.workers, options.processor.string(),
-            options.token.empty() ? "" : ", bearer token required");
+  log->info("listening on {} (sessions under {}, {} worker(s) {}, processor {}{})", service->url(),
+            service->impl_->root.string(), options.workers,
+            options.executor == "slurm" ? "following Slurm jobs" : "running processors here",
+            options.processor.string(), options.token.empty() ? "" : ", bearer token required");
   return service;
 }
 

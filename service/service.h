@@ -9,6 +9,7 @@
 #include <memory>
 #include <string>
 
+#include "cluster/slurm.h"
 #include "core/status.h"
 
 namespace m23 {
@@ -43,6 +44,11 @@ struct ServiceOptions {
   /// Most threads answering requests, one per open connection (1 to 1024): a few start, more
   /// as connections arrive, so slow clients hold only their own threads while others are served.
   int http_threads = 128;
+  /// Where jobs run: "local" (processor child processes, `workers` at once) or "slurm" (each
+  /// attempt an sbatch job, `workers` followed at once; docs/scale-out.md).
+  std::string executor = "local";
+  SlurmOptions slurm;        ///< executor slurm: what each job asks of Slurm (its `command` replaces `processor`).
+  int slurm_poll_ms = 1000;  ///< executor slurm: how often a job's state is asked for, ms (100 to 60000).
 
   /// The first bad field, named: "workers: expected 1 to 64, got 0", "token: required ...".
   Status Check() const;

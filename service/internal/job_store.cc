@@ -9,7 +9,8 @@
 namespace m23 {
 namespace {
 
-constexpr int kSchemaVersion = 1;
+// 2: slurm_job_id (serve --executor slurm). A version-1 database gains the column on opening.
+constexpr int kSchemaVersion = 2;
 
 constexpr const char* kSchema = R"sql(
 CREATE TABLE IF NOT EXISTS jobs (
@@ -30,14 +31,15 @@ CREATE TABLE IF NOT EXISTS jobs (
   exit_code INTEGER,
   created_time TEXT NOT NULL,
   started_time TEXT NOT NULL DEFAULT '',
-  finished_time TEXT NOT NULL DEFAULT ''
+  finished_time TEXT NOT NULL DEFAULT '',
+  slurm_job_id TEXT NOT NULL DEFAULT ''
 );
 CREATE INDEX IF NOT EXISTS jobs_by_state ON jobs (state, id);
 )sql";
 
 constexpr const char* kColumns =
     "id, session, session_dir, steps, params, state, cancel_requested, attempts, progress_step, progress_index, "
-    "progress_count, run_dir, result, message, exit_code, created_time, started_time, finished_time";
+    "progress_count, run_dir, result, message, exit_code, created_time, started_time, finished_time, slurm_job_id";
 
 struct DbCloser {
   void operator()(sqlite3* db) const { sqlite3_close_v2(db); }
@@ -137,6 +139,7 @@ StatusOr<Job> ReadJob(const Statement& row) {
   job.created_time = row.Text(15);
   job.started_time = row.Text(16);
   job.finished_time = row.Text(17);
+  job.slurm_job_id = row.Text(18);
   return job;
 }
 
@@ -189,7 +192,9 @@ StatusOr<std::unique_ptr<JobStore>> JobStore::Open(const std::filesystem::path& 
   Statement version(db.get(), "PRAGMA user_version");
   M23_ASSIGN_OR_RETURN(const bool has_version, version.Step());
   const int64_t user_version = has_version ? version.Int(0) : 0;
-  if (user_version != 0 && user_version != kSchemaVersion) {
+  if (user_version == 1) {
+    M23_RETURN_IF_ERROR(Exec(db.get(), "ALTER TABLE jobs ADD COLUMN slurm_job_id TEXT NOT NULL DEFAULT ''"));
+  } else if (user_version != 0 && user_version != kSchemaVersion) {
     return InvalidInput(path.string() + ": job database of schema version " + std::to_string(user_version) +
                         " (this merge23d reads version " + std::to_string(kSchemaVersion) + ")");
   }
@@ -267,6 +272,13 @@ Status JobStore::SetRunDir(int64_t id, const std::string& run_dir) {
   return update.Run();
 }
 
+Status JobStore::SetSlurmJob(int64_t id, const std::string& slurm_job_id) {
+  std::lock_guard lock(impl_->mutex);
+  Statement update(impl_->db.get(), "UPDATE jobs SET slurm_job_id = ? WHERE id = ?");
+  update.Bind(1, slurm_job_id).Bind(2, id);
+  return update.Run();
+}
+
 Status JobStore::Finish(int64_t id, JobState state, const std::string& message, std::optional<int> exit_code,
                         const Json& result) {
   M23_CHECK(state != JobState::kRunning) << "Finish() with state running";
@@ -308,7 +320,7 @@ StatusOr<int> JobStore::RecoverInterrupted() {
     Statement cancel(impl_->db.get(),
                      "UPDATE jobs SET state = 'cancelled', cancel_requested = 0, finished_time = ?, "
                      "message = 'cancelled (the service stopped while the processor was being stopped)' "
-                     "WHERE state = 'running' AND cancel_requested != 0");
+                     "WHERE state = 'running' AND cancel_requested != 0 AND slurm_job_id = ''");
     cancel.Bind(1, UtcTimestampNow());
     M23_RETURN_IF_ERROR(cancel.Run());
     M23_RETURN_IF_ERROR(Exec(impl_->db.get(),

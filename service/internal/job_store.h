@@ -47,6 +47,9 @@ class JobStore {
   /// Records the run folder the processor reported.
   Status SetRunDir(int64_t id, const std::string& run_dir);
 
+  /// Records the Slurm job of the current attempt (serve --executor slurm); "" clears it.
+  Status SetSlurmJob(int64_t id, const std::string& slurm_job_id);
+
   /// Ends an attempt: `state` is succeeded, failed or cancelled (finished), or queued (the
   /// attempt was interrupted by the service stopping; the job runs again).
   Status Finish(int64_t id, JobState state, const std::string& message, std::optional<int> exit_code,
@@ -58,7 +61,9 @@ class JobStore {
   StatusOr<Job> RequestCancel(int64_t id);
 
   /// At start-up: jobs left running by a service that died are queued again (or cancelled when a
-  /// cancel was requested). Returns how many were re-queued.
+  /// cancel was requested). A job with a Slurm job is queued again whatever was requested, its
+  /// Slurm job id and cancel request kept: the next attempt re-attaches to that Slurm job (and
+  /// cancels it when asked) instead of submitting another. Returns how many were re-queued.
   StatusOr<int> RecoverInterrupted();
 
  private:

@@ -1,6 +1,7 @@
 // The worker pool of the processing service: takes queued jobs from the JobStore, runs each as a
-// processor child (service/processor.h), records progress and outcome, and stops processors on
-// cancel or shutdown. At most one job per session runs at a time.
+// processor child (service/processor.h) or as a Slurm job (service/slurm_run.h), records progress
+// and outcome, and stops processors on cancel or shutdown (Slurm jobs are cancelled on cancel only:
+// at shutdown they go on, and the next service re-attaches). At most one job per session runs at a time.
 #pragma once
 
 #include <atomic>
@@ -13,7 +14,9 @@
 #include <thread>
 #include <vector>
 
+#include "cluster/slurm.h"
 #include "service/internal/job_store.h"
+#include "service/internal/processor.h"
 #include "service/job.h"
 
 namespace m23 {
@@ -25,6 +28,13 @@ struct SchedulerOptions {
   int workers = 1;                  ///< Jobs run at once (>= 1).
   int cancel_grace_ms = 5000;       ///< Between SIGTERM and SIGKILL of a processor being stopped, ms.
   int poll_interval_ms = 50;        ///< How often a worker looks at its processor, ms.
+  /// Where processors run: "local" (child processes) or "slurm" (each attempt an sbatch job,
+  /// followed through `slurm_client`; jobs_dir must be on a filesystem the nodes see).
+  std::string executor = "local";
+  SlurmOptions slurm;                               ///< executor slurm: what each job asks for.
+  SlurmClient* slurm_client = nullptr;              ///< executor slurm; outlives the scheduler.
+  int slurm_poll_ms = 1000;                         ///< How often a worker asks Slurm about its job, ms.
+  std::string slurm_job_prefix = "merge23d-serve";  ///< Slurm job names: <prefix>-<job id>.
 };
 
 /// The folder of a job's own files under `jobs_dir`.
@@ -51,6 +61,13 @@ class Scheduler {
  private:
   void WorkerLoop();
   void RunJob(const Job& job);
+  void RunLocally(const Job& job, const ProcessorCommand& command);
+  void RunOnSlurm(const Job& job, const ProcessorCommand& command);
+  bool CancelWanted(int64_t id);
+  // Records how an attempt ended; `note` (Slurm's word on it) is added to the message.
+  void EndAttempt(const Job& job, const ProcessorOutcome& outcome, bool cancelled, bool interrupted, double seconds,
+                  const std::string& note);
+  void Fail(const Job& job, const Status& status);
 
   JobStore* store_;
   SchedulerOptions options_;

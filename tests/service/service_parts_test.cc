@@ -1,6 +1,7 @@
 // The service's pieces without a server: progress lines, request bodies, params as TOML, listen
 // addresses, path rules and the SQLite queue across a reopen.
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 
 #include <filesystem>
 #include <fstream>
@@ -116,6 +117,64 @@ TEST(ServiceOptions, CheckNamesTheField) {
   options.workers = 1;
   options.processor = root / "missing";
   EXPECT_EQ(options.Check().message().rfind("processor:", 0), 0u);
+  // On Slurm the processor runs on the nodes: it need not exist here; the Slurm fields are checked.
+  options.executor = "slurm";
+  EXPECT_TRUE(options.Check().ok()) << options.Check().message();
+  options.slurm.memory = "a lot";
+  EXPECT_EQ(options.Check().message().rfind("slurm.memory:", 0), 0u) << options.Check().message();
+  options.slurm.memory = "";
+  options.slurm_poll_ms = 10;
+  EXPECT_EQ(options.Check().message().rfind("slurm_poll_ms: expected 100 to 60000, got 10", 0), 0u);
+  options.executor = "cloud";
+  EXPECT_EQ(options.Check().message(), "executor: expected 'local' or 'slurm', got 'cloud'");
+}
+
+// A database written before serve --executor slurm (schema version 1) gains slurm_job_id and keeps
+// its jobs; a Slurm job's running attempt is queued again with its Slurm id and cancel request, so
+// that the next service follows (and cancels) that Slurm job instead of submitting another.
+TEST(JobStore, MigratesVersionOneAndKeepsSlurmJobsAcrossARestart) {
+  const fs::path db = testing::MakeTempDir("service-store") / "jobs.sqlite";
+  {
+    sqlite3* raw = nullptr;
+    ASSERT_EQ(sqlite3_open(db.c_str(), &raw), SQLITE_OK);
+    const char* v1 =
+        "CREATE TABLE jobs (id INTEGER PRIMARY KEY AUTOINCREMENT, session TEXT NOT NULL, session_dir TEXT NOT NULL,"
+        " steps TEXT NOT NULL, params TEXT NOT NULL, state TEXT NOT NULL, cancel_requested INTEGER NOT NULL DEFAULT 0,"
+        " attempts INTEGER NOT NULL DEFAULT 0, progress_step TEXT NOT NULL DEFAULT '', progress_index INTEGER NOT NULL"
+        " DEFAULT 0, progress_count INTEGER NOT NULL DEFAULT 0, run_dir TEXT NOT NULL DEFAULT '', result TEXT NOT NULL"
+        " DEFAULT 'null', message TEXT NOT NULL DEFAULT '', exit_code INTEGER, created_time TEXT NOT NULL,"
+        " started_time TEXT NOT NULL DEFAULT '', finished_time TEXT NOT NULL DEFAULT '');"
+        "INSERT INTO jobs (session, session_dir, steps, params, state, created_time)"
+        " VALUES ('old', '/r/old', '[]', '{}', 'succeeded', '2026-01-01T00:00:00Z');"
+        "PRAGMA user_version = 1;";
+    EXPECT_EQ(sqlite3_exec(raw, v1, nullptr, nullptr, nullptr), SQLITE_OK) << sqlite3_errmsg(raw);
+    sqlite3_close(raw);
+  }
+  int64_t slurm_job = 0, local_job = 0;
+  {
+    StatusOr<std::unique_ptr<JobStore>> store = JobStore::Open(db);
+    ASSERT_TRUE(store.ok()) << store.status().ToString();
+    StatusOr<Job> old = (*store)->Get(1);
+    ASSERT_TRUE(old.ok()) << old.status().ToString();
+    EXPECT_EQ(old->session, "old");
+    EXPECT_EQ(old->slurm_job_id, "");
+    slurm_job = (*store)->Insert({"s1", {}, Json::object()}, "/r/s1")->id;
+    local_job = (*store)->Insert({"s2", {}, Json::object()}, "/r/s2")->id;
+    ASSERT_TRUE((*store)->ClaimNext({})->has_value());
+    ASSERT_TRUE((*store)->ClaimNext({})->has_value());
+    ASSERT_TRUE((*store)->SetSlurmJob(slurm_job, "4711").ok());
+    ASSERT_TRUE((*store)->RequestCancel(slurm_job).ok());
+    ASSERT_TRUE((*store)->RequestCancel(local_job).ok());
+    // The service dies with both running and a cancel requested for each.
+  }
+  StatusOr<std::unique_ptr<JobStore>> store = JobStore::Open(db);
+  ASSERT_TRUE(store.ok()) << store.status().ToString();
+  ASSERT_TRUE((*store)->RecoverInterrupted().ok());
+  const StatusOr<Job> on_slurm = (*store)->Get(slurm_job);
+  EXPECT_EQ(on_slurm->state, JobState::kQueued);  // to be followed and cancelled
+  EXPECT_EQ(on_slurm->slurm_job_id, "4711");
+  EXPECT_TRUE(on_slurm->cancel_requested);
+  EXPECT_EQ((*store)->Get(local_job)->state, JobState::kCancelled);  // its processor died with the service
 }
 
 class PathsTest : public ::testing::Test {

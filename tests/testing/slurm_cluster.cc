@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
@@ -70,6 +71,7 @@ std::unique_ptr<SlurmCluster> SlurmCluster::Start(const fs::path& dir, int cpus,
     *why = "not installed (slurmctld, slurmd, munged, sbatch: scripts/install-deps installs slurm-wlm and munge)";
     return nullptr;
   }
+  const auto start = std::chrono::steady_clock::now();
   std::unique_ptr<SlurmCluster> cluster(new SlurmCluster);
   cluster->dir_ = dir;
   fs::create_directories(dir / "state");
@@ -132,7 +134,11 @@ std::unique_ptr<SlurmCluster> SlurmCluster::Start(const fs::path& dir, int cpus,
     return nullptr;
   }
   for (int i = 0; i < 200; ++i) {
-    if (Run("sinfo -h -o %T 2>/dev/null").find("idle") == 0) return cluster;
+    if (Run("sinfo -h -o %T 2>/dev/null").find("idle") == 0) {
+      std::printf("test Slurm cluster up (node idle) in %.2f s\n",
+                  std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+      return cluster;
+    }
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
   *why = "the node did not become idle in 20 s: " + Run("sinfo 2>&1") + Tail(dir / "slurmd.log");
