@@ -58,6 +58,7 @@ class ScratchFile {
   Status Create(const fs::path& path) {
     fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
     if (fd_ < 0) return IoError(path.string() + ": cannot create the scratch file: " + std::strerror(errno));
+    dir_ = path.parent_path().string();
     ::unlink(path.c_str());  // the descriptor keeps the data; nothing is left after a crash
     return Status::Ok();
   }
@@ -68,8 +69,9 @@ class ScratchFile {
       const ssize_t n = ::pwrite(fd_, bytes, size, offset);
       if (n < 0 && errno == EINTR) continue;
       if (n <= 0) {
-        return IoError(what + ": cannot write the photometric scratch file: " +
-                       (n < 0 ? std::strerror(errno) : "no space written (disk full?)"));
+        // The folder is what a user can free or change; `what` is the frame being decoded.
+        return IoError(dir_ + ": cannot write the photometric scratch file (decoding " + what +
+                       "): " + (n < 0 ? std::strerror(errno) : "no space written (disk full?)"));
       }
       bytes += n;
       size -= static_cast<size_t>(n);
@@ -93,6 +95,7 @@ class ScratchFile {
 
  private:
   int fd_ = -1;
+  std::string dir_;  // where it was created
 };
 
 // Images decoded once into a scratch file, band-major: band b holds, for each frame (lights, then

@@ -16,6 +16,12 @@ target_compile_definitions(capture_virtual_session PRIVATE
   M23_MERGE23D="$<TARGET_FILE:merge23d>" M23_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(capture_virtual_session merge23d)
 
+# A disk that fills up mid-capture (a small tmpfs the test mounts; root only), then --resume.
+m23_add_test(NAME capture/full_disk SRCS full_disk_test.cc
+  LINK_LIBS m23::capture LABELS virtual-rig camera-virtual firmware-sim TIMEOUT 300)
+target_compile_definitions(capture_full_disk PRIVATE M23_MERGE23D="$<TARGET_FILE:merge23d>")
+add_dependencies(capture_full_disk merge23d)
+
 m23_add_test(NAME capture/rig_doctor SRCS doctor_test.cc
   LINK_LIBS m23::capture LABELS virtual-rig camera-virtual firmware-sim TIMEOUT 120)
 target_compile_definitions(capture_rig_doctor PRIVATE
