@@ -4,6 +4,7 @@
 #include <sys/statvfs.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <cstdlib>
@@ -216,13 +217,55 @@ Status StagedOutputDir::Commit() {
     done_ = true;
     return SyncDirectory(parent);
   }
+  // All or nothing: every namesake is moved aside first, then every new entry moved in; a rename
+  // that fails in either phase undoes the ones before it, so the folder holds either the previous
+  // outputs or the new ones, never a mix. (A crash between the renames leaves the previous
+  // entries under .merge23d-previous-<pid>-<name>, beside whatever was moved in already.)
   std::vector<fs::path> entries;
   for (const auto& entry : fs::directory_iterator(staging_, ec)) entries.push_back(entry.path());
   if (ec) return IoError(staging_.string() + ": cannot list: " + ec.message());
+  std::sort(entries.begin(), entries.end());
+  std::vector<std::pair<fs::path, fs::path>> moved_aside;  // (final entry, where it went)
+  auto restore_aside = [&] {
+    std::error_code ignored;
+    for (auto it = moved_aside.rbegin(); it != moved_aside.rend(); ++it) fs::rename(it->second, it->first, ignored);
+  };
+  for (const fs::path& entry : entries) {  // a link in the way is refused before anything moves
+    const fs::path target = final_ / entry.filename();
+    if (fs::is_symlink(fs::symlink_status(target, ec))) {
+      return IoError(target.string() +
+                     ": is a symbolic link; outputs never replace or write through one (nothing "
+                     "was replaced)");
+    }
+  }
   for (const fs::path& entry : entries) {
-    M23_RETURN_IF_ERROR(replace(entry, final_ / entry.filename(), final_ / (old + entry.filename().string())));
+    const fs::path target = final_ / entry.filename();
+    if (!fs::exists(fs::symlink_status(target, ec))) continue;
+    const fs::path aside = final_ / (old + entry.filename().string());
+    fs::rename(target, aside, ec);
+    if (ec) {
+      const std::string why = ec.message();
+      restore_aside();
+      return IoError(target.string() + ": cannot move the previous output aside (nothing was replaced): " + why);
+    }
+    moved_aside.emplace_back(target, aside);
+  }
+  std::vector<fs::path> moved_in;
+  for (const fs::path& entry : entries) {
+    const fs::path target = final_ / entry.filename();
+    fs::rename(entry, target, ec);
+    if (ec) {
+      const std::string why = ec.message();
+      std::error_code ignored;
+      for (const fs::path& placed : moved_in) fs::rename(placed, staging_ / placed.filename(), ignored);
+      restore_aside();
+      return IoError(target.string() +
+                     ": cannot move the new output into place (the previous outputs were put back): " + why);
+    }
+    moved_in.push_back(target);
   }
   done_ = true;
+  for (const auto& [target, aside] : moved_aside) fs::remove_all(aside, ec);
   fs::remove_all(staging_, ec);
   return SyncDirectory(final_);
 }

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <fstream>
 
 #include "tests/testing/testing.h"
@@ -71,6 +72,59 @@ TEST(FileUtil, ConfinedToRefusesLinksOutOfTheRootAndAllowsLinksInside) {
   EXPECT_NE(s.message().find("outside"), std::string::npos) << s.message();
   EXPECT_FALSE(CheckConfinedTo(root, root / "..").ok());
   EXPECT_EQ(*ReadTextFile(outside / "precious.txt"), "keep");
+}
+
+// A commit into a user's folder whose rename fails partway (an immutable file, chattr +i, which
+// even root cannot rename) puts back what it had moved: the folder holds the previous outputs,
+// never a mix of old and new. Both phases: a namesake that cannot be moved aside, and a new
+// output that cannot be moved in after others were.
+TEST(FileUtil, StagedOutputsCommitAllOrNothing) {
+  const fs::path dir = testing::MakeTempDir("staged_all_or_nothing");
+  const fs::path out = dir / "out";
+  fs::create_directories(out / "b_views");
+  for (const char* name : {"a.exr", "c.exr"}) std::ofstream(out / name) << "old";
+  std::ofstream(out / "b_views" / "v.txt") << "old";
+  const auto immutable = [](const fs::path& p, bool on) {
+    return std::system(("chattr " + std::string(on ? "+i " : "-i ") + p.string() + " 2>/dev/null").c_str()) == 0;
+  };
+  if (!immutable(out / "c.exr", true)) GTEST_SKIP() << "chattr +i is not possible here (needs root and ext4 or alike)";
+  const auto expect_old = [&](const std::string& when) {
+    EXPECT_EQ(*ReadTextFile(out / "a.exr"), "old") << when;
+    EXPECT_EQ(*ReadTextFile(out / "b_views" / "v.txt"), "old") << when;
+    EXPECT_FALSE(fs::exists(out / "b_views" / "w.txt")) << when;
+    EXPECT_EQ(*ReadTextFile(out / "c.exr"), "old") << when;
+    EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 4) << when;  // + staging
+  };
+  {  // c.exr cannot be moved aside, after a.exr and b_views were.
+    auto staged = StagedOutputDir::Make(out, StagedOutputDir::Mode::kReplaceEntries);
+    ASSERT_TRUE(staged.ok());
+    for (const char* name : {"a.exr", "c.exr"}) std::ofstream(staged->path() / name) << "new";
+    fs::create_directory(staged->path() / "b_views");
+    std::ofstream(staged->path() / "b_views" / "w.txt") << "new";
+    const Status committed = staged->Commit();
+    EXPECT_EQ(committed.code(), StatusCode::kIoError);
+    EXPECT_NE(committed.message().find("c.exr: cannot move the previous output aside (nothing was replaced)"),
+              std::string::npos)
+        << committed.message();
+    expect_old("aside");
+  }
+  immutable(out / "c.exr", false);
+  {  // The new c.exr cannot be moved in, after the new a.exr and b_views were.
+    auto staged = StagedOutputDir::Make(out, StagedOutputDir::Mode::kReplaceEntries);
+    ASSERT_TRUE(staged.ok());
+    for (const char* name : {"a.exr", "c.exr"}) std::ofstream(staged->path() / name) << "new";
+    fs::create_directory(staged->path() / "b_views");
+    std::ofstream(staged->path() / "b_views" / "w.txt") << "new";
+    ASSERT_TRUE(immutable(staged->path() / "c.exr", true));
+    const Status committed = staged->Commit();
+    immutable(staged->path() / "c.exr", false);  // so that the staging folder can be removed
+    EXPECT_NE(committed.message().find("c.exr: cannot move the new output into place (the previous outputs were put "
+                                       "back)"),
+              std::string::npos)
+        << committed.message();
+    expect_old("in");
+  }
+  EXPECT_EQ(std::distance(fs::directory_iterator(out), fs::directory_iterator()), 3);  // no staging left
 }
 
 TEST(FileUtil, StagedOutputsReplaceOnlyOnCommit) {
