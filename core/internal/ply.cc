@@ -219,6 +219,9 @@ StatusOr<Header> ReadHeader(const std::filesystem::path& path) {
     };
     if (keyword == "end_header") {
       if (!nothing_more()) return error("'end_header' must stand alone on its line");
+      // The body starts after its line break: without one, the position of the body is unknown
+      // (tellg fails at the end of the stream) and Open3D's rply asserts (found by fuzz/mesh_ply).
+      if (in.eof()) return error("the file ends at 'end_header' without a line break (no body follows)");
       break;
     }
     if (keyword == "format") {
@@ -271,6 +274,7 @@ StatusOr<Header> ReadHeader(const std::filesystem::path& path) {
   }
   if (!seen_format) return InvalidInput(path.string() + ": PLY header has no 'format' line");
   header.body_offset = static_cast<int64_t>(in.tellg());
+  if (header.body_offset < 0) return InvalidInput(path.string() + ": cannot find where the PLY body starts");
   // The counts must fit in the body: Open3D allocates what the header claims before reading (a
   // few bytes claiming 800 million vertices took 20 GB; found by tests/fuzz). An entry takes at
   // least its scalars' and list counts' sizes in binary, two characters each in ASCII.

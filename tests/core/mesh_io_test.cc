@@ -128,6 +128,12 @@ TEST(MeshIo, BadInputsNameTheFileAndTheProblem) {
       // Found by tests/fuzz: entries of no properties take no bytes, and walking them never ended.
       {"no_properties.ply", "ply\nformat ascii 1.0\nelement vertex 900000000000000\nend_header\n",
        StatusCode::kInvalidInput, "element 'vertex' declares 900000000000000 entries but no properties"},
+      // Found by tests/fuzz: a header whose 'end_header' ends the file, with no line break, made
+      // Open3D's rply assert.
+      {"no_break.ply",
+       "ply\nformat binary_little_endian 1.0\nelement vertex 0\nproperty double x\nproperty double y\n"
+       "property double z\nelement face 0\nproperty list uchar int vertex_indices\nend_header",
+       StatusCode::kInvalidInput, "PLY header line 9: the file ends at 'end_header' without a line break"},
       {"noface.ply",
        "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\n"
        "end_header\n0 0 0\n",
