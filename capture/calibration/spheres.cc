@@ -160,7 +160,11 @@ void Classify(const ViewStats& stats, DetectedSphere* sphere) {
 
 // Scores in [0, 1] for being a mirror and a matte sphere (docs/light-calibration.md).
 double MirrorScore(const DetectedSphere& s) {
-  return std::clamp(1.0 - s.bright_fraction / 0.25, 0.0, 1.0);
+  // Dark in the median (it shows the room, not the lights): a disc brighter in the median than
+  // around it is a lit object, and scores half (found on the UW chrome photographs, where such a
+  // circle beside the ball had more edge points than the ball).
+  const double dark = std::clamp(1.0 - s.bright_fraction / 0.25, 0.0, 1.0);
+  return s.median_inside <= s.median_around ? dark : 0.5 * dark;
 }
 double MatteScore(const DetectedSphere& s) {
   const double bright = std::clamp((s.bright_fraction - 0.25) / 0.25, 0.0, 1.0);
@@ -433,8 +437,8 @@ StatusOr<std::optional<DetectedSphere>> SphereAtHint(const ViewStats& stats, con
   return std::optional<DetectedSphere>(sphere);
 }
 
-// Circles found by Hough on the maximum and the median image, each clipped at its 90th
-// percentile (so that highlights do not dominate the gradients) and log-compressed, shrunk to
+// Circles found by Hough on the maximum and the median image, each rendered two ways (clipped at
+// its 90th percentile; above its median, clipped at its 99th) and log-compressed, shrunk to
 // max_hough_side_px (`*scale`); both of OpenCV's methods. The candidates of every run are pooled
 // by rank, near-duplicates dropped, at most max_candidates. In the shrunk image's pixels.
 std::vector<cv::Vec3f> HoughCandidates(const ViewStats& stats, const SphereDetectionOptions& options, double* scale) {
@@ -447,18 +451,27 @@ std::vector<cv::Vec3f> HoughCandidates(const ViewStats& stats, const SphereDetec
   std::vector<std::vector<cv::Vec3f>> runs;
   for (const cv::Mat* source : {&stats.max, &stats.median}) {
     std::vector<float> all(source->begin<float>(), source->end<float>());
-    const double p90 = Percentile(all, 0.90);
-    const double knee = std::max(1e-6, 0.05 * p90);
-    cv::Mat clipped, compressed, small, img8;
-    cv::min(*source, std::max(p90, 1e-6), clipped);
-    cv::log(cv::max(clipped, 0.0) / knee + 1.0, compressed);
-    cv::resize(compressed, small, cv::Size(), *scale, *scale, cv::INTER_AREA);
-    cv::normalize(small, img8, 0, 255, cv::NORM_MINMAX, CV_8U);
-    cv::GaussianBlur(img8, img8, cv::Size(), 1.0);
-    runs.emplace_back();
-    cv::HoughCircles(img8, runs.back(), cv::HOUGH_GRADIENT_ALT, 1.5, 2.0 * min_r, 300, 0.5, min_r, max_r);
-    runs.emplace_back();
-    cv::HoughCircles(img8, runs.back(), cv::HOUGH_GRADIENT, 1.0, 2.0 * min_r, 100, 20, min_r, max_r);
+    const double floor = Percentile(all, 0.5), p90 = Percentile(all, 0.90), p99 = Percentile(all, 0.99);
+    // Two renderings of each: the image clipped at its 90th percentile, which brings faint
+    // outlines (a mirror's dark reflection of the room) up to the brightest level; and the
+    // image above its background (the median pixel), clipped at its 99th percentile, in which a
+    // small scene's spheres stand out from the noise (in the first they sink to the noise floor
+    // when they cover less than a tenth of the frame: found by the two-mirror test, p90 108
+    // against spheres of 1,100 to 16,000). Clipping keeps highlights from dominating the gradients.
+    const std::pair<double, double> renderings[] = {{0.0, std::max(p90, 1e-6)}, {floor, std::max(p99 - floor, 1e-6)}};
+    for (const auto& [below, top] : renderings) {
+      const double knee = std::max(1e-6, 0.05 * top);
+      cv::Mat clipped, compressed, small, img8;
+      cv::min(cv::max(*source - below, 0.0), top, clipped);
+      cv::log(clipped / knee + 1.0, compressed);
+      cv::resize(compressed, small, cv::Size(), *scale, *scale, cv::INTER_AREA);
+      cv::normalize(small, img8, 0, 255, cv::NORM_MINMAX, CV_8U);
+      cv::GaussianBlur(img8, img8, cv::Size(), 1.0);
+      runs.emplace_back();
+      cv::HoughCircles(img8, runs.back(), cv::HOUGH_GRADIENT_ALT, 1.5, 2.0 * min_r, 300, 0.5, min_r, max_r);
+      runs.emplace_back();
+      cv::HoughCircles(img8, runs.back(), cv::HOUGH_GRADIENT, 1.0, 2.0 * min_r, 100, 20, min_r, max_r);
+    }
   }
   std::vector<cv::Vec3f> circles;
   for (size_t rank = 0; static_cast<int>(circles.size()) < options.max_candidates; ++rank) {
@@ -538,7 +551,12 @@ void AssignKinds(const std::vector<DetectedSphere>& refined, const SphereDetecti
         const double own = kind == SphereKind::kMirror ? mirror : matte;
         const double other = kind == SphereKind::kMirror ? matte : mirror;
         const double edge = static_cast<double>(refined[i].edge_inliers) / options.profiles;
-        const double score = own * edge;
+        // Ties (both scores saturate at 1) go to the candidate that looks most like its kind: the
+        // matte sphere lit over more of its disc than a matte object beside it, the mirror with
+        // the fewer bright pixels (found by the two-mirror test, where the object ball won a tie).
+        const double likeness =
+            kind == SphereKind::kMirror ? 1 - refined[i].bright_fraction : refined[i].bright_fraction;
+        const double score = own * edge + 1e-3 * likeness;
         if (own > other && own > 0.2 && score > best_score) {
           best = static_cast<int>(i);
           best_score = score;

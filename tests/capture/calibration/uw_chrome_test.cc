@@ -5,9 +5,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdlib>
 #include <opencv2/imgproc.hpp>
 
 #include "capture/calibration/light_calibration.h"
+#include "core/logging.h"
 #include "image/decode.h"
 #include "lights/lights.h"
 #include "tests/testing/testing.h"
@@ -31,6 +33,7 @@ TEST(CalibrationUwChrome, DirectionsAgreeWithTheListedLights) {
     M23_ASSIGN_OR_RETURN(DecodedImage decoded, DecodeImage(dir / frames[i].image, decode));
     return decoded.image;
   };
+  if (std::getenv("M23_CALIB_DEBUG")) (void)SetLogLevel("debug");
   LightCalibrationOptions options;
   options.orthographic = true;
   options.spheres.mirror_count = 1;

@@ -188,10 +188,9 @@ TEST(CalibrationVirtualRig, DefaultRigDirectionsAndIntensities) {
 }
 
 // Two mirror spheres and a matte one near the image centre: detection at sub-pixel accuracy, and
-// each light's 3D position from the two reflected rays. DISABLED: detection misses one of the
-// two mirror spheres in this scene (8 Hough candidates, not yet diagnosed), so the near-light
-// path is untested on renders (ClosestPointToLines is tested in sphere_fit_test.cc).
-TEST(CalibrationVirtualRig, DISABLED_TwoMirrorsGiveLightPositions) {
+// each light's 3D position from the two reflected rays. (Detection used to miss the matte sphere
+// here, and take the object ball for it: the Hough images and the tie-break in spheres.cc.)
+TEST(CalibrationVirtualRig, TwoMirrorsGiveLightPositions) {
   VirtualSceneOptions scene_options;
   scene_options.object = "sphere";
   scene_options.object_radius_m = 0.01;
@@ -219,17 +218,25 @@ TEST(CalibrationVirtualRig, DISABLED_TwoMirrorsGiveLightPositions) {
     EXPECT_LT((s->center_px - truth.center_px).norm(), 0.1);
     EXPECT_NEAR(s->radius_px, truth.radius_px, 0.2);
   }
-  double sum = 0, worst = 0;
+  double sum = 0, worst = 0, sum_rel = 0, worst_rel = 0;
   int positions = 0;
+  const Eigen::Vector3d between = (scene.spheres()[0].center_in_cam + scene.spheres()[2].center_in_cam) / 2;
   for (const auto& light : result->lights) {
     if (!light.position_in_cam) continue;
     ++positions;
-    const double error = (*light.position_in_cam - scene.Led(light.channel)->position_in_cam).norm();
+    const Eigen::Vector3d truth = scene.Led(light.channel)->position_in_cam;
+    const double error = (*light.position_in_cam - truth).norm();
+    const double relative = error / (truth - between).norm();  // of the LED's distance from the mirrors
     sum += error;
     worst = std::max(worst, error);
+    sum_rel += relative;
+    worst_rel = std::max(worst_rel, relative);
   }
-  std::printf("measured virtual light positions (2 mirrors 70 mm apart): %d of %zu, mean error %.1f mm, max %.1f mm\n",
-              positions, result->lights.size(), 1000 * sum / std::max(1, positions), 1000 * worst);
+  std::printf(
+      "measured virtual light positions (2 mirrors 70 mm apart): %d of %zu, mean error %.1f mm (%.1f%% of the "
+      "distance), max %.1f mm (%.1f%%)\n",
+      positions, result->lights.size(), 1000 * sum / std::max(1, positions), 100 * sum_rel / std::max(1, positions),
+      1000 * worst, 100 * worst_rel);
   EXPECT_EQ(positions, 24);
   EXPECT_LT(sum / std::max(1, positions), 0.03);
 }
