@@ -135,7 +135,7 @@ fs::path IndexDir() {
 
 // The script every task runs. Paths are quoted for the shell; nothing else is interpolated.
 std::string TaskScript(const fs::path& dir, const std::string& command, const BatchOptions& options, bool config) {
-  std::vector<std::string> argv = {command, "process", "SESSION", "--run", options.process.run};
+  std::vector<std::string> argv = {"--run", options.process.run};
   if (config) argv.insert(argv.end(), {"--config", (dir / "config.toml").string()});
   if (!options.process.steps.empty()) {
     std::string steps;
@@ -145,8 +145,8 @@ std::string TaskScript(const fs::path& dir, const std::string& command, const Ba
   if (options.process.force) argv.push_back("--force");
   if (!options.process.mesh.empty()) argv.insert(argv.end(), {"--mesh", fs::absolute(options.process.mesh).string()});
   argv.push_back("--json");
-  std::string line = ShellQuote(argv);
-  line.replace(line.find(" SESSION "), 9, " \"$session\" ");
+  const std::string line =
+      ShellQuote(std::vector<std::string>{command, "process"}) + " \"$session\" " + ShellQuote(argv);
   return "#!/bin/bash\n"
          "# One task of a `merge23d process --all --slurm` job array, written by merge23d (docs/scale-out.md).\n"
          "set -u\n"

@@ -286,8 +286,8 @@ StatusOr<Header> ReadHeader(const std::filesystem::path& path) {
     // An entry of no properties takes no bytes, so no body bounds its count: walking a claimed
     // 900000000000000 of them took hours (found by fuzz/mesh_ply in CI).
     if (element.count > 0 && element.properties.empty()) {
-      return InvalidInput(path.string() + ": element '" + element.name + "' declares " +
-                          std::to_string(element.count) + " entries but no properties");
+      return InvalidInput(path.string() + ": element '" + element.name + "' declares " + std::to_string(element.count) +
+                          " entries but no properties");
     }
     int64_t least = 0;
     for (const Property& p : element.properties) {

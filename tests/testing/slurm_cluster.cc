@@ -12,6 +12,8 @@
 #include <sstream>
 #include <thread>
 
+#include "core/subprocess.h"
+
 namespace m23::testing {
 namespace fs = std::filesystem;
 
@@ -40,14 +42,10 @@ std::string Tail(const fs::path& file) {
   return out;
 }
 
-std::string Run(const std::string& command) {
-  std::string out;
-  if (FILE* p = popen(command.c_str(), "r")) {
-    char buffer[512];
-    while (fgets(buffer, sizeof buffer, p)) out += buffer;
-    pclose(p);
-  }
-  return out;
+// What `argv` printed (stdout and stderr), "" when it could not run.
+std::string Run(const std::vector<std::string>& argv) {
+  const StatusOr<CommandOutput> out = RunCommand(argv, std::chrono::seconds(10));
+  return out.ok() ? out->out + out->err : "";
 }
 
 void StopByPidFile(const fs::path& pid_file) {
@@ -134,14 +132,14 @@ std::unique_ptr<SlurmCluster> SlurmCluster::Start(const fs::path& dir, int cpus,
     return nullptr;
   }
   for (int i = 0; i < 200; ++i) {
-    if (Run("sinfo -h -o %T 2>/dev/null").find("idle") == 0) {
+    if (Run({"sinfo", "-h", "-o", "%T"}).find("idle") == 0) {
       std::printf("test Slurm cluster up (node idle) in %.2f s\n",
                   std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
       return cluster;
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
-  *why = "the node did not become idle in 20 s: " + Run("sinfo 2>&1") + Tail(dir / "slurmd.log");
+  *why = "the node did not become idle in 20 s: " + Run({"sinfo"}) + Tail(dir / "slurmd.log");
   return nullptr;
 }
 
