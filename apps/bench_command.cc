@@ -2,6 +2,7 @@
 #include <iostream>
 
 #include "apps/command.h"
+#include "apps/option_flags.h"
 #include "bench/align_bench.h"
 #include "bench/render_bench.h"
 #ifdef M23_HAVE_LIGHT_SIM
@@ -37,30 +38,8 @@ void RegisterBench(CLI::App& app, Runner* run) {
   auto align = std::make_shared<bench::AlignBenchOptions>();
   CLI::App* align_cmd = bench->add_subcommand(
       "align", "Alignment over many seeds: how many converge below 0.1 degree and 0.001 of the size");
-  align_cmd->add_option("--scene", align->scene, "armadillo (shared data), cube, sphere, bumpy or a mesh path")
-      ->capture_default_str();
-  align_cmd->add_option("--seeds", align->seeds, "seeds 1..N")->capture_default_str();
-  align_cmd->add_option("--views", align->views, "views per seed")->capture_default_str();
-  align_cmd->add_option("--width", align->width, "map width")->capture_default_str();
-  align_cmd->add_option("--height", align->height, "map height")->capture_default_str();
-  align_cmd->add_option("--finest-level", align->alignment.finest_level, "finest pyramid level")->capture_default_str();
-  align_cmd->add_option("--blur-edges", align->alignment.map_blur_edges, "map low-pass, mean edge lengths")
-      ->capture_default_str();
-  align_cmd->add_option("--sigma-deg", align->alignment.sigma_deg, "robust loss width")->capture_default_str();
-  align_cmd->add_option("--depth-prior", align->alignment.depth_prior_weight, "weight of the depth prior")
-      ->capture_default_str();
-  align_cmd->add_option("--passes", align->passes, "merge pipeline passes; errors of the last")->capture_default_str();
-  align_cmd->add_flag("--tied", align->tied,
-                      "views tied by a rig: one object-pose error for all, aligned jointly (AlignRigidly)");
-  align_cmd
-      ->add_option("--fine-pixel-step", align->alignment.fine_pixel_step,
-                   "score 1/N of the finest level's pixels while optimising (half as few steps per coarser level)")
-      ->capture_default_str();
-  align_cmd->add_flag(
-      "--reference", align->reference,
-      "also align each seed rendering and scoring every pixel (the old settings): speed ratio, its errors");
-  align_cmd->add_flag("--from-truth", align->from_truth,
-                      "start at the true poses: the floor the energy sets, whatever the optimiser");
+  AddOptionFlags(align_cmd, align.get(), "");
+  AddOptionFlags(align_cmd, &align->alignment, "");
   align_cmd->callback([run, align] {
     *run = [align]() -> Status {
       M23_ASSIGN_OR_RETURN(const Json result, bench::RunAlignBench(*align));

@@ -13,7 +13,7 @@
 #include "capture/virtual/shot.h"
 #include "core/config.h"
 #include "core/json.h"
-#include "drivers/camera/camera_command.h"
+#include "capture/camera_command.h"
 #include "drivers/light/light_controller.h"
 #include "drivers/light/port_list.h"
 #ifdef M23_HAVE_LIGHT_SIM

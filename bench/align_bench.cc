@@ -11,11 +11,8 @@
 namespace m23::bench {
 
 Status AlignBenchOptions::Check() const {
-  if (seeds < 1) return InvalidInput("seeds: must be at least 1");
-  if (views < 1) return InvalidInput("views: must be at least 1");
-  if (!(max_rot_deg > 0) || !(max_trans_frac > 0)) return InvalidInput("max_rot_deg, max_trans_frac: must be > 0");
-  if (passes < 1) return InvalidInput("passes: must be at least 1");
-  return Status::Ok();
+  M23_RETURN_IF_ERROR(CheckOptionFields(*this));
+  return alignment.Check();
 }
 
 StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
@@ -26,13 +23,10 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
   simulate.views = options.views;
   simulate.width = options.width;
   simulate.height = options.height;
-  simulate.init_rot_deg = options.from_truth ? 0.0 : options.init_rot_deg;
-  simulate.init_trans_frac = options.from_truth ? 0.0 : options.init_trans_frac;
-  simulate.tied = options.tied;
-  AlignmentOptions alignment = options.alignment;
-  alignment.tied = options.tied;
-  alignment.initial_rot_deg = options.init_rot_deg;
-  alignment.initial_trans_frac = options.init_trans_frac;
+  const AlignmentOptions& alignment = options.alignment;
+  simulate.init_rot_deg = options.from_truth ? 0.0 : alignment.initial_rot_deg;
+  simulate.init_trans_frac = options.from_truth ? 0.0 : alignment.initial_trans_frac;
+  simulate.tied = alignment.tied;
 
   Json seeds = Json::array();
   int converged_seeds = 0;
@@ -119,14 +113,11 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
       {"scene", options.scene},
       {"views", options.views},
       {"from_truth", options.from_truth},
-      {"tied", options.tied},
+      {"tied", alignment.tied},
       {"bounded_render", alignment.bounded_render},
       {"fine_pixel_step", alignment.fine_pixel_step},
       {"passes", options.passes},
-      {"alignment",
-       {{"map_blur_edges", options.alignment.map_blur_edges},
-        {"finest_level", options.alignment.finest_level},
-        {"sigma_deg", options.alignment.sigma_deg}}},
+      {"alignment", OptionFieldsToJson(alignment)},
       {"criterion", {{"max_rotation_deg", options.max_rot_deg}, {"max_translation_frac", options.max_trans_frac}}},
       {"seeds", seeds},
       {"converged_seeds", converged_seeds},

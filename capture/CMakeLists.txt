@@ -11,9 +11,11 @@ endforeach()
 
 m23_add_library(NAME capture
   SRCS
+    camera_command.cc
     capture_job.cc
     doctor.cc
     rig_config.cc
+    rig_devices.cc
     session_calibration.cc
   PUBLIC_LINK_LIBS
     m23::core

@@ -1,14 +1,8 @@
 #include "capture/capture_job.h"
 
-#include <fmt/format.h>
-#include <signal.h>
-#include <unistd.h>
-
-#include <cerrno>
 #include <iostream>
 
-#include "capture/virtual/scene.h"
-#include "capture/virtual/virtual_rig.h"
+#include "capture/rig_devices.h"
 #include "core/file_util.h"
 #include "core/logging.h"
 
@@ -18,16 +12,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// The virtual turntable: what the next exposures show.
-class VirtualStage final : public Stage {
- public:
-  explicit VirtualStage(virtual_rig::VirtualRig* rig) : rig_(rig) {}
-  Status MoveToView(int view, const std::string&) override { return rig_->SetView(view); }
-
- private:
-  virtual_rig::VirtualRig* rig_;
-};
-
 CaptureSessionResult FailedResult(const Status& status, const fs::path& dir) {
   CaptureSessionResult result;
   result.outcome = CaptureOutcome::kFailed;
@@ -36,26 +20,6 @@ CaptureSessionResult FailedResult(const Status& status, const fs::path& dir) {
   result.session_dir = dir;
   return result;
 }
-
-// A temporary working directory, removed with its owner.
-class TempDir {
- public:
-  static StatusOr<TempDir> Make(const std::string& prefix) {
-    std::string pattern = (fs::temp_directory_path() / (prefix + "XXXXXX")).string();
-    if (!mkdtemp(pattern.data())) return IoError("cannot create a temporary directory " + pattern);
-    return TempDir(pattern);
-  }
-  TempDir(TempDir&& other) noexcept : path_(std::move(other.path_)) { other.path_.clear(); }
-  ~TempDir() {
-    std::error_code ignored;
-    if (!path_.empty()) fs::remove_all(path_, ignored);
-  }
-  const fs::path& path() const { return path_; }
-
- private:
-  explicit TempDir(fs::path path) : path_(std::move(path)) {}
-  fs::path path_;
-};
 
 }  // namespace
 
@@ -90,12 +54,8 @@ CapturePlan MakeCapturePlan(const RigConfig& rig) {
   plan.ambient_frame = rig.capture.ambient_frame;
   plan.frame_check = rig.capture.frames;
   plan.handheld_interval_ms = rig.capture.handheld_interval_ms;
-  if (rig.is_virtual) {
-    // The virtual turntable's positions: what a real rig's stage will record (issue 19).
-    for (int v = 0; v < rig.capture.views; ++v)
-      plan.nominal_poses.push_back(virtual_rig::TurntablePose(*rig.virtual_scene, v));
-    plan.views_tied = true;
-  }
+  plan.nominal_poses = NominalViewPoses(rig);
+  plan.views_tied = !plan.nominal_poses.empty();
   return plan;
 }
 
@@ -119,56 +79,33 @@ CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
   if (options.install_signals) signals = InstallStopSignals(stop);
 
   // The devices: the virtual rig's (simulated firmware, virtual camera) or the real ones.
-  std::optional<TempDir> work;
-  std::unique_ptr<virtual_rig::VirtualRig> virtual_rig;
-  CameraOptions camera_options = rig.camera;
-  LightControllerOptions controller_options = rig.controller;
-  if (rig.is_virtual) {
-    // Working folders of virtual rigs whose capture was killed (-9): their pid is gone.
-    std::error_code list_error;
-    for (const auto& entry : fs::directory_iterator(fs::temp_directory_path(), list_error)) {
-      const std::string name = entry.path().filename().string();
-      const std::string prefix = "merge23d-virtual-rig-";
-      if (name.rfind(prefix, 0) != 0) continue;
-      const pid_t pid = static_cast<pid_t>(std::atol(name.c_str() + prefix.size()));
-      if (pid > 0 && pid != getpid() && kill(pid, 0) != 0 && errno == ESRCH) {
-        std::error_code ignored;
-        fs::remove_all(entry.path(), ignored);
-      }
-    }
-    auto dir = TempDir::Make("merge23d-virtual-rig-" + std::to_string(getpid()) + "-");
-    if (!dir.ok()) return FailedResult(dir.status(), options.session_dir);
-    work.emplace(std::move(*dir));
-    virtual_rig::VirtualRigOptions v;
-    v.dir = work->path();
-    v.rig_file = fs::absolute(rig_file);
-    v.render_executable = options.render_executable;
-    v.firmware_elf = options.firmware_elf;
-    v.sim_speed = options.sim_speed;
-    auto started = virtual_rig::VirtualRig::Start(v);
-    if (!started.ok()) return FailedResult(started.status(), options.session_dir);
-    virtual_rig = std::move(*started);
-    camera_options = virtual_rig->camera_options(rig.camera);
-    controller_options.port = virtual_rig->light_port();
-    log->info("virtual rig: firmware on {}, camera at {}", virtual_rig->light_port(),
-              virtual_rig->camera_root().string());
-  }
+  RigDeviceOptions device_options;
+  device_options.rig_file = rig_file;
+  device_options.render_executable = options.render_executable;
+  device_options.firmware_elf = options.firmware_elf;
+  device_options.sim_speed = options.sim_speed;
+  auto prepared = RigDevices::Prepare(rig, device_options);
+  if (!prepared.ok()) return FailedResult(prepared.status(), options.session_dir);
+  const std::unique_ptr<RigDevices> rig_devices = std::move(*prepared);
+  if (rig_devices->is_virtual()) log->info("{}", rig_devices->Description());
   std::unique_ptr<LightController> lights;
   if (rig.use_controller) {
-    auto opened = OpenLightController(controller_options);
+    auto opened = OpenLightController(rig_devices->controller());
     if (!opened.ok()) return FailedResult(opened.status(), options.session_dir);
     lights = std::move(*opened);
   }
-  auto camera = OpenCamera(camera_options);
+  auto camera = OpenCamera(rig_devices->camera());
   if (!camera.ok()) return FailedResult(camera.status(), options.session_dir);
 
-  std::unique_ptr<Stage> stage;
-  if (virtual_rig) {
-    stage = std::make_unique<VirtualStage>(virtual_rig.get());
-  } else if (plan.views.size() > 1) {
-    stage = std::make_unique<PromptStage>(in, out);
-  } else {
-    stage = std::make_unique<FixedStage>();
+  std::unique_ptr<Stage> operator_stage;  // when the rig does not move the object itself
+  Stage* stage = rig_devices->stage();
+  if (!stage) {
+    if (plan.views.size() > 1) {
+      operator_stage = std::make_unique<PromptStage>(in, out);
+    } else {
+      operator_stage = std::make_unique<FixedStage>();
+    }
+    stage = operator_stage.get();
   }
   std::unique_ptr<Operator> person;
   if (rig.light_mode == LightKind::kHandheld) {
@@ -182,7 +119,7 @@ CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
   SequencerDevices devices;
   devices.camera = camera->get();
   devices.lights = lights.get();
-  devices.stage = stage.get();
+  devices.stage = stage;
   devices.person = person.get();
   devices.stop = stop;
   SessionTarget target;
@@ -191,11 +128,9 @@ CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
   target.rig_toml = rig.text;
   CaptureSessionResult result = RunSequencer(plan, devices, target);
 
-  if (result.usable() && virtual_rig) {
-    // The scene's truth, for evaluation: light directions and intensities, object pose, normals.
-    auto scene = virtual_rig::VirtualScene::Create(*rig.virtual_scene);
-    Status truth = scene.ok() ? (*scene)->WriteTruth(options.session_dir) : scene.status();
-    if (!truth.ok()) {
+  if (result.usable()) {
+    // The virtual scene's truth, for evaluation (nothing on a real rig).
+    if (Status truth = rig_devices->WriteTruth(options.session_dir); !truth.ok()) {
       log->warn("the session is complete, but its truth could not be written: {}", truth.message());
       result.message += " (the virtual scene's truth could not be written: " + truth.message() + ")";
     }

@@ -9,8 +9,7 @@
 #include <sstream>
 
 #include "capture/rig_config.h"
-#include "capture/virtual/shot.h"
-#include "capture/virtual/virtual_rig.h"
+#include "capture/rig_devices.h"
 #include "core/file_util.h"
 #include "drivers/camera/camera.h"
 #include "drivers/light/light_controller.h"
@@ -200,8 +199,7 @@ void CheckControllerPort(const LightControllerOptions& controller_options, Check
 }
 
 // Lights one channel and asks the controller (and on the virtual rig the simulated pin) whether it is lit.
-Status CheckChannelLights(LightController* controller, int channel, virtual_rig::VirtualRig* virtual_rig,
-                          std::string* detail) {
+Status CheckChannelLights(LightController* controller, int channel, const RigDevices& devices, std::string* detail) {
   Status lit = controller->Light(channel);
   if (lit.ok()) {
     auto status = controller->GetStatus();
@@ -211,23 +209,19 @@ Status CheckChannelLights(LightController* controller, int channel, virtual_rig:
       lit = DeviceError(fmt::format("the controller reports channel {} lit", status->lit_channel), 0);
     }
   }
-  if (lit.ok() && virtual_rig) {  // the pin itself
-    const std::string line = virtual_rig->StateLine();
-    auto mask = virtual_rig::ParseLitMask(line);
-    if (!mask.ok()) {
-      lit = mask.status();
-    } else if (!((*mask >> channel) & 1u)) {
-      lit = DeviceError("the simulated pin stayed low: " + line, 0);
+  if (lit.ok()) {  // the pin itself, where the rig lets us see it
+    if (std::optional<Status> pin = devices.CheckPinHigh(channel)) {
+      lit = *pin;
+      *detail = "pin high";
     }
-    *detail = "pin high";
   }
   (void)controller->AllOff();
   return lit;
 }
 
 // The controller answers, and each of the rig's controlled lights lights.
-void CheckController(const RigConfig& rig, const LightControllerOptions& controller_options,
-                     virtual_rig::VirtualRig* virtual_rig, Checks* checks) {
+void CheckController(const RigConfig& rig, const RigDevices& devices, Checks* checks) {
+  const LightControllerOptions& controller_options = devices.controller();
   if (!rig.use_controller) {
     checks->push_back(Skip("light controller", "hand-held mode without a controller"));
     return;
@@ -246,7 +240,7 @@ void CheckController(const RigConfig& rig, const LightControllerOptions& control
     if (light.kind == LightKind::kHandheld) continue;
     const std::string name = "channel " + std::to_string(light.channel) + " lights";
     std::string detail;
-    const Status lit = CheckChannelLights(controller->get(), light.channel, virtual_rig, &detail);
+    const Status lit = CheckChannelLights(controller->get(), light.channel, devices, &detail);
     if (lit.ok()) {
       checks->push_back(Pass(name, detail.empty() ? "the controller reports it lit" : detail));
     } else {
@@ -276,15 +270,6 @@ void CheckDisk(const RigConfig& rig, const fs::path& session_parent, Checks* che
   }
 }
 
-// Removes the virtual rig's working folder however the doctor returns.
-struct RemoveOnExit {
-  fs::path dir;
-  ~RemoveOnExit() {
-    std::error_code error;
-    if (!dir.empty()) fs::remove_all(dir, error);
-  }
-};
-
 }  // namespace
 
 DoctorReport RunRigDoctor(const DoctorOptions& options) {
@@ -298,29 +283,21 @@ DoctorReport RunRigDoctor(const DoctorOptions& options) {
   const RigConfig& rig = *loaded;
   checks->push_back(Pass("rig profile", options.rig_file.string() + (rig.is_virtual ? " (virtual rig)" : "")));
 
-  RemoveOnExit work_dir;  // declared before the rig: removed after it stops
-  std::unique_ptr<virtual_rig::VirtualRig> virtual_rig;
-  CameraOptions camera_options = rig.camera;
-  LightControllerOptions controller_options = rig.controller;
-  if (rig.is_virtual) {
-    work_dir.dir = fs::temp_directory_path() / fmt::format("merge23d-doctor-{}", getpid());
-    virtual_rig::VirtualRigOptions v;
-    v.dir = work_dir.dir;
-    v.rig_file = fs::absolute(options.rig_file);
-    v.render_executable = options.render_executable;
-    v.firmware_elf = options.firmware_elf;
-    auto started = virtual_rig::VirtualRig::Start(v);
-    if (!started.ok()) {
-      checks->push_back(Fail("virtual rig", started.status().message(), "run scripts/install-deps, then rebuild"));
-      return report;
-    }
-    virtual_rig = std::move(*started);
-    checks->push_back(Pass("virtual rig", "firmware in simavr on " + virtual_rig->light_port()));
-    camera_options = virtual_rig->camera_options(rig.camera);
-    controller_options.port = virtual_rig->light_port();
+  RigDeviceOptions device_options;
+  device_options.rig_file = options.rig_file;
+  device_options.render_executable = options.render_executable;
+  device_options.firmware_elf = options.firmware_elf;
+  auto prepared = RigDevices::Prepare(rig, device_options);
+  if (!prepared.ok()) {
+    checks->push_back(Fail("virtual rig", prepared.status().message(), "run scripts/install-deps, then rebuild"));
+    return report;
   }
+  const std::unique_ptr<RigDevices> devices = std::move(*prepared);
+  if (devices->is_virtual())
+    checks->push_back(Pass("virtual rig", "firmware in simavr on " + devices->controller().port));
+  const CameraOptions& camera_options = devices->camera();
   if (CheckCameraFound(camera_options, checks)) CheckCameraOpens(camera_options, rig, options.rig_file, checks);
-  CheckController(rig, controller_options, virtual_rig.get(), checks);
+  CheckController(rig, *devices, checks);
   CheckDisk(rig, options.session_parent, checks);
   return report;
 }

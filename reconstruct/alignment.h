@@ -80,7 +80,8 @@ struct AlignmentOptions {
           Opt().Above(0).AtMost(90).Flag("--init-rot-deg").Help("expected initial rotation error, degrees"));
     visit("initial_trans_frac", self.initial_trans_frac,
           Opt().Above(0).AtMost(1).Flag("--init-trans-frac").Help("expected initial translation error, of the size"));
-    visit("sigma_deg", self.sigma_deg, Opt().Above(0).Below(90).Help("width of the robust loss, degrees"));
+    visit("sigma_deg", self.sigma_deg,
+          Opt().Above(0).Below(90).Flag("--sigma-deg").Help("width of the robust loss, degrees"));
     visit("coarsest_width", self.coarsest_width, Opt().In(32, 8192).Help("coarsest pyramid level's width, pixels"));
     visit("finest_level", self.finest_level,
           Opt().In(0, 16).Flag("--finest-level").Help("finest pyramid level aligned (0: full size)"));
@@ -98,8 +99,9 @@ struct AlignmentOptions {
                                     "camera.json's \"tied\")"));
     visit("bounded_render", self.bounded_render,
           Opt().Untracked().Help("cast rays only where the mesh can appear (the same energy from fewer rays)"));
-    visit("fine_pixel_step", self.fine_pixel_step,
-          Opt().In(1, 16).Help("pixel subsampling of the finest level while Nelder-Mead runs"));
+    visit(
+        "fine_pixel_step", self.fine_pixel_step,
+        Opt().In(1, 16).Flag("--fine-pixel-step").Help("pixel subsampling of the finest level while Nelder-Mead runs"));
   }
 };
 

@@ -4,7 +4,6 @@
 
 #include "capture/virtual/shot.h"
 #include "core/file_util.h"
-#include "drivers/camera/camera_command.h"
 
 #ifdef M23_HAVE_LIGHT_SIM
 #include "firmware/sim/light_sim.h"

@@ -20,7 +20,6 @@ set(M23_VCAM_CAMLIBS_DIR ${CMAKE_BINARY_DIR}/camlibs CACHE INTERNAL "Directory o
 m23_add_library(NAME camera
   SRCS
     camera.cc
-    camera_command.cc
     fake_camera.cc
     file_check.cc
     internal/gphoto2_camera.cc
@@ -33,7 +32,7 @@ m23_add_library(NAME camera
     PkgConfig::LIBUSB
     Threads::Threads
 )
-# The command's --virtual needs to know where the camlib is; $M23_VCAM_CAMLIBS overrides it.
-set_source_files_properties(camera_command.cc PROPERTIES
+# VirtualCamlibsDir() needs to know where the camlib is; $M23_VCAM_CAMLIBS overrides it.
+set_source_files_properties(camera.cc PROPERTIES
   COMPILE_DEFINITIONS "M23_VCAM_CAMLIBS_DIR=\"${M23_VCAM_CAMLIBS_DIR}\"")
 add_dependencies(m23_camera m23_vcam)

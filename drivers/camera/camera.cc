@@ -1,5 +1,6 @@
 #include "drivers/camera/camera.h"
 
+#include <cstdlib>
 #include <map>
 
 #include "drivers/camera/fake_camera.h"
@@ -10,6 +11,11 @@ namespace m23 {
 const std::vector<std::string>& LogicalSettingNames() {
   static const std::vector<std::string> kNames = {"iso", "shutter", "aperture", "image_format", "capture_target"};
   return kNames;
+}
+
+std::string VirtualCamlibsDir() {
+  if (const char* env = std::getenv("M23_VCAM_CAMLIBS"); env && *env) return env;
+  return M23_VCAM_CAMLIBS_DIR;
 }
 
 const std::vector<std::string>& WidgetNamesFor(const std::string& logical_name) {

@@ -26,6 +26,10 @@ const std::vector<std::string>& LogicalSettingNames();
 /// The vendor widget names tried, in order, for a logical setting (empty for an unknown name).
 const std::vector<std::string>& WidgetNamesFor(const std::string& logical_name);
 
+/// The directory holding the virtual camlib built with this library ($M23_VCAM_CAMLIBS when set):
+/// what CameraOptions::camlibs_dir is for the virtual camera.
+std::string VirtualCamlibsDir();
+
 /// How to find, open and drive a camera. Every field has a default; Check() names a bad field.
 struct CameraOptions {
   std::string driver = "gphoto2";  ///< "gphoto2" or "fake".

@@ -1,8 +1,14 @@
 // rig doctor on the virtual rig: every check passes on the shipped profile (each channel's pin
 // goes high in the simulated firmware), and a setting the camera does not offer fails with advice.
+// The virtual rig's working folder (capture/rig_devices.h) is gone however the doctor returns, and
+// those of dead processes are removed.
 #include "capture/doctor.h"
 
 #include <gtest/gtest.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
 
 #include "core/file_util.h"
 #include "tests/testing/testing.h"
@@ -15,6 +21,18 @@ const DoctorCheck* Find(const DoctorReport& report, const std::string& name) {
     if (c.name == name) return &c;
   }
   return nullptr;
+}
+
+namespace fs = std::filesystem;
+
+// The virtual rigs' working folders of process `pid` under the temporary folder.
+std::vector<fs::path> WorkDirsOf(pid_t pid) {
+  std::vector<fs::path> found;
+  const std::string prefix = "merge23d-virtual-rig-" + std::to_string(pid) + "-";
+  for (const auto& entry : fs::directory_iterator(fs::temp_directory_path())) {
+    if (entry.path().filename().string().rfind(prefix, 0) == 0) found.push_back(entry.path());
+  }
+  return found;
 }
 
 TEST(RigDoctor, VirtualRigPassesEveryCheck) {
@@ -35,6 +53,32 @@ TEST(RigDoctor, VirtualRigPassesEveryCheck) {
   EXPECT_NE(camera->detail.find("merge23d Virtual DSLR"), std::string::npos) << camera->detail;
   ASSERT_NE(Find(report, "disk space"), nullptr);
   EXPECT_TRUE(Find(report, "disk space")->ok);
+  EXPECT_TRUE(WorkDirsOf(getpid()).empty()) << "the virtual rig's folder was left behind";
+}
+
+TEST(RigDoctor, TheVirtualRigsFoldersAreRemovedHoweverItEnds) {
+  // A folder of a process that is gone (a capture killed with -9): a child that has exited.
+  const pid_t child = fork();
+  ASSERT_GE(child, 0);
+  if (child == 0) _exit(0);
+  int wstatus = 0;
+  ASSERT_EQ(waitpid(child, &wstatus, 0), child);
+  const fs::path orphan = fs::temp_directory_path() / ("merge23d-virtual-rig-" + std::to_string(child) + "-abcdef");
+  fs::create_directories(orphan / "camera");
+  // ... and a rig that fails to start: its firmware does not exist.
+  DoctorOptions options;
+  options.rig_file = std::string(M23_SOURCE_DIR) + "/config/virtual-rig.toml";
+  options.render_executable = M23_MERGE23D;
+  options.session_parent = testing::MakeTempDir("doctor_nofw");
+  options.firmware_elf = (options.session_parent / "missing.elf").string();
+  const DoctorReport report = RunRigDoctor(options);
+  EXPECT_FALSE(report.ok());
+  const DoctorCheck* rig = Find(report, "virtual rig");
+  ASSERT_NE(rig, nullptr) << report.ToText();
+  EXPECT_FALSE(rig->ok);
+  EXPECT_NE(rig->detail.find("missing.elf"), std::string::npos) << rig->detail;
+  EXPECT_FALSE(fs::exists(orphan)) << "a dead process's folder was kept";
+  EXPECT_TRUE(WorkDirsOf(getpid()).empty()) << "the failed rig's folder was left behind";
 }
 
 TEST(RigDoctor, ASettingTheCameraDoesNotOfferFailsWithAdvice) {

@@ -5,9 +5,9 @@ m23_add_test(NAME pipeline/process SRCS process_test.cc
 target_compile_definitions(pipeline_process PRIVATE M23_MERGE23D="$<TARGET_FILE:merge23d>")
 add_dependencies(pipeline_process merge23d)
 
-# The option tables: every member in its table, every config key re-runs its step.
+# The option tables: every member in its table (bench align's too), every config key re-runs its step.
 m23_add_test(NAME pipeline/option_tables SRCS options_test.cc
-  LINK_LIBS m23::pipeline m23::reconstruct m23::photometric m23::session TIMEOUT 60)
+  LINK_LIBS m23::pipeline m23::reconstruct m23::photometric m23::session m23::bench TIMEOUT 60)
 
 # process --all --slurm on a private single-node Slurm cluster the test starts (label slurm).
 m23_add_test(NAME pipeline/slurm SRCS slurm_test.cc ../testing/slurm_cluster.cc

@@ -5,6 +5,7 @@
 
 #include <fstream>
 
+#include "bench/align_bench.h"
 #include "capture/rig_config.h"
 #include "capture/session/sequencer.h"
 #include "core/file_util.h"
@@ -29,9 +30,10 @@ TEST(OptionTables, EveryMemberOfEveryOptionStructIsInItsTable) {
   EXPECT_EQ(TableSize(CaptureSettings{}), kMemberCount<CaptureSettings>);  // the rig profile's [capture]
   EXPECT_EQ(TableSize(SphereSettings{}), kMemberCount<SphereSettings>);    // ... and [spheres]
   EXPECT_EQ(TableSize(virtual_rig::VirtualSceneOptions{}),
-            kMemberCount<virtual_rig::VirtualSceneOptions>);                             // [virtual]
-  EXPECT_EQ(TableSize(CameraOptions{}), kMemberCount<CameraOptions>);                    // ... [camera]
-  EXPECT_EQ(TableSize(LightControllerOptions{}), kMemberCount<LightControllerOptions>);  // [lights.controller]
+            kMemberCount<virtual_rig::VirtualSceneOptions>);                                 // [virtual]
+  EXPECT_EQ(TableSize(CameraOptions{}), kMemberCount<CameraOptions>);                        // ... [camera]
+  EXPECT_EQ(TableSize(LightControllerOptions{}), kMemberCount<LightControllerOptions>);      // [lights.controller]
+  EXPECT_EQ(TableSize(bench::AlignBenchOptions{}), kMemberCount<bench::AlignBenchOptions>);  // bench align
   // MergeOptions' own table, and its five option structs (each with its table above).
   EXPECT_EQ(TableSize(MergeOptions{}) + 5, kMemberCount<MergeOptions>);
 }

@@ -19,7 +19,7 @@
 #include "core/hash.h"
 #include "core/json.h"
 #include "drivers/camera/camera.h"
-#include "drivers/camera/camera_command.h"
+#include "capture/camera_command.h"
 #include "drivers/camera/file_check.h"
 #include "drivers/camera/internal/gphoto2_util.h"
 #include "drivers/camera/internal/usb_reset.h"

@@ -1,6 +1,4 @@
-#include "drivers/camera/camera_command.h"
-
-#include <cstdlib>
+#include "capture/camera_command.h"
 
 #include "core/file_util.h"
 #include "core/json.h"
@@ -25,11 +23,6 @@ void PrintSetting(const SettingInfo& s, std::ostream& out) {
 }
 
 }  // namespace
-
-std::string VirtualCamlibsDir() {
-  if (const char* env = std::getenv("M23_VCAM_CAMLIBS"); env && *env) return env;
-  return M23_VCAM_CAMLIBS_DIR;
-}
 
 Status RunCameraCommand(const CameraCommand& command, const CameraOptions& rig_options, std::ostream& out) {
   CameraOptions options = rig_options;

@@ -1,5 +1,6 @@
 // The logic of `merge23d rig camera {list,summary,get NAME,set NAME=VALUE,capture --out DIR}`,
-// kept in the driver library so that apps/ only parses the command line.
+// beside the rig doctor (the rig's commands on its devices), so that apps/ only parses the
+// command line and the driver library holds only the driver.
 #pragma once
 
 #include <filesystem>
@@ -28,8 +29,5 @@ struct CameraCommand {
 /// returned, not printed: InvalidInput for a bad command or value (exit 2), device statuses for
 /// the camera's failures (exit 1).
 Status RunCameraCommand(const CameraCommand& command, const CameraOptions& options, std::ostream& out);
-
-/// The directory holding the virtual camlib built with this library.
-std::string VirtualCamlibsDir();
 
 }  // namespace m23

@@ -1,0 +1,74 @@
+// The devices a rig profile names, ready to open: one place for the capture job and the rig
+// doctor, and the one place where the virtual rig meets the real rig's code (besides the profile's
+// `[virtual]` table, which capture/virtual reads). On a virtual rig its simulated firmware and
+// virtual camera are started in a working folder of their own and the device options point at
+// them, its turntable is the stage, its pins can be observed and its scene's truth written; on a
+// real rig the options are the profile's as they are.
+#pragma once
+
+#include <filesystem>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "capture/rig_config.h"
+#include "capture/session/sequencer.h"
+#include "capture/virtual/virtual_rig.h"
+#include "core/geometry.h"
+#include "core/status.h"
+#include "drivers/camera/camera.h"
+#include "drivers/light/light_controller.h"
+
+namespace m23 {
+
+/// What starting a virtual rig needs beyond its profile (ignored on a real rig).
+struct RigDeviceOptions {
+  /// The profile's file: the virtual camera's render command reads `[virtual]` from it.
+  std::filesystem::path rig_file;
+  /// The executable whose `rig render-shot` draws each exposure (normally merge23d itself).
+  std::filesystem::path render_executable;
+  std::string firmware_elf;  ///< The firmware ELF (empty: the one built).
+  double sim_speed = 1.0;    ///< Simulated seconds per second of the firmware.
+};
+
+class RigDevices {
+ public:
+  /// On a virtual rig, starts it in `merge23d-virtual-rig-<pid>-*` under the temporary folder,
+  /// after removing the folders of virtual rigs whose process is gone (a capture killed with -9
+  /// leaves its folder). Errors are the virtual rig's, naming what is missing.
+  static StatusOr<std::unique_ptr<RigDevices>> Prepare(const RigConfig& rig, const RigDeviceOptions& options);
+  ~RigDevices();  // stops the virtual rig (its LEDs go dark with it), then removes its folder
+  RigDevices(const RigDevices&) = delete;
+  RigDevices& operator=(const RigDevices&) = delete;
+
+  const CameraOptions& camera() const { return camera_; }
+  const LightControllerOptions& controller() const { return controller_; }
+  bool is_virtual() const { return virtual_rig_ != nullptr; }
+  /// What moves the object between views when the rig does it itself (the virtual turntable);
+  /// null when an operator does (the capture job prompts then).
+  Stage* stage() const { return stage_.get(); }
+  /// What the rig says of itself, for the log: where the virtual rig's firmware and camera are.
+  std::string Description() const;
+  /// Whether `channel`'s output pin is high, where the rig lets us see its pins (the simulated
+  /// firmware's): Ok, or DeviceError quoting the pins' state. Nullopt on a real rig.
+  std::optional<Status> CheckPinHigh(int channel) const;
+  /// The virtual scene's truth (light directions and intensities, object pose, normals) into
+  /// `session_dir`/truth, for evaluation; Ok and nothing written on a real rig.
+  Status WriteTruth(const std::filesystem::path& session_dir) const;
+
+ private:
+  RigDevices() = default;
+  CameraOptions camera_;
+  LightControllerOptions controller_;
+  std::optional<virtual_rig::VirtualSceneOptions> scene_;  ///< The virtual rig's scene.
+  std::filesystem::path work_dir_;                         ///< The virtual rig's folder (empty on a real rig).
+  std::unique_ptr<virtual_rig::VirtualRig> virtual_rig_;
+  std::unique_ptr<Stage> stage_;
+};
+
+/// Each view's nominal object pose, as the session records it for rig-tied alignment: the virtual
+/// turntable's positions; empty for a rig whose views an operator sets.
+std::vector<Rigid3d> NominalViewPoses(const RigConfig& rig);
+
+}  // namespace m23
