@@ -27,6 +27,7 @@
 #include "service/internal/paths.h"
 #include "service/internal/processor.h"
 #include "service/internal/scheduler.h"
+#include "service/internal/web_assets.h"
 
 namespace m23 {
 namespace fs = std::filesystem;
@@ -95,6 +96,9 @@ class ElasticPool : public httplib::TaskQueue {
 const std::vector<std::pair<std::regex, std::string>>& RouteMethods() {
   static const std::vector<std::pair<std::regex, std::string>> routes = {
       {std::regex("/"), "GET"},
+      {std::regex("/ui/[^/]+"), "GET"},
+      {std::regex("/favicon.ico"), "GET"},
+      {std::regex("/info"), "GET"},
       {std::regex("/sessions"), "GET"},
       {std::regex("/jobs"), "GET, POST"},
       {std::regex("/jobs/[^/]+"), "GET, DELETE"},
@@ -134,6 +138,43 @@ bool TokensEqual(const std::string& given, const std::string& expected) {
   return diff == 0;
 }
 
+// The status page's own files and whether a token is needed: nothing of the service's data, so
+// a browser can load them before it has the token (the page then asks for it).
+bool IsPublicPath(const std::string& path) {
+  return path == "/" || path == "/favicon.ico" || path.rfind("/ui/", 0) == 0;
+}
+
+// `%XX` escapes decoded (as encodeURIComponent writes them); anything else kept as it is.
+std::string PercentDecoded(std::string_view text) {
+  std::string out;
+  for (size_t i = 0; i < text.size(); ++i) {
+    unsigned byte = 0;
+    const char* hex = text.data() + i + 1;
+    if (text[i] == '%' && i + 2 < text.size() && std::from_chars(hex, hex + 2, byte, 16).ptr == hex + 2) {
+      out += static_cast<char>(byte);
+      i += 2;
+    } else {
+      out += text[i];
+    }
+  }
+  return out;
+}
+
+// The token a browser sends with a link it follows (a report, a log): the status page keeps it in
+// the same-site cookie `m23_token`. Empty when there is none.
+std::string CookieToken(const httplib::Request& req) {
+  const std::string cookies = req.get_header_value("Cookie");
+  static constexpr std::string_view kName = "m23_token=";
+  for (size_t at = 0; at < cookies.size();) {
+    while (at < cookies.size() && (cookies[at] == ' ' || cookies[at] == ';')) ++at;
+    const size_t end = std::min(cookies.find(';', at), cookies.size());
+    const std::string_view cookie = std::string_view(cookies).substr(at, end - at);
+    if (cookie.substr(0, kName.size()) == kName) return PercentDecoded(cookie.substr(kName.size()));
+    at = end;
+  }
+  return {};
+}
+
 int HttpStatusFor(const Status& status) {
   switch (status.code()) {
     case StatusCode::kInvalidInput: return 400;
@@ -157,25 +198,13 @@ void ReplyError(httplib::Response& res, const Status& status) {
   ReplyError(res, HttpStatusFor(status), status.message());
 }
 
-std::string HtmlEscape(const std::string& text) {
-  std::string out;
-  for (const char c : text) {
-    switch (c) {
-      case '&': out += "&amp;"; break;
-      case '<': out += "&lt;"; break;
-      case '>': out += "&gt;"; break;
-      case '"': out += "&quot;"; break;
-      case '\'': out += "&#39;"; break;
-      default: out += c;
-    }
-  }
-  return out;
-}
-
 std::string ContentTypeFor(const fs::path& file) {
   const std::string ext = file.extension().string();
   if (ext == ".json") return "application/json";
-  if (ext == ".html") return "text/html";
+  if (ext == ".html") return "text/html; charset=utf-8";
+  if (ext == ".js") return "text/javascript; charset=utf-8";
+  if (ext == ".css") return "text/css; charset=utf-8";
+  if (ext == ".svg") return "image/svg+xml";
   if (ext == ".txt" || ext == ".log" || ext == ".toml" || ext == ".csv" || ext == ".lp") return "text/plain";
   if (ext == ".png") return "image/png";
   if (ext == ".jpg" || ext == ".jpeg") return "image/jpeg";
@@ -274,7 +303,6 @@ struct ProcessingService::Impl {
   // The canonical folder whose files are the job's artifacts.
   StatusOr<fs::path> ArtifactDir(const Job& job) const;
   Json JobJson(const Job& job, bool with_log) const;
-  std::string StatusPage();
 };
 
 std::optional<Job> ProcessingService::Impl::FindJob(const httplib::Request& req, httplib::Response& res) {
@@ -312,43 +340,6 @@ Json ProcessingService::Impl::JobJson(const Job& job, bool with_log) const {
   return json;
 }
 
-std::string ProcessingService::Impl::StatusPage() {
-  std::string rows;
-  StatusOr<std::vector<Job>> jobs = store->List();
-  if (jobs.ok()) {
-    for (const Job& job : *jobs) {
-      const std::string progress =
-          job.progress.count > 0 ? fmt::format("{} {}/{}", job.progress.step, job.progress.index, job.progress.count)
-                                 : "";
-      rows += fmt::format(
-          "<tr "
-          "class=\"{0}\"><td>{1}</td><td>{2}</td><td>{0}</td><td>{3}</td><td>{4}</td><td>{5}</td><td>{6}</td></tr>\n",
-          JobStateName(job.state), job.id, HtmlEscape(job.session), HtmlEscape(progress), job.attempts,
-          HtmlEscape(job.created_time), HtmlEscape(job.message));
-    }
-  }
-  return fmt::format(R"html(<!DOCTYPE html>
-<html><head><meta charset="utf-8"><meta http-equiv="refresh" content="2">
-<title>merge23d serve</title>
-<style>
-body {{ font-family: sans-serif; margin: 2em; }}
-table {{ border-collapse: collapse; }}
-td, th {{ border: 1px solid #ccc; padding: 0.2em 0.6em; text-align: left; }}
-.running {{ background: #eef6ff; }} .succeeded {{ background: #efe; }} .failed {{ background: #fee; }}
-.cancelled {{ color: #888; }}
-</style></head><body>
-<h1>merge23d serve</h1>
-<p>Sessions under {0}; {1} worker(s). JSON: <a href="/jobs">/jobs</a>, <a href="/sessions">/sessions</a>.</p>
-{2}
-<table><tr><th>job</th><th>session</th><th>state</th><th>progress</th><th>attempts</th><th>submitted</th><th>message</th></tr>
-{3}</table>
-</body></html>
-)html",
-                     HtmlEscape(root.string()), options.workers,
-                     jobs.ok() ? "" : "<p>cannot read the queue: " + HtmlEscape(jobs.status().message()) + "</p>",
-                     rows);
-}
-
 void ProcessingService::Impl::Routes() {
   server.set_payload_max_length(options.max_body_bytes);
   server.new_task_queue = [threads = options.http_threads] {
@@ -372,10 +363,15 @@ void ProcessingService::Impl::Routes() {
       res.set_header("Connection", "close");
       return httplib::Server::HandlerResponse::Handled;
     }
-    if (options.token.empty()) return httplib::Server::HandlerResponse::Unhandled;
+    if (options.token.empty() || IsPublicPath(req.path)) return httplib::Server::HandlerResponse::Unhandled;
     const std::string header = req.get_header_value("Authorization");
     static constexpr std::string_view kBearer = "Bearer ";
     if (header.rfind(kBearer, 0) == 0 && TokensEqual(header.substr(kBearer.size()), options.token)) {
+      return httplib::Server::HandlerResponse::Unhandled;
+    }
+    // A link the browser follows carries the status page's cookie; it may only read (a
+    // same-site cookie is not sent by other sites, and nothing that changes a job takes it).
+    if ((req.method == "GET" || req.method == "HEAD") && TokensEqual(CookieToken(req), options.token)) {
       return httplib::Server::HandlerResponse::Unhandled;
     }
     res.set_header("WWW-Authenticate", "Bearer");
@@ -411,8 +407,30 @@ void ProcessingService::Impl::Routes() {
     ReplyError(res, 500, "internal error: " + what);
   });
 
-  server.Get("/", [this](const httplib::Request&, httplib::Response& res) {
-    res.set_content(StatusPage(), "text/html; charset=utf-8");
+  // The status page: static files; its script reads everything through the API below.
+  const auto serve_asset = [](const std::string& name, httplib::Response& res) {
+    for (const EmbeddedFile& file : WebAssets()) {
+      if (name != file.name) continue;
+      res.set_content(std::string(file.text), ContentTypeFor(name));
+      res.set_header("Content-Security-Policy",
+                     "default-src 'self'; img-src 'self' data:; script-src 'self'; style-src 'self'; "
+                     "object-src 'none'; base-uri 'none'; frame-ancestors 'none'");
+      res.set_header("X-Content-Type-Options", "nosniff");
+      res.set_header("Cache-Control", "no-cache");
+      return true;
+    }
+    return false;
+  };
+  server.Get("/", [serve_asset](const httplib::Request&, httplib::Response& res) { serve_asset("status.html", res); });
+  server.Get(R"(/ui/([^/]+))", [this, serve_asset](const httplib::Request& req, httplib::Response& res) {
+    const std::string name = req.matches[1];
+    if (name == "info") return ReplyJson(res, 200, {{"token_required", !options.token.empty()}});
+    if (!serve_asset(name, res)) ReplyError(res, 404, "no such file of the status page: " + name);
+  });
+  // Browsers ask for it on every page (the report's too): no icon, and no 401 in their console.
+  server.Get("/favicon.ico", [](const httplib::Request&, httplib::Response& res) { res.status = 204; });
+  server.Get("/info", [this](const httplib::Request&, httplib::Response& res) {
+    ReplyJson(res, 200, {{"root", root.string()}, {"workers", options.workers}, {"executor", options.executor}});
   });
   server.Get("/sessions", [this](const httplib::Request&, httplib::Response& res) {
     ReplyJson(res, 200, {{"sessions", ListSessions(root)}});

@@ -17,3 +17,10 @@ m23_add_test(NAME service/slurm SRCS service_slurm_test.cc ../testing/slurm_clus
   LINK_LIBS m23::service m23::core PkgConfig::CPP_HTTPLIB LABELS service slurm TIMEOUT 300)
 target_compile_definitions(service_slurm PRIVATE M23_FAKE_PROCESSOR="$<TARGET_FILE:service_fake_processor>")
 add_dependencies(service_slurm service_fake_processor)
+
+# The status page in headless Chromium through ChromeDriver (label browser; Debian's chromium and
+# chromium-driver from scripts/install-deps; skipped with a message where they are absent).
+m23_add_test(NAME service/status_page SRCS status_page_test.cc ../testing/webdriver.cc
+  LINK_LIBS m23::service m23::core PkgConfig::CPP_HTTPLIB LABELS service browser TIMEOUT 180)
+target_compile_definitions(service_status_page PRIVATE M23_FAKE_PROCESSOR="$<TARGET_FILE:service_fake_processor>")
+add_dependencies(service_status_page service_fake_processor)

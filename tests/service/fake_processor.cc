@@ -4,10 +4,11 @@
 //   service_fake_processor process SESSION [--steps a,b,c] [--config FILE] --json
 //
 // Each step prints `progress: step <name> <i>/<n>` on stderr, sleeps `step_ms` and writes
-// SESSION/processed/default/<name>.txt and steps/<name>.done; a re-run skips the steps already
-// done (it resumes). At the end it writes metrics.json and prints the result JSON line on stdout.
-// Every run appends `begin <pid> <ms>` and `end <pid> <ms>` (Unix time) to runs.txt there.
-// The config's [fake] table: step_ms (default 80), fail_step (that step fails: exit 1),
+// SESSION/processed/default/<name>.txt and steps/<name>.done (the step `report` also writes
+// report/report.html, titled "fake report of SESSION", and the image it shows,
+// report/img/enhanced_shaded.png); a re-run skips the steps already done (it resumes). At the end it writes
+// metrics.json and prints the result JSON line on stdout. Every run appends `begin <pid> <ms>` and `end <pid> <ms>`
+// (Unix time) to runs.txt there. The config's [fake] table: step_ms (default 80), fail_step (that step fails: exit 1),
 // ignore_sigterm (bool).
 #include <signal.h>
 #include <unistd.h>
@@ -108,6 +109,20 @@ int main(int argc, char** argv) {
       return 1;
     }
     std::ofstream(run_dir / (step + ".txt")) << "output of " << step << " for " << session.filename().string() << "\n";
+    if (step == "report") {
+      fs::create_directories(run_dir / "report" / "img");
+      // A 1x1 PNG, what the status page shows as the session's thumbnail.
+      static const unsigned char kPng[] = {
+          0x89, 0x50, 0x4E, 0x47, 0x0D, 0x0A, 0x1A, 0x0A, 0x00, 0x00, 0x00, 0x0D, 0x49, 0x48, 0x44, 0x52, 0x00,
+          0x00, 0x00, 0x01, 0x00, 0x00, 0x00, 0x01, 0x08, 0x06, 0x00, 0x00, 0x00, 0x1F, 0x15, 0xC4, 0x89, 0x00,
+          0x00, 0x00, 0x0A, 0x49, 0x44, 0x41, 0x54, 0x78, 0x9C, 0x63, 0x00, 0x01, 0x00, 0x00, 0x05, 0x00, 0x01,
+          0x0D, 0x0A, 0x2D, 0xB4, 0x00, 0x00, 0x00, 0x00, 0x49, 0x45, 0x4E, 0x44, 0xAE, 0x42, 0x60, 0x82};
+      std::ofstream(run_dir / "report" / "img" / "enhanced_shaded.png", std::ios::binary)
+          .write(reinterpret_cast<const char*>(kPng), sizeof kPng);
+      std::ofstream(run_dir / "report" / "report.html")
+          << "<!DOCTYPE html><html><head><meta charset=\"utf-8\"><title>fake report of " << session.filename().string()
+          << "</title></head><body><img src=\"img/enhanced_shaded.png\" alt=\"enhanced\"></body></html>\n";
+    }
     std::ofstream(done) << "done\n";
     ++steps_run;
   }

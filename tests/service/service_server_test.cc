@@ -55,11 +55,26 @@ TEST_F(ServerTest, SubmitPollAndDownloadArtifacts) {
   const auto [sessions_status, sessions] = GetJson("/sessions");
   EXPECT_EQ(sessions_status, 200);
   EXPECT_EQ(sessions["sessions"], Json({"lab/s1", "lab/s2", "lab/s3", "lab/s4"})) << sessions.dump();
+  // The status page is static (its script reads the API above), with no inline script allowed.
   res = client_->Get("/");
   ASSERT_TRUE(res);
   EXPECT_EQ(res->status, 200);
-  EXPECT_NE(res->body.find("<td>lab/s1</td><td>succeeded</td>"), std::string::npos) << res->body;
-  EXPECT_NE(res->body.find("http-equiv=\"refresh\""), std::string::npos);
+  EXPECT_EQ(res->get_header_value("Content-Type"), "text/html; charset=utf-8");
+  EXPECT_NE(res->body.find("<script src=\"/ui/status.js\""), std::string::npos) << res->body;
+  EXPECT_EQ(res->body.find("lab/s1"), std::string::npos) << "the page itself holds no data";
+  EXPECT_NE(res->get_header_value("Content-Security-Policy").find("script-src 'self'"), std::string::npos);
+  for (const char* file : {"/ui/status.js", "/ui/status.css"}) {
+    res = client_->Get(file);
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 200) << file;
+    EXPECT_GT(res->body.size(), 500u) << file;
+  }
+  EXPECT_EQ(client_->Get("/ui/nothing.js")->status, 404);
+  EXPECT_EQ(GetJson("/ui/info").second, Json({{"token_required", false}}));
+  const auto [info_status, info] = GetJson("/info");
+  EXPECT_EQ(info_status, 200);
+  EXPECT_EQ(info["workers"], 1) << info.dump();
+  EXPECT_EQ(info["executor"], "local");
 }
 
 TEST_F(ServerTest, FailingProcessorFailsTheJob) {
@@ -241,11 +256,22 @@ TEST_F(ServerTest, TokenIsRequiredWhenConfigured) {
   ServiceOptions options = Options();
   options.token = "s3cret-token";
   StartService(options);  // client_ without a token
-  for (const char* path : {"/jobs", "/sessions", "/", "/jobs/1"}) {
+  for (const char* path : {"/jobs", "/sessions", "/info", "/jobs/1", "/jobs/1/artifacts"}) {
     httplib::Result res = client_->Get(path);
     ASSERT_TRUE(res);
     EXPECT_EQ(res->status, 401) << path;
   }
+  // The status page's own files hold no data and load without it (the page then asks for it).
+  for (const char* path : {"/", "/ui/status.js", "/ui/status.css"}) EXPECT_EQ(client_->Get(path)->status, 200) << path;
+  EXPECT_EQ(GetJson("/ui/info").second, Json({{"token_required", true}}));
+  // The page's cookie (percent-encoded, among others) lets links be followed: reads only.
+  const httplib::Headers with_cookie = {{"Cookie", "theme=dark; m23_token=s3cret%2Dtoken; x=1"}};
+  EXPECT_EQ(client_->Get("/jobs", with_cookie)->status, 200);
+  EXPECT_EQ(client_->Get("/jobs", {{"Cookie", "m23_token=s3cret-tokeN"}})->status, 401);
+  EXPECT_EQ(client_->Get("/jobs", {{"Cookie", "other_m23_token=s3cret-token"}})->status, 401);
+  httplib::Result by_cookie = client_->Post("/jobs", with_cookie, R"({"session": "lab/s1"})", "application/json");
+  ASSERT_TRUE(by_cookie);
+  EXPECT_EQ(by_cookie->status, 401) << "a cookie must not submit";
   const auto [status, json] = Submit(Json{{"session", "lab/s1"}});
   EXPECT_EQ(status, 401);
   EXPECT_TRUE(json.contains("error"));
