@@ -71,3 +71,18 @@ function(m23_add_test)
     LABELS "${module};${ARG_LABELS}" TIMEOUT ${ARG_TIMEOUT}
     ENVIRONMENT "M23_SHARED_DATA_DIR=${M23_SHARED_DATA_DIR};M23_TEST_TMP=${CMAKE_BINARY_DIR}/test-tmp")
 endfunction()
+
+# m23_embed_files(OUTPUT x.cc FUNCTION Name HEADER dir/x.h BASE dir FILES a.html b.js): a source
+# that holds the files as string constants (cmake/embed_files.cmake), regenerated when one changes;
+# HEADER declares `struct EmbeddedFile` and `const std::vector<EmbeddedFile>& Name()` in m23.
+function(m23_embed_files)
+  cmake_parse_arguments(ARG "" "OUTPUT;FUNCTION;HEADER;BASE" "FILES" ${ARGN})
+  list(TRANSFORM ARG_FILES PREPEND ${ARG_BASE}/ OUTPUT_VARIABLE paths)
+  string(REPLACE ";" "," names "${ARG_FILES}")
+  add_custom_command(OUTPUT ${ARG_OUTPUT}
+    COMMAND ${CMAKE_COMMAND} -DOUT=${ARG_OUTPUT} -DNAMESPACE=m23 -DFUNCTION=${ARG_FUNCTION} -DHEADER=${ARG_HEADER}
+            -DFILES=${names} -DBASE=${ARG_BASE} -P ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+    DEPENDS ${paths} ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
+    COMMENT "Embedding ${names}"
+    VERBATIM)
+endfunction()

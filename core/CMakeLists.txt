@@ -1,6 +1,7 @@
 # core: the shared base. Open3D and Embree stay private (only .cc files include them).
 m23_add_library(NAME core
   SRCS
+    base64.cc
     camera.cc
     config.cc
     embree_util.cc

@@ -109,4 +109,9 @@ Eigen::Vector3d SurfaceNormalAt(const Mesh& mesh, int face, const Eigen::Vector2
 /// Each new face inherits its parent's face normal.
 Mesh SubdivideMidpoint(const Mesh& mesh);
 
+/// A copy with at most `max_faces` faces, by quadric edge collapse (Open3D's
+/// SimplifyQuadricDecimation; Garland and Heckbert 1997), for display: positions and faces only.
+/// The mesh itself when it has no more faces than that.
+Mesh SimplifiedMesh(const Mesh& mesh, int max_faces);
+
 }  // namespace m23

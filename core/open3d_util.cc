@@ -2,6 +2,7 @@
 
 #include <open3d/utility/Logging.h>
 
+#include <limits>
 #include <mutex>
 
 namespace m23 {
@@ -18,6 +19,21 @@ open3d::geometry::TriangleMesh ToOpen3d(const Mesh& mesh) {
   out.vertex_normals_ = mesh.normals;
   out.vertex_colors_.reserve(mesh.colors.size());
   for (const auto& c : mesh.colors) out.vertex_colors_.push_back(c.cast<double>());
+  return out;
+}
+
+Mesh SimplifiedMesh(const Mesh& mesh, int max_faces) {
+  if (static_cast<int>(mesh.faces.size()) <= max_faces) return mesh;
+  InitOpen3dLogging();
+  Mesh plain;
+  plain.vertices = mesh.vertices;
+  plain.faces = mesh.faces;
+  const auto simplified =
+      ToOpen3d(plain).SimplifyQuadricDecimation(max_faces, std::numeric_limits<double>::infinity(), 1.0);
+  Mesh out = FromOpen3d(*simplified);
+  out.normals.clear();
+  out.colors.clear();
+  RemoveUnusedVertices(&out);
   return out;
 }
 

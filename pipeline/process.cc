@@ -485,9 +485,12 @@ StatusOr<Json> RunReport(Context& c, const fs::path& out) {
   return Json{{"report", (c.run_dir / "report" / "report.html").string()}};
 }
 
+// A step: its parameters (the option tables' tracked fields, written into its stamp for the
+// report), the hashes of what else it reads, and its work. Its stamp's hash is HashOf of both.
 struct StepDef {
   std::string name;
-  std::function<StatusOr<std::string>(Context&)> hash;  // the input hash
+  std::function<Json(const Parameters&)> params;
+  std::function<StatusOr<std::vector<std::string>>(Context&)> inputs;
   std::function<StatusOr<Json>(Context&, const fs::path&)> run;
 };
 
@@ -496,35 +499,37 @@ std::string HashOf(const std::string& step, const Json& params, const std::vecto
   return Sha256OfBytes(DumpJson(j));
 }
 
+Json NoParams(const Parameters&) {
+  return Json::object();
+}
+
 std::vector<StepDef> Steps() {
+  using Inputs = StatusOr<std::vector<std::string>>;
   return {
-      {"calibrate",
-       [](Context& c) -> StatusOr<std::string> {
-         return HashOf("calibrate", Json::object(), {FramesDigest(c.session), Sha256OfBytes(c.rig.text)});
+      {"calibrate", NoParams,
+       [](Context& c) -> Inputs {
+         return std::vector<std::string>{FramesDigest(c.session), Sha256OfBytes(c.rig.text)};
        },
        RunCalibrate},
-      {"ps",
-       [](Context& c) -> StatusOr<std::string> {
+      {"ps", [](const Parameters& p) { return p.PsJson(); },
+       [](Context& c) -> Inputs {
          // The ps step writes each view's initial pose (camera.json), so the pose file is an input.
          M23_ASSIGN_OR_RETURN(const std::string init, InitPosesDigest(c));
-         return HashOf("ps", c.params.PsJson(),
-                       {c.hashes["calibrate"], FramesDigest(c.session), ViewsDigest(c.session), init});
+         return std::vector<std::string>{c.hashes["calibrate"], FramesDigest(c.session), ViewsDigest(c.session), init};
        },
        RunPs},
-      {"align",
-       [](Context& c) -> StatusOr<std::string> {
+      {"align", [](const Parameters& p) { return p.AlignJson(); },
+       [](Context& c) -> Inputs {
          M23_ASSIGN_OR_RETURN(const std::string mesh, MeshDigest(c));
          M23_ASSIGN_OR_RETURN(const std::string init, InitPosesDigest(c));
-         return HashOf("align", c.params.AlignJson(), {c.hashes["ps"], mesh, init});
+         return std::vector<std::string>{c.hashes["ps"], mesh, init};
        },
        RunAlign},
-      {"merge",
-       [](Context& c) -> StatusOr<std::string> { return HashOf("merge", c.params.MergeJson(), {c.hashes["align"]}); },
-       RunMerge},
-      {"report",
-       [](Context& c) -> StatusOr<std::string> {
-         return HashOf("report", Json::object(),
-                       {c.hashes["calibrate"], c.hashes["ps"], c.hashes["align"], c.hashes["merge"]});
+      {"merge", [](const Parameters& p) { return p.MergeJson(); },
+       [](Context& c) -> Inputs { return std::vector<std::string>{c.hashes["align"]}; }, RunMerge},
+      {"report", NoParams,
+       [](Context& c) -> Inputs {
+         return std::vector<std::string>{c.hashes["calibrate"], c.hashes["ps"], c.hashes["align"], c.hashes["merge"]};
        },
        RunReport},
   };
@@ -589,15 +594,17 @@ StatusOr<Json> ProcessStepParameters(const fs::path& config) {
   Parameters p;
   std::string run;
   M23_RETURN_IF_ERROR(ReadParameters(config, &p, &run));
-  return Json{{"calibrate", Json::object()},
-              {"ps", p.PsJson()},
-              {"align", p.AlignJson()},
-              {"merge", p.MergeJson()},
-              {"report", Json::object()}};
+  Json out = Json::object();
+  for (const StepDef& step : Steps()) out[step.name] = step.params(p);
+  return out;
 }
 
 const std::vector<std::string>& ProcessSteps() {
-  static const std::vector<std::string> steps = {"calibrate", "ps", "align", "merge", "report"};
+  static const std::vector<std::string> steps = [] {
+    std::vector<std::string> names;
+    for (const StepDef& step : Steps()) names.push_back(step.name);
+    return names;
+  }();
   return steps;
 }
 
@@ -707,7 +714,11 @@ ProcessResult RunProcess(const ProcessOptions& options_in,
     outcome.name = step.name;
     const bool chosen = options.steps.empty() ||
                         std::find(options.steps.begin(), options.steps.end(), step.name) != options.steps.end();
-    auto hash = guarded(step.name, [&] { return step.hash(c); });
+    const Json params = step.params(c.params);
+    auto hash = guarded(step.name, [&]() -> StatusOr<std::string> {
+      M23_ASSIGN_OR_RETURN(const std::vector<std::string> inputs, step.inputs(c));
+      return HashOf(step.name, params, inputs);
+    });
     if (!hash.ok()) {
       outcome.state = "failed";
       outcome.message = hash.status().message();
@@ -769,9 +780,9 @@ ProcessResult RunProcess(const ProcessOptions& options_in,
       result.steps.push_back(outcome);
       return fail(metrics.status());
     }
-    const Json stamp_json = {{"step", step.name},          {"hash", *hash},
-                             {"version", M23_VERSION},     {"finished", UtcTimestampNow()},
-                             {"seconds", outcome.seconds}, {"metrics", *metrics}};
+    const Json stamp_json = {
+        {"step", step.name},          {"hash", *hash},        {"version", M23_VERSION}, {"finished", UtcTimestampNow()},
+        {"seconds", outcome.seconds}, {"parameters", params}, {"metrics", *metrics}};
     Status committed = WriteJsonFile(tmp / "stamp.json", stamp_json);
     if (committed.ok()) committed = CommitStep(tmp, dir);
     if (!committed.ok()) {

@@ -7,13 +7,8 @@ pkg_check_modules(CPP_HTTPLIB REQUIRED IMPORTED_TARGET GLOBAL cpp-httplib)
 # The status page (service/web/) embedded as string constants, regenerated when a file changes.
 set(M23_WEB_FILES status.html status.js status.css)
 set(M23_WEB_SOURCE ${CMAKE_CURRENT_BINARY_DIR}/web_assets.cc)
-list(TRANSFORM M23_WEB_FILES PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/web/ OUTPUT_VARIABLE M23_WEB_PATHS)
-add_custom_command(OUTPUT ${M23_WEB_SOURCE}
-  COMMAND ${CMAKE_COMMAND} -DOUT=${M23_WEB_SOURCE} -DNAMESPACE=m23 -DFUNCTION=WebAssets
-          -DHEADER=service/internal/web_assets.h "-DFILES=${M23_WEB_FILES}" -DBASE=${CMAKE_CURRENT_SOURCE_DIR}/web
-          -P ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
-  DEPENDS ${M23_WEB_PATHS} ${PROJECT_SOURCE_DIR}/cmake/embed_files.cmake
-  COMMENT "Embedding the status page (service/web)")
+m23_embed_files(OUTPUT ${M23_WEB_SOURCE} FUNCTION WebAssets HEADER service/internal/web_assets.h
+  BASE ${CMAKE_CURRENT_SOURCE_DIR}/web FILES ${M23_WEB_FILES})
 
 m23_add_library(NAME service
   SRCS

@@ -409,17 +409,15 @@ void ProcessingService::Impl::Routes() {
 
   // The status page: static files; its script reads everything through the API below.
   const auto serve_asset = [](const std::string& name, httplib::Response& res) {
-    for (const EmbeddedFile& file : WebAssets()) {
-      if (name != file.name) continue;
-      res.set_content(std::string(file.text), ContentTypeFor(name));
-      res.set_header("Content-Security-Policy",
-                     "default-src 'self'; img-src 'self' data:; script-src 'self'; style-src 'self'; "
-                     "object-src 'none'; base-uri 'none'; frame-ancestors 'none'");
-      res.set_header("X-Content-Type-Options", "nosniff");
-      res.set_header("Cache-Control", "no-cache");
-      return true;
-    }
-    return false;
+    const EmbeddedFile* file = FindEmbeddedFile(WebAssets(), name);
+    if (!file) return false;
+    res.set_content(std::string(file->text), ContentTypeFor(name));
+    res.set_header("Content-Security-Policy",
+                   "default-src 'self'; img-src 'self' data:; script-src 'self'; style-src 'self'; "
+                   "object-src 'none'; base-uri 'none'; frame-ancestors 'none'");
+    res.set_header("X-Content-Type-Options", "nosniff");
+    res.set_header("Cache-Control", "no-cache");
+    return true;
   };
   server.Get("/", [serve_asset](const httplib::Request&, httplib::Response& res) { serve_asset("status.html", res); });
   server.Get(R"(/ui/([^/]+))", [this, serve_asset](const httplib::Request& req, httplib::Response& res) {

@@ -1,7 +1,9 @@
-// report.html of a processing run: per view the normal and albedo maps, the calibrated light
-// directions on the sphere, the alignment overlay (the coarse mesh's rendered normals over the
-// photometric normals), shaded renders of the mesh before and after enhancement, error heatmaps
-// when the truth is known (virtual-rig sessions), and each step's metrics.
+// report.html of a processing run: an interactive 3D comparison of the coarse and the enhanced
+// mesh (three.js, offline, the distance to the truth as vertex colours when the truth is known),
+// per view the normal and albedo maps, the calibrated light directions on the sphere, the
+// alignment overlay (the coarse mesh's rendered normals over the photometric normals), shaded
+// renders of the mesh before and after enhancement, error heatmaps when the truth is known
+// (virtual-rig sessions), and each step's metrics.
 #pragma once
 
 #include <filesystem>
@@ -19,10 +21,14 @@ struct ReportInputs {
   std::string session_id;
   std::string rig_name;
   std::vector<std::string> views;  ///< View names, in index order.
+  /// three.js (Debian's libjs-three): `three.min.js` and `examples/js/controls/OrbitControls.js`
+  /// are copied from here next to the report for its 3D viewer; without them the report says so.
+  std::filesystem::path three_js_dir = "/usr/share/javascript/three";
 };
 
-/// Writes `out`/report.html and its images (`out`/img/). The HTML references images relatively,
-/// so the folder can be copied or served as it is.
+/// Writes `out`/report.html, its images (`out`/img/) and its viewer (`out`/meshes.js, viewer.js,
+/// js/). The HTML references everything relatively, so the folder can be copied, opened from disk
+/// or served as it is.
 Status WriteReport(const ReportInputs& inputs, const std::filesystem::path& out);
 
 }  // namespace m23

@@ -1,16 +1,11 @@
-// The status page's files (service/web/), embedded in the library at build time
-// (cmake/embed_files.cmake), so that `merge23d serve` needs no files beside its binary.
+// The status page's files (service/web/), embedded in the library at build time.
 #pragma once
 
-#include <string_view>
 #include <vector>
 
-namespace m23 {
+#include "core/embedded_file.h"
 
-struct EmbeddedFile {
-  const char* name;       ///< File name in service/web/, e.g. "status.js".
-  std::string_view text;  ///< Its content.
-};
+namespace m23 {
 
 /// status.html, status.js, status.css.
 const std::vector<EmbeddedFile>& WebAssets();

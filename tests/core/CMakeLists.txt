@@ -1,6 +1,6 @@
 m23_add_test(NAME core/status SRCS status_test.cc LINK_LIBS m23::core)
 m23_add_test(NAME core/config SRCS config_test.cc options_test.cc LINK_LIBS m23::core)
-m23_add_test(NAME core/file_util SRCS file_util_test.cc LINK_LIBS m23::core)
+m23_add_test(NAME core/file_util SRCS file_util_test.cc base64_test.cc LINK_LIBS m23::core)
 m23_add_test(NAME core/subprocess SRCS subprocess_test.cc LINK_LIBS m23::core)
 m23_add_test(NAME core/geometry SRCS geometry_test.cc camera_test.cc LINK_LIBS m23::core)
 m23_add_test(NAME core/mesh SRCS mesh_test.cc LINK_LIBS m23::core)

@@ -128,5 +128,20 @@ TEST(Mesh, MidpointSubdivisionKeepsShapeAndQuadruplesFaces) {
   EXPECT_NEAR(MeanEdgeLength(fine), 0.5 * MeanEdgeLength(cube), 1e-9);
 }
 
+TEST(Mesh, SimplifiedMeshKeepsTheShapeWithinItsFaceBudget) {
+  const Mesh sphere = MakeSphere(5);  // 20480 faces on the unit sphere
+  ASSERT_GT(sphere.faces.size(), 20000u);
+  const Mesh small = SimplifiedMesh(sphere, 2000);
+  EXPECT_LE(small.faces.size(), 2000u);
+  EXPECT_GT(small.faces.size(), 1500u);
+  ASSERT_TRUE(ValidateMesh(small, "simplified").ok());
+  // Quadric collapse keeps the vertices on the surface: within 1 % of the radius.
+  for (const Eigen::Vector3d& v : small.vertices) EXPECT_NEAR(v.norm(), 1.0, 0.01);
+  EXPECT_NEAR(SurfaceArea(small), SurfaceArea(sphere), 0.02 * SurfaceArea(sphere));
+  EXPECT_EQ(CountBoundaryEdges(small), 0);
+  // Within the budget already: the mesh itself.
+  EXPECT_EQ(SimplifiedMesh(sphere, 30000).faces.size(), sphere.faces.size());
+}
+
 }  // namespace
 }  // namespace m23

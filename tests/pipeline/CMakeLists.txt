@@ -14,3 +14,7 @@ m23_add_test(NAME pipeline/slurm SRCS slurm_test.cc ../testing/slurm_cluster.cc
   LINK_LIBS m23::pipeline m23::capture LABELS slurm virtual-rig TIMEOUT 900)
 target_compile_definitions(pipeline_slurm PRIVATE M23_MERGE23D="$<TARGET_FILE:merge23d>")
 add_dependencies(pipeline_slurm merge23d)
+
+# The report's 3D viewer: its files and scale, and drawn in headless Chromium (label browser).
+m23_add_test(NAME pipeline/report_viewer SRCS report_viewer_test.cc ../testing/webdriver.cc
+  LINK_LIBS m23::pipeline m23::core opencv_imgcodecs PkgConfig::CPP_HTTPLIB LABELS browser TIMEOUT 180)

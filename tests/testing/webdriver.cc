@@ -12,6 +12,7 @@
 #include <chrono>
 #include <thread>
 
+#include "core/base64.h"
 #include "tests/testing/testing.h"
 
 namespace m23::testing {
@@ -86,6 +87,7 @@ StatusOr<std::unique_ptr<Browser>> Browser::Start(int width, int height) {
   const Json args = {"--headless=new",
                      "--no-sandbox",  // as root, as CI runs
                      "--disable-gpu",
+                     "--enable-unsafe-swiftshader",  // software WebGL (the report's viewer): our own pages only
                      "--disable-dev-shm-usage",
                      "--no-first-run",
                      "--user-data-dir=" + (browser->dir_ / "profile").string(),
@@ -185,6 +187,11 @@ StatusOr<std::vector<Json>> Browser::ConsoleLog() {
   for (const Json& entry : *entries)
     lines.push_back({{"level", entry.value("level", "")}, {"message", entry.value("message", "")}});
   return lines;
+}
+
+StatusOr<std::string> Browser::Screenshot() {
+  M23_ASSIGN_OR_RETURN(const Json png, Call("GET", "/screenshot"));
+  return FromBase64(png.get<std::string>());
 }
 
 }  // namespace m23::testing

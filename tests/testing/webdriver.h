@@ -46,6 +46,8 @@ class Browser {
   Status WaitUntil(const std::string& script, double timeout_s);
   /// The browser's console messages since the last call: {"level", "message"} each.
   StatusOr<std::vector<Json>> ConsoleLog();
+  /// A PNG screenshot of the window (its bytes).
+  StatusOr<std::string> Screenshot();
 
  private:
   Browser() = default;
