@@ -18,3 +18,4 @@ add_dependencies(pipeline_slurm merge23d)
 # The report's 3D viewer: its files and scale, and drawn in headless Chromium (label browser).
 m23_add_test(NAME pipeline/report_viewer SRCS report_viewer_test.cc ../testing/webdriver.cc
   LINK_LIBS m23::pipeline m23::core opencv_imgcodecs PkgConfig::CPP_HTTPLIB LABELS browser TIMEOUT 180)
+set_tests_properties(pipeline/report_viewer PROPERTIES RUN_SERIAL TRUE)  # Chromium alone, as service/status_page

@@ -24,3 +24,5 @@ m23_add_test(NAME service/status_page SRCS status_page_test.cc ../testing/webdri
   LINK_LIBS m23::service m23::core PkgConfig::CPP_HTTPLIB LABELS service browser TIMEOUT 180)
 target_compile_definitions(service_status_page PRIVATE M23_FAKE_PROCESSOR="$<TARGET_FILE:service_fake_processor>")
 add_dependencies(service_status_page service_fake_processor)
+# Chromium is several busy processes: alone, so that it does not delay the timing of other tests.
+set_tests_properties(service/status_page PROPERTIES RUN_SERIAL TRUE)
