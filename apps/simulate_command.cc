@@ -66,7 +66,7 @@ void RegisterSimulate(CLI::App& app, Runner* run) {
   auto args = std::make_shared<SimulateArgs>();
   CLI::App* cmd = app.add_subcommand("simulate", "Simulate a scene: truth and coarse meshes, normal maps, cameras");
   const SimulateOptions d;
-  cmd->add_option("--scene", args->options.scene, "cube, sphere, bumpy, or a .ply/.obj mesh file")
+  cmd->add_option("--scene", args->options.scene, "cube, sphere, bumpy, vase, or a .ply/.obj mesh file")
       ->default_str(d.scene);
   cmd->add_option("--views", args->options.views, "number of views")->default_str(std::to_string(d.views));
   cmd->add_option("--resolution", args->resolution, "normal-map size WIDTHxHEIGHT")

@@ -19,4 +19,16 @@ Mesh MakeCube(int cells);
 /// smoothing width of the coarse-mesh protocol, so that smoothing removes them.
 Mesh MakeBumpy(int levels);
 
+/// A closed jar that shows what the enhancement recovers (the demo's object): a body of
+/// revolution about y (the turntable's axis; 2 high, 1.8 across at its belly, a neck below its
+/// top; radius VaseRadius(y)) with "MERGE 2-3D" engraved twice round its belly (0.025 deep with
+/// sloping walls, letters 0.45 high, each copy on a third of the circumference), a knurled band at
+/// its shoulder (diamonds 0.010 high), flutes down its foot (0.015) and rings round its neck
+/// (0.010), on the sphere mesh of `levels`
+/// so that the coarse mesh (the truth smoothed) keeps its faces. The relief is what smoothing
+/// removes and the normal maps show.
+Mesh MakeVase(int levels);
+/// The vase's radius at height `h` in [-1, 1] before its relief.
+double VaseRadius(double h);
+
 }  // namespace m23

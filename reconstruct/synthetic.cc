@@ -20,10 +20,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-bool IsProceduralScene(const std::string& scene) {
-  return scene == "cube" || scene == "sphere" || scene == "bumpy";
-}
-
 std::string FormatDouble(double v) {
   char buffer[32];
   std::snprintf(buffer, sizeof buffer, "%g", v);
@@ -32,12 +28,17 @@ std::string FormatDouble(double v) {
 
 }  // namespace
 
+bool IsProceduralScene(const std::string& scene) {
+  return scene == "cube" || scene == "sphere" || scene == "bumpy" || scene == "vase";
+}
+
 Status SimulateOptions::Check() const {
-  if (scene.empty()) return InvalidInput("scene: must be cube, sphere, bumpy or a mesh file");
+  if (scene.empty()) return InvalidInput(std::string("scene: must be ") + kProceduralScenes + " or a mesh file");
   if (!IsProceduralScene(scene)) {
     const std::string ext = fs::path(scene).extension().string();
     if (ext != ".ply" && ext != ".obj" && ext != ".PLY" && ext != ".OBJ") {
-      return InvalidInput("scene: '" + scene + "' is neither cube, sphere, bumpy nor a .ply/.obj mesh file");
+      return InvalidInput("scene: '" + scene + "' is neither one of " + kProceduralScenes +
+                          " nor a .ply/.obj mesh file");
     }
   }
   if (views < 1 || views > 1000) return InvalidInput("views: must be in [1, 1000], got " + std::to_string(views));
@@ -96,6 +97,7 @@ StatusOr<Mesh> MakeSceneMesh(const SimulateOptions& options) {
   if (options.scene == "cube") return MakeCube(1 << options.level);
   if (options.scene == "sphere") return MakeSphere(options.level);
   if (options.scene == "bumpy") return MakeBumpy(options.level);
+  if (options.scene == "vase") return MakeVase(options.level);
   M23_ASSIGN_OR_RETURN(Mesh mesh, ReadMesh(options.scene));
   const int unused = RemoveUnusedVertices(&mesh);
   const int degenerate = RemoveDegenerateFaces(&mesh);

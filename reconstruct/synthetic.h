@@ -20,7 +20,7 @@
 namespace m23 {
 
 struct SimulateOptions {
-  /// `cube`, `sphere`, `bumpy`, or the path of a .ply/.obj mesh.
+  /// `cube`, `sphere`, `bumpy`, `vase` (core/shapes.h), or the path of a .ply/.obj mesh.
   std::string scene = "bumpy";
   /// Number of views (>= 1), spread around the object.
   int views = 4;
@@ -87,6 +87,11 @@ std::string ResolveSceneName(const std::string& scene);
 
 /// Builds the truth mesh of a scene name (procedural) or reads it (a path).
 StatusOr<Mesh> MakeSceneMesh(const SimulateOptions& options);
+
+/// The procedural scenes' names, for messages and help.
+inline constexpr char kProceduralScenes[] = "cube, sphere, bumpy, vase";
+/// True for one of kProceduralScenes (made by MakeSceneMesh, not read from a file).
+bool IsProceduralScene(const std::string& scene);
 
 /// Simulates everything in memory.
 StatusOr<SyntheticScene> Simulate(const SimulateOptions& options);

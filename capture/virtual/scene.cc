@@ -100,10 +100,10 @@ std::vector<LedRing> VirtualSceneOptions::DefaultRings() {
 Status VirtualSceneOptions::Check() const {
   M23_RETURN_IF_ERROR(CheckOptionFields(*this).InTable("virtual"));
   if (object.empty()) return InvalidInput("virtual.object: expected a scene name or a mesh path");
-  if (object != "bumpy" && object != "sphere" && object != "cube") {
+  if (!IsProceduralScene(object)) {
     // Checked here, so that `rig doctor` says it, not the renderer mid-capture.
     if (const Status exists = CheckExists(ResolveSceneName(object)); !exists.ok()) {
-      return InvalidInput("virtual.object: not bumpy, sphere or cube, and " + exists.message());
+      return InvalidInput(std::string("virtual.object: not one of ") + kProceduralScenes + ", and " + exists.message());
     }
   }
   if (!(object_distance_m > object_radius_m)) {

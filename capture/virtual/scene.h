@@ -54,7 +54,7 @@ struct VirtualLed {
 };
 
 struct VirtualSceneOptions {
-  /// The object: a procedural scene name ("bumpy", "sphere", "cube") or a mesh file (PLY/OBJ),
+  /// The object: a procedural scene name ("bumpy", "sphere", "cube", "vase") or a mesh file (PLY/OBJ),
   /// resolved by ResolveSceneName.
   std::string object = "bumpy";
   int object_level = 6;            ///< Subdivision level of a procedural object (1..8; 6: 81,920 faces).
@@ -90,7 +90,7 @@ struct VirtualSceneOptions {
   Status Check() const;
   template <typename Self, typename Visit>
   static void Fields(Self& self, Visit&& visit) {
-    visit("object", self.object, Opt().Help("bumpy, sphere, cube, or a mesh file"));
+    visit("object", self.object, Opt().Help("bumpy, sphere, cube, vase, or a mesh file"));
     visit("object_level", self.object_level, Opt().In(1, 8).Help("subdivision level of a procedural object"));
     visit("object_radius_m", self.object_radius_m, Opt().Above(0).Help("bounding-sphere radius, m"));
     visit("object_distance_m", self.object_distance_m, Opt().Above(0).Help("camera to object centre, m"));

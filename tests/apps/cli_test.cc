@@ -55,7 +55,7 @@ TEST(Cli, BadSceneAndBadValuesExitTwoWithTheField) {
   const auto dir = testing::MakeTempDir("cli");
   CommandResult run = RunMerge23d("simulate --scene teapot --out " + (dir / "x").string());
   EXPECT_EQ(run.exit_code, 2);
-  EXPECT_NE(run.out.find("scene: 'teapot' is neither cube, sphere, bumpy"), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find("scene: 'teapot' is neither one of cube, sphere, bumpy, vase"), std::string::npos) << run.out;
   EXPECT_FALSE(std::filesystem::exists(dir / "x"));
   run = RunMerge23d("simulate --scene sphere --resolution 64by48 --out " + (dir / "y").string());
   EXPECT_EQ(run.exit_code, 2);

@@ -115,7 +115,7 @@ TEST(RigConfig, VirtualRigFieldsAreCheckedToo) {
   EXPECT_NE(ErrorOf(base + "[virtual]\nfocal_px = -1\n").find("virtual.focal_px"), std::string::npos);
   // A mesh that is not there is said when the profile is read (rig doctor), not mid-capture.
   EXPECT_NE(ErrorOf(base + "[virtual]\nobject = \"/nonexistent/bunny.ply\"\n")
-                .find("virtual.object: not bumpy, sphere or cube, and /nonexistent/bunny.ply: no such file"),
+                .find("virtual.object: not one of cube, sphere, bumpy, vase, and /nonexistent/bunny.ply: no such file"),
             std::string::npos)
       << ErrorOf(base + "[virtual]\nobject = \"/nonexistent/bunny.ply\"\n");
   EXPECT_NE(

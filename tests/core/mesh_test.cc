@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
 #include <random>
 
 #include "core/shapes.h"
@@ -141,6 +143,44 @@ TEST(Mesh, SimplifiedMeshKeepsTheShapeWithinItsFaceBudget) {
   EXPECT_EQ(CountBoundaryEdges(small), 0);
   // Within the budget already: the mesh itself.
   EXPECT_EQ(SimplifiedMesh(sphere, 30000).faces.size(), sphere.faces.size());
+}
+
+TEST(Shapes, TheVaseCarriesItsLetteringAndKnurlsOnAClosedBodyOfRevolution) {
+  const Mesh vase = MakeVase(6);
+  ASSERT_TRUE(ValidateMesh(vase, "vase").ok());
+  EXPECT_EQ(CountBoundaryEdges(vase), 0);
+  EXPECT_EQ(vase.faces.size(), MakeSphere(6).faces.size());
+  // Against the bare profile (VaseRadius): engraved up to 0.025 deep in the lettering's band,
+  // +-0.010 in the knurled band, exact between the bands (flutes below, rings above).
+  double deepest = 0, knurl_max = 0, knurl_min = 0, elsewhere = 0;
+  for (const Eigen::Vector3d& v : vase.vertices) {
+    const double h = v.y();
+    const double d = std::hypot(v.x(), v.z()) - VaseRadius(h);
+    if (h > -0.3 && h < 0.2) {
+      deepest = std::min(deepest, d);
+      EXPECT_LE(d, 1e-9);
+    } else if (h > 0.38 && h < 0.56) {
+      knurl_max = std::max(knurl_max, d);
+      knurl_min = std::min(knurl_min, d);
+    } else if (h > 0.2 && h < 0.38) {
+      elsewhere = std::max(elsewhere, std::abs(d));
+    }
+  }
+  EXPECT_LT(deepest, -0.02);
+  EXPECT_GT(deepest, -0.0251);
+  EXPECT_GT(knurl_max, 0.008);
+  EXPECT_LT(knurl_max, 0.0101);
+  EXPECT_LT(knurl_min, -0.008);
+  EXPECT_LT(elsewhere, 1e-9);
+  // The lettering covers a fair part of its band (two copies of ten characters), not all of it.
+  int engraved = 0, in_band = 0;
+  for (const Eigen::Vector3d& v : vase.vertices) {
+    if (v.y() <= -0.3 || v.y() >= 0.2) continue;
+    ++in_band;
+    engraved += std::hypot(v.x(), v.z()) - VaseRadius(v.y()) < -0.004;
+  }
+  EXPECT_GT(engraved, in_band / 20);
+  EXPECT_LT(engraved, in_band * 4 / 10);
 }
 
 }  // namespace

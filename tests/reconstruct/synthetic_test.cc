@@ -124,7 +124,8 @@ TEST(Synthetic, CoarseMeshIsSmootherThanTruthButClose) {
 TEST(Synthetic, OptionErrorsNameTheField) {
   SimulateOptions o;
   o.scene = "teapot";
-  EXPECT_EQ(o.Check().message(), "scene: 'teapot' is neither cube, sphere, bumpy nor a .ply/.obj mesh file");
+  EXPECT_EQ(o.Check().message(),
+            "scene: 'teapot' is neither one of cube, sphere, bumpy, vase nor a .ply/.obj mesh file");
   o = SimulateOptions();
   o.views = 0;
   EXPECT_EQ(o.Check().message(), "views: must be in [1, 1000], got 0");
