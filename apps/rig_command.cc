@@ -7,13 +7,13 @@
 #include <thread>
 
 #include "apps/command.h"
+#include "capture/camera_command.h"
 #include "capture/doctor.h"
 #include "capture/rig_config.h"
 #include "capture/virtual/scene.h"
 #include "capture/virtual/shot.h"
 #include "core/config.h"
 #include "core/json.h"
-#include "capture/camera_command.h"
 #include "drivers/light/light_controller.h"
 #include "drivers/light/port_list.h"
 #ifdef M23_HAVE_LIGHT_SIM

@@ -87,7 +87,7 @@ CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
   auto prepared = RigDevices::Prepare(rig, device_options);
   if (!prepared.ok()) return FailedResult(prepared.status(), options.session_dir);
   const std::unique_ptr<RigDevices> rig_devices = std::move(*prepared);
-  if (rig_devices->is_virtual()) log->info("{}", rig_devices->Description());
+  log->info("{}", rig_devices->Description());
   std::unique_ptr<LightController> lights;
   if (rig.use_controller) {
     auto opened = OpenLightController(rig_devices->controller());

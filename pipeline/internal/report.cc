@@ -276,11 +276,26 @@ double Quantile(std::vector<double> values, double q) {
   return values[k];
 }
 
+// Each vertex's distance to the truth, of both meshes (when the truth is known), and the error
+// shown red by the viewer and the heatmaps alike: the coarse mesh's 95th percentile.
+struct TruthErrors {
+  const Mesh* truth = nullptr;
+  std::vector<double> coarse, enhanced;
+  double scale = 0;
+};
+
+// The errors of `shown` (a display copy of `full`, whose errors are `full_errors`): those, unless
+// the copy was decimated.
+StatusOr<std::vector<double>> ShownErrors(const Mesh& shown, const Mesh& full, const std::vector<double>& full_errors,
+                                          const Mesh& truth) {
+  if (shown.faces.size() == full.faces.size()) return full_errors;
+  return VertexDistances(shown, truth);
+}
+
 // The 3D comparison: meshes.js, viewer.js and three.js next to the report, and its HTML.
-// `scale`: the error that shows red (the 95th percentile of the coarse mesh's), 0 without truth.
-StatusOr<std::string> WriteViewer(const ReportInputs& in, const Mesh& coarse, const Mesh& enhanced, const Mesh* truth,
-                                  const std::optional<Rigid3d>& view_pose, double radius, const fs::path& out,
-                                  double* scale) {
+StatusOr<std::string> WriteViewer(const ReportInputs& in, const Mesh& coarse, const Mesh& enhanced,
+                                  const TruthErrors& errors, const std::optional<Rigid3d>& view_pose, double radius,
+                                  const fs::path& out) {
   const fs::path three = in.three_js_dir / "three.min.js";
   const fs::path orbit = in.three_js_dir / "examples" / "js" / "controls" / "OrbitControls.js";
   std::error_code ec;
@@ -301,14 +316,12 @@ StatusOr<std::string> WriteViewer(const ReportInputs& in, const Mesh& coarse, co
   const Mesh shown_coarse = SimplifiedMesh(coarse, kMaxDisplayFaces);
   const Mesh shown_enhanced = SimplifiedMesh(enhanced, kMaxDisplayFaces);
   std::optional<std::vector<double>> coarse_errors, enhanced_errors;
-  *scale = 0;
-  if (truth) {
-    auto a = VertexDistances(shown_coarse, *truth);
-    auto b = VertexDistances(shown_enhanced, *truth);
+  if (errors.truth && errors.scale > 0) {
+    auto a = ShownErrors(shown_coarse, coarse, errors.coarse, *errors.truth);
+    auto b = ShownErrors(shown_enhanced, enhanced, errors.enhanced, *errors.truth);
     if (a.ok() && b.ok()) {
       coarse_errors = std::move(*a);
       enhanced_errors = std::move(*b);
-      *scale = Quantile(*coarse_errors, 0.95);
     }
   }
   const Sphere bounds = BoundingSphere(coarse.vertices);
@@ -325,8 +338,9 @@ StatusOr<std::string> WriteViewer(const ReportInputs& in, const Mesh& coarse, co
     up = -(world_from_cam.rotation * Eigen::Vector3d::UnitY());
   }
   const Eigen::Vector3d position = bounds.center + distance * direction;
-  const bool has_errors = coarse_errors.has_value() && *scale > 0;
-  Json data = {{"scale", *scale},
+  const bool has_errors = coarse_errors.has_value();
+  const double scale = errors.scale;
+  Json data = {{"scale", scale},
                {"camera",
                 {{"position", {position.x(), position.y(), position.z()}},
                  {"target", {bounds.center.x(), bounds.center.y(), bounds.center.z()}},
@@ -345,7 +359,7 @@ StatusOr<std::string> WriteViewer(const ReportInputs& in, const Mesh& coarse, co
         "<label><input class='heat' type='checkbox' checked> distance to the truth</label>"
         "<span class='legend'><span>0</span><span class='ramp'></span><span>{:.3g} ({:.2g}% of the radius, the coarse "
         "mesh's 95th percentile) and above</span></span>",
-        *scale, radius > 0 ? 100 * *scale / radius : 0.0);
+        scale, radius > 0 ? 100 * scale / radius : 0.0);
   }
   html << "</div><p class='viewer-status'>loading the 3D viewer...</p>";
   html << fmt::format(
@@ -388,15 +402,25 @@ Status WriteReport(const ReportInputs& in, const fs::path& out) {
     if (auto read = ReadMesh(in.truth_dir / "object.ply"); read.ok()) truth = std::move(*read);
   }
   const double radius = truth ? BoundingSphere(truth->vertices).radius : 0.0;
-  double scale = 0;  // the error shown red, by the viewer and the heatmaps
+  TruthErrors errors;
+  if (truth && coarse.ok() && enhanced.ok()) {
+    auto before = VertexDistances(*coarse, *truth);
+    auto after = VertexDistances(*enhanced, *truth);
+    if (before.ok() && after.ok()) {
+      errors.truth = &*truth;
+      errors.coarse = std::move(*before);
+      errors.enhanced = std::move(*after);
+      errors.scale = Quantile(errors.coarse, 0.95);
+    }
+  }
   if (coarse.ok() && enhanced.ok()) {
     std::optional<Rigid3d> first_pose;
     const std::string key = ViewDirName(0);
     if (poses.ok() && poses->is_object() && poses->contains(key)) {
       if (auto pose = Rigid3dFromJson((*poses)[key], "poses.json"); pose.ok()) first_pose = *pose;
     }
-    M23_ASSIGN_OR_RETURN(const std::string viewer, WriteViewer(in, *coarse, *enhanced, truth ? &*truth : nullptr,
-                                                               first_pose, radius, out, &scale));
+    M23_ASSIGN_OR_RETURN(const std::string viewer,
+                         WriteViewer(in, *coarse, *enhanced, errors, first_pose, radius, out));
     html << viewer;
   }
 
@@ -501,19 +525,15 @@ Status WriteReport(const ReportInputs& in, const fs::path& out) {
   if (fs::exists(img / "coarse_shaded.png")) html << "<img src='img/coarse_shaded.png' title='coarse'>";
   if (fs::exists(img / "enhanced_shaded.png")) html << "<img src='img/enhanced_shaded.png' title='enhanced'>";
   html << "<p>shaded renders from view " << (in.views.empty() ? "" : Escape(in.views[0])) << ": coarse, enhanced</p>";
-  if (truth && coarse.ok() && enhanced.ok()) {
-    auto before = VertexDistances(*coarse, *truth);
-    auto after = VertexDistances(*enhanced, *truth);
-    if (before.ok() && after.ok()) {
-      // One scale for both: the coarse mesh's 95th percentile (the viewer's), so neither saturates.
-      const double red = scale > 0 ? scale : Quantile(*before, 0.95);
-      M23_RETURN_IF_ERROR(WriteErrorHeatmap(img / "coarse_error.png", *coarse, *before, red, 500, 500));
-      M23_RETURN_IF_ERROR(WriteErrorHeatmap(img / "enhanced_error.png", *enhanced, *after, red, 500, 500));
-      html << fmt::format(
-          "<img src='img/coarse_error.png'><img src='img/enhanced_error.png'><p>distance to the truth, blue 0 to red "
-          "at {:.3g} ({:.2g}% of the radius, the coarse mesh's 95th percentile): coarse, enhanced</p>",
-          red, radius > 0 ? 100 * red / radius : 0.0);
-    }
+  if (errors.truth && errors.scale > 0) {
+    // One scale for both, the viewer's, so neither saturates.
+    const double red = errors.scale;
+    M23_RETURN_IF_ERROR(WriteErrorHeatmap(img / "coarse_error.png", *coarse, errors.coarse, red, 500, 500));
+    M23_RETURN_IF_ERROR(WriteErrorHeatmap(img / "enhanced_error.png", *enhanced, errors.enhanced, red, 500, 500));
+    html << fmt::format(
+        "<img src='img/coarse_error.png'><img src='img/enhanced_error.png'><p>distance to the truth, blue 0 to red "
+        "at {:.3g} ({:.2g}% of the radius, the coarse mesh's 95th percentile): coarse, enhanced</p>",
+        red, radius > 0 ? 100 * red / radius : 0.0);
   }
   html << StepsTable(in.run_dir) << ArtifactsList(in.run_dir, out);
   html << "</body></html>\n";

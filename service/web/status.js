@@ -183,31 +183,35 @@ async function renderSessions(sessions, jobs) {
     const known = latest.get(job.session);
     if (!known || job.id > known.id) latest.set(job.session, job);
   }
-  const rows = [];
+  // What each row shows, as plain data: the rows (and their thumbnails, which load as soon as an
+  // img is made) are rebuilt only when it changes.
+  const shown = [];
   for (const name of sessions) {
     const job = latest.get(name);
-    let thumb = null;
-    let report = null;
+    const row = {name, job: job ? job.id : null, image: null, report: null,
+                 last: job ? ('job ' + job.id + ': ' + job.state + (job.finished_time ? ' ' + job.finished_time : '')) :
+                             'never run here'};
     if (job && job.state === 'succeeded') {
       try {
         const paths = await artifactsOf(job.id);
-        const image = thumbnailOf(paths);
-        const html = reportOf(paths);
-        if (image) thumb = el('img', {class: 'thumb', src: artifactUrl(job.id, image), alt: name});
-        if (html) report = el('a', {href: artifactUrl(job.id, html), class: 'report'}, 'report of job ' + job.id);
+        row.image = thumbnailOf(paths) || null;
+        row.report = reportOf(paths) || null;
       } catch (error) {
-        report = null;
+        row.report = null;
       }
     }
-    const last = job ? ('job ' + job.id + ': ' + job.state + (job.finished_time ? ' ' + job.finished_time : '')) : 'never run here';
-    rows.push(el('tr', {'data-session': name}, el('td', {}, thumb), el('td', {}, name), el('td', {}, last),
-                 el('td', {}, report)));
+    shown.push(row);
   }
-  const signature = JSON.stringify(rows.map((r) => r.textContent + (r.querySelector('img') ? 'i' : '')));
+  const signature = JSON.stringify(shown);
   const body = $('sessions').tBodies[0];
   if (body.dataset.signature !== signature) {
     body.dataset.signature = signature;
-    body.replaceChildren(...rows);
+    body.replaceChildren(...shown.map((r) => el(
+        'tr', {'data-session': r.name},
+        el('td', {}, r.image ? el('img', {class: 'thumb', src: artifactUrl(r.job, r.image), alt: r.name}) : null),
+        el('td', {}, r.name), el('td', {}, r.last),
+        el('td', {}, r.report ? el('a', {href: artifactUrl(r.job, r.report), class: 'report'}, 'report of job ' + r.job) :
+                                null))));
   }
   const select = $('session');
   if (JSON.stringify(sessions) !== JSON.stringify(page.sessions)) {
