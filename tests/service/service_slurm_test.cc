@@ -50,6 +50,17 @@ class SlurmServerTest : public ServerTest {
     }
     return n;
   }
+  // CompletedSlurmJobs once slurmctld has logged the job: the service may see the job's result
+  // (the batch script's last act) a moment before slurmctld records that the job ended.
+  static int CompletedSlurmJobsLogged(int64_t id, const Json& first_slurm_id, double seconds = 30) {
+    const Clock::time_point start = Clock::now();
+    int n = CompletedSlurmJobs(id, first_slurm_id);
+    while (n == 0 && SecondsSince(start) < seconds) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      n = CompletedSlurmJobs(id, first_slurm_id);
+    }
+    return n;
+  }
 
   static fs::path* cluster_dir_;
   static testing::SlurmCluster* cluster_;
@@ -76,7 +87,7 @@ TEST_F(SlurmServerTest, JobSucceedsAsASlurmJob) {
   EXPECT_EQ(job["run_dir"], (root_ / "lab" / "s1" / "processed" / "default").string());
   EXPECT_NE(job["log_tail"].dump().find("progress: step ps 2/2"), std::string::npos) << job.dump(2);
   EXPECT_EQ(Runs("lab/s1").size(), 1u);
-  EXPECT_EQ(CompletedSlurmJobs(id, job["slurm_job_id"]), 1);
+  EXPECT_EQ(CompletedSlurmJobsLogged(id, job["slurm_job_id"]), 1);
 }
 
 TEST_F(SlurmServerTest, CancelEndsTheSlurmJobAndItsProcesses) {
@@ -113,7 +124,7 @@ TEST_F(SlurmServerTest, KilledServiceReattachesAndTheJobCompletesOnce) {
   const auto runs = Runs("lab/s3");
   ASSERT_EQ(runs.size(), 1u);
   EXPECT_GT(runs[0][2], 0);
-  EXPECT_EQ(CompletedSlurmJobs(id, running["slurm_job_id"]), 1);
+  EXPECT_EQ(CompletedSlurmJobsLogged(id, running["slurm_job_id"]), 1);
 }
 
 }  // namespace
