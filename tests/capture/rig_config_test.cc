@@ -17,7 +17,7 @@ TEST(RigConfig, ShippedProfilesLoad) {
   auto virtual_rig = LoadRigConfig(kConfigDir + "virtual-rig.toml");
   ASSERT_TRUE(virtual_rig.ok()) << virtual_rig.status().message();
   EXPECT_TRUE(virtual_rig->is_virtual);
-  EXPECT_EQ(virtual_rig->capture.views, 2);
+  EXPECT_EQ(virtual_rig->capture.views, 3);
   ASSERT_EQ(virtual_rig->lights.size(), 24u);  // two rings of 12
   EXPECT_EQ(virtual_rig->virtual_scene->rings.size(), 2u);
   ASSERT_TRUE(virtual_rig->intrinsics.has_value());
