@@ -149,7 +149,7 @@ struct CameraArgs {
 
 Status RunCamera(CameraArgs args) {
   if (args.action.empty())
-    return InvalidInput("rig camera: give an action: list, summary, get NAME, set NAME=VALUE, capture");
+    return InvalidInput("rig camera: give an action: list, summary, get NAME, set NAME=VALUE, capture, preview");
   args.command.action = args.action[0];
   if (args.action.size() > 1) args.command.argument = args.action[1];
   CameraOptions options;
@@ -234,10 +234,14 @@ void RegisterRig(CLI::App& app, Runner* run) {
 
   auto camera = std::make_shared<CameraArgs>();
   CLI::App* cam =
-      rig->add_subcommand("camera", "The tethered camera: list, summary, get NAME, set NAME=VALUE, capture");
-  cam->add_option("action", camera->action, "list | summary | get NAME | set NAME=VALUE | capture")->expected(1, 2);
+      rig->add_subcommand("camera", "The tethered camera: list, summary, get NAME, set NAME=VALUE, capture, preview");
+  cam->add_option("action", camera->action, "list | summary | get NAME | set NAME=VALUE | capture | preview")
+      ->expected(1, 2);
   cam->add_option("--rig", camera->rig, "rig TOML file whose [camera] table selects and configures the camera");
-  cam->add_option("--out", camera->command.out_dir, "capture: directory for the downloaded files");
+  cam->add_option("--out", camera->command.out_dir,
+                  "capture: directory for the downloaded files; preview: the JPEG file to write");
+  cam->add_option("--repeat", camera->command.repeat, "preview: frames to take, each replacing the file")
+      ->capture_default_str();
   cam->add_flag("--trigger", camera->command.use_trigger, "capture: trigger, then wait for the file-added event");
   cam->add_flag("--keep", camera->command.keep_on_camera, "capture: keep the files on the camera");
   cam->add_flag("--json", camera->command.json, "print JSON");

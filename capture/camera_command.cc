@@ -1,5 +1,8 @@
 #include "capture/camera_command.h"
 
+#include <algorithm>
+#include <chrono>
+
 #include "core/file_util.h"
 #include "core/json.h"
 
@@ -20,6 +23,34 @@ void PrintSetting(const SettingInfo& s, std::ostream& out) {
     for (const std::string& c : s.choices) out << " '" << c << "'";
     out << "\n";
   }
+}
+
+// `repeat` live-view frames into one file, each written aside and renamed over the last.
+Status RunPreview(const CameraCommand& command, Camera* camera, std::ostream& out) {
+  Json frames = Json::array();
+  const auto start = std::chrono::steady_clock::now();
+  for (int i = 1; i <= command.repeat; ++i) {
+    const auto frame_start = std::chrono::steady_clock::now();
+    M23_ASSIGN_OR_RETURN(const std::string jpeg, camera->CapturePreview());
+    M23_RETURN_IF_ERROR(WriteFileAtomic(command.out_dir, jpeg));
+    const double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - frame_start).count();
+    if (command.json) {
+      frames.push_back({{"frame", i}, {"bytes", jpeg.size()}, {"ms", ms}});
+    } else {
+      out << "preview " << i << "/" << command.repeat << ": " << command.out_dir.string() << " (" << jpeg.size()
+          << " bytes, " << static_cast<int>(ms + 0.5) << " ms)\n"
+          << std::flush;
+    }
+  }
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (command.json) {
+    out << DumpJson(Json{{"path", command.out_dir.string()},
+                         {"frames", frames},
+                         {"frames_per_second", command.repeat / std::max(seconds, 1e-9)}},
+                    2)
+        << "\n";
+  }
+  return Status::Ok();
 }
 
 }  // namespace
@@ -48,8 +79,15 @@ Status RunCameraCommand(const CameraCommand& command, const CameraOptions& rig_o
     }
     return Status::Ok();
   }
-  if (action != "summary" && action != "get" && action != "set" && action != "capture") {
-    return InvalidInput("rig camera: unknown action '" + action + "' (expected list, summary, get, set or capture)");
+  if (action != "summary" && action != "get" && action != "set" && action != "capture" && action != "preview") {
+    return InvalidInput("rig camera: unknown action '" + action +
+                        "' (expected list, summary, get, set, capture or preview)");
+  }
+  if (action == "preview" && command.out_dir.empty()) {
+    return InvalidInput("rig camera preview: --out FILE is required (e.g. --out preview.jpg)");
+  }
+  if (action == "preview" && command.repeat < 1) {
+    return InvalidInput("rig camera preview: --repeat must be at least 1, got " + std::to_string(command.repeat));
   }
   if ((action == "get" || action == "set") && command.argument.empty()) {
     return InvalidInput("rig camera " + action + ": missing " + (action == "get" ? "NAME" : "NAME=VALUE"));
@@ -102,6 +140,7 @@ Status RunCameraCommand(const CameraCommand& command, const CameraOptions& rig_o
     }
     return Status::Ok();
   }
+  if (action == "preview") return RunPreview(command, camera.get(), out);
   CaptureRequest request;
   request.out_dir = command.out_dir;
   request.use_trigger = command.use_trigger;

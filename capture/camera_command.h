@@ -1,4 +1,5 @@
-// The logic of `merge23d rig camera {list,summary,get NAME,set NAME=VALUE,capture --out DIR}`,
+// The logic of `merge23d rig camera {list,summary,get NAME,set NAME=VALUE,capture --out DIR,
+// preview --out F.jpg [--repeat N]}`,
 // beside the rig doctor (the rig's commands on its devices), so that apps/ only parses the
 // command line and the driver library holds only the driver.
 #pragma once
@@ -13,12 +14,15 @@ namespace m23 {
 
 /// One `rig camera` invocation.
 struct CameraCommand {
-  std::string action;             ///< "list", "summary", "get", "set" or "capture".
+  std::string action;             ///< "list", "summary", "get", "set", "capture" or "preview".
   std::string argument;           ///< get: NAME; set: NAME=VALUE; otherwise empty.
-  std::filesystem::path out_dir;  ///< capture: --out DIR (required).
-  bool use_trigger = false;       ///< capture: --trigger (trigger, then wait for FILE_ADDED).
-  bool keep_on_camera = false;    ///< capture: --keep (do not delete files on the camera).
-  bool json = false;              ///< --json: machine-readable output on `out`.
+  std::filesystem::path out_dir;  ///< capture: --out DIR; preview: --out FILE (required).
+  /// preview: frames taken (>= 1), each replacing the file whole (a viewer that reloads it
+  /// never sees half a frame).
+  int repeat = 1;
+  bool use_trigger = false;     ///< capture: --trigger (trigger, then wait for FILE_ADDED).
+  bool keep_on_camera = false;  ///< capture: --keep (do not delete files on the camera).
+  bool json = false;            ///< --json: machine-readable output on `out`.
   /// --virtual: use the virtual camera (our camlib) on port disk:<virtual_root>; camlibs_dir
   /// defaults to the build's camlib directory (or $M23_VCAM_CAMLIBS when set).
   bool use_virtual = false;

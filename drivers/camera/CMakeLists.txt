@@ -7,10 +7,10 @@ pkg_check_modules(LIBUSB REQUIRED IMPORTED_TARGET libusb-1.0)
 
 # The virtual camera: a libgphoto2 camlib, alone in its own directory so that CAMLIBS can point
 # at it (libgphoto2 then loads no other camlib). Built as a module: libgphoto2 dlopen()s it.
-add_library(m23_vcam MODULE virtual/virtual_camlib.cc virtual/shot_source.cc)
+add_library(m23_vcam MODULE virtual/virtual_camlib.cc virtual/shot_source.cc virtual/test_chart.cc)
 target_include_directories(m23_vcam PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_options(m23_vcam PRIVATE ${M23_WARNINGS})
-target_link_libraries(m23_vcam PRIVATE PkgConfig::GPHOTO2)
+target_link_libraries(m23_vcam PRIVATE PkgConfig::GPHOTO2 opencv_core opencv_imgproc opencv_imgcodecs)
 set_target_properties(m23_vcam PROPERTIES PREFIX "" OUTPUT_NAME "m23_vcam"
   LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/camlibs
   CXX_VISIBILITY_PRESET hidden VISIBILITY_INLINES_HIDDEN ON)

@@ -143,6 +143,10 @@ class Camera {
 
   /// Takes one exposure and downloads every file it produced into `request.out_dir`.
   virtual StatusOr<CaptureResult> Capture(const CaptureRequest& request) = 0;
+
+  /// One live-view frame, for framing and focus: the JPEG bytes as the camera encodes them,
+  /// nothing stored on its card. A body without live view answers with a DeviceError.
+  virtual StatusOr<std::string> CapturePreview() = 0;
 };
 
 /// Cameras libgphoto2 detects (plus `extra_ports` a camlib accepts). The fake lists itself.

@@ -84,6 +84,26 @@ Status FakeCamera::SetSetting(const std::string& name, const std::string& value)
   return NotFound("camera " + info_.model + " has no setting '" + name + "'");
 }
 
+std::string FakeCamera::RandomBytes(int n) {
+  std::string s(static_cast<size_t>(n), '\0');
+  for (char& c : s) {
+    rng_state_ = rng_state_ * 6364136223846793005ull + 1442695040888963407ull;
+    c = static_cast<char>(rng_state_ >> 56);
+  }
+  return s;
+}
+
+std::string FakeCamera::GeneratedJpeg() {
+  return "\xFF\xD8" + RandomBytes(options_.generated_bytes - 4) + "\xFF\xD9";
+}
+
+StatusOr<std::string> FakeCamera::CapturePreview() {
+  M23_RETURN_IF_ERROR(NextFault());
+  ++preview_count_;
+  if (options_.render) return options_.render(0, "preview.jpg");
+  return GeneratedJpeg();
+}
+
 StatusOr<CaptureResult> FakeCamera::Capture(const CaptureRequest& request) {
   M23_RETURN_IF_ERROR(NextFault());
   M23_RETURN_IF_ERROR(EnsureDirectory(request.out_dir));
@@ -105,21 +125,11 @@ StatusOr<CaptureResult> FakeCamera::Capture(const CaptureRequest& request) {
     std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::toupper(c); });
     shot.emplace_back(stem + ext, std::move(bytes));
   } else {
-    auto random_bytes = [this](int n) {
-      std::string s(static_cast<size_t>(n), '\0');
-      for (char& c : s) {
-        rng_state_ = rng_state_ * 6364136223846793005ull + 1442695040888963407ull;
-        c = static_cast<char>(rng_state_ >> 56);
-      }
-      return s;
-    };
     const int n = options_.generated_bytes;
     if (format.find("RAW") != std::string::npos) {
-      shot.emplace_back(stem + std::string(".DNG"), std::string("II*\0", 4) + random_bytes(n - 4));
+      shot.emplace_back(stem + std::string(".DNG"), std::string("II*\0", 4) + RandomBytes(n - 4));
     }
-    if (format.find("JPEG") != std::string::npos) {
-      shot.emplace_back(stem + std::string(".JPG"), "\xFF\xD8" + random_bytes(n - 4) + "\xFF\xD9");
-    }
+    if (format.find("JPEG") != std::string::npos) shot.emplace_back(stem + std::string(".JPG"), GeneratedJpeg());
   }
   CaptureResult result;
   last_shot_.clear();

@@ -390,6 +390,29 @@ class GphotoCamera : public Camera {
     return result;
   }
 
+  StatusOr<std::string> CapturePreview() override {
+    stats_ = {};
+    std::string bytes;
+    M23_RETURN_IF_ERROR(Call("capture preview", options_.capture_timeout_ms, [&](::Camera* c, GPContext* ctx) {
+      CameraFile* raw = nullptr;
+      int r = gp_file_new(&raw);
+      if (r < GP_OK) return r;
+      FilePtr file(raw);
+      if ((r = gp_camera_capture_preview(c, file.get(), ctx)) < GP_OK) return r;
+      const char* data = nullptr;
+      unsigned long size = 0;
+      if ((r = gp_file_get_data_and_size(file.get(), &data, &size)) < GP_OK) return r;
+      bytes.assign(data, size);
+      return GP_OK;
+    }));
+    if (bytes.size() < 4 || bytes.compare(0, 2, "\xFF\xD8") != 0) {
+      return DeviceError("capture preview: camera " + info_.model + " sent " + std::to_string(bytes.size()) +
+                             " bytes that are not a JPEG (no start-of-image marker)",
+                         GP_ERROR_CORRUPTED_DATA);
+    }
+    return bytes;
+  }
+
  private:
   struct Stats {
     int busy_retries = 0;

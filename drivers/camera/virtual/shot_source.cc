@@ -5,9 +5,11 @@
 #include <algorithm>
 #include <cctype>
 #include <cstdlib>
+#include <fstream>
 #include <set>
 
 #include "core/file_names.h"
+#include "drivers/camera/virtual/test_chart.h"
 
 namespace m23::vcam {
 namespace fs = std::filesystem;
@@ -43,17 +45,16 @@ class QueueDirSource : public ShotSource {
  public:
   explicit QueueDirSource(fs::path dir) : dir_(std::move(dir)) {}
 
-  bool Next(const ShotRequest& request, const fs::path&, Shot* shot, std::string* error) override {
+  bool Next(const ShotRequest& request, const fs::path& scratch_dir, Shot* shot, std::string* error) override {
     std::error_code ec;
     std::vector<fs::path> all;
-    for (const auto& entry : fs::directory_iterator(dir_, ec)) {
-      const std::string name = entry.path().filename().string();
-      if (entry.is_regular_file() && !name.empty() && name[0] != '.') all.push_back(entry.path());
+    if (!request.preview) {
+      for (const auto& entry : fs::directory_iterator(dir_, ec)) {
+        const std::string name = entry.path().filename().string();
+        if (entry.is_regular_file() && !name.empty() && name[0] != '.') all.push_back(entry.path());
+      }
     }
-    if (all.empty()) {
-      *error = "queue " + dir_.string() + " is empty";
-      return false;
-    }
+    if (all.empty()) return Chart(request, scratch_dir, shot, error);
     std::sort(all.begin(), all.end());
     const fs::path stem = all.front().stem();
     std::vector<fs::path> files;
@@ -63,6 +64,23 @@ class QueueDirSource : public ShotSource {
   }
 
  private:
+  // The test chart, numbered by the shot, as the shot's one file.
+  static bool Chart(const ShotRequest& request, const fs::path& scratch_dir, Shot* shot, std::string* error) {
+    std::error_code ec;
+    fs::create_directories(scratch_dir, ec);
+    const std::string jpeg = TestChartJpeg(request.shot_number);
+    const fs::path path = scratch_dir / ("chart-" + std::to_string(request.shot_number) + ".jpg");
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    out.write(jpeg.data(), static_cast<std::streamsize>(jpeg.size()));
+    out.close();
+    if (jpeg.empty() || !out) {
+      *error = "could not write the test chart to " + path.string();
+      return false;
+    }
+    shot->files = {path};
+    return true;
+  }
+
   fs::path dir_;
 };
 
@@ -76,7 +94,8 @@ class CommandSource : public ShotSource {
     fs::create_directories(scratch_dir, ec);
     std::string env =
         "M23_VCAM_OUT='" + scratch_dir.string() + "' M23_VCAM_SHOT=" + std::to_string(request.shot_number) +
-        " M23_VCAM_RAW=" + (request.want_raw ? "1" : "0") + " M23_VCAM_JPEG=" + (request.want_jpeg ? "1" : "0");
+        " M23_VCAM_RAW=" + (request.want_raw ? "1" : "0") + " M23_VCAM_JPEG=" + (request.want_jpeg ? "1" : "0") +
+        " M23_VCAM_PREVIEW=" + (request.preview ? "1" : "0");
     for (const auto& [key, value] : request.settings) {
       std::string var;
       for (char c : key) var += std::isalnum(static_cast<unsigned char>(c)) ? std::toupper(c) : '_';

@@ -22,6 +22,8 @@ struct ShotRequest {
   int shot_number = 0;                          ///< 1-based count of exposures of this camera.
   bool want_raw = true;                         ///< Whether the image format asks for a RAW file.
   bool want_jpeg = true;                        ///< Whether it asks for a JPEG file.
+  /// A live-view frame (capture_preview): one JPEG, taken from no queue, stored on no card.
+  bool preview = false;
 };
 
 /// The files of one exposure, as paths the camera may move onto its card.
@@ -38,12 +40,15 @@ class ShotSource {
 };
 
 /// Takes the files of the lexicographically first stem in `queue_dir` (e.g. 0001.dng and
-/// 0001.jpg), keeping those the image format asks for and removing the others.
+/// 0001.jpg), keeping those the image format asks for and removing the others. With an empty
+/// queue, and for every preview (which leaves the queue alone), the shot is the test chart
+/// (test_chart.h) as one JPEG, whatever the image format: there is no RAW of the chart.
 std::unique_ptr<ShotSource> MakeQueueDirSource(std::filesystem::path queue_dir);
 
 /// Runs `command` through /bin/sh with the request in the environment (M23_VCAM_OUT,
-/// M23_VCAM_SHOT, M23_VCAM_RAW, M23_VCAM_JPEG and M23_VCAM_<WIDGET> for each setting); the command
-/// writes the shot's files into M23_VCAM_OUT and exits 0.
+/// M23_VCAM_SHOT, M23_VCAM_RAW, M23_VCAM_JPEG, M23_VCAM_PREVIEW (1 for a preview, which asks for
+/// a JPEG only) and M23_VCAM_<WIDGET> for each setting); the command writes the shot's files into
+/// M23_VCAM_OUT and exits 0.
 std::unique_ptr<ShotSource> MakeCommandSource(std::string command);
 
 /// Whether a file name has a RAW extension (dng, cr2, cr3, nef, arw, raf, orf, rw2, pef).

@@ -3,7 +3,7 @@
 // libgphoto2 loads it like any camlib when CAMLIBS names the directory holding this .so. It works
 // on a "disk:<root>" port: libgphoto2's disk iolib opens such a port without hardware, and the
 // port path tells the camera its root directory:
-//   <root>/queue/        shots to hand out (QueueDirSource), or
+//   <root>/queue/        shots to hand out (QueueDirSource; the test chart when empty), or
 //   <root>/render_command  a command line that renders each shot (CommandSource), when present;
 //   <root>/camera.conf   optional "key value" lines: vendor canon|nikon, capture_ms N;
 //   <root>/control       faults to inject, "name count [ms]" per line, consumed as they fire;
@@ -196,6 +196,24 @@ fs::path CardPath(const CameraPrivateLibrary* pl, const char* folder, const char
   return pl->root / "card" / name;
 }
 
+// The source's files for exposure `number` under the settings in force (a preview: one JPEG).
+int NextShot(CameraPrivateLibrary* pl, GPContext* context, int number, bool preview, Shot* shot) {
+  ShotRequest request;
+  request.shot_number = number;
+  for (const WidgetSpec& spec : Widgets()) request.settings[WidgetName(pl, spec)] = pl->settings[spec.canon_name];
+  const std::string& format = pl->settings["imageformat"];
+  request.want_raw = !preview && format.find("RAW") != std::string::npos;
+  request.want_jpeg = preview || format.find("JPEG") != std::string::npos;
+  request.preview = preview;
+  std::string error;
+  if (!pl->source->Next(request, pl->root / "scratch", shot, &error)) {
+    gp_context_error(context, "virtual camera: %s%s", preview ? "preview: " : "", error.c_str());
+    Log(pl, "error " + error);
+    return GP_ERROR_CAMERA_ERROR;
+  }
+  return GP_OK;
+}
+
 // Takes one exposure: files from the source moved onto the card under the body's own names.
 int TakeShot(Camera* camera, GPContext* context, std::vector<std::string>* names) {
   CameraPrivateLibrary* pl = camera->pl;
@@ -203,19 +221,8 @@ int TakeShot(Camera* camera, GPContext* context, std::vector<std::string>* names
   const fs::path counter_path = pl->root / "counter";
   std::map<std::string, std::string> counter = ReadKeyValues(counter_path);
   const int number = (counter.count("next") ? std::atoi(counter["next"].c_str()) : 1);
-  ShotRequest request;
-  request.shot_number = number;
-  for (const WidgetSpec& spec : Widgets()) request.settings[WidgetName(pl, spec)] = pl->settings[spec.canon_name];
-  const std::string& format = pl->settings["imageformat"];
-  request.want_raw = format.find("RAW") != std::string::npos;
-  request.want_jpeg = format.find("JPEG") != std::string::npos;
   Shot shot;
-  std::string error;
-  if (!pl->source->Next(request, pl->root / "scratch", &shot, &error)) {
-    gp_context_error(context, "virtual camera: %s", error.c_str());
-    Log(pl, "error " + error);
-    return GP_ERROR_CAMERA_ERROR;
-  }
+  VC_CHECK(NextShot(pl, context, number, false, &shot));
   char stem[32];
   std::snprintf(stem, sizeof stem, "IMG_%04d", number % 10000);
   std::error_code ec;
@@ -250,6 +257,29 @@ int Capture(Camera* camera, CameraCaptureType type, CameraFilePath* path, GPCont
   std::snprintf(path->name, sizeof path->name, "%s", names.front().c_str());
   for (size_t i = 1; i < names.size(); ++i) camera->pl->events.push_back({GP_EVENT_FILE_ADDED, names[i]});
   camera->pl->events.push_back({GP_EVENT_CAPTURE_COMPLETE, ""});
+  return GP_OK;
+}
+
+// A live-view frame: one JPEG from the source (the render command's view of the scene now, or the
+// test chart), handed over in memory; nothing reaches the card, the shot counter stays.
+int CapturePreview(Camera* camera, CameraFile* file, GPContext* context) {
+  VC_CHECK(Begin(camera, context, "capture_preview", true));
+  CameraPrivateLibrary* pl = camera->pl;
+  const fs::path counter_path = pl->root / "counter";
+  std::map<std::string, std::string> counter = ReadKeyValues(counter_path);
+  const int number = counter.count("next_preview") ? std::atoi(counter["next_preview"].c_str()) : 1;
+  Shot shot;
+  VC_CHECK(NextShot(pl, context, number, true, &shot));
+  std::ifstream in(shot.files.front(), std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::error_code ec;
+  for (const fs::path& f : shot.files) fs::remove(f, ec);
+  if (bytes.empty()) return GP_ERROR_CORRUPTED_DATA;
+  VC_CHECK(gp_file_set_mime_type(file, GP_MIME_JPEG));
+  VC_CHECK(gp_file_append(file, bytes.data(), static_cast<unsigned long>(bytes.size())));
+  counter["next_preview"] = std::to_string(number + 1);
+  WriteKeyValues(counter_path, counter);
+  Log(pl, "preview " + std::to_string(number) + " bytes " + std::to_string(bytes.size()));
   return GP_OK;
 }
 
@@ -451,8 +481,8 @@ VC_EXPORT int camera_abilities(CameraAbilitiesList* list) {
   std::snprintf(a.model, sizeof a.model, "%s", kModel);
   a.status = GP_DRIVER_STATUS_TESTING;
   a.port = GP_PORT_DISK;
-  a.operations =
-      static_cast<CameraOperation>(GP_OPERATION_CAPTURE_IMAGE | GP_OPERATION_CONFIG | GP_OPERATION_TRIGGER_CAPTURE);
+  a.operations = static_cast<CameraOperation>(GP_OPERATION_CAPTURE_IMAGE | GP_OPERATION_CAPTURE_PREVIEW |
+                                              GP_OPERATION_CONFIG | GP_OPERATION_TRIGGER_CAPTURE);
   a.file_operations = GP_FILE_OPERATION_DELETE;
   a.folder_operations = GP_FOLDER_OPERATION_NONE;
   a.device_type = GP_DEVICE_STILL_CAMERA;
@@ -495,6 +525,7 @@ VC_EXPORT int camera_init(Camera* camera, GPContext* context) {
 
   camera->functions->exit = Exit;
   camera->functions->capture = Capture;
+  camera->functions->capture_preview = CapturePreview;
   camera->functions->trigger_capture = TriggerCapture;
   camera->functions->wait_for_event = WaitForEvent;
   camera->functions->get_config = GetConfig;

@@ -75,6 +75,30 @@ TEST(FakeCamera, RenderCallbackMakesTheShot) {
   EXPECT_EQ(asked, (std::vector<std::string>{"1 IMG_0001.DNG", "1 IMG_0001.JPG", "2 IMG_0002.DNG"}));
 }
 
+TEST(FakeCamera, PreviewIsAJpegAndNoShot) {
+  FakeCameraOptions options;
+  options.generated_bytes = 100;
+  FakeCamera camera(options);
+  auto frame = camera.CapturePreview();
+  ASSERT_TRUE(frame.ok()) << frame.status().ToString();
+  ASSERT_EQ(frame->size(), 100u);
+  EXPECT_EQ(frame->substr(0, 2), "\xFF\xD8");
+  EXPECT_EQ(frame->substr(98), "\xFF\xD9");
+  EXPECT_EQ(camera.preview_count(), 1);
+  EXPECT_EQ(camera.capture_count(), 0);
+  camera.FailNext(Busy("live view busy"));
+  EXPECT_EQ(camera.CapturePreview().status().code(), StatusCode::kBusy);
+  // With a render callback the preview is its frame 0.
+  std::vector<std::string> asked;
+  options.render = [&](int shot, const std::string& name) -> StatusOr<std::string> {
+    asked.push_back(std::to_string(shot) + " " + name);
+    return std::string("\xFF\xD8 live \xFF\xD9");
+  };
+  FakeCamera rendered(options);
+  EXPECT_EQ(*rendered.CapturePreview(), "\xFF\xD8 live \xFF\xD9");
+  EXPECT_EQ(asked, (std::vector<std::string>{"0 preview.jpg"}));
+}
+
 TEST(FakeCamera, OptionsCheckNamesTheField) {
   CameraOptions options;
   EXPECT_TRUE(options.Check().ok());

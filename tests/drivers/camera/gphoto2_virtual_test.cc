@@ -11,18 +11,21 @@
 #include <cstdlib>
 #include <fstream>
 #include <map>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <random>
 #include <set>
 #include <sstream>
 
+#include "capture/camera_command.h"
 #include "core/file_util.h"
 #include "core/hash.h"
 #include "core/json.h"
 #include "drivers/camera/camera.h"
-#include "capture/camera_command.h"
 #include "drivers/camera/file_check.h"
 #include "drivers/camera/internal/gphoto2_util.h"
 #include "drivers/camera/internal/usb_reset.h"
+#include "drivers/camera/virtual/test_chart.h"
 #include "tests/testing/testing.h"
 
 namespace m23 {
@@ -410,12 +413,87 @@ TEST_F(VirtualCameraTest, UsbClaimErrorIsExplained) {
   EXPECT_NE(camera.status().message().find("gvfs"), std::string::npos);
 }
 
-TEST_F(VirtualCameraTest, EmptyQueueIsADeviceErrorWithTheCameraMessage) {
+// Decodes `jpeg` and checks it is the test chart: its size, each colour bar at its centre and the
+// checkerboard's first two squares. JPEG at quality 90 keeps flat regions within a few counts;
+// the tolerance is 16 of 255 on every channel.
+void ExpectTestChart(const std::string& jpeg) {
+  const std::vector<uchar> bytes(jpeg.begin(), jpeg.end());
+  const cv::Mat image = cv::imdecode(bytes, cv::IMREAD_COLOR);
+  ASSERT_FALSE(image.empty()) << "not a decodable JPEG (" << jpeg.size() << " bytes)";
+  ASSERT_EQ(image.cols, vcam::kChartWidth);
+  ASSERT_EQ(image.rows, vcam::kChartHeight);
+  const int bar_width = vcam::kChartWidth / 8;
+  for (int b = 0; b < 8; ++b) {
+    const cv::Vec3b got = image.at<cv::Vec3b>(vcam::kChartHeight / 3, b * bar_width + bar_width / 2);
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(got[c], vcam::ChartBars()[b][c], 16) << "bar " << b << " channel " << c;
+  }
+  const int board = vcam::kChartHeight * 2 / 3;
+  EXPECT_GT(image.at<cv::Vec3b>(board + 20, 20)[1], 239);  // white first square
+  EXPECT_LT(image.at<cv::Vec3b>(board + 20, 60)[1], 16);   // black second one
+}
+
+// The label's pixels, which carry the frame number.
+cv::Mat ChartLabel(const std::string& jpeg) {
+  const std::vector<uchar> bytes(jpeg.begin(), jpeg.end());
+  const cv::Mat image = cv::imdecode(bytes, cv::IMREAD_GRAYSCALE);
+  return image(cv::Rect(vcam::kChartWidth / 2 - 120, vcam::kChartHeight * 2 / 3 + 50, 240, 60)).clone();
+}
+
+TEST_F(VirtualCameraTest, EmptyQueueGivesTheTestChart) {
   auto camera = Open();
   ASSERT_TRUE(camera);
-  auto result = camera->Capture({out_, "", true, false, 2});
-  EXPECT_EQ(result.status().code(), StatusCode::kDeviceError);
-  EXPECT_NE(result.status().message().find("empty"), std::string::npos) << result.status().message();
+  auto result = camera->Capture({out_, "", true, false, 0});
+  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  ASSERT_EQ(result->files.size(), 1u);  // a JPEG only: there is no RAW of the chart
+  EXPECT_EQ(result->files[0].camera_name, "IMG_0001.JPG");
+  ExpectTestChart(*ReadTextFile(result->files[0].path));
+}
+
+TEST_F(VirtualCameraTest, PreviewIsALiveFrameThatLeavesTheQueueAndTheCardAlone) {
+  const auto sums = QueueShot(1);
+  auto camera = Open();
+  ASSERT_TRUE(camera);
+  auto first = camera->CapturePreview();
+  auto second = camera->CapturePreview();
+  ASSERT_TRUE(first.ok()) << first.status().ToString();
+  ASSERT_TRUE(second.ok()) << second.status().ToString();
+  ExpectTestChart(*first);
+  ExpectTestChart(*second);
+  // Frame 1 and frame 2: the label differs in more than a handful of pixels.
+  cv::Mat diff;
+  cv::absdiff(ChartLabel(*first), ChartLabel(*second), diff);
+  EXPECT_GT(cv::countNonZero(diff > 64), 20);
+  EXPECT_TRUE(fs::is_empty(root_ / "card"));
+  // The queued exposure is still the next capture's.
+  auto shot = camera->Capture({out_, "", true, false, 2});
+  ASSERT_TRUE(shot.ok()) << shot.status().ToString();
+  ASSERT_EQ(shot->files.size(), 2u);
+  EXPECT_EQ(shot->files[0].sha256, sums.at(".DNG"));
+  EXPECT_EQ(shot->files[0].camera_name, "IMG_0001.DNG");  // previews do not count as shots
+}
+
+TEST_F(VirtualCameraTest, PreviewThroughTheRenderCommandAndItsFailures) {
+  // A preview from a camera whose render command is `script`.
+  auto preview_with = [&](const std::string& script) -> StatusOr<std::string> {
+    EXPECT_TRUE(WriteFileAtomic(root_ / "render_command", script).ok());
+    auto camera = Open();
+    if (!camera) return Failed("the camera did not open");
+    return camera->CapturePreview();
+  };
+  const auto frame = preview_with(
+      "printf '\\377\\330preview=%s raw=%s jpeg=%s\\377\\331' \"$M23_VCAM_PREVIEW\" \"$M23_VCAM_RAW\" "
+      "\"$M23_VCAM_JPEG\" > \"$M23_VCAM_OUT/frame.jpg\"\n");
+  ASSERT_TRUE(frame.ok()) << frame.status().ToString();
+  EXPECT_EQ(*frame, "\xFF\xD8preview=1 raw=0 jpeg=1\xFF\xD9");
+  // A command that fails: the camera's message reaches the caller.
+  const auto failed = preview_with("exit 3\n");
+  EXPECT_EQ(failed.status().code(), StatusCode::kDeviceError);
+  EXPECT_NE(failed.status().message().find("render command"), std::string::npos) << failed.status().message();
+  // Bytes that are not a JPEG are refused by the driver, naming the camera.
+  const auto garbage = preview_with("printf 'hello' > \"$M23_VCAM_OUT/frame.jpg\"\n");
+  EXPECT_EQ(garbage.status().code(), StatusCode::kDeviceError);
+  EXPECT_NE(garbage.status().message().find("not a JPEG"), std::string::npos) << garbage.status().message();
+  EXPECT_NE(garbage.status().message().find(kModel), std::string::npos) << garbage.status().message();
 }
 
 TEST_F(VirtualCameraTest, RenderCommandSourceGetsTheSettings) {
@@ -483,7 +561,26 @@ TEST_F(VirtualCameraTest, RigCameraCommandRunsEveryAction) {
   const Json result = Json::parse(run("capture"));
   ASSERT_EQ(result["files"].size(), 2u);
   EXPECT_EQ(result["files"][0]["sha256"], sums.at(".DNG"));
+  // Three previews into one file, each replacing the last whole.
+  const fs::path preview = root_ / "preview.jpg";
+  command.out_dir = preview;
+  const Json frames = Json::parse(run("preview"));
+  EXPECT_EQ(frames["frames"].size(), 1u);
+  command.repeat = 3;
+  const Json three = Json::parse(run("preview"));
+  ASSERT_EQ(three["frames"].size(), 3u);
+  EXPECT_GT(three["frames_per_second"].get<double>(), 0);
+  ExpectTestChart(*ReadTextFile(preview));
+  EXPECT_EQ(three["frames"][2]["bytes"].get<uint64_t>(), fs::file_size(preview));
   command.json = false;
+  command.repeat = 0;
+  std::ostringstream refused;
+  EXPECT_EQ(RunCameraCommand(command, defaults, refused).code(), StatusCode::kInvalidInput);
+  command.repeat = 1;
+  command.out_dir.clear();
+  const Status no_out = RunCameraCommand(command, defaults, refused);
+  EXPECT_EQ(no_out.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(no_out.message().find("--out FILE"), std::string::npos) << no_out.message();
   command.action = "set";
   command.argument = "iso=123";
   std::ostringstream ignored;
