@@ -314,32 +314,41 @@ cv::Mat VirtualScene::RenderRadiance(int view, uint64_t lit_mask) const {
     return hit.surface == Surface::kSphere && spheres[hit.sphere].kind == "mirror";
   };
 
-  // Rows in bands, so that the rays of a band fit in memory at any size.
+  // Rows in bands, so that the rays of a band fit in memory at any size. The band's buffers are
+  // made once and reused (a fresh allocation per band costs its page faults again each time), and
+  // every per-ray loop runs in parallel.
   const int band = std::max(1, 262144 / (width * n * n));
+  const int band_rays = std::min(height, band) * width * n * n;
+  const Eigen::Matrix3d cam_to_object = object_from_cam.RotationMatrix();
+  std::vector<Vector3d> dirs(band_rays), dirs_obj(band_rays);
+  std::vector<Vector3d> origins_obj(band_rays, object_from_cam.translation);
+  std::vector<Hit> hits(band_rays);
+  std::vector<Vector3d> shadow_origins(band_rays * lit.size()), shadow_dirs(band_rays * lit.size());
+  std::vector<Vector3d> colour(band_rays);
+  std::vector<int> faces;
+  std::vector<Eigen::Vector2f> bary;
   for (int y0 = 0; y0 < height; y0 += band) {
     const int y1 = std::min(height, y0 + band);
     const int count = (y1 - y0) * width * n * n;
-    std::vector<Vector3d> dirs(count);
-    for (int y = y0; y < y1; ++y) {
-      for (int x = 0; x < width; ++x) {
-        for (int sy = 0; sy < n; ++sy) {
-          for (int sx = 0; sx < n; ++sx) {
-            const Eigen::Vector2d pixel(x + (sx + 0.5) / n - 0.5, y + (sy + 0.5) / n - 0.5);
-            dirs[((y - y0) * width + x) * n * n + sy * n + sx] = intrinsics_.Unproject(pixel);
-          }
-        }
-      }
+    if (count < band_rays) {  // the last, shorter band
+      dirs.resize(count);
+      dirs_obj.resize(count);
+      origins_obj.resize(count);
+      shadow_origins.resize(count * lit.size());
+      shadow_dirs.resize(count * lit.size());
     }
-    // Primary rays against the object, in its frame.
-    std::vector<Vector3d> origins_obj(count, object_from_cam.translation);
-    std::vector<Vector3d> dirs_obj(count);
-    const Eigen::Matrix3d cam_to_object = object_from_cam.RotationMatrix();
-    for (int i = 0; i < count; ++i) dirs_obj[i] = cam_to_object * dirs[i];
-    std::vector<int> faces;
-    std::vector<Eigen::Vector2f> bary;
+    cv::parallel_for_(cv::Range(0, count), [&](const cv::Range& range) {
+      for (int i = range.start; i < range.end; ++i) {
+        const int s = i % (n * n), pixel_index = i / (n * n);
+        const int x = pixel_index % width, y = y0 + pixel_index / width;
+        const Eigen::Vector2d pixel(x + (s % n + 0.5) / n - 0.5, y + (s / n + 0.5) / n - 0.5);
+        dirs[i] = intrinsics_.Unproject(pixel);
+        // Primary rays against the object, in its frame.
+        dirs_obj[i] = cam_to_object * dirs[i];
+      }
+    });
     const std::vector<float> t_object = impl_->caster->CastRays(origins_obj, dirs_obj, &faces, &bary);
 
-    std::vector<Hit> hits(count);
     cv::parallel_for_(cv::Range(0, count), [&](const cv::Range& range) {
       for (int i = range.start; i < range.end; ++i) {
         const Vector3d& d = dirs[i];
@@ -374,30 +383,31 @@ cv::Mat VirtualScene::RenderRadiance(int view, uint64_t lit_mask) const {
 
     // Shadow rays toward each lit LED, against the object (batched through Embree) and the
     // spheres (analytic); none for misses and mirrors.
-    std::vector<Vector3d> shadow_origins(count * lit.size()), shadow_dirs(count * lit.size());
-    for (size_t l = 0; l < lit.size(); ++l) {
-      for (int i = 0; i < count; ++i) {
-        const size_t k = l * count + i;
-        const Vector3d p = hits[i].point + 1e-6 * hits[i].normal;
-        const Vector3d segment = hits[i].surface == Surface::kNone || is_mirror(hits[i])
-                                     ? Vector3d::Zero()
-                                     : Vector3d(lit[l]->position_in_cam - p);
-        if (segment.squaredNorm() == 0) {  // nothing to test: a ray far away, pointing away
-          shadow_origins[k] = object_from_cam * Vector3d(0, 0, -1e3);
-          shadow_dirs[k] = cam_to_object * Vector3d(0, 0, -1);
-          continue;
+    cv::parallel_for_(cv::Range(0, count), [&](const cv::Range& range) {
+      for (int i = range.start; i < range.end; ++i) {
+        for (size_t l = 0; l < lit.size(); ++l) {
+          const size_t k = l * count + i;
+          const Vector3d p = hits[i].point + 1e-6 * hits[i].normal;
+          const Vector3d segment = hits[i].surface == Surface::kNone || is_mirror(hits[i])
+                                       ? Vector3d::Zero()
+                                       : Vector3d(lit[l]->position_in_cam - p);
+          if (segment.squaredNorm() == 0) {  // nothing to test: a ray far away, pointing away
+            shadow_origins[k] = object_from_cam * Vector3d(0, 0, -1e3);
+            shadow_dirs[k] = cam_to_object * Vector3d(0, 0, -1);
+            continue;
+          }
+          shadow_origins[k] = object_from_cam * p;
+          shadow_dirs[k] = cam_to_object * segment;
         }
-        shadow_origins[k] = object_from_cam * p;
-        shadow_dirs[k] = cam_to_object * segment;
       }
-    }
+    });
     const std::vector<float> t_shadow =
         lit.empty() ? std::vector<float>() : impl_->caster->CastRays(shadow_origins, shadow_dirs);
 
-    std::vector<Vector3d> colour(count, Vector3d::Zero());
     cv::parallel_for_(cv::Range(0, count), [&](const cv::Range& range) {
       for (int i = range.start; i < range.end; ++i) {
         const Hit& hit = hits[i];
+        colour[i] = Vector3d::Zero();
         if (hit.surface == Surface::kNone) continue;
         Vector3d rgb = Vector3d::Zero();
         const Vector3d view_dir = -hit.point.normalized();
