@@ -26,7 +26,7 @@ void PrintSetting(const SettingInfo& s, std::ostream& out) {
 }
 
 // `repeat` live-view frames into one file, each written aside and renamed over the last.
-Status RunPreview(const CameraCommand& command, Camera* camera, std::ostream& out) {
+Status WritePreviews(const CameraCommand& command, Camera* camera, std::ostream& out) {
   Json frames = Json::array();
   const auto start = std::chrono::steady_clock::now();
   for (int i = 1; i <= command.repeat; ++i) {
@@ -51,6 +51,14 @@ Status RunPreview(const CameraCommand& command, Camera* camera, std::ostream& ou
         << "\n";
   }
   return Status::Ok();
+}
+
+// The frames, then the camera leaves live view, also when a frame failed (the first error is the
+// one returned).
+Status RunPreview(const CameraCommand& command, Camera* camera, std::ostream& out) {
+  const Status frames = WritePreviews(command, camera, out);
+  const Status end = camera->EndPreview();
+  return frames.ok() ? end : frames;
 }
 
 }  // namespace

@@ -147,6 +147,11 @@ class Camera {
   /// One live-view frame, for framing and focus: the JPEG bytes as the camera encodes them,
   /// nothing stored on its card. A body without live view answers with a DeviceError.
   virtual StatusOr<std::string> CapturePreview() = 0;
+
+  /// Leaves live view where the body shows it by a `viewfinder` toggle (Canon EOS and many Nikon
+  /// bodies stay in live view, mirror up, after previews until it is set back to 0; their next
+  /// capture may then skip autofocus). Ok, doing nothing, on a body without one or not in it.
+  virtual Status EndPreview() = 0;
 };
 
 /// Cameras libgphoto2 detects (plus `extra_ports` a camlib accepts). The fake lists itself.

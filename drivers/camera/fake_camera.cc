@@ -100,8 +100,15 @@ std::string FakeCamera::GeneratedJpeg() {
 StatusOr<std::string> FakeCamera::CapturePreview() {
   M23_RETURN_IF_ERROR(NextFault());
   ++preview_count_;
+  live_view_ = true;
   if (options_.render) return options_.render(0, "preview.jpg");
   return GeneratedJpeg();
+}
+
+Status FakeCamera::EndPreview() {
+  M23_RETURN_IF_ERROR(NextFault());
+  live_view_ = false;
+  return Status::Ok();
 }
 
 StatusOr<CaptureResult> FakeCamera::Capture(const CaptureRequest& request) {

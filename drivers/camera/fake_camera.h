@@ -59,6 +59,9 @@ class FakeCamera : public Camera {
   StatusOr<std::string> CapturePreview() override;
   /// Previews taken so far.
   int preview_count() const { return preview_count_; }
+  /// Whether the fake is in live view: after a preview, until EndPreview().
+  bool in_live_view() const { return live_view_; }
+  Status EndPreview() override;
 
  private:
   Status NextFault();
@@ -72,6 +75,7 @@ class FakeCamera : public Camera {
   int corrupt_ = 0;
   int capture_count_ = 0;
   int preview_count_ = 0;
+  bool live_view_ = false;
   uint64_t rng_state_;
   std::map<std::string, std::string> last_shot_;
 };

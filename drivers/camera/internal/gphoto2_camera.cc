@@ -413,7 +413,18 @@ class GphotoCamera : public Camera {
     return bytes;
   }
 
+  Status EndPreview() override {
+    const StatusOr<SettingInfo> viewfinder = GetSetting(kViewfinderWidget);
+    if (!viewfinder.ok())
+      return viewfinder.status().code() == StatusCode::kNotFound ? Status::Ok() : viewfinder.status();
+    if (viewfinder->read_only || viewfinder->value == "0") return Status::Ok();
+    return SetSetting(kViewfinderWidget, "0");
+  }
+
  private:
+  // The toggle that holds a body in live view (libgphoto2's ptp2 camlib, Canon EOS and Nikon).
+  static constexpr const char* kViewfinderWidget = "viewfinder";
+
   struct Stats {
     int busy_retries = 0;
     int reinits = 0;

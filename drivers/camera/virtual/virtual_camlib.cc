@@ -87,6 +87,7 @@ struct _CameraPrivateLibrary {
   bool nikon = false;
   int capture_ms = 0;
   bool disconnected = false;
+  bool live_view = false;                       // after capture_preview, until viewfinder = 0
   std::map<std::string, std::string> settings;  // by canonical (Canon) widget name
   std::deque<Event> events;
   std::unique_ptr<ShotSource> source;
@@ -277,6 +278,7 @@ int CapturePreview(Camera* camera, CameraFile* file, GPContext* context) {
   if (bytes.empty()) return GP_ERROR_CORRUPTED_DATA;
   VC_CHECK(gp_file_set_mime_type(file, GP_MIME_JPEG));
   VC_CHECK(gp_file_append(file, bytes.data(), static_cast<unsigned long>(bytes.size())));
+  pl->live_view = true;
   counter["next_preview"] = std::to_string(number + 1);
   WriteKeyValues(counter_path, counter);
   Log(pl, "preview " + std::to_string(number) + " bytes " + std::to_string(bytes.size()));
@@ -319,7 +321,7 @@ int GetConfig(Camera* camera, CameraWidget** window, GPContext* context) {
   gp_widget_new(GP_WIDGET_WINDOW, "Camera and Software Configuration", window);
   gp_widget_set_name(*window, "main");
   std::map<std::string, CameraWidget*> sections;
-  for (const char* name : {"settings", "imgsettings", "capturesettings", "status"}) {
+  for (const char* name : {"actions", "settings", "imgsettings", "capturesettings", "status"}) {
     CameraWidget* section = nullptr;
     gp_widget_new(GP_WIDGET_SECTION, name, &section);
     gp_widget_set_name(section, name);
@@ -334,6 +336,13 @@ int GetConfig(Camera* camera, CameraWidget** window, GPContext* context) {
     gp_widget_set_value(w, pl->settings[spec.canon_name].c_str());
     gp_widget_append(sections[spec.section], w);
   }
+  // Live view, as a Canon EOS shows it: on after a preview, off when the front end sets it to 0.
+  CameraWidget* viewfinder = nullptr;
+  gp_widget_new(GP_WIDGET_TOGGLE, "Canon EOS Viewfinder", &viewfinder);
+  gp_widget_set_name(viewfinder, "viewfinder");
+  const int live = pl->live_view ? 1 : 0;
+  gp_widget_set_value(viewfinder, &live);
+  gp_widget_append(sections["actions"], viewfinder);
   CameraWidget* serial = nullptr;
   gp_widget_new(GP_WIDGET_TEXT, "Serial Number", &serial);
   gp_widget_set_name(serial, "serialnumber");
@@ -358,6 +367,13 @@ int SetConfig(Camera* camera, CameraWidget* window, GPContext* context) {
     }
     pl->settings[spec.canon_name] = value;
     Log(pl, std::string("set ") + spec.canon_name + " " + value);
+  }
+  CameraWidget* viewfinder = nullptr;
+  if (gp_widget_get_child_by_name(window, "viewfinder", &viewfinder) >= GP_OK && gp_widget_changed(viewfinder)) {
+    int live = 0;
+    VC_CHECK(gp_widget_get_value(viewfinder, &live));
+    pl->live_view = live != 0;
+    Log(pl, std::string("set viewfinder ") + (pl->live_view ? "1" : "0"));
   }
   WriteKeyValues(pl->root / "settings", pl->settings);
   return GP_OK;

@@ -86,6 +86,9 @@ TEST(FakeCamera, PreviewIsAJpegAndNoShot) {
   EXPECT_EQ(frame->substr(98), "\xFF\xD9");
   EXPECT_EQ(camera.preview_count(), 1);
   EXPECT_EQ(camera.capture_count(), 0);
+  EXPECT_TRUE(camera.in_live_view());
+  ASSERT_TRUE(camera.EndPreview().ok());
+  EXPECT_FALSE(camera.in_live_view());
   camera.FailNext(Busy("live view busy"));
   EXPECT_EQ(camera.CapturePreview().status().code(), StatusCode::kBusy);
   // With a render callback the preview is its frame 0.

@@ -74,6 +74,14 @@ class VirtualCameraTest : public ::testing::Test {
     return {{".DNG", Sha256OfBytes(raw)}, {".JPG", Sha256OfBytes(jpeg)}};
   }
 
+  // Lines of the camera's operation log equal to `line`.
+  int LogCount(const std::string& line) const {
+    std::ifstream in(root_ / "log");
+    int n = 0;
+    for (std::string l; std::getline(in, l);) n += l == line;
+    return n;
+  }
+
   void Control(const std::string& text) { ASSERT_TRUE(WriteFileAtomic(root_ / "control", text).ok()); }
 
   std::unique_ptr<Camera> Open() {
@@ -464,6 +472,12 @@ TEST_F(VirtualCameraTest, PreviewIsALiveFrameThatLeavesTheQueueAndTheCardAlone) 
   cv::absdiff(ChartLabel(*first), ChartLabel(*second), diff);
   EXPECT_GT(cv::countNonZero(diff > 64), 20);
   EXPECT_TRUE(fs::is_empty(root_ / "card"));
+  // The body stays in live view, as a Canon EOS does, until the driver ends it.
+  EXPECT_EQ(camera->GetSetting("viewfinder")->value, "1");
+  ASSERT_TRUE(camera->EndPreview().ok());
+  EXPECT_EQ(camera->GetSetting("viewfinder")->value, "0");
+  ASSERT_TRUE(camera->EndPreview().ok());  // not in live view: nothing to set
+  EXPECT_EQ(LogCount("set viewfinder 0"), 1);
   // The queued exposure is still the next capture's.
   auto shot = camera->Capture({out_, "", true, false, 2});
   ASSERT_TRUE(shot.ok()) << shot.status().ToString();
@@ -572,6 +586,8 @@ TEST_F(VirtualCameraTest, RigCameraCommandRunsEveryAction) {
   EXPECT_GT(three["frames_per_second"].get<double>(), 0);
   ExpectTestChart(*ReadTextFile(preview));
   EXPECT_EQ(three["frames"][2]["bytes"].get<uint64_t>(), fs::file_size(preview));
+  // Each run left live view at its end.
+  EXPECT_EQ(LogCount("set viewfinder 0"), 2);
   command.json = false;
   command.repeat = 0;
   std::ostringstream refused;
