@@ -21,10 +21,10 @@ find_program(M23_AVR_SIZE avr-size)
 find_program(M23_AVR_OBJCOPY avr-objcopy)
 
 set(fw_srcs
-  main.c commands.c control.c leds.c report.c safety.c serial.c settings.c trigger.c
+  main.c commands.c control.c leds.c report.c safety.c serial.c settings.c stage.c trigger.c
   ${M23_PROTOCOL_SRCS})
 set(fw_headers
-  pins.h version.h commands.h control.h leds.h report.h safety.h serial.h settings.h trigger.h
+  pins.h version.h commands.h control.h leds.h report.h safety.h serial.h settings.h stage.h trigger.h
   protocol/protocol.h)
 list(TRANSFORM fw_srcs PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
 list(TRANSFORM fw_headers PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)

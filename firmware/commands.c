@@ -9,6 +9,7 @@
 #include "firmware/safety.h"
 #include "firmware/serial.h"
 #include "firmware/settings.h"
+#include "firmware/stage.h"
 #include "firmware/trigger.h"
 #include "firmware/version.h"
 
@@ -48,7 +49,7 @@ static uint8_t fill_hello(uint8_t* out) {
       settings.channel_count,
       PROTO_MAX_CHANNELS,
       PROTO_CAP_FLASH | PROTO_CAP_SHUTTER | PROTO_CAP_XSYNC | PROTO_CAP_RT_ALL_OFF | PROTO_CAP_THERMAL |
-          PROTO_CAP_SETTINGS,
+          PROTO_CAP_SETTINGS | PROTO_CAP_STAGE,
       boot_count,
       reset_cause,
       settings_defaulted,
@@ -79,7 +80,10 @@ static void execute(const proto_request_t* r) {
       e = control_set_led(r->arg.set_led.channel);
       out[n++] = r->arg.set_led.channel;
       break;
-    case PROTO_CMD_ALL_OFF: control_all_off(); break;
+    case PROTO_CMD_ALL_OFF:
+      control_all_off();
+      stage_halt(PROTO_STAGE_RESULT_ALL_OFF);
+      break;
     case PROTO_CMD_ARM:
       e = control_arm(r->arg.arm.channel);
       out[n++] = r->arg.arm.channel;
@@ -123,6 +127,18 @@ static void execute(const proto_request_t* r) {
                                         safety_heat_permille(r->arg.channel_status.channel),
                                         safety_thermal_ok(r->arg.channel_status.channel) ? 1 : 0};
       n = (uint8_t)proto_encode_channel_status(&s, out);
+      break;
+    }
+    case PROTO_CMD_STAGE_HOME: e = stage_home(); break;
+    case PROTO_CMD_STAGE_MOVE:
+      e = stage_move(r->arg.stage_move.target);
+      proto_put_u32(out, (uint32_t)r->arg.stage_move.target);
+      n = 4;
+      break;
+    case PROTO_CMD_STAGE_STATUS: {
+      proto_stage_status_t s;
+      stage_fill_status(&s);
+      n = (uint8_t)proto_encode_stage_status(&s, out);
       break;
     }
     default: e = PROTO_ERR_UNKNOWN_COMMAND; break;
@@ -178,6 +194,7 @@ void commands_poll(void) {
       case PROTO_DEFRAME_RT_ALL_OFF:
         serial_rt_consumed();
         control_all_off();
+        stage_halt(PROTO_STAGE_RESULT_ALL_OFF);
         continue;
       case PROTO_DEFRAME_ERROR: {
         ++frame_errors;

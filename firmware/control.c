@@ -8,6 +8,7 @@
 #include "firmware/safety.h"
 #include "firmware/serial.h"
 #include "firmware/settings.h"
+#include "firmware/stage.h"
 #include "firmware/trigger.h"
 
 #define SYNC_EDGE_CLOSED 0x01u
@@ -58,6 +59,7 @@ proto_error_t control_set_led(uint8_t ch) {
   /* Already lit: nothing changes, in particular the on-time keeps counting (a host cannot defeat
    * the maximum on-time by repeating SET_LED). */
   if (state == PROTO_STATE_LIT && channel == ch && leds_enabled()) return PROTO_OK;
+  if (stage_moving()) return PROTO_ERR_INTERLOCK; /* no exposure while the object turns */
   /* Book the time up to now (lit or dark) before judging; a refused command changes nothing. */
   safety_thermal_update(lit_channel(), true);
   if (!safety_thermal_ok(ch)) return PROTO_ERR_TOO_HOT;
@@ -79,6 +81,7 @@ proto_error_t control_set_led(uint8_t ch) {
 proto_error_t control_arm(uint8_t ch) {
   if (state == PROTO_STATE_ARMED && channel == ch) return PROTO_OK;
   if (trigger_sync_closed()) return PROTO_ERR_BUSY;
+  if (stage_moving()) return PROTO_ERR_INTERLOCK;
   /* The sync edge comes later, in an interrupt: up to 8 ms of dark time before it may be booked
    * as lit by the next update, which errs on the safe side. */
   safety_thermal_update(lit_channel(), true);
@@ -180,6 +183,10 @@ void control_fill_status(proto_status_t* s) {
   const uint8_t heat_ch = s->channel != PROTO_NO_CHANNEL ? s->channel : last_channel;
   s->heat_permille = heat_ch != PROTO_NO_CHANNEL ? safety_heat_permille(heat_ch) : 0;
   s->hottest_channel = safety_hottest(&s->hottest_permille);
+}
+
+bool control_dark(void) {
+  return state == PROTO_STATE_IDLE;
 }
 
 bool control_idle(void) {

@@ -13,13 +13,13 @@
 
 /** Everything off and idle. */
 void control_init(void);
-/** Lights channel (checked < channel_count by the caller), all others off. PROTO_OK or
- *  PROTO_ERR_TOO_HOT. */
+/** Lights channel (checked < channel_count by the caller), all others off. PROTO_OK,
+ *  PROTO_ERR_TOO_HOT or PROTO_ERR_INTERLOCK (the stage moves). */
 proto_error_t control_set_led(uint8_t channel);
 /** Everything off, disarmed. */
 void control_all_off(void);
-/** Loads channel and waits for the X-sync contact. PROTO_OK, PROTO_ERR_TOO_HOT or
- *  PROTO_ERR_BUSY (contact already closed). */
+/** Loads channel and waits for the X-sync contact. PROTO_OK, PROTO_ERR_TOO_HOT,
+ *  PROTO_ERR_BUSY (contact already closed) or PROTO_ERR_INTERLOCK (the stage moves). */
 proto_error_t control_arm(uint8_t channel);
 /** Called from the INT0 interrupt on every X-sync edge. */
 void control_sync_isr(bool closed);
@@ -34,6 +34,8 @@ void control_clear_faults(void);
 /** Fills the light part of a status: state, channel, armed channel, on-time counters, faults,
  *  heat. */
 void control_fill_status(proto_status_t* status);
+/** True when no LED is lit or armed (the stage may move). */
+bool control_dark(void);
 /** True when nothing is pending for control_poll (the main loop may sleep). */
 bool control_idle(void);
 

@@ -5,7 +5,8 @@
  *
  * Reset behaviour: every AVR pin is a high-impedance input during and right after reset. The
  * board therefore carries a 10 k pull-up on 74HC595 /OE (outputs disabled: every LED dark) and
- * 10 k pull-downs on the flash and shutter opto-coupler inputs (not fired). The simulator models
+ * 10 k pull-downs on the flash and shutter opto-coupler inputs (not fired), a 10 k pull-up on the
+ * stepper driver's /ENABLE (motor off) and 10 k pull-downs on STEP and DIR. The simulator models
  * exactly these resistors. Brown-out detection is set to 2.7 V by the fuses (main.c).
  *
  *   PD0 [D0]  RXD           UART from host (115200 8N1)
@@ -18,6 +19,10 @@
  *   PB2 [D10] SR RCLK       74HC595 pin 12, latch on rising edge
  *   PB3 [D11] SR SER        74HC595 pin 14 of the first register (MOSI, for a later SPI drive)
  *   PB5 [D13] SR SRCLK      74HC595 pin 11, shift on rising edge (SCK)
+ *   PC0 [A0]  STAGE STEP    stepper driver STEP (A4988/DRV8825/TMC2208 style), a step per rising edge
+ *   PC1 [A1]  STAGE DIR     stepper driver DIR, high = positive (counter-clockwise seen from above)
+ *   PC2 [A2]  STAGE /ENABLE stepper driver /EN, active low, external pull-up (motor off in reset)
+ *   PC3 [A3]  STAGE HOME    home switch in, internal pull-up; the switch closes to ground at home
  *
  * Chain: channel 0 is QA of the first register (nearest the AVR), channel 63 is QH of the eighth.
  * The firmware always shifts 64 bits, channel 63 first, so fewer installed registers also work.
@@ -38,6 +43,12 @@
 #define PINS_FLASH_BIT 4
 #define PINS_SHUTTER_BIT 5
 
+#define PINS_STAGE_PORT_NAME 'C'
+#define PINS_STAGE_STEP_BIT 0
+#define PINS_STAGE_DIR_BIT 1
+#define PINS_STAGE_ENABLE_BIT 2
+#define PINS_STAGE_HOME_BIT 3
+
 /** Length of the shift-register chain in bits. */
 #define PINS_CHAIN_BITS 64
 
@@ -48,6 +59,9 @@
 #define PINS_TRIG_PORT PORTD
 #define PINS_TRIG_DDR DDRD
 #define PINS_TRIG_PIN PIND
+#define PINS_STAGE_PORT PORTC
+#define PINS_STAGE_DDR DDRC
+#define PINS_STAGE_PIN PINC
 #endif
 
 #endif /* M23_FIRMWARE_PINS_H_ */

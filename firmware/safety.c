@@ -9,6 +9,7 @@
 #include "firmware/leds.h"
 #include "firmware/protocol/protocol.h"
 #include "firmware/settings.h"
+#include "firmware/stage.h"
 #include "firmware/trigger.h"
 
 static volatile uint32_t uptime_ms;
@@ -60,10 +61,13 @@ ISR(TIMER1_COMPA_vect) {
   }
   /* "Silent longer than the timeout": the count starts at the first tick after the frame, so
    * '>' cuts between timeout and timeout + 1 ms of silence, never before. */
-  if ((leds_enabled() || armed) && silence_ms > settings.comms_timeout_ms) {
-    leds_blank();
-    armed = 0;
-    cuts |= SAFETY_CUT_COMMS;
+  if (silence_ms > settings.comms_timeout_ms) {
+    if (leds_enabled() || armed) {
+      leds_blank();
+      armed = 0;
+      cuts |= SAFETY_CUT_COMMS;
+    }
+    stage_halt(PROTO_STAGE_RESULT_COMMS_TIMEOUT); /* nothing if the stage is at rest */
   }
   trigger_tick();
 }

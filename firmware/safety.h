@@ -2,7 +2,8 @@
  * safety.h -- everything that turns LEDs off without being asked:
  *  - the AVR watchdog (120 ms; the main loop feeds it, a hang resets the chip and reset is dark);
  *  - the 1 kHz Timer1 tick, a hardware timer whose interrupt enforces the maximum on-time and the
- *    comms watchdog by blanking /OE directly, whatever the main loop is doing;
+ *    comms watchdog by blanking /OE directly, whatever the main loop is doing (the comms watchdog
+ *    also stops a turning stage and switches its motor off: stage.h);
  *  - the duty-cycle thermal budget (a leaky bucket per channel, updated from the main loop).
  * Cuts made in interrupts are reported to the main loop through safety_take_cuts().
  */

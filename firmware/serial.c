@@ -8,6 +8,7 @@
 
 #include "firmware/leds.h"
 #include "firmware/protocol/protocol.h"
+#include "firmware/stage.h"
 
 #define RX_MASK (SERIAL_RX_SIZE - 1u)
 #define TX_MASK (SERIAL_TX_SIZE - 1u)
@@ -42,6 +43,7 @@ ISR(USART_RX_vect) {
   if (status & _BV(DOR0)) ++rx_overflows; /* the UART itself lost at least one byte */
   if (byte == PROTO_RT_ALL_OFF && rx_at_boundary) {
     leds_blank(); /* the real-time path: outputs off within a few cycles */
+    stage_halt(PROTO_STAGE_RESULT_ALL_OFF);
     ++rt_count;
     ++rt_pending; /* the byte also goes through the ring, so that the main loop sees it in order */
   }

@@ -40,6 +40,11 @@ void settings_defaults(void) {
     settings.thermal_capacity_ms = PROTO_DEFAULT_THERMAL_CAPACITY_MS;
     settings.max_pulse_ms = PROTO_DEFAULT_MAX_PULSE_MS;
     settings.sync_active_low = PROTO_DEFAULT_SYNC_ACTIVE_LOW;
+    settings.stage_steps_per_rev = PROTO_DEFAULT_STAGE_STEPS_PER_REV;
+    settings.stage_max_speed_sps = PROTO_DEFAULT_STAGE_MAX_SPEED_SPS;
+    settings.stage_accel_sps2 = PROTO_DEFAULT_STAGE_ACCEL_SPS2;
+    settings.stage_home_speed_sps = PROTO_DEFAULT_STAGE_HOME_SPEED_SPS;
+    settings.stage_home_timeout_ms = PROTO_DEFAULT_STAGE_HOME_TIMEOUT_MS;
   }
   for (uint8_t ch = 0; ch < PROTO_MAX_CHANNELS; ++ch) {
     settings.azimuth_cdeg[ch] = (uint16_t)proto_default_azimuth_cdeg(ch, PROTO_MAX_CHANNELS);
@@ -55,7 +60,12 @@ static bool image_valid(const settings_t* s) {
          proto_setting_check(PROTO_SETTING_DUTY_PERMILLE, 0, s->duty_permille) == PROTO_OK &&
          proto_setting_check(PROTO_SETTING_THERMAL_CAPACITY_MS, 0, (int32_t)s->thermal_capacity_ms) == PROTO_OK &&
          proto_setting_check(PROTO_SETTING_MAX_PULSE_MS, 0, s->max_pulse_ms) == PROTO_OK &&
-         proto_setting_check(PROTO_SETTING_SYNC_ACTIVE_LOW, 0, s->sync_active_low) == PROTO_OK;
+         proto_setting_check(PROTO_SETTING_SYNC_ACTIVE_LOW, 0, s->sync_active_low) == PROTO_OK &&
+         proto_setting_check(PROTO_SETTING_STAGE_STEPS_PER_REV, 0, (int32_t)s->stage_steps_per_rev) == PROTO_OK &&
+         proto_setting_check(PROTO_SETTING_STAGE_MAX_SPEED_SPS, 0, s->stage_max_speed_sps) == PROTO_OK &&
+         proto_setting_check(PROTO_SETTING_STAGE_ACCEL_SPS2, 0, (int32_t)s->stage_accel_sps2) == PROTO_OK &&
+         proto_setting_check(PROTO_SETTING_STAGE_HOME_SPEED_SPS, 0, s->stage_home_speed_sps) == PROTO_OK &&
+         proto_setting_check(PROTO_SETTING_STAGE_HOME_TIMEOUT_MS, 0, (int32_t)s->stage_home_timeout_ms) == PROTO_OK;
 }
 
 bool settings_init(void) {
@@ -84,6 +94,11 @@ proto_error_t settings_get(uint8_t key, uint8_t index, int32_t* value) {
     case PROTO_SETTING_SYNC_ACTIVE_LOW: *value = settings.sync_active_low; break;
     case PROTO_SETTING_LED_AZIMUTH_CDEG: *value = settings.azimuth_cdeg[index]; break;
     case PROTO_SETTING_LED_ELEVATION_CDEG: *value = settings.elevation_cdeg[index]; break;
+    case PROTO_SETTING_STAGE_STEPS_PER_REV: *value = (int32_t)settings.stage_steps_per_rev; break;
+    case PROTO_SETTING_STAGE_MAX_SPEED_SPS: *value = settings.stage_max_speed_sps; break;
+    case PROTO_SETTING_STAGE_ACCEL_SPS2: *value = (int32_t)settings.stage_accel_sps2; break;
+    case PROTO_SETTING_STAGE_HOME_SPEED_SPS: *value = settings.stage_home_speed_sps; break;
+    case PROTO_SETTING_STAGE_HOME_TIMEOUT_MS: *value = (int32_t)settings.stage_home_timeout_ms; break;
     default: return PROTO_ERR_SETTING_KEY;
   }
   return PROTO_OK;
@@ -103,6 +118,11 @@ proto_error_t settings_set(uint8_t key, uint8_t index, int32_t value) {
       case PROTO_SETTING_SYNC_ACTIVE_LOW: settings.sync_active_low = (uint8_t)value; break;
       case PROTO_SETTING_LED_AZIMUTH_CDEG: settings.azimuth_cdeg[index] = (uint16_t)value; break;
       case PROTO_SETTING_LED_ELEVATION_CDEG: settings.elevation_cdeg[index] = (int16_t)value; break;
+      case PROTO_SETTING_STAGE_STEPS_PER_REV: settings.stage_steps_per_rev = (uint32_t)value; break;
+      case PROTO_SETTING_STAGE_MAX_SPEED_SPS: settings.stage_max_speed_sps = (uint16_t)value; break;
+      case PROTO_SETTING_STAGE_ACCEL_SPS2: settings.stage_accel_sps2 = (uint32_t)value; break;
+      case PROTO_SETTING_STAGE_HOME_SPEED_SPS: settings.stage_home_speed_sps = (uint16_t)value; break;
+      case PROTO_SETTING_STAGE_HOME_TIMEOUT_MS: settings.stage_home_timeout_ms = (uint32_t)value; break;
       default: break;
     }
   }

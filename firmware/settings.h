@@ -14,7 +14,7 @@
 #include "firmware/protocol/protocol.h"
 
 /** EEPROM layout version; bump when settings_t changes. */
-#define SETTINGS_LAYOUT_VERSION 1u
+#define SETTINGS_LAYOUT_VERSION 2u
 
 /** The working copy. Fields read from interrupts are written with interrupts off. */
 typedef struct settings {
@@ -27,6 +27,11 @@ typedef struct settings {
   uint8_t sync_active_low;                    /**< 1: X-sync contact closes to ground. */
   uint16_t azimuth_cdeg[PROTO_MAX_CHANNELS];  /**< nominal LED directions, 1/100 degree. */
   int16_t elevation_cdeg[PROTO_MAX_CHANNELS]; /**< nominal LED elevations, 1/100 degree. */
+  uint32_t stage_steps_per_rev;               /**< motor steps per turn of the turntable. */
+  uint16_t stage_max_speed_sps;               /**< cruise speed of a move, steps/s. */
+  uint32_t stage_accel_sps2;                  /**< acceleration and deceleration, steps/s^2. */
+  uint16_t stage_home_speed_sps;              /**< homing speed, steps/s. */
+  uint32_t stage_home_timeout_ms;             /**< longest homing, ms. */
 } settings_t;
 
 /** The working copy (read-only outside settings.c). */

@@ -14,6 +14,9 @@ int proto_request_payload_size(uint8_t command) {
     case PROTO_CMD_SETTINGS_SAVE: return 0;
     case PROTO_CMD_SETTINGS_DEFAULTS: return 0;
     case PROTO_CMD_CHANNEL_STATUS: return 1;
+    case PROTO_CMD_STAGE_HOME: return 0;
+    case PROTO_CMD_STAGE_MOVE: return 4;
+    case PROTO_CMD_STAGE_STATUS: return 0;
     default: return -1;
   }
 }
@@ -38,6 +41,7 @@ size_t proto_encode_request(const proto_request_t* r, uint8_t* packet, size_t pa
       break;
     case PROTO_CMD_SETTINGS_SET: proto_encode_setting(&r->arg.settings_set, p); break;
     case PROTO_CMD_CHANNEL_STATUS: p[0] = r->arg.channel_status.channel; break;
+    case PROTO_CMD_STAGE_MOVE: proto_put_u32(p, (uint32_t)r->arg.stage_move.target); break;
     default: break;
   }
   return (size_t)payload + 2;
@@ -65,6 +69,7 @@ proto_error_t proto_parse_request(const uint8_t* packet, size_t len, proto_reque
       break;
     case PROTO_CMD_SETTINGS_SET: proto_decode_setting(p, 6, &r->arg.settings_set); break;
     case PROTO_CMD_CHANNEL_STATUS: r->arg.channel_status.channel = p[0]; break;
+    case PROTO_CMD_STAGE_MOVE: r->arg.stage_move.target = (int32_t)proto_get_u32(p); break;
     default: break;
   }
   return PROTO_OK;
@@ -88,6 +93,10 @@ proto_error_t proto_check_request(const proto_request_t* r, const proto_limits_t
         return PROTO_ERR_ARGUMENT;
       if (r->arg.pulse.duration_ms == 0 || r->arg.pulse.duration_ms > limits->max_pulse_ms) return PROTO_ERR_ARGUMENT;
       return PROTO_OK;
+    case PROTO_CMD_STAGE_MOVE:
+      return r->arg.stage_move.target >= -PROTO_STAGE_MAX_TARGET && r->arg.stage_move.target <= PROTO_STAGE_MAX_TARGET
+                 ? PROTO_OK
+                 : PROTO_ERR_ARGUMENT;
     case PROTO_CMD_SETTINGS_GET: return check_key_index(r->arg.settings_get.key, r->arg.settings_get.index);
     case PROTO_CMD_SETTINGS_SET:
       return proto_setting_check(r->arg.settings_set.key, r->arg.settings_set.index, r->arg.settings_set.value);
@@ -141,6 +150,23 @@ proto_error_t proto_setting_check(uint8_t key, uint8_t index, int32_t value) {
     case PROTO_SETTING_LED_ELEVATION_CDEG:
       lo = PROTO_MIN_LED_ELEVATION_CDEG;
       hi = PROTO_MAX_LED_ELEVATION_CDEG;
+      break;
+    case PROTO_SETTING_STAGE_STEPS_PER_REV:
+      lo = PROTO_MIN_STAGE_STEPS_PER_REV;
+      hi = PROTO_MAX_STAGE_STEPS_PER_REV;
+      break;
+    case PROTO_SETTING_STAGE_MAX_SPEED_SPS:
+    case PROTO_SETTING_STAGE_HOME_SPEED_SPS:
+      lo = PROTO_MIN_STAGE_SPEED_SPS;
+      hi = PROTO_STAGE_MAX_SPS;
+      break;
+    case PROTO_SETTING_STAGE_ACCEL_SPS2:
+      lo = PROTO_MIN_STAGE_ACCEL_SPS2;
+      hi = PROTO_MAX_STAGE_ACCEL_SPS2;
+      break;
+    case PROTO_SETTING_STAGE_HOME_TIMEOUT_MS:
+      lo = PROTO_MIN_STAGE_HOME_TIMEOUT_MS;
+      hi = PROTO_MAX_STAGE_HOME_TIMEOUT_MS;
       break;
     default: return PROTO_ERR_SETTING_KEY;
   }
@@ -320,5 +346,43 @@ proto_error_t proto_decode_sync_event(const uint8_t* in, size_t len, proto_sync_
   e->closed = in[0];
   e->channel = in[1];
   e->on_time_ms = proto_get_u32(in + 2);
+  return PROTO_OK;
+}
+
+size_t proto_encode_stage_status(const proto_stage_status_t* s, uint8_t* out) {
+  out[0] = s->state;
+  out[1] = s->homed;
+  out[2] = s->enabled;
+  out[3] = s->home_switch;
+  out[4] = s->last_result;
+  proto_put_u32(out + 5, (uint32_t)s->position);
+  proto_put_u32(out + 9, (uint32_t)s->target);
+  proto_put_u16(out + 13, s->speed_sps);
+  return PROTO_STAGE_STATUS_SIZE;
+}
+
+proto_error_t proto_decode_stage_status(const uint8_t* in, size_t len, proto_stage_status_t* s) {
+  if (len != PROTO_STAGE_STATUS_SIZE) return PROTO_ERR_LENGTH;
+  s->state = in[0];
+  s->homed = in[1];
+  s->enabled = in[2];
+  s->home_switch = in[3];
+  s->last_result = in[4];
+  s->position = (int32_t)proto_get_u32(in + 5);
+  s->target = (int32_t)proto_get_u32(in + 9);
+  s->speed_sps = proto_get_u16(in + 13);
+  return PROTO_OK;
+}
+
+size_t proto_encode_stage_event(const proto_stage_event_t* e, uint8_t* out) {
+  out[0] = e->result;
+  proto_put_u32(out + 1, (uint32_t)e->position);
+  return PROTO_STAGE_EVENT_SIZE;
+}
+
+proto_error_t proto_decode_stage_event(const uint8_t* in, size_t len, proto_stage_event_t* e) {
+  if (len != PROTO_STAGE_EVENT_SIZE) return PROTO_ERR_LENGTH;
+  e->result = in[0];
+  e->position = (int32_t)proto_get_u32(in + 1);
   return PROTO_OK;
 }

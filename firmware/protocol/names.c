@@ -17,6 +17,8 @@ const char* proto_error_name(uint8_t error) {
     case PROTO_ERR_SETTING_VALUE: return "SETTING_VALUE";
     case PROTO_ERR_EEPROM: return "EEPROM";
     case PROTO_ERR_BUSY: return "BUSY";
+    case PROTO_ERR_INTERLOCK: return "INTERLOCK";
+    case PROTO_ERR_NOT_HOMED: return "NOT_HOMED";
     default: return "?";
   }
 }
@@ -34,6 +36,21 @@ const char* proto_command_name(uint8_t command) {
     case PROTO_CMD_SETTINGS_SAVE: return "SETTINGS_SAVE";
     case PROTO_CMD_SETTINGS_DEFAULTS: return "SETTINGS_DEFAULTS";
     case PROTO_CMD_CHANNEL_STATUS: return "CHANNEL_STATUS";
+    case PROTO_CMD_STAGE_HOME: return "STAGE_HOME";
+    case PROTO_CMD_STAGE_MOVE: return "STAGE_MOVE";
+    case PROTO_CMD_STAGE_STATUS: return "STAGE_STATUS";
+    default: return "?";
+  }
+}
+
+const char* proto_stage_result_name(uint8_t result) {
+  switch (result) {
+    case PROTO_STAGE_RESULT_NONE: return "none";
+    case PROTO_STAGE_RESULT_DONE: return "done";
+    case PROTO_STAGE_RESULT_HOME_TIMEOUT: return "homing timed out";
+    case PROTO_STAGE_RESULT_HOME_NOT_FOUND: return "no home switch within 1.125 turns";
+    case PROTO_STAGE_RESULT_COMMS_TIMEOUT: return "stopped: the host fell silent";
+    case PROTO_STAGE_RESULT_ALL_OFF: return "stopped by all-off";
     default: return "?";
   }
 }

@@ -77,7 +77,10 @@ typedef enum proto_command {
   PROTO_CMD_SETTINGS_SET = 0x08,      /**< payload: key:u8 index:u8 value:i32. Working copy. */
   PROTO_CMD_SETTINGS_SAVE = 0x09,     /**< payload: none. Writes the working copy to EEPROM. */
   PROTO_CMD_SETTINGS_DEFAULTS = 0x0A, /**< payload: none. Working copy := defaults (not saved). */
-  PROTO_CMD_CHANNEL_STATUS = 0x0B     /**< payload: channel:u8. Reply: proto_channel_status_t. */
+  PROTO_CMD_CHANNEL_STATUS = 0x0B,    /**< payload: channel:u8. Reply: proto_channel_status_t. */
+  PROTO_CMD_STAGE_HOME = 0x0C,        /**< payload: none. Starts homing the turntable. */
+  PROTO_CMD_STAGE_MOVE = 0x0D,        /**< payload: target:i32 (steps, absolute). Starts a move. */
+  PROTO_CMD_STAGE_STATUS = 0x0E       /**< payload: none. Reply: proto_stage_status_t. */
 } proto_command_t;
 
 /** Packet type byte of replies and events (byte 1). Disjoint from the command codes. */
@@ -102,14 +105,17 @@ typedef enum proto_error {
   PROTO_ERR_SETTING_KEY = 10,    /**< unknown settings key or index out of range. */
   PROTO_ERR_SETTING_VALUE = 11,  /**< settings value out of its documented range (never clamped). */
   PROTO_ERR_EEPROM = 12,         /**< EEPROM write did not verify. */
-  PROTO_ERR_BUSY = 13            /**< ARM while the X-sync contact is already closed. */
+  PROTO_ERR_BUSY = 13,           /**< ARM while the X-sync contact is closed; a stage command while it moves. */
+  PROTO_ERR_INTERLOCK = 14,      /**< a stage move while a LED is lit or armed, or lighting while it moves. */
+  PROTO_ERR_NOT_HOMED = 15       /**< STAGE_MOVE before the turntable was homed (or after it lost home). */
 } proto_error_t;
 
 /** Event codes (byte 2 of an EVENT packet). */
 typedef enum proto_event {
   PROTO_EVENT_BOOT = 0x01,       /**< sent once after every reset; payload = proto_hello_t. */
   PROTO_EVENT_SAFETY_OFF = 0x02, /**< a safety cut turned the LED off; proto_safety_event_t. */
-  PROTO_EVENT_SYNC = 0x03        /**< X-sync contact changed while armed/lit; proto_sync_event_t. */
+  PROTO_EVENT_SYNC = 0x03,       /**< X-sync contact changed while armed/lit; proto_sync_event_t. */
+  PROTO_EVENT_STAGE = 0x04       /**< a stage move or homing ended; proto_stage_event_t. */
 } proto_event_t;
 
 /** Fault bits (sticky, reported by STATUS, cleared with PROTO_STATUS_FLAG_CLEAR_FAULTS). */
@@ -121,7 +127,9 @@ typedef enum proto_fault {
   PROTO_FAULT_FRAME_ERROR = 1u << 4,        /**< a frame failed COBS/CRC/length checks. */
   PROTO_FAULT_SETTINGS_DEFAULTED = 1u << 5, /**< EEPROM settings invalid at boot: defaults used. */
   PROTO_FAULT_WATCHDOG_RESET = 1u << 6,     /**< last reset was caused by the AVR watchdog. */
-  PROTO_FAULT_BROWNOUT_RESET = 1u << 7      /**< last reset was caused by brown-out. */
+  PROTO_FAULT_BROWNOUT_RESET = 1u << 7,     /**< last reset was caused by brown-out. */
+  PROTO_FAULT_STAGE_HOME = 1u << 8,         /**< homing failed: timeout, or no home switch in a turn. */
+  PROTO_FAULT_STAGE_HALTED = 1u << 9        /**< a stage motion was stopped short (comms loss, all-off). */
 } proto_fault_t;
 
 /** Capability bits reported by HELLO. */
@@ -131,7 +139,8 @@ typedef enum proto_capability {
   PROTO_CAP_XSYNC = 1u << 2,      /**< X-sync input and ARM. */
   PROTO_CAP_RT_ALL_OFF = 1u << 3, /**< real-time all-off byte. */
   PROTO_CAP_THERMAL = 1u << 4,    /**< duty-cycle thermal budget. */
-  PROTO_CAP_SETTINGS = 1u << 5    /**< EEPROM settings. */
+  PROTO_CAP_SETTINGS = 1u << 5,   /**< EEPROM settings. */
+  PROTO_CAP_STAGE = 1u << 6       /**< a stepper turntable with a home switch (STAGE_*). */
 } proto_capability_t;
 
 /** Pulse outputs (PULSE payload byte 0). */
@@ -160,24 +169,52 @@ typedef enum proto_cut_reason {
   PROTO_CUT_THERMAL = 3
 } proto_cut_reason_t;
 
+/** Turntable state (proto_stage_status_t.state). */
+typedef enum proto_stage_state {
+  PROTO_STAGE_IDLE = 0,   /**< not moving (motor enabled and holding once it has moved). */
+  PROTO_STAGE_MOVING = 1, /**< a STAGE_MOVE in progress. */
+  PROTO_STAGE_HOMING = 2  /**< a STAGE_HOME in progress. */
+} proto_stage_state_t;
+
+/** How the last stage motion ended (proto_stage_status_t.last_result, proto_stage_event_t). */
+typedef enum proto_stage_result {
+  PROTO_STAGE_RESULT_NONE = 0,           /**< no motion since reset. */
+  PROTO_STAGE_RESULT_DONE = 1,           /**< at the target; or homed (position 0 at the switch). */
+  PROTO_STAGE_RESULT_HOME_TIMEOUT = 2,   /**< homing took longer than STAGE_HOME_TIMEOUT_MS. */
+  PROTO_STAGE_RESULT_HOME_NOT_FOUND = 3, /**< no home switch within 1.125 turns (STAGE_STEPS_PER_REV). */
+  PROTO_STAGE_RESULT_COMMS_TIMEOUT = 4,  /**< the host fell silent during the motion: motor off. */
+  PROTO_STAGE_RESULT_ALL_OFF = 5         /**< ALL_OFF (command or real-time byte) stopped it: motor off. */
+} proto_stage_result_t;
+
+/** Steps the firmware can issue per second at most (one step per two 10 kHz ticks). */
+#define PROTO_STAGE_TICK_HZ 10000ul
+#define PROTO_STAGE_MAX_SPS 5000
+/** Largest |target| of a STAGE_MOVE, steps (2^30: the position never overflows). */
+#define PROTO_STAGE_MAX_TARGET 1073741824l
+
 /* ---------------------------------------------------------------------------------------------
  * Settings: key, index range, unit, default, valid range. Values travel as i32.
  * ------------------------------------------------------------------------------------------- */
 
 typedef enum proto_setting_key {
-  PROTO_SETTING_CHANNEL_COUNT = 1,       /**< index 0; channels installed. */
-  PROTO_SETTING_COMMS_TIMEOUT_MS = 2,    /**< index 0; host silence that turns a lit LED off. */
-  PROTO_SETTING_MAX_ON_MS = 3,           /**< index 0; longest time one LED may stay lit. */
-  PROTO_SETTING_DUTY_PERMILLE = 4,       /**< index 0; sustainable duty cycle per channel. */
-  PROTO_SETTING_THERMAL_CAPACITY_MS = 5, /**< index 0; on-time a cold channel may bank. */
-  PROTO_SETTING_MAX_PULSE_MS = 6,        /**< index 0; longest flash/shutter pulse. */
-  PROTO_SETTING_SYNC_ACTIVE_LOW = 7,     /**< index 0; 1: X-sync contact closes to ground. */
-  PROTO_SETTING_LED_AZIMUTH_CDEG = 8,    /**< index = channel; nominal direction, 1/100 deg. */
-  PROTO_SETTING_LED_ELEVATION_CDEG = 9   /**< index = channel; nominal direction, 1/100 deg. */
+  PROTO_SETTING_CHANNEL_COUNT = 1,         /**< index 0; channels installed. */
+  PROTO_SETTING_COMMS_TIMEOUT_MS = 2,      /**< index 0; host silence that turns a lit LED off. */
+  PROTO_SETTING_MAX_ON_MS = 3,             /**< index 0; longest time one LED may stay lit. */
+  PROTO_SETTING_DUTY_PERMILLE = 4,         /**< index 0; sustainable duty cycle per channel. */
+  PROTO_SETTING_THERMAL_CAPACITY_MS = 5,   /**< index 0; on-time a cold channel may bank. */
+  PROTO_SETTING_MAX_PULSE_MS = 6,          /**< index 0; longest flash/shutter pulse. */
+  PROTO_SETTING_SYNC_ACTIVE_LOW = 7,       /**< index 0; 1: X-sync contact closes to ground. */
+  PROTO_SETTING_LED_AZIMUTH_CDEG = 8,      /**< index = channel; nominal direction, 1/100 deg. */
+  PROTO_SETTING_LED_ELEVATION_CDEG = 9,    /**< index = channel; nominal direction, 1/100 deg. */
+  PROTO_SETTING_STAGE_STEPS_PER_REV = 10,  /**< index 0; motor steps per turn of the turntable. */
+  PROTO_SETTING_STAGE_MAX_SPEED_SPS = 11,  /**< index 0; cruise speed of a move, steps/s. */
+  PROTO_SETTING_STAGE_ACCEL_SPS2 = 12,     /**< index 0; acceleration and deceleration, steps/s^2. */
+  PROTO_SETTING_STAGE_HOME_SPEED_SPS = 13, /**< index 0; speed while seeking the home switch. */
+  PROTO_SETTING_STAGE_HOME_TIMEOUT_MS = 14 /**< index 0; longest homing. */
 } proto_setting_key_t;
 
 #define PROTO_SETTING_KEY_FIRST 1
-#define PROTO_SETTING_KEY_LAST 9
+#define PROTO_SETTING_KEY_LAST 14
 
 #define PROTO_DEFAULT_CHANNEL_COUNT 64
 #define PROTO_MIN_CHANNEL_COUNT 1
@@ -203,6 +240,19 @@ typedef enum proto_setting_key {
 #define PROTO_MAX_LED_AZIMUTH_CDEG 35999
 #define PROTO_MIN_LED_ELEVATION_CDEG (-9000)
 #define PROTO_MAX_LED_ELEVATION_CDEG 9000
+/* Defaults: a 200-step motor at 16 microsteps driving the turntable directly. */
+#define PROTO_DEFAULT_STAGE_STEPS_PER_REV 3200
+#define PROTO_MIN_STAGE_STEPS_PER_REV 8
+#define PROTO_MAX_STAGE_STEPS_PER_REV 1000000
+#define PROTO_DEFAULT_STAGE_MAX_SPEED_SPS 1600
+#define PROTO_MIN_STAGE_SPEED_SPS 10
+#define PROTO_DEFAULT_STAGE_ACCEL_SPS2 3200
+#define PROTO_MIN_STAGE_ACCEL_SPS2 100
+#define PROTO_MAX_STAGE_ACCEL_SPS2 100000
+#define PROTO_DEFAULT_STAGE_HOME_SPEED_SPS 400
+#define PROTO_DEFAULT_STAGE_HOME_TIMEOUT_MS 20000
+#define PROTO_MIN_STAGE_HOME_TIMEOUT_MS 100
+#define PROTO_MAX_STAGE_HOME_TIMEOUT_MS 600000
 
 /** Default azimuth of a channel: evenly spaced around the ring, channel 0 at 0 degrees. */
 int32_t proto_default_azimuth_cdeg(uint8_t channel, uint8_t channel_count);
@@ -266,6 +316,26 @@ typedef struct proto_setting {
 } proto_setting_t;
 #define PROTO_SETTING_SIZE 6u
 
+/** STAGE_STATUS reply payload, 15 bytes. */
+typedef struct proto_stage_status {
+  uint8_t state;       /**< [0] proto_stage_state_t. */
+  uint8_t homed;       /**< [1] 1 once homing succeeded; 0 after a reset or a motion stopped short. */
+  uint8_t enabled;     /**< [2] 1 while the motor driver is enabled (holding). */
+  uint8_t home_switch; /**< [3] 1 while the home switch is closed. */
+  uint8_t last_result; /**< [4] proto_stage_result_t of the last motion. */
+  int32_t position;    /**< [5] steps counted since homing (0 = the home switch). */
+  int32_t target;      /**< [9] target of the current or last move. */
+  uint16_t speed_sps;  /**< [13] speed now, steps/s. */
+} proto_stage_status_t;
+#define PROTO_STAGE_STATUS_SIZE 15u
+
+/** STAGE event payload, 5 bytes. */
+typedef struct proto_stage_event {
+  uint8_t result;   /**< [0] proto_stage_result_t. */
+  int32_t position; /**< [1] position where the motion ended, steps. */
+} proto_stage_event_t;
+#define PROTO_STAGE_EVENT_SIZE 5u
+
 /** SAFETY_OFF event payload, 6 bytes. */
 typedef struct proto_safety_event {
   uint8_t reason;      /**< [0] proto_cut_reason_t. */
@@ -308,6 +378,9 @@ typedef struct proto_request {
     struct {
       uint8_t channel;
     } channel_status;
+    struct {
+      int32_t target;
+    } stage_move;
   } arg;
 } proto_request_t;
 
@@ -437,6 +510,8 @@ size_t proto_encode_channel_status(const proto_channel_status_t* status, uint8_t
 size_t proto_encode_setting(const proto_setting_t* setting, uint8_t* out);
 size_t proto_encode_safety_event(const proto_safety_event_t* event, uint8_t* out);
 size_t proto_encode_sync_event(const proto_sync_event_t* event, uint8_t* out);
+size_t proto_encode_stage_status(const proto_stage_status_t* status, uint8_t* out);
+size_t proto_encode_stage_event(const proto_stage_event_t* event, uint8_t* out);
 
 /** Payload decoders: PROTO_OK or PROTO_ERR_LENGTH if len is not the layout's size. */
 proto_error_t proto_decode_hello(const uint8_t* in, size_t len, proto_hello_t* hello);
@@ -445,11 +520,14 @@ proto_error_t proto_decode_channel_status(const uint8_t* in, size_t len, proto_c
 proto_error_t proto_decode_setting(const uint8_t* in, size_t len, proto_setting_t* setting);
 proto_error_t proto_decode_safety_event(const uint8_t* in, size_t len, proto_safety_event_t* event);
 proto_error_t proto_decode_sync_event(const uint8_t* in, size_t len, proto_sync_event_t* event);
+proto_error_t proto_decode_stage_status(const uint8_t* in, size_t len, proto_stage_status_t* status);
+proto_error_t proto_decode_stage_event(const uint8_t* in, size_t len, proto_stage_event_t* event);
 
 /** Short English names for logs and messages ("CRC", "TOO_HOT", ...); "?" if unknown. Host
  *  only: defined in names.c, which the firmware does not link (strings would cost AVR RAM). */
 const char* proto_error_name(uint8_t error);
 const char* proto_command_name(uint8_t command);
+const char* proto_stage_result_name(uint8_t result);
 
 #ifdef __cplusplus
 }

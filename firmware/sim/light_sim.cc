@@ -208,6 +208,17 @@ std::string LightSimOptions::Check() const {
   if (max_tx_backlog < 64) {
     return "LightSimOptions.max_tx_backlog: must be >= 64, got " + std::to_string(max_tx_backlog);
   }
+  if (stage_steps_per_rev < 8 || stage_steps_per_rev > 100000000) {
+    return "LightSimOptions.stage_steps_per_rev: must be in [8, 1e8], got " + std::to_string(stage_steps_per_rev);
+  }
+  if (stage_home_window_steps < 1 || stage_home_window_steps >= stage_steps_per_rev) {
+    return "LightSimOptions.stage_home_window_steps: must be in [1, stage_steps_per_rev), got " +
+           std::to_string(stage_home_window_steps);
+  }
+  if (!(stage_max_step_rate >= 0)) {
+    return "LightSimOptions.stage_max_step_rate: must be >= 0 (0: no lost steps), got " +
+           std::to_string(stage_max_step_rate);
+  }
   if (log_level < 0 || log_level > 5) {
     return "LightSimOptions.log_level: must be in [0, 5], got " + std::to_string(log_level);
   }
@@ -228,6 +239,7 @@ std::string ToString(const SimEvent& e) {
     case SimEvent::Kind::kUartRx: std::snprintf(buf, sizeof buf, "sim_ns=%llu rx %02x", t, e.value); break;
     case SimEvent::Kind::kUartTx: std::snprintf(buf, sizeof buf, "sim_ns=%llu tx %02x", t, e.value); break;
     case SimEvent::Kind::kStopped: std::snprintf(buf, sizeof buf, "sim_ns=%llu stopped %d", t, e.value); break;
+    case SimEvent::Kind::kStage: std::snprintf(buf, sizeof buf, "sim_ns=%llu stage %d", t, e.value); break;
   }
   return buf;
 }
@@ -264,6 +276,9 @@ struct LightSim::Impl {
   std::atomic<bool> shutter{false};
   std::atomic<bool> xsync_closed{false};
   std::atomic<uint64_t> sim_ns{0};
+  std::atomic<int64_t> stage_steps{0};
+  std::atomic<bool> stage_enabled{false};
+  std::atomic<bool> home_closed{false};
   std::atomic<uint64_t> pin_event_seq{0};
   mutable std::mutex stats_mutex;
   LightSimStats stats;
@@ -279,7 +294,11 @@ struct LightSim::Impl {
   std::mt19937_64 rng;
   uint64_t sr = 0, latched = 0, chain_mask = ~0ull;
   bool prev_clock = false, prev_latch = false;
-  uint8_t port_b = 0, ddr_b = 0, port_d = 0, ddr_d = 0;
+  uint8_t port_b = 0, ddr_b = 0, port_c = 0, ddr_c = 0, port_d = 0, ddr_d = 0;
+  bool prev_step = false;
+  bool stage_dirty = false;  // moved since the last kStage event
+  uint64_t last_step_ns = 0, last_stage_emit_ns = 0;
+  bool any_step = false;
   bool at_zero = false;
   avr_cycle_count_t base_cycle = 0;
   std::chrono::steady_clock::time_point base_wall;
@@ -306,6 +325,8 @@ struct LightSim::Impl {
   void RefreshPorts();
   void DecodeSr();
   void DecodeTriggers();
+  void DecodeStage();
+  void ApplyHomeSwitch();
   void ApplyXSync(bool closed);
   void Emit(SimEvent::Kind kind, int value, uint64_t mask = 0);
   bool Noise(const LineNoise& noise, uint8_t* byte);
@@ -357,6 +378,7 @@ std::string LightSim::Impl::Load() {
   noise_to_device = options.host_to_device;
   noise_to_host = options.device_to_host;
   rng.seed(options.noise_seed);
+  stage_steps.store(options.stage_start_steps);
   HookIrqs();
   return "";
 }
@@ -404,7 +426,7 @@ std::string LightSim::Impl::OpenSocket() {
 
 void LightSim::Impl::HookIrqs() {
   avr_t* a = avr.get();
-  for (char port : {PINS_SR_PORT_NAME, PINS_TRIG_PORT_NAME}) {
+  for (char port : {PINS_SR_PORT_NAME, PINS_STAGE_PORT_NAME, PINS_TRIG_PORT_NAME}) {
     avr_irq_register_notify(avr_io_getirq(a, AVR_IOCTL_IOPORT_GETIRQ(port), IOPORT_IRQ_REG_PORT), OnPortIrq, this);
     avr_irq_register_notify(avr_io_getirq(a, AVR_IOCTL_IOPORT_GETIRQ(port), IOPORT_IRQ_DIRECTION_ALL), OnDdrIrq, this);
     for (int bit = 0; bit < 8; ++bit) {
@@ -428,6 +450,10 @@ void LightSim::Impl::RefreshPorts() {
   if (avr_ioctl(avr.get(), AVR_IOCTL_IOPORT_GETSTATE(PINS_TRIG_PORT_NAME), &state) == 0) {
     port_d = static_cast<uint8_t>(state.port);
     ddr_d = static_cast<uint8_t>(state.ddr);
+  }
+  if (avr_ioctl(avr.get(), AVR_IOCTL_IOPORT_GETSTATE(PINS_STAGE_PORT_NAME), &state) == 0) {
+    port_c = static_cast<uint8_t>(state.port);
+    ddr_c = static_cast<uint8_t>(state.ddr);
   }
 }
 
@@ -476,11 +502,63 @@ void LightSim::Impl::DecodeTriggers() {
   }
 }
 
+// The stepper driver takes a step on each rising STEP edge while /ENABLE is low (pull-up: off
+// while the pin floats), in the direction DIR says (pull-down: negative); the home switch follows
+// the position.
+void LightSim::Impl::DecodeStage() {
+  const bool enabled = !Level(port_c, ddr_c, PINS_STAGE_ENABLE_BIT, true);
+  const bool step = Level(port_c, ddr_c, PINS_STAGE_STEP_BIT, false);
+  const bool positive = Level(port_c, ddr_c, PINS_STAGE_DIR_BIT, false);
+  if (enabled != stage_enabled.load(std::memory_order_relaxed)) {
+    stage_enabled.store(enabled);
+    stage_dirty = true;
+  }
+  const bool rising = step && !prev_step;
+  prev_step = step;
+  if (!rising || !enabled) return;
+  const uint64_t now = NowNs();
+  const bool lost = options.stage_max_step_rate > 0 && any_step &&
+                    static_cast<double>(now - last_step_ns) < 1e9 / options.stage_max_step_rate;
+  any_step = true;
+  last_step_ns = now;
+  {
+    std::lock_guard<std::mutex> lock(stats_mutex);
+    ++stats.stage_steps;
+    if (lost) ++stats.stage_lost_steps;
+  }
+  if (lost) return;
+  stage_steps.fetch_add(positive ? 1 : -1);
+  stage_dirty = true;
+  ApplyHomeSwitch();
+  if (now - last_stage_emit_ns >= 20000000ull) {
+    last_stage_emit_ns = now;
+    stage_dirty = false;
+    Emit(SimEvent::Kind::kStage, static_cast<int>(stage_steps.load()));
+  }
+}
+
+void LightSim::Impl::ApplyHomeSwitch() {
+  const int64_t n = options.stage_steps_per_rev;
+  const int64_t in_turn = ((stage_steps.load() % n) + n) % n;
+  const bool closed = in_turn == 0 || in_turn > n - options.stage_home_window_steps;
+  if (closed == home_closed.load(std::memory_order_relaxed) && any_step) return;
+  home_closed.store(closed);
+  // The switch pulls the pin to ground; open, the pin follows the firmware's pull-up.
+  const uint8_t level = closed ? 0 : 1;
+  avr_ioport_external_t ext{};
+  ext.name = PINS_STAGE_PORT_NAME;
+  ext.mask = 1u << PINS_STAGE_HOME_BIT;
+  ext.value = static_cast<uint8_t>(level << PINS_STAGE_HOME_BIT);
+  avr_ioctl(avr.get(), AVR_IOCTL_IOPORT_SET_EXTERNAL(PINS_STAGE_PORT_NAME), &ext);
+  avr_raise_irq(avr_io_getirq(avr.get(), AVR_IOCTL_IOPORT_GETIRQ(PINS_STAGE_PORT_NAME), PINS_STAGE_HOME_BIT), level);
+}
+
 void LightSim::Impl::OnPortIrq(avr_irq_t*, uint32_t, void* param) {
   auto* self = static_cast<Impl*>(param);
   self->RefreshPorts();
   self->DecodeSr();
   self->DecodeTriggers();
+  self->DecodeStage();
 }
 
 void LightSim::Impl::OnDdrIrq(avr_irq_t* irq, uint32_t value, void* param) {
@@ -488,13 +566,18 @@ void LightSim::Impl::OnDdrIrq(avr_irq_t* irq, uint32_t value, void* param) {
   auto* self = static_cast<Impl*>(param);
   self->RefreshPorts();
   avr_irq_t* b = avr_io_getirq(self->avr.get(), AVR_IOCTL_IOPORT_GETIRQ(PINS_SR_PORT_NAME), IOPORT_IRQ_DIRECTION_ALL);
+  avr_irq_t* c =
+      avr_io_getirq(self->avr.get(), AVR_IOCTL_IOPORT_GETIRQ(PINS_STAGE_PORT_NAME), IOPORT_IRQ_DIRECTION_ALL);
   if (irq == b) {
     self->ddr_b = static_cast<uint8_t>(value);
+  } else if (irq == c) {
+    self->ddr_c = static_cast<uint8_t>(value);
   } else {
     self->ddr_d = static_cast<uint8_t>(value);
   }
   self->DecodeSr();
   self->DecodeTriggers();
+  self->DecodeStage();
 }
 
 void LightSim::Impl::ApplyXSync(bool closed) {
@@ -520,6 +603,7 @@ void LightSim::Impl::OnReset() {
   }
   sr = latched = 0;
   prev_clock = prev_latch = false;
+  prev_step = false;
   uart_xoff = false;
   RefreshPorts();
   Emit(SimEvent::Kind::kReset, 0);
@@ -531,6 +615,15 @@ void LightSim::Impl::OnReset() {
   const uint32_t level = xsync_closed.load() ? 0 : 1;
   avr_raise_irq(sync, level ^ 1u);
   ApplyXSync(xsync_closed.load());
+  // The same for the home switch (the turntable does not move with a reset).
+  const int home = PINS_STAGE_HOME_BIT;
+  avr_raise_irq(avr_io_getirq(avr.get(), AVR_IOCTL_IOPORT_GETIRQ(PINS_STAGE_PORT_NAME), home),
+                home_closed.load() ? 1 : 0);
+  const bool any = any_step;
+  any_step = false;  // forces ApplyHomeSwitch to write the level
+  ApplyHomeSwitch();
+  any_step = any;
+  DecodeStage();
 }
 
 // ---- UART ----------------------------------------------------------------------------------------
@@ -630,9 +723,12 @@ std::string LightSim::Impl::StateLine() const {
   const uint64_t mask = lit_mask.load();
   int channel = -1;
   if (mask != 0) channel = (mask & (mask - 1)) ? -2 : __builtin_ctzll(mask);
-  char buf[160];
-  std::snprintf(buf, sizeof buf, "led=%d mask=0x%" PRIx64 " flash=%d shutter=%d xsync=%d sim_ns=%llu seq=%llu", channel,
-                mask, flash.load() ? 1 : 0, shutter.load() ? 1 : 0, xsync_closed.load() ? 1 : 0,
+  char buf[224];
+  std::snprintf(buf, sizeof buf,
+                "led=%d mask=0x%" PRIx64
+                " flash=%d shutter=%d xsync=%d stage=%lld stage_en=%d home=%d sim_ns=%llu seq=%llu",
+                channel, mask, flash.load() ? 1 : 0, shutter.load() ? 1 : 0, xsync_closed.load() ? 1 : 0,
+                static_cast<long long>(stage_steps.load()), stage_enabled.load() ? 1 : 0, home_closed.load() ? 1 : 0,
                 static_cast<unsigned long long>(sim_ns.load()), static_cast<unsigned long long>(pin_event_seq.load()));
   return buf;
 }
@@ -706,6 +802,12 @@ void LightSim::Impl::Poll() {
     std::lock_guard<std::mutex> lock(stats_mutex);
     stats.cycles = avr->cycle;
     stats.sim_time_ns = NowNs();
+  }
+  if (stage_dirty && NowNs() - last_step_ns >= 1000000ull) {
+    // The turntable has stopped (or was switched on or off): publish where it is.
+    stage_dirty = false;
+    last_stage_emit_ns = NowNs();
+    Emit(SimEvent::Kind::kStage, static_cast<int>(stage_steps.load()));
   }
   if (status_dirty) WriteStatusFile();
   Throttle();
@@ -880,6 +982,15 @@ bool LightSim::flash_on() const {
 }
 bool LightSim::shutter_on() const {
   return impl_->shutter.load();
+}
+int64_t LightSim::StageSteps() const {
+  return impl_->stage_steps.load();
+}
+bool LightSim::stage_enabled() const {
+  return impl_->stage_enabled.load();
+}
+bool LightSim::home_switch_closed() const {
+  return impl_->home_closed.load();
 }
 uint64_t LightSim::SimTimeNs() const {
   return impl_->sim_ns.load();

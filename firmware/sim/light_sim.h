@@ -5,7 +5,9 @@
 // wall-clock time, connects its UART to a pseudo-terminal it creates itself (openpty; the slave's
 // name is pty_name(), so several simulators can run in parallel), and watches the pins: the
 // 74HC595 chain (shift, latch, /SRCLR and /OE lines, decoded to "which channel is lit"), the
-// flash and shutter outputs. Every change is reported as a SimEvent with its simulated and
+// flash and shutter outputs, and the turntable's stepper driver (STEP pulses counted in the DIR
+// direction while /ENABLE is low, a home switch closed at the counted position 0; the turntable
+// starts at `stage_start_steps`). Every change is reported as a SimEvent with its simulated and
 // wall-clock time to a callback, and optionally to a status file and a Unix socket so that
 // another process (the virtual camera) can ask which LED is lit now.
 //
@@ -71,6 +73,15 @@ struct LightSimOptions {
   // If not empty: path of a Unix stream socket. A client sends "state\n" to get the state line,
   // or "watch\n" to receive one line per SimEvent from then on.
   std::string status_socket;
+  // The turntable: motor steps per turn (the home switch is at 0 of every turn).
+  int64_t stage_steps_per_rev = 3200;
+  // Where the turntable stands when the simulation starts, steps from the home switch.
+  int64_t stage_start_steps = 1000;
+  // The home switch is closed at position 0 and this many steps below it (>= 1), modulo a turn.
+  int stage_home_window_steps = 16;
+  // The motor's pull-out rate: a step sooner than 1/this seconds after the previous one is lost
+  // (the rotor slips), steps/s; 0: no step is ever lost.
+  double stage_max_step_rate = 0;
   // Bytes kept for the pty while nobody reads it; beyond that the oldest are dropped and counted
   // (LightSimStats::tx_backlog_dropped), never silently.
   size_t max_tx_backlog = 65536;
@@ -92,6 +103,8 @@ struct SimEvent {
     kUartRx,   // a byte was handed to the firmware's UART: value = byte
     kUartTx,   // the firmware sent a byte: value = byte
     kStopped,  // the core stopped (crash or sleep with interrupts off); the thread ends
+    kStage,    // the turntable moved: value = its position, steps (at most every 20 ms while it
+               // turns, and 1 ms after its last step)
   };
   Kind kind = Kind::kLeds;
   int value = 0;
@@ -118,6 +131,8 @@ struct LightSimStats {
   uint64_t resets = 0;              // kReset events
   int64_t max_lag_us = 0;           // worst lag behind the wall clock seen
   uint64_t lag_rebases = 0;         // times the time base was moved because of lag
+  uint64_t stage_steps = 0;         // step pulses the turntable took (either direction)
+  uint64_t stage_lost_steps = 0;    // step pulses lost to stage_max_step_rate
 };
 
 class LightSim {
@@ -150,6 +165,11 @@ class LightSim {
   // Flash / shutter output levels now.
   bool flash_on() const;
   bool shutter_on() const;
+  // The turntable's position, steps from its home switch (what the pulses made of it).
+  int64_t StageSteps() const;
+  // Whether the stepper driver is enabled, and whether the home switch is closed, now.
+  bool stage_enabled() const;
+  bool home_switch_closed() const;
   // Simulated time now, nanoseconds.
   uint64_t SimTimeNs() const;
   // The current state line (same format as the status file).

@@ -15,6 +15,9 @@ if(TARGET m23::firmware_sim AND M23_FIRMWARE_ELF)
                LINK_LIBS m23::firmware_sim_client LABELS firmware-sim TIMEOUT 120)
   m23_add_test(NAME firmware/sim_safety SRCS sim_safety_test.cc
                LINK_LIBS m23::firmware_sim_client LABELS firmware-sim TIMEOUT 120)
+  m23_add_test(NAME firmware/sim_stage SRCS sim_stage_test.cc
+               LINK_LIBS m23::firmware_sim_client LABELS firmware-sim TIMEOUT 180)
+  add_dependencies(firmware_sim_stage m23_firmware_elf)
   add_dependencies(firmware_sim_protocol m23_firmware_elf)
   add_dependencies(firmware_sim_safety m23_firmware_elf)
 else()

@@ -107,7 +107,7 @@ TEST(ProtocolCobs, RejectsInvalidEncodingsAndSmallBuffers) {
 }
 
 TEST(ProtocolFrame, EncodesThenDeframesEveryRequestKind) {
-  std::vector<proto_request_t> requests(11);
+  std::vector<proto_request_t> requests(14);
   for (size_t i = 0; i < requests.size(); ++i) {
     std::memset(&requests[i], 0, sizeof requests[i]);
     requests[i].seq = static_cast<uint8_t>(i + 1);
@@ -120,6 +120,7 @@ TEST(ProtocolFrame, EncodesThenDeframesEveryRequestKind) {
   requests[6].arg.settings_get = {PROTO_SETTING_LED_AZIMUTH_CDEG, 12};
   requests[7].arg.settings_set = {PROTO_SETTING_MAX_ON_MS, 0, -123456};  // sign survives
   requests[10].arg.channel_status.channel = 5;
+  requests[12].arg.stage_move.target = -1234567;  // STAGE_MOVE, sign survives
 
   Bytes stream;
   for (const auto& r : requests) {
@@ -146,6 +147,10 @@ TEST(ProtocolFrame, EncodesThenDeframesEveryRequestKind) {
   EXPECT_EQ(r.arg.settings_set.value, -123456);
   proto_parse_request(log.packets[6].data(), log.packets[6].size(), &r);
   EXPECT_EQ(r.arg.settings_get.index, 12);
+  proto_parse_request(log.packets[12].data(), log.packets[12].size(), &r);
+  EXPECT_EQ(r.command, PROTO_CMD_STAGE_MOVE);
+  EXPECT_EQ(r.arg.stage_move.target, -1234567);
+  EXPECT_EQ(log.packets[12].size(), 6u);  // seq, command, i32
 }
 
 TEST(ProtocolFrame, LargestPacketFitsAndOversizeIsRejected) {
@@ -300,6 +305,11 @@ TEST(ProtocolParser, ChecksArgumentsAgainstTheLimits) {
   EXPECT_EQ(proto_check_request(&r, &limits), PROTO_ERR_ARGUMENT);
   r.arg.pulse = {7, 10};
   EXPECT_EQ(proto_check_request(&r, &limits), PROTO_ERR_ARGUMENT);
+  r.command = PROTO_CMD_STAGE_MOVE;
+  r.arg.stage_move.target = -PROTO_STAGE_MAX_TARGET;
+  EXPECT_EQ(proto_check_request(&r, &limits), PROTO_OK);
+  r.arg.stage_move.target = PROTO_STAGE_MAX_TARGET + 1;
+  EXPECT_EQ(proto_check_request(&r, &limits), PROTO_ERR_ARGUMENT);
 }
 
 TEST(ProtocolSettings, RangesAreEnforcedNeverClamped) {
@@ -314,6 +324,14 @@ TEST(ProtocolSettings, RangesAreEnforcedNeverClamped) {
   EXPECT_EQ(proto_setting_check(0, 0, 0), PROTO_ERR_SETTING_KEY);
   EXPECT_EQ(proto_setting_check(PROTO_SETTING_KEY_LAST + 1, 0, 0), PROTO_ERR_SETTING_KEY);
   EXPECT_EQ(proto_default_azimuth_cdeg(16, 64), 9000);
+  EXPECT_EQ(proto_setting_check(PROTO_SETTING_STAGE_STEPS_PER_REV, 0, PROTO_DEFAULT_STAGE_STEPS_PER_REV), PROTO_OK);
+  EXPECT_EQ(proto_setting_check(PROTO_SETTING_STAGE_STEPS_PER_REV, 0, 7), PROTO_ERR_SETTING_VALUE);
+  EXPECT_EQ(proto_setting_check(PROTO_SETTING_STAGE_MAX_SPEED_SPS, 0, PROTO_STAGE_MAX_SPS), PROTO_OK);
+  EXPECT_EQ(proto_setting_check(PROTO_SETTING_STAGE_MAX_SPEED_SPS, 0, PROTO_STAGE_MAX_SPS + 1),
+            PROTO_ERR_SETTING_VALUE);
+  EXPECT_EQ(proto_setting_check(PROTO_SETTING_STAGE_ACCEL_SPS2, 0, 99), PROTO_ERR_SETTING_VALUE);
+  EXPECT_EQ(proto_setting_check(PROTO_SETTING_STAGE_HOME_TIMEOUT_MS, 0, 99), PROTO_ERR_SETTING_VALUE);
+  EXPECT_EQ(proto_setting_check(PROTO_SETTING_STAGE_HOME_SPEED_SPS, 1, 400), PROTO_ERR_SETTING_KEY);
 }
 
 TEST(ProtocolReplies, BuildAndParseRoundTrip) {
@@ -366,6 +384,30 @@ TEST(ProtocolReplies, BuildAndParseRoundTrip) {
   ASSERT_EQ(proto_decode_hello(r.payload, r.payload_len, &hb), PROTO_OK);
   EXPECT_EQ(hb.boot_count, 0x11223344u);
   EXPECT_EQ(hb.fw_patch, 3);
+
+  proto_stage_status_t st{PROTO_STAGE_MOVING, 1, 1, 0, PROTO_STAGE_RESULT_DONE, -400, 2000000000, 1600};
+  uint8_t sp[PROTO_STAGE_STATUS_SIZE];
+  ASSERT_EQ(proto_encode_stage_status(&st, sp), PROTO_STAGE_STATUS_SIZE);
+  proto_stage_status_t stb;
+  std::memset(&stb, 0, sizeof stb);
+  ASSERT_EQ(proto_decode_stage_status(sp, sizeof sp, &stb), PROTO_OK);
+  EXPECT_EQ(stb.state, st.state);
+  EXPECT_EQ(stb.homed, 1);
+  EXPECT_EQ(stb.enabled, 1);
+  EXPECT_EQ(stb.home_switch, 0);
+  EXPECT_EQ(stb.last_result, st.last_result);
+  EXPECT_EQ(stb.position, -400);
+  EXPECT_EQ(stb.target, 2000000000);
+  EXPECT_EQ(stb.speed_sps, 1600);
+  EXPECT_EQ(proto_decode_stage_status(sp, sizeof sp - 1, &stb), PROTO_ERR_LENGTH);
+  proto_stage_event_t se{PROTO_STAGE_RESULT_COMMS_TIMEOUT, -77}, seb{};
+  uint8_t ep[PROTO_STAGE_EVENT_SIZE];
+  ASSERT_EQ(proto_encode_stage_event(&se, ep), PROTO_STAGE_EVENT_SIZE);
+  ASSERT_EQ(proto_decode_stage_event(ep, sizeof ep, &seb), PROTO_OK);
+  EXPECT_EQ(seb.result, se.result);
+  EXPECT_EQ(seb.position, -77);
+  EXPECT_STREQ(proto_error_name(PROTO_ERR_NOT_HOMED), "NOT_HOMED");
+  EXPECT_STREQ(proto_command_name(PROTO_CMD_STAGE_MOVE), "STAGE_MOVE");
 
   const Bytes not_a_reply = {1, PROTO_CMD_HELLO, 0};
   EXPECT_EQ(proto_parse_reply(not_a_reply.data(), not_a_reply.size(), &r), PROTO_ERR_FRAME);

@@ -291,6 +291,20 @@ proto_request_t ChannelStatus(uint8_t channel) {
   return r;
 }
 
+proto_request_t StageHome() {
+  return Make(PROTO_CMD_STAGE_HOME);
+}
+
+proto_request_t StageMove(int32_t target) {
+  auto r = Make(PROTO_CMD_STAGE_MOVE);
+  r.arg.stage_move.target = target;
+  return r;
+}
+
+proto_request_t StageStatus() {
+  return Make(PROTO_CMD_STAGE_STATUS);
+}
+
 std::string SimRig::Start(const LightSimOptions& options) {
   std::string error;
   sim = LightSim::Create(options, &error);

@@ -134,6 +134,9 @@ proto_request_t SettingsGet(uint8_t key, uint8_t index = 0);
 proto_request_t SettingsSet(uint8_t key, uint8_t index, int32_t value);
 proto_request_t SettingsSave();
 proto_request_t ChannelStatus(uint8_t channel);
+proto_request_t StageHome();
+proto_request_t StageMove(int32_t target);
+proto_request_t StageStatus();
 
 // Milliseconds between two simulated timestamps (ns).
 double SimMs(uint64_t from_ns, uint64_t to_ns);

@@ -54,7 +54,7 @@ TEST_F(SimProtocolTest, HandshakeReportsVersionsChannelsAndCapabilities) {
   EXPECT_EQ(h.channel_count, PROTO_DEFAULT_CHANNEL_COUNT);
   EXPECT_EQ(h.max_channels, PROTO_MAX_CHANNELS);
   EXPECT_EQ(h.capabilities, PROTO_CAP_FLASH | PROTO_CAP_SHUTTER | PROTO_CAP_XSYNC | PROTO_CAP_RT_ALL_OFF |
-                                PROTO_CAP_THERMAL | PROTO_CAP_SETTINGS);
+                                PROTO_CAP_THERMAL | PROTO_CAP_SETTINGS | PROTO_CAP_STAGE);
   EXPECT_EQ(h.boot_count, 1u);  // fresh EEPROM
   EXPECT_EQ(h.settings_defaulted, 1);
   EXPECT_EQ(h.boot_count, boot.boot_count);
