@@ -2,6 +2,7 @@
 #include <fmt/format.h>
 #include <unistd.h>  // environ
 
+#include <cmath>
 #include <iostream>
 #include <map>
 #include <thread>
@@ -16,6 +17,7 @@
 #include "core/json.h"
 #include "drivers/light/light_controller.h"
 #include "drivers/light/port_list.h"
+#include "drivers/stage/turntable.h"
 #ifdef M23_HAVE_LIGHT_SIM
 #include "firmware/sim/light_sim.h"
 #endif
@@ -73,6 +75,36 @@ Json StatusJson(const LightControllerInfo& info, const LightStatus& s) {
           {"resends", s.resends}};
 }
 
+// The controller a `rig lights` / `rig stage` command talks to: the one on --port (or found by
+// VID/PID), or with --sim the real firmware in simavr, started here (kept alive by `sim`).
+struct CommandController {
+#ifdef M23_HAVE_LIGHT_SIM
+  std::unique_ptr<firmware::LightSim> sim;
+#endif
+  std::unique_ptr<LightController> controller;
+};
+
+StatusOr<CommandController> OpenCommandController(LightsArgs args) {
+  CommandController out;
+#ifdef M23_HAVE_LIGHT_SIM
+  if (args.sim) {
+    firmware::LightSimOptions sim_options;
+    sim_options.firmware_elf = args.firmware.empty() ? M23_FIRMWARE_ELF : args.firmware;
+    std::string error;
+    out.sim = firmware::LightSim::Create(sim_options, &error);
+    if (!out.sim) return InvalidInput("--sim: " + error);
+    out.sim->Start();
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    args.options.port = out.sim->pty_name();
+    args.options.banner_timeout_ms = 0;
+  }
+#else
+  if (args.sim) return InvalidInput("--sim: this build has no firmware simulator (install simavr and gcc-avr)");
+#endif
+  M23_ASSIGN_OR_RETURN(out.controller, OpenLightController(args.options));
+  return out;
+}
+
 Status RunLights(LightsArgs args) {
   if (args.action.empty()) return InvalidInput("rig lights: give an action: hello, status, on N, off, flash MS");
   const std::string& verb = args.action[0];
@@ -87,23 +119,8 @@ Status RunLights(LightsArgs args) {
     }
     return InvalidInput(fmt::format("rig lights {}: '{}' is not a number ({})", verb, args.action[1], what));
   };
-#ifdef M23_HAVE_LIGHT_SIM
-  std::unique_ptr<firmware::LightSim> sim;
-  if (args.sim) {
-    firmware::LightSimOptions sim_options;
-    sim_options.firmware_elf = args.firmware.empty() ? M23_FIRMWARE_ELF : args.firmware;
-    std::string error;
-    sim = firmware::LightSim::Create(sim_options, &error);
-    if (!sim) return InvalidInput("--sim: " + error);
-    sim->Start();
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    args.options.port = sim->pty_name();
-    args.options.banner_timeout_ms = 0;
-  }
-#else
-  if (args.sim) return InvalidInput("--sim: this build has no firmware simulator (install simavr and gcc-avr)");
-#endif
-  M23_ASSIGN_OR_RETURN(auto controller, OpenLightController(args.options));
+  M23_ASSIGN_OR_RETURN(CommandController opened, OpenCommandController(args));
+  LightController* controller = opened.controller.get();
   const LightControllerInfo& info = controller->info();
   if (verb == "hello") {
     const Json j = {{"port", info.port},
@@ -114,6 +131,7 @@ Status RunLights(LightsArgs args) {
                     {"shutter", info.has_shutter},
                     {"xsync", info.has_xsync},
                     {"thermal", info.has_thermal},
+                    {"stage", info.has_stage},
                     {"boot_count", info.boot_count}};
     if (args.json)
       PrintJson(DumpJson(j));
@@ -135,6 +153,70 @@ Status RunLights(LightsArgs args) {
   M23_ASSIGN_OR_RETURN(const LightStatus status, controller->GetStatus());
   const Json j = StatusJson(info, status);
   if (args.json)
+    PrintJson(DumpJson(j));
+  else
+    std::cout << DumpJson(j, 2) << "\n";
+  return Status::Ok();
+}
+
+struct StageArgs {
+  LightsArgs controller;
+  std::string rig;  // its [stage] (and [lights.controller] unless --port/--sim)
+  std::vector<std::string> action;
+};
+
+Json TurntableJson(const TurntableOptions& options, const StageReport& r) {
+  return {{"homed", r.homed},
+          {"moving", r.moving},
+          {"homing", r.homing},
+          {"motor_enabled", r.enabled},
+          {"home_switch", r.home_switch},
+          {"steps", r.position_steps},
+          {"angle_deg", options.DegreesOf(r.position_steps)},
+          {"target_steps", r.target_steps},
+          {"speed_sps", r.speed_sps},
+          {"last_result", r.last_result_name}};
+}
+
+// `rig stage home | move DEG | status`: the turntable on the light controller, in degrees.
+Status RunStage(StageArgs args) {
+  if (args.action.empty()) return InvalidInput("rig stage: give an action: home, move DEG, status");
+  const std::string& verb = args.action[0];
+  TurntableOptions options;
+  options.kind = "controller";
+  if (!args.rig.empty()) {
+    M23_ASSIGN_OR_RETURN(const RigConfig rig, LoadRigConfig(args.rig));
+    options = rig.stage;
+    if (options.kind == "none") return InvalidInput("rig stage: " + args.rig + ": [stage] kind is \"none\"");
+    if (options.kind == "controller" && args.controller.options.port.empty() && !args.controller.sim) {
+      args.controller.options = rig.controller;
+    }
+  }
+  double angle = 0;
+  if (verb == "move") {
+    if (args.action.size() != 2) return InvalidInput("rig stage move: expected the angle in degrees (move DEG)");
+    try {
+      size_t used = 0;
+      angle = std::stod(args.action[1], &used);
+      if (used != args.action[1].size() || !std::isfinite(angle)) throw std::invalid_argument(args.action[1]);
+    } catch (const std::exception&) {
+      return InvalidInput("rig stage move: '" + args.action[1] + "' is not an angle in degrees");
+    }
+  } else if (verb != "home" && verb != "status") {
+    return InvalidInput("rig stage: unknown action '" + verb + "' (expected home, move DEG, status)");
+  } else if (args.action.size() != 1) {
+    return InvalidInput("rig stage " + verb + ": takes no argument");
+  }
+  M23_ASSIGN_OR_RETURN(CommandController opened, OpenCommandController(args.controller));
+  M23_ASSIGN_OR_RETURN(auto table, OpenTurntable(options, opened.controller.get()));
+  if (verb == "home") M23_RETURN_IF_ERROR(table->Home());
+  if (verb == "move") {
+    if (args.controller.sim) M23_RETURN_IF_ERROR(table->Home());  // a fresh simulator is not homed
+    M23_RETURN_IF_ERROR(table->MoveTo(angle).status());
+  }
+  M23_ASSIGN_OR_RETURN(const StageReport report, opened.controller->GetStageStatus());
+  const Json j = TurntableJson(options, report);
+  if (args.controller.json)
     PrintJson(DumpJson(j));
   else
     std::cout << DumpJson(j, 2) << "\n";
@@ -232,6 +314,16 @@ void RegisterRig(CLI::App& app, Runner* run) {
   lights->add_option("action", args->action, "hello | status | on N | off | flash MS")->expected(1, 2);
   lights->callback([run, args] { *run = [args] { return RunLights(*args); }; });
 
+  auto stage = std::make_shared<StageArgs>();
+  CLI::App* st = rig->add_subcommand("stage", "The turntable on the light controller: home, move DEG, status");
+  st->add_option("--port", stage->controller.options.port, "the controller's serial device");
+  st->add_flag("--sim", stage->controller.sim, "start the simulated controller (the real firmware in simavr)");
+  st->add_option("--firmware", stage->controller.firmware, "firmware ELF for --sim (default: the one built)");
+  st->add_option("--rig", stage->rig, "rig profile whose [stage] (and [lights.controller]) to use");
+  st->add_flag("--json", stage->controller.json, "print JSON");
+  st->add_option("action", stage->action, "home | move DEG | status")->expected(1, 2);
+  st->callback([run, stage] { *run = [stage] { return RunStage(*stage); }; });
+
   auto camera = std::make_shared<CameraArgs>();
   CLI::App* cam =
       rig->add_subcommand("camera", "The tethered camera: list, summary, get NAME, set NAME=VALUE, capture, preview");
@@ -262,7 +354,7 @@ void RegisterRig(CLI::App& app, Runner* run) {
   CLI::App* render = rig->add_subcommand(
       "render-shot", "Virtual rig: render one exposure (the virtual camera runs this for each shot)");
   render->add_option("--rig", shot->rig, "virtual rig TOML file")->required();
-  render->add_option("--rig-dir", shot->rig_dir, "the rig's state directory (lights.state, stage.state)")->required();
+  render->add_option("--rig-dir", shot->rig_dir, "the rig's state directory (its lights.state)")->required();
   render->add_option("--out", shot->out, "output directory (default: $M23_VCAM_OUT)");
   render->add_flag("--png", shot->png, "also write an 8-bit PNG of the shot, to look at");
   render->callback([run, shot] { *run = [shot] { return RunRenderShot(*shot); }; });

@@ -23,6 +23,7 @@ m23_add_library(NAME capture
     m23::lights
     m23::camera
     m23::light
+    m23::stage
     m23::virtual_rig
     m23::session
     m23::calibration

@@ -56,6 +56,7 @@ CapturePlan MakeCapturePlan(const RigConfig& rig) {
   plan.handheld_interval_ms = rig.capture.handheld_interval_ms;
   plan.nominal_poses = NominalViewPoses(rig);
   plan.views_tied = !plan.nominal_poses.empty();
+  if (rig.stage.kind != "none") plan.view_angles_deg = rig.stage.ViewAngles(rig.capture.views);
   return plan;
 }
 
@@ -97,16 +98,8 @@ CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
   auto camera = OpenCamera(rig_devices->camera());
   if (!camera.ok()) return FailedResult(camera.status(), options.session_dir);
 
-  std::unique_ptr<Stage> operator_stage;  // when the rig does not move the object itself
-  Stage* stage = rig_devices->stage();
-  if (!stage) {
-    if (plan.views.size() > 1) {
-      operator_stage = std::make_unique<PromptStage>(in, out);
-    } else {
-      operator_stage = std::make_unique<FixedStage>();
-    }
-    stage = operator_stage.get();
-  }
+  auto stage = OpenViewStage(rig, lights.get(), in, out);
+  if (!stage.ok()) return FailedResult(stage.status(), options.session_dir);
   std::unique_ptr<Operator> person;
   if (rig.light_mode == LightKind::kHandheld) {
     if (rig.capture.handheld_interval_ms > 0) {
@@ -119,7 +112,7 @@ CaptureSessionResult RunCaptureJob(const CaptureJobOptions& options) {
   SequencerDevices devices;
   devices.camera = camera->get();
   devices.lights = lights.get();
-  devices.stage = stage;
+  devices.stage = stage->get();
   devices.person = person.get();
   devices.stop = stop;
   SessionTarget target;

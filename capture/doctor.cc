@@ -5,6 +5,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <fstream>
 #include <sstream>
 
@@ -13,6 +14,7 @@
 #include "core/file_util.h"
 #include "drivers/camera/camera.h"
 #include "drivers/light/light_controller.h"
+#include "drivers/stage/turntable.h"
 
 namespace m23 {
 
@@ -219,6 +221,41 @@ Status CheckChannelLights(LightController* controller, int channel, const RigDev
   return lit;
 }
 
+// The turntable homes (and on the virtual rig, the pulses counted on its pins put it at home too),
+// then turns to the first view's angle.
+void CheckTurntable(const RigConfig& rig, const RigDevices& devices, LightController* controller, Checks* checks) {
+  if (rig.stage.kind == "none") {
+    checks->push_back(
+        Skip("turntable", rig.capture.views > 1 ? "no [stage]: the operator turns the object" : "one view"));
+    return;
+  }
+  auto table = OpenTurntable(rig.stage, controller);
+  if (!table.ok()) {
+    checks->push_back(Fail("turntable", table.status().message(), "flash the controller's firmware; check [stage]"));
+    return;
+  }
+  const auto start = std::chrono::steady_clock::now();
+  if (Status homed = (*table)->Home(); !homed.ok()) {
+    checks->push_back(Fail("turntable homes", homed.message(),
+                           "check the home switch's wiring (closes to ground at home) and the motor driver's power"));
+    return;
+  }
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::string detail = fmt::format("homed in {:.1f} s", seconds);
+  if (const auto pulses = devices.SimulatedTurntableSteps()) {
+    if (*pulses % rig.stage.steps_per_rev != 0) {
+      checks->push_back(Fail("turntable homes",
+                             fmt::format("the controller says homed, but the pulses on the simulated pins put the "
+                                         "table {} steps from its switch",
+                                         *pulses % rig.stage.steps_per_rev),
+                             "a firmware bug: see firmware/stage.c"));
+      return;
+    }
+    detail += ", the simulated pins agree";
+  }
+  checks->push_back(Pass("turntable homes", detail));
+}
+
 // The controller answers, and each of the rig's controlled lights lights.
 void CheckController(const RigConfig& rig, const RigDevices& devices, Checks* checks) {
   const LightControllerOptions& controller_options = devices.controller();
@@ -247,6 +284,7 @@ void CheckController(const RigConfig& rig, const RigDevices& devices, Checks* ch
       checks->push_back(Fail(name, lit.message(), "check the LED's wiring and the channel in [lights]"));
     }
   }
+  CheckTurntable(rig, devices, controller->get(), checks);
 }
 
 // Room for a whole session (its frames at the profile's expected size, plus 10 %) where it will be written.

@@ -159,6 +159,7 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
     rings.push_back(ring);
   }
 
+  rig.stage.ReadConfig(root.Section("stage"));
   ReadCapture(root.Section("capture"), &rig.capture);
   ReadSpheres(root.Section("spheres"), &rig.spheres);
   M23_RETURN_IF_ERROR(ReadIntrinsics(root.Section("intrinsics"), &rig.intrinsics));
@@ -191,6 +192,15 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
       return InvalidInput(source + ": capture.views (" + std::to_string(rig.capture.views) +
                           ") differs from virtual.views (" + std::to_string(scene.views) + ")");
     }
+    if (rig.capture.views > 1 && rig.stage.kind != "controller") {
+      return InvalidInput(source + ": stage.kind: the virtual rig's " + std::to_string(rig.capture.views) +
+                          " views need its turntable, driven by the controller (kind = \"controller\")");
+    }
+    if (rig.stage.kind == "controller" && rig.stage.steps_per_rev != scene.turntable_steps_per_rev) {
+      return InvalidInput(source + ": stage.steps_per_rev (" + std::to_string(rig.stage.steps_per_rev) +
+                          ") differs from the simulated turntable's virtual.turntable_steps_per_rev (" +
+                          std::to_string(scene.turntable_steps_per_rev) + ")");
+    }
     if (rings.empty()) rings = scene.rings;
     object_distance_m = scene.object_distance_m;
     if (!rig.intrinsics) rig.intrinsics = scene.Intrinsics();
@@ -198,6 +208,10 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   }
   M23_RETURN_IF_ERROR(InFile(source, rig.camera.Check()));
   if (rig.use_controller) M23_RETURN_IF_ERROR(InFile(source, rig.controller.Check().InTable("lights.controller")));
+  M23_RETURN_IF_ERROR(InFile(source, rig.stage.Check().InTable("stage")));
+  if (rig.stage.kind == "controller" && !rig.use_controller) {
+    return InvalidInput(source + ": stage.kind: \"controller\" needs the light controller ([lights.controller])");
+  }
   M23_RETURN_IF_ERROR(InFile(source, rig.capture.Check().InTable("capture")));
   M23_RETURN_IF_ERROR(InFile(source, rig.spheres.Check().InTable("spheres")));
   if (rig.intrinsics) {

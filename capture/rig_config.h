@@ -20,6 +20,7 @@
 #include "core/status.h"
 #include "drivers/camera/camera.h"
 #include "drivers/light/light_controller.h"
+#include "drivers/stage/turntable.h"
 #include "image/decode.h"
 #include "lights/lights.h"
 
@@ -96,6 +97,7 @@ struct RigConfig {
   LightControllerOptions controller;           ///< `[lights.controller]`.
   std::vector<LightInfo> lights;               ///< In capture order, as each session records them.
   CaptureSettings capture;                     ///< `[capture]`.
+  TurntableOptions stage;                      ///< `[stage]`: what turns the object between views.
   SphereSettings spheres;                      ///< `[spheres]`.
   std::optional<CameraIntrinsics> intrinsics;  ///< `[intrinsics]`, when given.
   /// `[virtual]`, parsed by capture/virtual: present exactly on a virtual rig (`is_virtual`), whose

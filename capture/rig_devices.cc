@@ -5,9 +5,11 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <cmath>
 
 #include "capture/virtual/scene.h"
 #include "capture/virtual/shot.h"
+#include "drivers/stage/turntable.h"
 
 namespace m23 {
 namespace fs = std::filesystem;
@@ -16,14 +18,32 @@ namespace {
 
 constexpr char kWorkPrefix[] = "merge23d-virtual-rig-";
 
-// The virtual turntable: what the next exposures show.
-class VirtualStage final : public Stage {
+// The turntable: homed before the first view (home_at_start), then each view at its angle; the
+// angle reached is the view's stage angle in the session.
+class TurntableStage final : public Stage {
  public:
-  explicit VirtualStage(virtual_rig::VirtualRig* rig) : rig_(rig) {}
-  Status MoveToView(int view, const std::string&) override { return rig_->SetView(view); }
+  TurntableStage(std::unique_ptr<Turntable> table, std::vector<double> angles, bool home_first)
+      : table_(std::move(table)), angles_(std::move(angles)), home_(home_first) {}
+  Status MoveToView(int view, const std::string& name) override {
+    if (view < 0 || view >= static_cast<int>(angles_.size())) {
+      return InvalidInput("view " + std::to_string(view) + " (" + name + "): the turntable has " +
+                          std::to_string(angles_.size()) + " stops");
+    }
+    if (home_) {
+      M23_RETURN_IF_ERROR(table_->Home());
+      home_ = false;
+    }
+    M23_ASSIGN_OR_RETURN(const TurntablePosition at, table_->MoveTo(angles_[view]));
+    reached_deg_ = at.angle_deg;
+    return Status::Ok();
+  }
+  std::optional<double> angle_deg() const override { return reached_deg_; }
 
  private:
-  virtual_rig::VirtualRig* rig_;
+  std::unique_ptr<Turntable> table_;
+  std::vector<double> angles_;
+  bool home_;
+  std::optional<double> reached_deg_;
 };
 
 // Working folders of virtual rigs whose process is gone (killed with -9, say).
@@ -58,11 +78,15 @@ StatusOr<std::unique_ptr<RigDevices>> RigDevices::Prepare(const RigConfig& rig, 
   v.render_executable = options.render_executable;
   v.firmware_elf = options.firmware_elf;
   v.sim_speed = options.sim_speed;
+  if (rig.virtual_scene) {
+    v.turntable_steps_per_rev = rig.virtual_scene->turntable_steps_per_rev;
+    v.turntable_start_steps =
+        std::llround(rig.virtual_scene->turntable_start_deg * rig.virtual_scene->turntable_steps_per_rev / 360.0);
+  }
   M23_ASSIGN_OR_RETURN(devices->virtual_rig_, virtual_rig::VirtualRig::Start(v));
   devices->camera_ = devices->virtual_rig_->camera_options(rig.camera);
   devices->controller_.port = devices->virtual_rig_->light_port();
   devices->scene_ = rig.virtual_scene;
-  devices->stage_ = std::make_unique<VirtualStage>(devices->virtual_rig_.get());
   return devices;
 }
 
@@ -89,6 +113,22 @@ Status RigDevices::WriteTruth(const fs::path& session_dir) const {
   return scene->WriteTruth(session_dir);
 }
 
+std::optional<int64_t> RigDevices::SimulatedTurntableSteps() const {
+  if (!virtual_rig_) return std::nullopt;
+  return virtual_rig_->TurntableSteps();
+}
+
+StatusOr<std::unique_ptr<Stage>> OpenViewStage(const RigConfig& rig, LightController* lights, std::istream& in,
+                                               std::ostream& out) {
+  if (rig.stage.kind == "none") {
+    if (rig.capture.views > 1) return std::unique_ptr<Stage>(std::make_unique<PromptStage>(in, out));
+    return std::unique_ptr<Stage>(std::make_unique<FixedStage>());
+  }
+  M23_ASSIGN_OR_RETURN(auto table, OpenTurntable(rig.stage, lights));
+  return std::unique_ptr<Stage>(std::make_unique<TurntableStage>(
+      std::move(table), rig.stage.ViewAngles(rig.capture.views), rig.stage.home_at_start));
+}
+
 std::vector<Rigid3d> NominalViewPoses(const RigConfig& rig) {
   std::vector<Rigid3d> poses;
   if (!rig.is_virtual || !rig.virtual_scene) return poses;
@@ -97,7 +137,6 @@ std::vector<Rigid3d> NominalViewPoses(const RigConfig& rig) {
 }
 
 RigDevices::~RigDevices() {
-  stage_.reset();
   virtual_rig_.reset();
   std::error_code ignored;
   if (!work_dir_.empty()) fs::remove_all(work_dir_, ignored);

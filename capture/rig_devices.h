@@ -2,8 +2,8 @@
 // doctor, and the one place where the virtual rig meets the real rig's code (besides the profile's
 // `[virtual]` table, which capture/virtual reads). On a virtual rig its simulated firmware and
 // virtual camera are started in a working folder of their own and the device options point at
-// them, its turntable is the stage, its pins can be observed and its scene's truth written; on a
-// real rig the options are the profile's as they are.
+// them (its turntable is the firmware's stepper, like a real rig's), its pins can be observed and
+// its scene's truth written; on a real rig the options are the profile's as they are.
 #pragma once
 
 #include <filesystem>
@@ -45,9 +45,8 @@ class RigDevices {
   const CameraOptions& camera() const { return camera_; }
   const LightControllerOptions& controller() const { return controller_; }
   bool is_virtual() const { return virtual_rig_ != nullptr; }
-  /// What moves the object between views when the rig does it itself (the virtual turntable);
-  /// null when an operator does (the capture job prompts then).
-  Stage* stage() const { return stage_.get(); }
+  /// The turntable's position counted on the simulated pins, steps; nullopt on a real rig.
+  std::optional<int64_t> SimulatedTurntableSteps() const;
   /// What the rig says of itself, for the log: where the virtual rig's firmware and camera are.
   std::string Description() const;
   /// Whether `channel`'s output pin is high, where the rig lets us see its pins (the simulated
@@ -64,11 +63,17 @@ class RigDevices {
   std::optional<virtual_rig::VirtualSceneOptions> scene_;  ///< The virtual rig's scene.
   std::filesystem::path work_dir_;                         ///< The virtual rig's folder (empty on a real rig).
   std::unique_ptr<virtual_rig::VirtualRig> virtual_rig_;
-  std::unique_ptr<Stage> stage_;
 };
 
-/// Each view's nominal object pose, as the session records it for rig-tied alignment: the virtual
-/// turntable's positions; empty for a rig whose views an operator sets.
+/// Each view's nominal object pose, as the session records it for rig-tied alignment: on the
+/// virtual rig the scene's object at each view's turntable step; empty on a real rig (the object's
+/// place on the table is what tied alignment finds).
 std::vector<Rigid3d> NominalViewPoses(const RigConfig& rig);
+
+/// What turns the object between views: the profile's turntable (`[stage]`, on `lights` for kind
+/// "controller"), homed before the first view and moved to each view's angle; or, with
+/// `[stage] kind = "none"`, the operator, prompted on `out` (a single view: nothing).
+StatusOr<std::unique_ptr<Stage>> OpenViewStage(const RigConfig& rig, LightController* lights, std::istream& in,
+                                               std::ostream& out);
 
 }  // namespace m23

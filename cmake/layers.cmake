@@ -4,7 +4,7 @@
 #    is not listed here for it, and a library that is not listed at all;
 #  - the test `core/layering` (cmake/check_layers.cmake) scans every #include "module/..." of the
 #    sources and fails on one that is not allowed, naming the file and line.
-# From the bottom: core; image, lights; drivers (camera, light) and reconstruct, which never see
+# From the bottom: core; image, lights; drivers (camera, light, stage over light) and reconstruct, which never see
 # each other; capture; cluster (batch schedulers); pipeline and service; bench and apps on top.
 
 set(M23_LAYER_core "")
@@ -14,13 +14,14 @@ set(M23_LAYER_protocol "")
 set(M23_LAYER_firmware_sim firmware protocol)
 set(M23_LAYER_camera core)
 set(M23_LAYER_light core protocol)
+set(M23_LAYER_stage core light)
 set(M23_LAYER_reconstruct core)
 set(M23_LAYER_photometric core lights)
 set(M23_LAYER_baselines core reconstruct)
 set(M23_LAYER_session core image lights camera light)
 set(M23_LAYER_calibration core lights)
 set(M23_LAYER_virtual_rig core image lights camera reconstruct firmware_sim)
-set(M23_LAYER_capture core image lights camera light reconstruct session calibration virtual_rig)
+set(M23_LAYER_capture core image lights camera light stage reconstruct session calibration virtual_rig)
 # The pipeline reads a session's rig profile and calibrates its lights (capture); each view's
 # nominal pose comes from the session, never from the virtual rig.
 set(M23_LAYER_cluster core)
@@ -29,7 +30,7 @@ set(M23_LAYER_pipeline core image lights reconstruct photometric session calibra
 set(M23_LAYER_service core cluster)
 set(M23_LAYER_bench core image lights reconstruct photometric baselines)
 set(M23_LAYER_soak_bench core camera light session firmware_sim)
-set(M23_LAYER_apps core image lights camera light reconstruct photometric baselines session calibration
+set(M23_LAYER_apps core image lights camera light stage reconstruct photometric baselines session calibration
   virtual_rig capture cluster pipeline service bench soak_bench firmware_sim)
 
 # Which library a source file belongs to, by its path from the source root (longest prefix first).
@@ -39,6 +40,7 @@ set(M23_LAYER_FOLDERS
   "firmware/=firmware"
   "drivers/camera/=camera"
   "drivers/light/=light"
+  "drivers/stage/=stage"
   "reconstruct/photometric/=photometric"
   "reconstruct/baselines/=baselines"
   "reconstruct/=reconstruct"

@@ -107,6 +107,10 @@ Status FrameCheckOptions::Check() const {
 
 Status CapturePlan::Check() const {
   if (views.empty()) return InvalidInput("plan.views: at least one view is needed");
+  if (!view_angles_deg.empty() && view_angles_deg.size() != views.size()) {
+    return InvalidInput("plan.view_angles_deg: " + std::to_string(view_angles_deg.size()) + " angles for " +
+                        std::to_string(views.size()) + " views");
+  }
   if (!nominal_poses.empty() && nominal_poses.size() != views.size()) {
     return InvalidInput("plan.nominal_poses: " + std::to_string(nominal_poses.size()) + " poses for " +
                         std::to_string(views.size()) + " views (give one per view, or none)");
@@ -244,6 +248,7 @@ SessionHeader MakeSessionHeader(const CapturePlan& plan, const Camera& camera, c
     ViewInfo view{static_cast<int>(i), plan.views[i]};
     if (!plan.nominal_poses.empty()) view.nominal_cam_from_world = plan.nominal_poses[i];
     view.tied = plan.views_tied;
+    if (!plan.view_angles_deg.empty()) view.stage_angle_deg = plan.view_angles_deg[i];
     header.views.push_back(view);
   }
   for (const LightInfo& light : plan.lights) {
@@ -375,6 +380,16 @@ Status Sequencer::Run(SessionWriter* writer) {
     if (StopRequested(devices_.stop)) return Cancelled("stopped before view " + view.name);
     log_->info("view {} ({})", view.index, view.name);
     M23_RETURN_IF_ERROR(stage->MoveToView(view.index, view.name).WithContext("stage: view " + view.name));
+    if (view.stage_angle_deg) {
+      const std::optional<double> at = stage->angle_deg();
+      if (!at || std::abs(*at - *view.stage_angle_deg) > 1e-6) {
+        return DeviceError(fmt::format("stage: view {}: the session records the turntable at {:.4f} deg, the "
+                                       "stage reports {}",
+                                       view.name, *view.stage_angle_deg,
+                                       at ? fmt::format("{:.4f} deg", *at) : std::string("no angle")),
+                           0);
+      }
+    }
 
     if (ambient_todo) {
       M23_RETURN_IF_ERROR(TakeFrame(view.index, nullptr, nullptr));
@@ -574,6 +589,8 @@ bool SameViews(const std::vector<ViewInfo>& a, const std::vector<ViewInfo>& b) {
   if (a.size() != b.size()) return false;
   for (size_t i = 0; i < a.size(); ++i) {
     if (a[i].index != b[i].index || a[i].name != b[i].name || a[i].tied != b[i].tied) return false;
+    const auto &sa = a[i].stage_angle_deg, &sb = b[i].stage_angle_deg;
+    if (sa.has_value() != sb.has_value() || (sa && std::abs(*sa - *sb) > 1e-9)) return false;
     const auto &pa = a[i].nominal_cam_from_world, &pb = b[i].nominal_cam_from_world;
     if (pa.has_value() != pb.has_value()) return false;
     if (pa &&

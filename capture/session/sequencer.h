@@ -17,6 +17,7 @@
 #include <filesystem>
 #include <iosfwd>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -63,7 +64,10 @@ struct CapturePlan {
   /// Each view's nominal pose (ViewInfo::nominal_cam_from_world), recorded in the session; empty
   /// when the rig does not know them, else one per view.
   std::vector<Rigid3d> nominal_poses;
-  bool views_tied = false;        ///< ViewInfo::tied: the nominal poses come from one fixed rig.
+  bool views_tied = false;  ///< ViewInfo::tied: the nominal poses come from one fixed rig.
+  /// Each view's turntable angle (ViewInfo::stage_angle_deg), degrees; empty when an operator
+  /// turns the object. The stage must report reaching it (Stage::angle_deg), else the run stops.
+  std::vector<double> view_angles_deg;
   std::vector<LightInfo> lights;  ///< Lights in capture order (>= 1); an empty name: "l" + the channel.
   /// Camera settings by logical (or widget) name, applied with Camera::SetSetting before the
   /// first frame of every run, in name order.
@@ -90,6 +94,9 @@ class Stage {
   /// Returns when the object is at `view` (index) named `name`; Cancelled when the operator or a
   /// stop request ends the session.
   virtual Status MoveToView(int view, const std::string& name) = 0;
+  /// Where a turntable stands after the last MoveToView, degrees from its home, recorded as the
+  /// view's stage angle; nullopt for a stage that does not know (an operator).
+  virtual std::optional<double> angle_deg() const { return std::nullopt; }
 };
 
 /// A stage that does nothing (a single view, or a rig where the object does not move).

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <ctime>
 #include <random>
@@ -224,6 +225,10 @@ Status ParseHeader(const Json& j, const std::string& context, SessionHeader* hea
                            Rigid3dFromJson(views[i]["nominal_cam_from_world"], c + ": nominal_cam_from_world"));
     }
     if (views[i].contains("tied")) M23_RETURN_IF_ERROR(GetJsonField(views[i], "tied", c, &view.tied));
+    if (views[i].contains("stage_angle_deg")) {
+      M23_RETURN_IF_ERROR(GetJsonField(views[i], "stage_angle_deg", c, &view.stage_angle_deg.emplace()));
+      if (!std::isfinite(*view.stage_angle_deg)) return InvalidInput(c + ": stage_angle_deg: must be finite");
+    }
     if (view.index != static_cast<int>(i)) {
       return InvalidInput(c + ": index " + std::to_string(view.index) + ", expected " + std::to_string(i));
     }
@@ -321,6 +326,7 @@ Json Session::ToJson() const {
     Json view = {{"index", v.index}, {"name", v.name}};
     if (v.nominal_cam_from_world) view["nominal_cam_from_world"] = Rigid3dToJson(*v.nominal_cam_from_world);
     if (v.tied) view["tied"] = true;
+    if (v.stage_angle_deg) view["stage_angle_deg"] = *v.stage_angle_deg;
     views.push_back(view);
   }
   for (const LightInfo& l : header_.lights) lights.push_back(LightToJson(l));

@@ -48,6 +48,9 @@ struct ViewInfo {
   /// The views' nominal poses are related by a fixed rig (one object pose on a turntable, one
   /// camera), so alignment may move them together.
   bool tied = false;
+  /// The turntable's angle for this view, degrees from its home switch, on a whole motor step;
+  /// absent when an operator placed the object.
+  std::optional<double> stage_angle_deg;
   // No operator==: a pose read back from the manifest is not bit for bit the one written (the
   // sequencer's SameViews compares views within a tolerance).
 };

@@ -239,13 +239,21 @@ StatusOr<std::unique_ptr<VirtualScene>> VirtualScene::Create(const VirtualSceneO
   return scene;
 }
 
-Rigid3d TurntablePose(const VirtualSceneOptions& options, int view) {
+int64_t TurntableSteps(const VirtualSceneOptions& options, int view) {
   M23_CHECK(view >= 0 && view < options.views);
+  return std::llround(static_cast<double>(view) * options.turntable_steps_per_rev / options.views);
+}
+
+Rigid3d TurntablePose(const VirtualSceneOptions& options, int view) {
+  return TurntablePoseAtSteps(options, TurntableSteps(options, view));
+}
+
+Rigid3d TurntablePoseAtSteps(const VirtualSceneOptions& options, int64_t steps) {
   // The object's files are y up, z toward the viewer; the camera is y down, z forward: a half
   // turn about x puts the object upright, facing the camera. The turntable then turns it about
   // its own vertical axis.
   const Eigen::Quaterniond upright(Eigen::AngleAxisd(kPi, Vector3d::UnitX()));
-  const double angle = 2 * kPi * view / options.views;
+  const double angle = 2 * kPi * static_cast<double>(steps) / options.turntable_steps_per_rev;
   const Eigen::Quaterniond turn(Eigen::AngleAxisd(angle, Vector3d::UnitY()));
   return Rigid3d(upright * turn, Vector3d(0, 0, options.object_distance_m));
 }
@@ -286,8 +294,11 @@ double VirtualScene::Irradiance(int channel, const Vector3d& point_in_cam) const
 
 cv::Mat VirtualScene::RenderRadiance(int view, uint64_t lit_mask) const {
   M23_CHECK(view >= 0 && view < options_.views);
+  return RenderRadianceAt(ObjectPose(view), lit_mask);
+}
+
+cv::Mat VirtualScene::RenderRadianceAt(const Rigid3d& cam_from_object, uint64_t lit_mask) const {
   const int width = options_.width_px, height = options_.height_px, n = options_.samples_per_pixel;
-  const Rigid3d cam_from_object = ObjectPose(view);
   const Rigid3d object_from_cam = cam_from_object.Inverse();
   const Eigen::Matrix3d object_to_cam = cam_from_object.RotationMatrix();
   std::vector<const VirtualLed*> lit;

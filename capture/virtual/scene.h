@@ -3,8 +3,10 @@
 // LED that is lit (docs/virtual-rig.md).
 //
 // Frames. Everything is in the fixed camera's frame (OpenCV: x right, y down, z forward), metres.
-// The camera, the LEDs and the spheres never move; view v turns the object about the turntable
-// axis (through the object centre, along -y) by v * 360 / views degrees. ObjectPose(v) is
+// The camera, the LEDs and the spheres never move; the turntable turns the object about its axis
+// (through the object centre, along -y) by whole motor steps: view v stands at the step nearest
+// v * 360 / views degrees (TurntableSteps), where the rig's controller moves it, and a shot shows
+// the table where the step pulses counted on the simulated pins put it. ObjectPose(v) is
 // cam_from_object: the pose the Merge2-3D alignment must recover for that view.
 //
 // Radiometry. RenderRadiance() gives linear scene radiance in arbitrary units (an LED of
@@ -57,15 +59,17 @@ struct VirtualSceneOptions {
   /// The object: a procedural scene name ("bumpy", "sphere", "cube", "vase") or a mesh file (PLY/OBJ),
   /// resolved by ResolveSceneName.
   std::string object = "bumpy";
-  int object_level = 6;            ///< Subdivision level of a procedural object (1..8; 6: 81,920 faces).
-  double object_radius_m = 0.05;   ///< The object is scaled to this bounding-sphere radius, m.
-  double object_distance_m = 0.6;  ///< Camera centre to object centre (on the optical axis), m.
-  int views = 2;                   ///< Turntable positions, evenly spaced (>= 1).
-  double object_albedo = 0.6;      ///< Lambertian albedo of the object (grey), in (0, 1].
-  double object_specular = 0.15;   ///< Blinn-Phong lobe weight (>= 0; 0 is purely Lambertian).
-  double object_shininess = 40;    ///< Blinn-Phong exponent (> 0).
-  double backdrop_albedo = 0.03;   ///< The dark backdrop's albedo, in [0, 1).
-  double backdrop_z_m = 0.8;       ///< The backdrop is the plane z = backdrop_z_m, behind everything, m.
+  int object_level = 6;                ///< Subdivision level of a procedural object (1..8; 6: 81,920 faces).
+  double object_radius_m = 0.05;       ///< The object is scaled to this bounding-sphere radius, m.
+  double object_distance_m = 0.6;      ///< Camera centre to object centre (on the optical axis), m.
+  int views = 2;                       ///< Turntable positions, evenly spaced (>= 1).
+  int turntable_steps_per_rev = 3200;  ///< Motor steps per turn of the simulated turntable.
+  double turntable_start_deg = 112.5;  ///< Where the table stands at power-up, degrees from its home switch.
+  double object_albedo = 0.6;          ///< Lambertian albedo of the object (grey), in (0, 1].
+  double object_specular = 0.15;       ///< Blinn-Phong lobe weight (>= 0; 0 is purely Lambertian).
+  double object_shininess = 40;        ///< Blinn-Phong exponent (> 0).
+  double backdrop_albedo = 0.03;       ///< The dark backdrop's albedo, in [0, 1).
+  double backdrop_z_m = 0.8;           ///< The backdrop is the plane z = backdrop_z_m, behind everything, m.
   std::vector<SphereTarget> spheres = DefaultSpheres();  ///< The calibration spheres.
   std::vector<LedRing> rings = DefaultRings();           ///< The LEDs, ring by ring.
   std::vector<double> led_intensities;                   ///< Per LED (channel order) radiant intensity; empty: all 1.
@@ -95,6 +99,10 @@ struct VirtualSceneOptions {
     visit("object_radius_m", self.object_radius_m, Opt().Above(0).Help("bounding-sphere radius, m"));
     visit("object_distance_m", self.object_distance_m, Opt().Above(0).Help("camera to object centre, m"));
     visit("views", self.views, Opt().In(1, 360).Help("turntable positions"));
+    visit("turntable_steps_per_rev", self.turntable_steps_per_rev,
+          Opt().In(8, 1000000).Help("motor steps per turn of the simulated turntable"));
+    visit("turntable_start_deg", self.turntable_start_deg,
+          Opt().In(0, 360).Help("where the table stands at power-up, degrees from home"));
     visit("object_albedo", self.object_albedo, Opt().Above(0).AtMost(1).Help("Lambertian albedo"));
     visit("object_specular", self.object_specular, Opt().AtLeast(0).Help("Blinn-Phong lobe weight"));
     visit("object_shininess", self.object_shininess, Opt().Above(0).Help("Blinn-Phong exponent"));
@@ -126,8 +134,14 @@ Status ReadVirtualSceneOptions(ConfigSection section, VirtualSceneOptions* optio
 
 /// cam_from_object of turntable position `view` (0-based, < options.views): the object upright
 /// (a half turn about x: files are y up, z toward the viewer) at (0, 0, object_distance_m), turned
-/// about its vertical axis by view * 360 / views degrees. Needs no scene.
+/// about its vertical axis to the step of that view (TurntableSteps). Needs no scene.
 Rigid3d TurntablePose(const VirtualSceneOptions& options, int view);
+/// The motor step of turntable position `view` (0-based, < options.views): nearest to
+/// view * 360 / views degrees.
+int64_t TurntableSteps(const VirtualSceneOptions& options, int view);
+/// cam_from_object with the turntable `steps` motor steps from its home (any count; a turn is
+/// turntable_steps_per_rev).
+Rigid3d TurntablePoseAtSteps(const VirtualSceneOptions& options, int64_t steps);
 
 /// What one sphere looks like from the camera, for tests of the detector.
 struct SphereImage {
@@ -165,6 +179,8 @@ class VirtualScene {
   /// Linear radiance, CV_32FC3 (B, G, R), for view `view` with the LEDs of `lit_mask` on (bit i =
   /// channel i; 0 = all dark, leaving only `ambient`).
   cv::Mat RenderRadiance(int view, uint64_t lit_mask) const;
+  /// The same with the object at `cam_from_object` (a shot renders the turntable where it stands).
+  cv::Mat RenderRadianceAt(const Rigid3d& cam_from_object, uint64_t lit_mask) const;
   /// Sensor counts, CV_16UC3 (B, G, R) in [0, white_level], black level included, for an
   /// exposure of `exposure_s`; noise drawn from seed + shot.
   cv::Mat Expose(const cv::Mat& radiance, double exposure_s, uint64_t shot) const;

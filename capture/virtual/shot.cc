@@ -1,5 +1,8 @@
 #include "capture/virtual/shot.h"
 
+#include <fmt/format.h>
+#include <tiffio.h>
+
 #include <cmath>
 #include <opencv2/imgcodecs.hpp>
 #include <sstream>
@@ -48,23 +51,35 @@ StatusOr<RigState> ReadRigState(const fs::path& dir) {
   auto mask = ParseLitMask(*text);
   if (!mask.ok()) return InvalidInput(lights.string() + ": " + mask.status().message());
   state.lit_mask = *mask;
-  const fs::path stage = dir / "stage.state";
-  if (fs::exists(stage)) {
-    M23_ASSIGN_OR_RETURN(const std::string stage_text, ReadTextFile(stage));
-    const std::string view = Field(stage_text, "view");
-    try {
-      size_t used = 0;
-      state.view = std::stoi(view, &used);
-      if (used != view.size() || state.view < 0) throw std::invalid_argument(view);
-    } catch (const std::exception&) {
-      return InvalidInput(stage.string() + ": expected 'view=N', got '" + stage_text + "'");
-    }
+  const std::string steps = Field(*text, "stage");
+  try {
+    size_t used = 0;
+    state.turntable_steps = std::stoll(steps, &used);
+    if (used != steps.size()) throw std::invalid_argument(steps);
+  } catch (const std::exception&) {
+    return InvalidInput(lights.string() + ": expected 'stage=STEPS' (the turntable's position), got '" + *text + "'");
   }
   return state;
 }
 
-Status WriteStageState(const fs::path& dir, int view) {
-  return WriteFileAtomic(dir / "stage.state", "view=" + std::to_string(view) + "\n");
+StatusOr<RigState> ReadShotState(const fs::path& dng) {
+  TIFF* tif = TIFFOpen(dng.c_str(), "r");
+  if (!tif) return InvalidInput(dng.string() + ": cannot open as TIFF/DNG");
+  char* text = nullptr;
+  std::string description;
+  if (TIFFGetField(tif, TIFFTAG_IMAGEDESCRIPTION, &text) == 1 && text) description = text;
+  TIFFClose(tif);
+  if (description.rfind("merge23d virtual rig:", 0) != 0) {
+    return InvalidInput(dng.string() + ": no virtual rig state in its ImageDescription");
+  }
+  RigState state;
+  M23_ASSIGN_OR_RETURN(state.lit_mask, ParseLitMask(description));
+  try {
+    state.turntable_steps = std::stoll(Field(description, "stage"));
+  } catch (const std::exception&) {
+    return InvalidInput(dng.string() + ": no 'stage=' in '" + description + "'");
+  }
+  return state;
 }
 
 StatusOr<double> ParseShutterSpeed(const std::string& value) {
@@ -126,11 +141,8 @@ StatusOr<ShotRequest> ShotRequestFromEnvironment(const std::map<std::string, std
 Status WriteShot(const VirtualScene& scene, const ShotRequest& request, const fs::path& out_dir,
                  const std::string& stem) {
   const VirtualSceneOptions& o = scene.options();
-  if (request.state.view < 0 || request.state.view >= o.views) {
-    return InvalidInput("virtual rig: the turntable is at view " + std::to_string(request.state.view) +
-                        " but the scene has " + std::to_string(o.views) + " views");
-  }
-  const cv::Mat radiance = scene.RenderRadiance(request.state.view, request.state.lit_mask);
+  const cv::Mat radiance = scene.RenderRadianceAt(TurntablePoseAtSteps(scene.options(), request.state.turntable_steps),
+                                                  request.state.lit_mask);
   // ISO scales the gain: the same exposure at ISO 200 gives twice the counts.
   const cv::Mat counts = scene.Expose(radiance, request.exposure_s * request.iso / 100.0, request.shot);
   if (request.raw) {
@@ -148,6 +160,8 @@ Status WriteShot(const VirtualScene& scene, const ShotRequest& request, const fs
         spec.pixels[i + 2] = row[x][0];
       }
     }
+    spec.description = "merge23d virtual rig: mask=0x" + fmt::format("{:x}", request.state.lit_mask) +
+                       " stage=" + std::to_string(request.state.turntable_steps);
     spec.black_level = o.black_level;
     spec.white_level = static_cast<uint32_t>(o.white_level);
     spec.exposure_s = request.exposure_s;

@@ -1,10 +1,11 @@
 // One exposure of the virtual rig, written as the camera would write it: what the virtual
 // camera's render command does for each shot (docs/virtual-rig.md).
 //
-// State. The rig's state lives in files of the rig's directory, rewritten atomically by their
-// owners: `lights.state` by the firmware simulator (LightSim's status file: "led=5 mask=0x20
-// ..."), `stage.state` by the virtual turntable ("view=1"). A shot reads both at the moment of
-// the exposure, so it shows the LED the firmware's pins light, and darkness when none is lit.
+// State. The rig's state is the firmware simulator's status file `lights.state` in the rig's
+// directory, rewritten atomically after every pin change ("led=5 mask=0x20 ... stage=400 ..."):
+// the LEDs its pins light and the turntable's position counted from its step pulses. A shot reads
+// it at the moment of the exposure, so it shows the LED the firmware lights, darkness when none
+// is, and the object where the firmware turned it (a lost step or a wrong direction shows).
 #pragma once
 
 #include <cstdint>
@@ -19,19 +20,17 @@ namespace m23::virtual_rig {
 
 /// What the rig looks like at the moment of an exposure.
 struct RigState {
-  int view = 0;           ///< Turntable position.
-  uint64_t lit_mask = 0;  ///< LEDs lit now (bit i = channel i).
+  int64_t turntable_steps = 0;  ///< The turntable's position, motor steps from its home switch.
+  uint64_t lit_mask = 0;        ///< LEDs lit now (bit i = channel i).
 };
 
 /// The lit channels of a firmware simulator's state line ("led=5 mask=0x20 ..."): its mask field.
 /// InvalidInput quoting the line when there is none.
 StatusOr<uint64_t> ParseLitMask(const std::string& state_line);
 
-/// Reads `dir`/lights.state and `dir`/stage.state. A missing stage.state is view 0; a missing or
-/// unreadable lights.state is an error (the firmware simulator is not running).
+/// Reads `dir`/lights.state: a missing or unreadable file, or one without `mask=` and `stage=`,
+/// is an error (the firmware simulator is not running, or is not ours).
 StatusOr<RigState> ReadRigState(const std::filesystem::path& dir);
-/// Writes `dir`/stage.state atomically.
-Status WriteStageState(const std::filesystem::path& dir, int view);
 
 /// One shot to render.
 struct ShotRequest {
@@ -53,7 +52,13 @@ StatusOr<double> ParseShutterSpeed(const std::string& value);
 StatusOr<ShotRequest> ShotRequestFromEnvironment(const std::map<std::string, std::string>& env,
                                                  const std::filesystem::path& rig_dir);
 
-/// Renders the shot and writes its files into `out_dir` as `<stem>.dng` / `<stem>.jpg`.
+/// The rig state a shot was drawn with, from its DNG's ImageDescription ("merge23d virtual rig:
+/// mask=0x20 stage=400"): what the firmware's pins said at that exposure. InvalidInput naming the
+/// file when it has none (not a virtual rig's DNG).
+StatusOr<RigState> ReadShotState(const std::filesystem::path& dng);
+
+/// Renders the shot and writes its files into `out_dir` as `<stem>.dng` / `<stem>.jpg`; the DNG
+/// records the rig state (ReadShotState).
 Status WriteShot(const VirtualScene& scene, const ShotRequest& request, const std::filesystem::path& out_dir,
                  const std::string& stem);
 

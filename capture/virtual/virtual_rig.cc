@@ -45,6 +45,7 @@ Status VirtualRigOptions::Check() const {
   }
   M23_RETURN_IF_ERROR(CheckSimSpeed(sim_speed, "virtual rig"));
   if (capture_ms < 0) return InvalidInput("virtual rig: capture_ms: expected >= 0");
+  if (turntable_steps_per_rev < 8) return InvalidInput("virtual rig: turntable_steps_per_rev: expected >= 8");
   return Status::Ok();
 }
 
@@ -73,7 +74,6 @@ StatusOr<std::unique_ptr<VirtualRig>> VirtualRig::Start(const VirtualRigOptions&
   const fs::path dir = rig->options_.dir;
   M23_RETURN_IF_ERROR(EnsureDirectory(dir));
   M23_RETURN_IF_ERROR(EnsureDirectory(rig->camera_root() / "queue"));
-  M23_RETURN_IF_ERROR(WriteStageState(dir, 0));
 
   // The camera: each exposure runs `render-shot`, which reads the state files at that moment.
   const std::string command = "exec " + ShellQuote(fs::absolute(options.render_executable).string()) +
@@ -87,6 +87,8 @@ StatusOr<std::unique_ptr<VirtualRig>> VirtualRig::Start(const VirtualRigOptions&
   sim_options.firmware_elf = options.firmware_elf.empty() ? M23_FIRMWARE_ELF : options.firmware_elf;
   sim_options.speed = options.sim_speed;
   sim_options.status_file = (dir / "lights.state").string();
+  sim_options.stage_steps_per_rev = options.turntable_steps_per_rev;
+  sim_options.stage_start_steps = options.turntable_start_steps;
   if (const std::string error = sim_options.Check(); !error.empty()) return InvalidInput("virtual rig: " + error);
   std::string error;
   rig->impl_->sim = firmware::LightSim::Create(sim_options, &error);
@@ -112,8 +114,12 @@ CameraOptions VirtualRig::camera_options(const CameraOptions& base) const {
   return options;
 }
 
-Status VirtualRig::SetView(int view) {
-  return WriteStageState(options_.dir, view);
+int64_t VirtualRig::TurntableSteps() const {
+#ifdef M23_HAVE_LIGHT_SIM
+  return impl_->sim ? impl_->sim->StageSteps() : 0;
+#else
+  return 0;
+#endif
 }
 
 std::string VirtualRig::StateLine() const {

@@ -1,6 +1,7 @@
 // The virtual rig's hardware: the light controller's real firmware running in simavr (its UART on
-// a pty, its pins written to `lights.state`), the virtual camera's root directory whose render
-// command draws each exposure from the scene (shot.h), and the turntable (`stage.state`).
+// a pty, its pins written to `lights.state`: the LEDs and the turntable's stepper, whose pulses
+// the simulator counts), and the virtual camera's root directory whose render command draws each
+// exposure from the scene (shot.h) with the object where those pulses turned it.
 //
 // Everything above the drivers talks to it through the real drivers: OpenLightController on
 // light_port(), OpenCamera with camera_options(). Nothing else can tell it from a real rig.
@@ -37,6 +38,10 @@ struct VirtualRigOptions {
   double sim_speed = 1.0;
   /// Simulated time the virtual camera takes per capture, ms (camera.conf capture_ms).
   int capture_ms = 0;
+  /// The simulated turntable: motor steps per turn, and where it stands at power-up (steps from
+  /// its home switch).
+  int64_t turntable_steps_per_rev = 3200;
+  int64_t turntable_start_steps = 0;
 
   Status Check() const;
 };
@@ -57,8 +62,8 @@ class VirtualRig {
   CameraOptions camera_options(const CameraOptions& base) const;
   /// The virtual camera's root directory (docs/camera.md, "Root directory").
   std::filesystem::path camera_root() const { return options_.dir / "camera"; }
-  /// Turns the turntable to `view` (what the next exposures show).
-  Status SetView(int view);
+  /// The turntable's position now, motor steps from its home switch (the pulses counted).
+  int64_t TurntableSteps() const;
   /// The simulator's state line now ("led=5 mask=0x20 ...").
   std::string StateLine() const;
 

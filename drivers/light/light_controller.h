@@ -1,4 +1,5 @@
-// The rig's lights: an LED ring (or a flash) behind our controller firmware.
+// The rig's lights: an LED ring (or a flash) behind our controller firmware, and the turntable's
+// stepper on the same controller (its STAGE_* commands; drivers/stage drives it in degrees).
 //
 // Every operation is idempotent (retrying after a timeout is safe) and says what happened
 // through its Status: Timeout, Disconnected, DeviceError (the firmware's error code, e.g. a
@@ -23,6 +24,7 @@ struct LightControllerInfo {
   std::string firmware_version;  ///< "1.0.0"
   int channel_count = 0;
   bool has_flash = false, has_shutter = false, has_xsync = false, has_thermal = false;
+  bool has_stage = false;   ///< A turntable stepper with a home switch.
   uint32_t boot_count = 0;  ///< Changes at every reset of the controller.
 };
 
@@ -42,6 +44,31 @@ struct LightStatus {
   int64_t resends = 0;  ///< Requests this driver sent again (timeouts, corrupted frames).
 };
 
+/// The controller's turntable as its STAGE_STATUS reports it (firmware/stage.h).
+struct StageReport {
+  bool moving = false;       ///< A move runs.
+  bool homing = false;       ///< Homing runs.
+  bool homed = false;        ///< Homed since the last reset or motion stopped short.
+  bool enabled = false;      ///< The motor driver is on (holding).
+  bool home_switch = false;  ///< The home switch is closed now.
+  int64_t position_steps = 0;
+  int64_t target_steps = 0;
+  int speed_sps = 0;             ///< Speed now, steps/s.
+  int last_result = 0;           ///< How the last motion ended (PROTO_STAGE_RESULT_*).
+  std::string last_result_name;  ///< "done", "homing timed out", "stopped: the host fell silent", ...
+  bool at_rest() const { return !moving && !homing; }
+  bool last_done() const { return last_result == 1; }
+};
+
+/// The stepper's motion settings, written to the controller's working copy (not its EEPROM).
+struct StageMotion {
+  int steps_per_rev = 3200;
+  int max_speed_sps = 1600;
+  int accel_sps2 = 3200;
+  int home_speed_sps = 400;
+  int home_timeout_ms = 20000;
+};
+
 class LightController {
  public:
   virtual ~LightController() = default;
@@ -57,6 +84,15 @@ class LightController {
   /// Pulses the camera's shutter release for `duration_ms`.
   virtual Status Shutter(int duration_ms) = 0;
   virtual StatusOr<LightStatus> GetStatus() = 0;
+
+  // The turntable (InvalidInput when info().has_stage is false). The calls start a motion and
+  // return; GetStageStatus() says when it ended and how. The controller refuses a motion while a
+  // LED is lit or armed, and lighting while the stage moves (DeviceError INTERLOCK); it stops the
+  // motor when the host falls silent for its comms timeout, so poll while waiting.
+  virtual Status StageHome() = 0;
+  virtual Status StageMove(int64_t target_steps) = 0;
+  virtual StatusOr<StageReport> GetStageStatus() = 0;
+  virtual Status ConfigureStage(const StageMotion& motion) = 0;
 };
 
 struct LightControllerOptions {

@@ -109,8 +109,22 @@ TEST(RigConfig, MistakesAreNamedByFileLineAndField) {
 TEST(RigConfig, VirtualRigFieldsAreCheckedToo) {
   const std::string base = "[rig]\nvirtual = true\n[lights.controller]\nkind = \"serial\"\n";
   EXPECT_NE(ErrorOf(base).find("no [virtual] table"), std::string::npos);
-  EXPECT_EQ(ErrorOf(base + "[virtual]\nviews = 3\n"), "");
-  EXPECT_NE(ErrorOf(base + "[capture]\nviews = 2\n[virtual]\nviews = 3\n").find("differs from virtual.views"),
+  const std::string stage = "[stage]\nkind = \"controller\"\n";
+  EXPECT_EQ(ErrorOf(base + stage + "[virtual]\nviews = 3\n"), "");
+  // Its views are turned by its turntable, whose steps per turn the simulation and [stage] share.
+  EXPECT_NE(ErrorOf(base + "[virtual]\nviews = 3\n").find("stage.kind: the virtual rig's 3 views need its turntable"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(base + stage + "steps_per_rev = 6400\n[virtual]\nviews = 3\n")
+                .find("stage.steps_per_rev (6400) differs from the simulated turntable's "
+                      "virtual.turntable_steps_per_rev (3200)"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(base + stage + "max_speed_deg_s = 1000\n[virtual]\n")
+                .find("stage.max_speed_deg_s: 1000 is 8889 "
+                      "steps/s at 3200 steps per turn"),
+            std::string::npos)
+      << ErrorOf(base + stage + "max_speed_deg_s = 1000\n[virtual]\n");
+  EXPECT_NE(ErrorOf(base + "[stage]\nkind = \"belt\"\n[virtual]\n").find("stage.kind"), std::string::npos);
+  EXPECT_NE(ErrorOf(base + stage + "[capture]\nviews = 2\n[virtual]\nviews = 3\n").find("differs from virtual.views"),
             std::string::npos);
   EXPECT_NE(ErrorOf(base + "[virtual]\nfocal_px = -1\n").find("virtual.focal_px"), std::string::npos);
   // A mesh that is not there is said when the profile is read (rig doctor), not mid-capture.

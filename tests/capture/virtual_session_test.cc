@@ -13,11 +13,13 @@
 #include <fstream>
 #include <numbers>
 #include <random>
+#include <sstream>
 #include <thread>
 
 #include "capture/capture_job.h"
 #include "capture/session/session.h"
 #include "capture/virtual/scene.h"
+#include "capture/virtual/shot.h"
 #include "core/file_util.h"
 #include "image/decode.h"
 #include "tests/testing/testing.h"
@@ -123,6 +125,55 @@ TEST(VirtualSession, CapturesEveryFrameAndEachShowsTheLedTheFirmwareLit) {
           << "view " << view << " channel " << channel;
     }
   }
+}
+
+TEST(VirtualSession, TurntableViewsRunUnattendedAndEachFrameShowsTheRecordedAngle) {
+  // 8 views of a turntable driven through the firmware in simavr: the job homes it, turns it to
+  // each view and records the angle; every frame's DNG says where the step pulses counted on the
+  // simulated pins had put the table at that exposure.
+  const fs::path dir = testing::MakeTempDir("virtual_turntable");
+  const fs::path rig_file = dir / "rig.toml";
+  ASSERT_TRUE(WriteFileAtomic(rig_file, testing::SmallVirtualRig("[0, 7, 14, 21]", 8,
+                                                                 "object = \"sphere\"\nwidth_px = 160\nheight_px = "
+                                                                 "120\nfocal_px = 375\nsamples_per_pixel = 1\n"))
+                  .ok());
+  std::istringstream no_operator;  // a prompt would read end-of-input and cancel the session
+  std::ostringstream prompts;
+  CaptureJobOptions job;
+  job.rig_file = rig_file;
+  job.session_dir = dir / "session";
+  job.render_executable = M23_MERGE23D;
+  job.install_signals = false;
+  job.in = &no_operator;
+  job.out = &prompts;
+  const auto start = std::chrono::steady_clock::now();
+  const CaptureSessionResult result = RunCaptureJob(job);
+  ASSERT_TRUE(result.usable()) << result.message;
+  EXPECT_EQ(prompts.str(), "");
+  EXPECT_EQ(result.frames_captured, 8 * 5);
+
+  auto session = LoadSession(job.session_dir);
+  ASSERT_TRUE(session.ok()) << session.status().message();
+  auto rig = LoadRigConfig(rig_file);
+  ASSERT_TRUE(rig.ok());
+  for (const ViewInfo& view : session->views()) {
+    ASSERT_TRUE(view.stage_angle_deg.has_value()) << view.name;
+    EXPECT_DOUBLE_EQ(*view.stage_angle_deg, 45.0 * view.index);
+    EXPECT_TRUE(view.tied);
+    ASSERT_TRUE(view.nominal_cam_from_world.has_value());
+    const Rigid3d truth = virtual_rig::TurntablePose(*rig->virtual_scene, view.index);
+    EXPECT_LT(view.nominal_cam_from_world->rotation.angularDistance(truth.rotation), 1e-9);
+    for (const FrameRecord* frame : session->FramesOfView(view.index)) {
+      const auto shot = virtual_rig::ReadShotState(session->PathOf(frame->files[0]));
+      ASSERT_TRUE(shot.ok()) << shot.status().message();
+      // Within one step of the recorded angle (here exactly: 45 degrees is 400 steps).
+      EXPECT_LE(std::abs(static_cast<double>(shot->turntable_steps) - rig->stage.StepsOf(*view.stage_angle_deg)), 1.0)
+          << view.name << " frame of light " << frame->light;
+      EXPECT_EQ(shot->lit_mask, frame->light == kAmbientLight ? 0u : 1ull << frame->light);
+    }
+  }
+  std::printf("[measured] 8-view turntable session (40 frames at 160x120) in %.1f s, no prompt\n",
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
 }
 
 // Runs `merge23d capture` with `args` in a child; returns its pid.

@@ -1,4 +1,4 @@
-foreach(part light camera)
+foreach(part light camera stage)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt)
     add_subdirectory(${part})
   endif()

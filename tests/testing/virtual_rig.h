@@ -1,5 +1,6 @@
-// Small virtual-rig profiles for tests: the default rig's two LED rings and camera settings, with
-// the lights, views and [virtual] scene each test chooses, so that a session takes seconds.
+// Small virtual-rig profiles for tests: the default rig's two LED rings and camera settings, a
+// fast turntable on the controller, with the lights, views and [virtual] scene each test chooses,
+// so that a session takes seconds.
 #pragma once
 
 #include <string>
@@ -39,6 +40,11 @@ first_channel = 12
 radius_m = 0.45
 z_m = 0.3
 phase_deg = 15
+[stage]
+kind = "controller"
+max_speed_deg_s = 360
+accel_deg_s2 = 1440
+home_speed_deg_s = 180
 [capture]
 views = )" +
          std::to_string(views) + "\n" + extra_tables + "[virtual]\n" + virtual_fields;

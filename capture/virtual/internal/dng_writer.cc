@@ -44,6 +44,7 @@ Status WriteDng(const std::filesystem::path& path, const DngSpec& spec) {
   TIFFSetField(tif, TIFFTAG_ORIENTATION, ORIENTATION_TOPLEFT);
   TIFFSetField(tif, TIFFTAG_MAKE, "merge23d");
   TIFFSetField(tif, TIFFTAG_MODEL, spec.model.c_str());
+  if (!spec.description.empty()) TIFFSetField(tif, TIFFTAG_IMAGEDESCRIPTION, spec.description.c_str());
   TIFFSetField(tif, TIFFTAG_DNGVERSION, version);
   TIFFSetField(tif, TIFFTAG_DNGBACKWARDVERSION, backward);
   const std::string unique = "merge23d " + spec.model;

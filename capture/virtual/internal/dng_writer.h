@@ -25,6 +25,7 @@ struct DngSpec {
   uint16_t iso = 0;                ///< EXIF ISOSpeedRatings.
   double focal_length_mm = 0;      ///< EXIF FocalLength.
   std::string model = "Test DNG";  ///< TIFF Model (Make is "merge23d").
+  std::string description;         ///< TIFF ImageDescription (empty: not written).
 };
 
 /// Writes `spec` as an uncompressed DNG 1.4 (not atomically: write to a temporary name).

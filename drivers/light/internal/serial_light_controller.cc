@@ -23,11 +23,16 @@ struct Reply {
 };
 
 std::vector<std::string> FaultNames(uint16_t faults) {
-  static const std::pair<uint16_t, const char*> kNames[] = {
-      {PROTO_FAULT_COMMS_TIMEOUT, "comms timeout"},   {PROTO_FAULT_MAX_ON_TIME, "maximum on-time"},
-      {PROTO_FAULT_THERMAL, "thermal cut"},           {PROTO_FAULT_RX_OVERFLOW, "receive overflow"},
-      {PROTO_FAULT_FRAME_ERROR, "frame error"},       {PROTO_FAULT_SETTINGS_DEFAULTED, "settings defaulted"},
-      {PROTO_FAULT_WATCHDOG_RESET, "watchdog reset"}, {PROTO_FAULT_BROWNOUT_RESET, "brown-out reset"}};
+  static const std::pair<uint16_t, const char*> kNames[] = {{PROTO_FAULT_COMMS_TIMEOUT, "comms timeout"},
+                                                            {PROTO_FAULT_MAX_ON_TIME, "maximum on-time"},
+                                                            {PROTO_FAULT_THERMAL, "thermal cut"},
+                                                            {PROTO_FAULT_RX_OVERFLOW, "receive overflow"},
+                                                            {PROTO_FAULT_FRAME_ERROR, "frame error"},
+                                                            {PROTO_FAULT_SETTINGS_DEFAULTED, "settings defaulted"},
+                                                            {PROTO_FAULT_WATCHDOG_RESET, "watchdog reset"},
+                                                            {PROTO_FAULT_BROWNOUT_RESET, "brown-out reset"},
+                                                            {PROTO_FAULT_STAGE_HOME, "stage homing failed"},
+                                                            {PROTO_FAULT_STAGE_HALTED, "stage stopped short"}};
   std::vector<std::string> names;
   for (const auto& [bit, name] : kNames)
     if (faults & bit) names.emplace_back(name);
@@ -104,6 +109,64 @@ class SerialLightController final : public LightController {
   Status Flash(int duration_ms) override { return Pulse(PROTO_OUTPUT_FLASH, duration_ms, "flash"); }
   Status Shutter(int duration_ms) override { return Pulse(PROTO_OUTPUT_SHUTTER, duration_ms, "shutter"); }
 
+  Status StageHome() override {
+    M23_RETURN_IF_ERROR(CheckStage());
+    proto_request_t request{};
+    request.command = PROTO_CMD_STAGE_HOME;
+    return Command(request, "home the turntable").status();
+  }
+
+  Status StageMove(int64_t target_steps) override {
+    M23_RETURN_IF_ERROR(CheckStage());
+    if (target_steps < -PROTO_STAGE_MAX_TARGET || target_steps > PROTO_STAGE_MAX_TARGET) {
+      return InvalidInput(
+          fmt::format("turntable target {} steps: outside +-{} steps", target_steps, PROTO_STAGE_MAX_TARGET));
+    }
+    proto_request_t request{};
+    request.command = PROTO_CMD_STAGE_MOVE;
+    request.arg.stage_move.target = static_cast<int32_t>(target_steps);
+    return Command(request, fmt::format("move the turntable to step {}", target_steps)).status();
+  }
+
+  StatusOr<StageReport> GetStageStatus() override {
+    M23_RETURN_IF_ERROR(CheckStage());
+    proto_request_t request{};
+    request.command = PROTO_CMD_STAGE_STATUS;
+    M23_ASSIGN_OR_RETURN(const Reply reply, Command(request, "turntable status"));
+    proto_stage_status_t s{};
+    if (proto_decode_stage_status(reply.payload.data(), reply.payload.size(), &s) != PROTO_OK) {
+      return DeviceError(info_.port + ": malformed STAGE_STATUS reply", PROTO_ERR_LENGTH);
+    }
+    StageReport report;
+    report.moving = s.state == PROTO_STAGE_MOVING;
+    report.homing = s.state == PROTO_STAGE_HOMING;
+    report.homed = s.homed != 0;
+    report.enabled = s.enabled != 0;
+    report.home_switch = s.home_switch != 0;
+    report.position_steps = s.position;
+    report.target_steps = s.target;
+    report.speed_sps = s.speed_sps;
+    report.last_result = s.last_result;
+    report.last_result_name = proto_stage_result_name(s.last_result);
+    return report;
+  }
+
+  Status ConfigureStage(const StageMotion& m) override {
+    M23_RETURN_IF_ERROR(CheckStage());
+    const std::pair<uint8_t, int> values[] = {{PROTO_SETTING_STAGE_STEPS_PER_REV, m.steps_per_rev},
+                                              {PROTO_SETTING_STAGE_MAX_SPEED_SPS, m.max_speed_sps},
+                                              {PROTO_SETTING_STAGE_ACCEL_SPS2, m.accel_sps2},
+                                              {PROTO_SETTING_STAGE_HOME_SPEED_SPS, m.home_speed_sps},
+                                              {PROTO_SETTING_STAGE_HOME_TIMEOUT_MS, m.home_timeout_ms}};
+    for (const auto& [key, value] : values) {
+      proto_request_t request{};
+      request.command = PROTO_CMD_SETTINGS_SET;
+      request.arg.settings_set = {key, 0, value};
+      M23_RETURN_IF_ERROR(Command(request, fmt::format("turntable setting {} = {}", key, value)).status());
+    }
+    return Status::Ok();
+  }
+
   StatusOr<LightStatus> GetStatus() override {
     proto_request_t request{};
     request.command = PROTO_CMD_STATUS;
@@ -130,6 +193,14 @@ class SerialLightController final : public LightController {
   }
 
  private:
+  Status CheckStage() const {
+    if (!info_.has_stage) {
+      return InvalidInput(info_.port + ": this controller's firmware has no turntable channel (firmware " +
+                          info_.firmware_version + "; flash firmware 1.1 or later)");
+    }
+    return Status::Ok();
+  }
+
   Status CheckChannel(int channel) const {
     if (channel < 0 || channel >= info_.channel_count) {
       return InvalidInput(fmt::format("channel {}: the controller on {} has channels 0 to {}", channel, info_.port,
@@ -178,7 +249,24 @@ class SerialLightController final : public LightController {
                                        "cool and retry",
                                        what, request.arg.set_led.channel, info_.port),
                            reply.error);
-      case PROTO_ERR_BUSY: return Busy(what + ": the camera's X-sync contact is already closed");
+      case PROTO_ERR_BUSY:
+        if (request.command == PROTO_CMD_STAGE_HOME || request.command == PROTO_CMD_STAGE_MOVE)
+          return Busy(what + ": the turntable on " + info_.port + " is still moving");
+        return Busy(what + ": the camera's X-sync contact is already closed");
+      case PROTO_ERR_INTERLOCK:
+        return DeviceError(
+            fmt::format("{}: refused by the controller on {}: {}", what, info_.port,
+                        request.command == PROTO_CMD_STAGE_HOME || request.command == PROTO_CMD_STAGE_MOVE
+                            ? "a LED is lit or armed (no motion during an exposure)"
+                            : "the turntable is moving (no exposure during a motion)"),
+            reply.error);
+      case PROTO_ERR_NOT_HOMED:
+        return DeviceError(fmt::format("{}: the turntable on {} is not homed (after a reset or a motion stopped "
+                                       "short): home it first",
+                                       what, info_.port),
+                           reply.error);
+      case PROTO_ERR_SETTING_VALUE:
+        return InvalidInput(what + ": the controller on " + info_.port + " refused the value (out of its range)");
       case PROTO_ERR_ARGUMENT: return InvalidInput(what + ": the controller refused the argument (" + name + ")");
       default:
         return DeviceError(fmt::format("{}: the controller on {} answered {}", what, info_.port, name), reply.error);
@@ -225,6 +313,7 @@ class SerialLightController final : public LightController {
     info_.has_shutter = hello.capabilities & PROTO_CAP_SHUTTER;
     info_.has_xsync = hello.capabilities & PROTO_CAP_XSYNC;
     info_.has_thermal = hello.capabilities & PROTO_CAP_THERMAL;
+    info_.has_stage = hello.capabilities & PROTO_CAP_STAGE;
     info_.boot_count = hello.boot_count;
     active_ = false;
     if (first) {
@@ -267,6 +356,15 @@ class SerialLightController final : public LightController {
                    kReasons[e.reason < 4 ? e.reason : 0]);
       }
       active_ = false;
+    } else if (event.code == PROTO_EVENT_STAGE) {
+      proto_stage_event_t e{};
+      if (proto_decode_stage_event(event.payload, event.payload_len, &e) == PROTO_OK) {
+        if (e.result == PROTO_STAGE_RESULT_DONE) {
+          log_->debug("turntable on {}: at step {}", info_.port, e.position);
+        } else {
+          log_->warn("turntable on {}: {} at step {}", info_.port, proto_stage_result_name(e.result), e.position);
+        }
+      }
     } else if (event.code == PROTO_EVENT_SYNC) {
       proto_sync_event_t e{};
       if (proto_decode_sync_event(event.payload, event.payload_len, &e) == PROTO_OK && !e.closed) {
