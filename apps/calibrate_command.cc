@@ -39,6 +39,11 @@ Status RunCalibrate(const CalibrateArgs& args) {
             "{:.2f}%\n",
             e["direction_error_deg"]["mean"].get<double>(), e["direction_error_deg"]["max"].get<double>(),
             100 * e["intensity_error"]["mean_abs"].get<double>(), 100 * e["intensity_error"]["max_abs"].get<double>());
+        if (e["position_error"]["count"].get<int>() > 0) {
+          std::cout << fmt::format("  positions (two mirrors): error mean {:.2f}%, max {:.2f}% of the distance\n",
+                                   100 * e["position_error"]["mean"].get<double>(),
+                                   100 * e["position_error"]["max"].get<double>());
+        }
       }
     }
     for (const std::string& w : result.warnings) std::cout << "warning: " << w << "\n";

@@ -248,6 +248,7 @@ struct RenderShotArgs {
   std::string rig_dir;
   std::string out;
   bool png = false;
+  bool xsync = false;
 };
 
 // The virtual camera's render command: one exposure of the virtual rig, drawn from the scene of
@@ -264,7 +265,8 @@ Status RunRenderShot(const RenderShotArgs& args) {
   }
   const std::string out = !args.out.empty() ? args.out : env.count("M23_VCAM_OUT") ? env["M23_VCAM_OUT"] : "";
   if (out.empty()) return InvalidInput("rig render-shot: give --out or set M23_VCAM_OUT");
-  M23_ASSIGN_OR_RETURN(virtual_rig::ShotRequest request, virtual_rig::ShotRequestFromEnvironment(env, args.rig_dir));
+  M23_ASSIGN_OR_RETURN(virtual_rig::ShotRequest request,
+                       virtual_rig::ShotRequestFromEnvironment(env, args.rig_dir, args.xsync));
   request.png = args.png;
   M23_ASSIGN_OR_RETURN(const auto scene, virtual_rig::VirtualScene::Create(*rig.virtual_scene));
   char stem[32];
@@ -357,6 +359,7 @@ void RegisterRig(CLI::App& app, Runner* run) {
   render->add_option("--rig-dir", shot->rig_dir, "the rig's state directory (its lights.state)")->required();
   render->add_option("--out", shot->out, "output directory (default: $M23_VCAM_OUT)");
   render->add_flag("--png", shot->png, "also write an 8-bit PNG of the shot, to look at");
+  render->add_flag("--xsync", shot->xsync, "close the controller's X-sync contact for the exposure (a flash fires)");
   render->callback([run, shot] { *run = [shot] { return RunRenderShot(*shot); }; });
 }
 

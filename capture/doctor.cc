@@ -284,6 +284,22 @@ void CheckController(const RigConfig& rig, const RigDevices& devices, Checks* ch
       checks->push_back(Fail(name, lit.message(), "check the LED's wiring and the channel in [lights]"));
     }
   }
+  if (const int trigger = rig.handheld_trigger_channel; trigger >= 0) {
+    // The hand-held flash's sync cord: the channel arms (the camera's X-sync fires it).
+    const std::string name = "flash trigger channel " + std::to_string(trigger) + " arms";
+    Status armed = (*controller)->Arm(trigger);
+    if (armed.ok()) {
+      auto status = (*controller)->GetStatus();
+      if (!status.ok()) {
+        armed = status.status();
+      } else if (status->armed_channel != trigger) {
+        armed = DeviceError(fmt::format("the controller reports channel {} armed", status->armed_channel), 0);
+      }
+    }
+    (void)(*controller)->AllOff();
+    checks->push_back(armed.ok() ? Pass(name, "the controller reports it armed")
+                                 : Fail(name, armed.message(), "check lights.trigger_channel and the sync cord"));
+  }
   CheckTurntable(rig, devices, controller->get(), checks);
 }
 

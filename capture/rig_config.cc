@@ -149,8 +149,9 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   lights.Read("channels", &channels);
   int handheld_count = 0;
   lights.Read("count", &handheld_count);
+  lights.Read("trigger_channel", &rig.handheld_trigger_channel);
   ConfigSection controller = lights.Section("controller");
-  rig.use_controller = controller.present() || light_mode != "handheld";
+  rig.use_controller = controller.present() || light_mode != "handheld" || rig.handheld_trigger_channel >= 0;
   rig.controller.ReadConfig(controller);
   std::vector<LedRing> rings;
   for (ConfigSection r : lights.Sections("ring")) {
@@ -183,8 +184,12 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
   if (rig.is_virtual) {
     if (!virtual_section.present())
       return InvalidInput(source + ": rig.virtual is true but there is no [virtual] table");
-    if (rig.light_mode == LightKind::kHandheld) {
-      return InvalidInput(source + ": lights.mode: the virtual rig lights its LEDs through the controller (\"led\")");
+    if (rig.light_mode == LightKind::kHandheld &&
+        (rig.handheld_trigger_channel < 0 || rig.handheld_trigger_channel != scene.flash_channel)) {
+      return InvalidInput(source +
+                          ": lights.trigger_channel: the virtual rig's hand-held flash fires through the controller: "
+                          "give its channel, the same as virtual.flash_channel (" +
+                          std::to_string(scene.flash_channel) + ")");
     }
     M23_RETURN_IF_ERROR(InFile(source, scene.Check()));
     if (!root.Section("capture").Has("views")) rig.capture.views = scene.views;
@@ -225,12 +230,19 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
       return InvalidInput(source + ": lights.count: expected the number of flash exposures (1 to 1000), got " +
                           std::to_string(handheld_count));
     }
+    if (rig.handheld_trigger_channel < -1 || rig.handheld_trigger_channel > 63) {
+      return InvalidInput(source + ": lights.trigger_channel: expected a channel 0..63 (or -1: none), got " +
+                          std::to_string(rig.handheld_trigger_channel));
+    }
     for (int i = 0; i < handheld_count; ++i)
       rig.lights.push_back({i, "flash" + TwoDigits(i), LightKind::kHandheld, {}, {}});
     rig.object_distance_m = object_distance_m;
     return rig;
   }
   if (handheld_count != 0) return InvalidInput(source + ": lights.count: only for mode = \"handheld\"");
+  if (rig.handheld_trigger_channel != -1) {
+    return InvalidInput(source + ": lights.trigger_channel: only for mode = \"handheld\"");
+  }
   std::map<int, Eigen::Vector3d> positions;  // channel -> LED position (ring geometry)
   for (size_t i = 0; i < rings.size(); ++i) {
     M23_RETURN_IF_ERROR(InFile(source, rings[i].Check("lights.ring[" + std::to_string(i) + "]")));

@@ -94,6 +94,10 @@ struct RigConfig {
   LightKind light_mode = LightKind::kLed;  ///< `[lights] mode`: "led", "xsync" (kFlash) or "handheld".
   double object_distance_m = 0.6;  ///< `[lights] object_distance_m` (virtual: the scene's): lens to object centre, m.
   bool use_controller = true;      ///< False in hand-held mode without `[lights.controller]`.
+  /// `[lights] trigger_channel`, hand-held mode: the controller channel the flash's sync cord hangs
+  /// on, armed before each exposure so that the camera's X-sync contact fires it; -1: the camera
+  /// fires the flash itself.
+  int handheld_trigger_channel = -1;
   LightControllerOptions controller;           ///< `[lights.controller]`.
   std::vector<LightInfo> lights;               ///< In capture order, as each session records them.
   CaptureSettings capture;                     ///< `[capture]`.

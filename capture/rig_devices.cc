@@ -10,6 +10,7 @@
 #include "capture/virtual/scene.h"
 #include "capture/virtual/shot.h"
 #include "drivers/stage/turntable.h"
+#include "reconstruct/synthetic.h"
 
 namespace m23 {
 namespace fs = std::filesystem;
@@ -78,6 +79,8 @@ StatusOr<std::unique_ptr<RigDevices>> RigDevices::Prepare(const RigConfig& rig, 
   v.render_executable = options.render_executable;
   v.firmware_elf = options.firmware_elf;
   v.sim_speed = options.sim_speed;
+  v.xsync_wired = rig.light_mode == LightKind::kFlash ||
+                  (rig.light_mode == LightKind::kHandheld && rig.handheld_trigger_channel >= 0);
   if (rig.virtual_scene) {
     v.turntable_steps_per_rev = rig.virtual_scene->turntable_steps_per_rev;
     v.turntable_start_steps =
@@ -110,7 +113,25 @@ std::optional<Status> RigDevices::CheckPinHigh(int channel) const {
 Status RigDevices::WriteTruth(const fs::path& session_dir) const {
   if (!virtual_rig_ || !scene_) return Status::Ok();
   M23_ASSIGN_OR_RETURN(const auto scene, virtual_rig::VirtualScene::Create(*scene_));
-  return scene->WriteTruth(session_dir);
+  M23_RETURN_IF_ERROR(scene->WriteTruth(session_dir));
+  if (scene_->flash_channel < 0) return Status::Ok();
+  // The hand-held flash was somewhere else for every exposure: each view's lights, from where its
+  // frames say the flash was held (truth/views/<v>/lights.json, keyed by the session's light).
+  M23_ASSIGN_OR_RETURN(const Session session, LoadSession(session_dir));
+  for (const ViewInfo& view : session.views()) {
+    Json lights = Json::array();
+    for (const FrameRecord* frame : session.FramesOfView(view.index)) {
+      if (frame->light == kAmbientLight) continue;
+      M23_ASSIGN_OR_RETURN(const virtual_rig::RigState shot,
+                           virtual_rig::ReadShotState(session.PathOf(frame->files.front())));
+      if (!shot.flash_position_m) continue;  // the flash did not fire: the frame check caught it
+      lights.push_back(
+          scene->LightTruth(frame->light, *shot.flash_position_m, scene_->flash_intensity, Eigen::Vector3d(1, 1, 1)));
+    }
+    M23_RETURN_IF_ERROR(WriteJsonFile(session_dir / "truth" / "views" / ViewDirName(view.index) / "lights.json",
+                                      Json{{"lights", lights}}));
+  }
+  return Status::Ok();
 }
 
 std::optional<int64_t> RigDevices::SimulatedTurntableSteps() const {

@@ -53,7 +53,8 @@ class RigDevices {
   /// firmware's): Ok, or DeviceError quoting the pins' state. Nullopt on a real rig.
   std::optional<Status> CheckPinHigh(int channel) const;
   /// The virtual scene's truth (light directions and intensities, object pose, normals) into
-  /// `session_dir`/truth, for evaluation; Ok and nothing written on a real rig.
+  /// `session_dir`/truth, for evaluation; with a hand-held flash also each view's lights where the
+  /// frames say the flash was (truth/views/<v>/lights.json). Ok and nothing written on a real rig.
   Status WriteTruth(const std::filesystem::path& session_dir) const;
 
  private:

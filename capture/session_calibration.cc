@@ -7,6 +7,7 @@
 #include "core/geometry.h"
 #include "core/logging.h"
 #include "image/decode.h"
+#include "reconstruct/synthetic.h"
 
 namespace m23 {
 
@@ -63,14 +64,21 @@ LightCalibrationOptions CalibrationOptionsFor(const RigConfig& rig) {
   return options;
 }
 
-StatusOr<Json> CompareWithTruth(const LightCalibrationResult& result, const fs::path& scene_json) {
-  M23_ASSIGN_OR_RETURN(const Json scene, ReadJsonFile(scene_json));
+StatusOr<Json> CompareWithTruth(const LightCalibrationResult& result, const fs::path& scene_json,
+                                const fs::path& view_lights_json) {
+  M23_ASSIGN_OR_RETURN(Json scene, ReadJsonFile(scene_json));
+  if (!view_lights_json.empty() && fs::exists(view_lights_json)) {  // a hand-held flash: this view's own
+    M23_ASSIGN_OR_RETURN(const Json view_lights, ReadJsonFile(view_lights_json));
+    if (!view_lights.contains("lights")) return InvalidInput(view_lights_json.string() + ": no 'lights'");
+    scene["lights"] = view_lights["lights"];
+  }
   try {
     const Json& spheres = scene.at("spheres");
-    int mirror = -1, matte = -1;
+    std::vector<int> mirrors;
+    int matte = -1;
     for (size_t i = 0; i < spheres.size(); ++i) {
       const std::string kind = spheres[i].at("kind").get<std::string>();
-      if (kind == "mirror" && mirror < 0) mirror = static_cast<int>(i);
+      if (kind == "mirror") mirrors.push_back(static_cast<int>(i));
       if (kind == "matte" && matte < 0) matte = static_cast<int>(i);
     }
     std::map<int, const Json*> truth;
@@ -87,19 +95,31 @@ StatusOr<Json> CompareWithTruth(const LightCalibrationResult& result, const fs::
     }
     if (counted > 0) mean_irradiance /= counted;
     Json lights = Json::array();
-    double sum_dir = 0, max_dir = 0, sum_int = 0, max_int = 0;
-    int n_dir = 0, n_int = 0;
+    double sum_dir = 0, max_dir = 0, sum_int = 0, max_int = 0, sum_pos = 0, max_pos = 0;
+    int n_dir = 0, n_int = 0, n_pos = 0;
     for (const CalibratedLight& light : result.lights) {
       auto it = truth.find(light.channel);
       if (it == truth.end()) continue;
       Json entry = {{"channel", light.channel}};
-      if (mirror >= 0 && light.usable) {
-        const double error =
-            AngleBetweenDeg(light.direction, Vec3(it->second->at("at_spheres").at(mirror).at("direction")));
+      if (!mirrors.empty() && light.usable) {
+        // As the calibration defines it: the mean of the directions at the mirror spheres.
+        Eigen::Vector3d truth_direction = Eigen::Vector3d::Zero();
+        for (int m : mirrors) truth_direction += Vec3(it->second->at("at_spheres").at(m).at("direction"));
+        const double error = AngleBetweenDeg(light.direction, truth_direction.normalized());
         entry["direction_error_deg"] = error;
         sum_dir += error;
         max_dir = std::max(max_dir, error);
         ++n_dir;
+      }
+      if (light.position_in_cam && it->second->contains("position_m") && matte >= 0) {
+        // A near light's position (two mirrors), as a fraction of its distance from the matte sphere.
+        const Eigen::Vector3d truth_position = Vec3(it->second->at("position_m"));
+        const Eigen::Vector3d matte_center = Vec3(spheres[matte].at("center_m"));
+        const double error = (*light.position_in_cam - truth_position).norm() / (truth_position - matte_center).norm();
+        entry["position_error"] = error;
+        sum_pos += error;
+        max_pos = std::max(max_pos, error);
+        ++n_pos;
       }
       if (matte >= 0 && light.intensity > 0 && mean_irradiance > 0) {
         const double expected = it->second->at("at_spheres").at(matte).at("irradiance").get<double>() / mean_irradiance;
@@ -114,7 +134,8 @@ StatusOr<Json> CompareWithTruth(const LightCalibrationResult& result, const fs::
     return Json{
         {"lights", lights},
         {"direction_error_deg", {{"mean", n_dir ? sum_dir / n_dir : 0.0}, {"max", max_dir}, {"count", n_dir}}},
-        {"intensity_error", {{"mean_abs", n_int ? sum_int / n_int : 0.0}, {"max_abs", max_int}, {"count", n_int}}}};
+        {"intensity_error", {{"mean_abs", n_int ? sum_int / n_int : 0.0}, {"max_abs", max_int}, {"count", n_int}}},
+        {"position_error", {{"mean", n_pos ? sum_pos / n_pos : 0.0}, {"max", max_pos}, {"count", n_pos}}}};
   } catch (const Json::exception& e) {
     return InvalidInput(scene_json.string() + ": not a virtual scene's truth: " + e.what());
   }
@@ -183,6 +204,22 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
         ++n;
       }
     }
+    if (n == 0 && mirror_center) {
+      // Lights the rig does not know (a hand-held flash), triangulated by two mirrors: their mean
+      // distance removes most of the parallax (what is left scales with the spread of distances).
+      for (const CalibratedLight& light : result.lights) {
+        if (light.position_in_cam) {
+          distance += (*light.position_in_cam - *mirror_center).norm();
+          ++n;
+        }
+      }
+      if (n > 0 && result.spheres.usable()) {
+        options.nominal_light_distance_m = distance / n;
+        M23_ASSIGN_OR_RETURN(result,
+                             CalibrateLightsWithSpheres(frames, load, ambient, intrinsics, result.spheres, options));
+      }
+      n = 0;
+    }
     if (n > 0 && result.spheres.usable()) {
       options.nominal_light_distance_m = distance / n;
       // Compare each light with its nominal direction where it is measured: at the mirror.
@@ -208,7 +245,8 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
     vc.view = view.name;
     const fs::path truth = session.dir() / "truth" / "scene.json";
     if (fs::exists(truth)) {
-      auto errors = CompareWithTruth(result, truth);
+      auto errors =
+          CompareWithTruth(result, truth, session.dir() / "truth" / "views" / ViewDirName(view.index) / "lights.json");
       if (errors.ok()) {
         vc.truth_errors = *errors;
       } else {
@@ -219,8 +257,10 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
     vc.result = std::move(result);
     out.views.push_back(std::move(vc));
   }
-  // The rig does not move between views: the same light should come out the same.
-  for (size_t v = 1; v < out.views.size(); ++v) {
+  // The rig does not move between views: the same light should come out the same (a hand-held
+  // flash is somewhere else for every exposure).
+  const bool handheld = rig.light_mode == LightKind::kHandheld;
+  for (size_t v = 1; v < out.views.size() && !handheld; ++v) {
     for (const CalibratedLight& a : out.views[v].result.lights) {
       for (const CalibratedLight& b : out.views[0].result.lights) {
         if (a.channel == b.channel && a.usable && b.usable &&

@@ -47,6 +47,9 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
                                                     const std::filesystem::path& calib_dir = {});
 
 /// Errors of a view's calibration against a virtual scene's truth (SESSION/truth/scene.json).
-StatusOr<Json> CompareWithTruth(const LightCalibrationResult& result, const std::filesystem::path& scene_json);
+/// `view_lights_json`, when it exists, replaces the scene's lights with that view's own (a
+/// hand-held flash held somewhere else for each exposure).
+StatusOr<Json> CompareWithTruth(const LightCalibrationResult& result, const std::filesystem::path& scene_json,
+                                const std::filesystem::path& view_lights_json = {});
 
 }  // namespace m23

@@ -262,25 +262,31 @@ StatusOr<ViewFrames> MatchFramesToLights(const Context& c, const ViewInfo& view,
   return out;
 }
 
-// Near lights: each LED on its calibrated ray from the mirror, at the rig's nominal distance
-// (PlaceNearLight). Returns false, leaving the lights distant, when the spheres' centres or an
-// LED's nominal position are unknown.
+// Near lights. A light the calibration triangulated (two or more mirror spheres) keeps that
+// position, and lights.json gives its radiant intensity already (light_calibration.h); its
+// direction is the mean of the mirrors', so a ray from one mirror would miss it. Any other light
+// goes on its calibrated ray from the mirror at the distance of its nominal position
+// (PlaceNearLight). Returns false, leaving the lights distant, when the spheres' centres or a
+// light's distance are unknown.
 bool PlaceNearLights(const Context& c, const CalibratedSpheres& spheres, const std::vector<int>& channels,
                      LightSet* lights) {
   if (!spheres.mirror || !spheres.matte) return false;
   const std::vector<LightInfo> session_lights = SessionLights(c.session, c.rig);
-  std::vector<Eigen::Vector3d> positions;
-  for (int channel : channels) {
-    const LightInfo* found = nullptr;
+  std::vector<std::optional<Eigen::Vector3d>> nominal(channels.size());
+  for (size_t i = 0; i < channels.size(); ++i) {
     for (const LightInfo& l : session_lights) {
-      if (l.channel == channel) found = &l;
+      if (l.channel == channels[i] && l.nominal_position) nominal[i] = l.nominal_position;
     }
-    if (!found || !found->nominal_position) return false;
-    positions.push_back(*found->nominal_position);
+    if (!nominal[i] && !(i < lights->lights.size() && lights->lights[i].position)) return false;
   }
+  const Eigen::Vector3d scene_centre(0, 0, c.rig.object_distance_m);
   for (size_t i = 0; i < lights->lights.size(); ++i) {
-    PlaceNearLight(*spheres.mirror, (positions[i] - *spheres.mirror).norm(), *spheres.matte,
-                   Eigen::Vector3d(0, 0, c.rig.object_distance_m), &lights->lights[i]);
+    Light& light = lights->lights[i];
+    if (light.position) {
+      light.direction = (*light.position - scene_centre).normalized();
+    } else {
+      PlaceNearLight(*spheres.mirror, (*nominal[i] - *spheres.mirror).norm(), *spheres.matte, scene_centre, &light);
+    }
   }
   return true;
 }

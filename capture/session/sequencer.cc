@@ -438,6 +438,10 @@ Status Sequencer::TakeFrame(int view, const LightInfo* light, const FrameExposur
     } else {
       M23_RETURN_IF_ERROR(devices_.person->ReadyForLight(view, *light).WithContext(frame_name));
       if (StopRequested(devices_.stop)) return Cancelled("stopped before " + frame_name);
+      if (const int trigger = plan_.handheld_trigger_channel; trigger >= 0) {
+        M23_RETURN_IF_ERROR(WithRetries(frame_name + ": light controller: arm the flash on " + std::to_string(trigger),
+                                        [&] { return lights->Arm(trigger); }));
+      }
     }
     t.light_ms += MsSince(start);
 
@@ -460,7 +464,7 @@ Status Sequencer::TakeFrame(int view, const LightInfo* light, const FrameExposur
     const double camera_ms = MsSince(start);
     // The light goes off right after the exposure, whether it worked or not.
     start = Clock::now();
-    if (light != nullptr && light->kind != LightKind::kHandheld) {
+    if (light != nullptr && (light->kind != LightKind::kHandheld || plan_.handheld_trigger_channel >= 0)) {
       M23_RETURN_IF_ERROR(WithRetries(frame_name + ": light controller: all off", [&] { return lights->AllOff(); }));
     }
     t.light_ms += MsSince(start);
@@ -650,6 +654,11 @@ CaptureSessionResult RunSequencer(const CapturePlan& plan, const SequencerDevice
   }
   if (needs_controller && devices.lights == nullptr) {
     return fail(InvalidInput("plan.lights: led and flash lights need a light controller, and none is connected"));
+  }
+  if (handheld && plan.handheld_trigger_channel >= 0 && devices.lights == nullptr) {
+    return fail(
+        InvalidInput("plan.handheld_trigger_channel: the flash fires through the light controller, and none "
+                     "is connected"));
   }
   if (plan.views.size() > 1 && devices.stage == nullptr) {
     return fail(InvalidInput("plan.views: several views need a stage (turntable or operator prompt)"));

@@ -83,6 +83,9 @@ struct CapturePlan {
   /// Hand-held lights: wait this long before each exposure instead of prompting the operator
   /// (used when no Operator is given), ms (>= 0; 0: an Operator is required).
   int handheld_interval_ms = 0;
+  /// Hand-held lights: the controller channel the flash's sync cord hangs on, armed before each
+  /// exposure (the camera's X-sync contact fires it) and turned off after; -1: none.
+  int handheld_trigger_channel = -1;
 
   Status Check() const;
 };

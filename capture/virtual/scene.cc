@@ -115,8 +115,15 @@ Status VirtualSceneOptions::Check() const {
   for (size_t i = 0; i < spheres.size(); ++i) {
     M23_RETURN_IF_ERROR(spheres[i].Check("virtual.spheres[" + std::to_string(i) + "]"));
   }
-  if (rings.empty()) return InvalidInput("virtual.rings: expected at least one ring of LEDs");
+  if (rings.empty() && flash_channel < 0) {
+    return InvalidInput("virtual.rings: expected at least one ring of LEDs (or a hand-held flash, flash_channel)");
+  }
+  if (flash_inner_deg > flash_cone_deg) return InvalidInput("virtual.flash_inner_deg: expected <= flash_cone_deg");
+  if (flash_max_distance_m < flash_min_distance_m) {
+    return InvalidInput("virtual.flash_max_distance_m: expected >= flash_min_distance_m");
+  }
   std::set<int> channels;
+  if (flash_channel >= 0) channels.insert(flash_channel);
   int led_count = 0;
   for (size_t i = 0; i < rings.size(); ++i) {
     const std::string field = "virtual.rings[" + std::to_string(i) + "]";
@@ -124,7 +131,7 @@ Status VirtualSceneOptions::Check() const {
     for (int k = 0; k < rings[i].count; ++k) {
       if (!channels.insert(rings[i].first_channel + k).second) {
         return InvalidInput(field + ".first_channel: channel " + std::to_string(rings[i].first_channel + k) +
-                            " is already used by another ring");
+                            " is already used by another ring or the hand-held flash");
       }
     }
     led_count += rings[i].count;
@@ -234,6 +241,14 @@ StatusOr<std::unique_ptr<VirtualScene>> VirtualScene::Create(const VirtualSceneO
       scene->leds_.push_back(led);
     }
   }
+  if (options.flash_channel >= 0) {  // the hand-held flash, at its nominal place: on the camera axis
+    VirtualLed flash;
+    flash.channel = options.flash_channel;
+    flash.position_in_cam = Vector3d(0, 0, options.object_distance_m) -
+                            0.5 * (options.flash_min_distance_m + options.flash_max_distance_m) * Vector3d::UnitZ();
+    flash.intensity = options.flash_intensity;
+    scene->leds_.push_back(flash);
+  }
   std::sort(scene->leds_.begin(), scene->leds_.end(),
             [](const VirtualLed& a, const VirtualLed& b) { return a.channel < b.channel; });
   return scene;
@@ -297,13 +312,36 @@ cv::Mat VirtualScene::RenderRadiance(int view, uint64_t lit_mask) const {
   return RenderRadianceAt(ObjectPose(view), lit_mask);
 }
 
-cv::Mat VirtualScene::RenderRadianceAt(const Rigid3d& cam_from_object, uint64_t lit_mask) const {
+Vector3d VirtualScene::HandheldFlashPosition(uint64_t shot) const {
+  std::mt19937_64 rng(options_.seed * 1000003ull + shot);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  // Uniform on the cap of the cone about the object-to-camera axis (-z), at a uniform distance.
+  const double cos_max = std::cos(options_.flash_cone_deg * kPi / 180);
+  const double cos_min = std::cos(options_.flash_inner_deg * kPi / 180);
+  const double cos_t = cos_min - u(rng) * (cos_min - cos_max), sin_t = std::sqrt(std::max(0.0, 1 - cos_t * cos_t));
+  const double phi = 2 * kPi * u(rng);
+  const double d =
+      options_.flash_min_distance_m + u(rng) * (options_.flash_max_distance_m - options_.flash_min_distance_m);
+  const Vector3d direction(sin_t * std::cos(phi), sin_t * std::sin(phi), -cos_t);
+  return Vector3d(0, 0, options_.object_distance_m) + d * direction;
+}
+
+cv::Mat VirtualScene::RenderRadianceAt(const Rigid3d& cam_from_object, uint64_t lit_mask,
+                                       const std::optional<Vector3d>& flash_position) const {
   const int width = options_.width_px, height = options_.height_px, n = options_.samples_per_pixel;
   const Rigid3d object_from_cam = cam_from_object.Inverse();
   const Eigen::Matrix3d object_to_cam = cam_from_object.RotationMatrix();
   std::vector<const VirtualLed*> lit;
+  VirtualLed held;  // the hand-held flash where the operator holds it
   for (const VirtualLed& led : leds_) {
-    if (led.channel < 64 && (lit_mask >> led.channel) & 1u) lit.push_back(&led);
+    if (led.channel >= 64 || !((lit_mask >> led.channel) & 1u)) continue;
+    if (led.channel == options_.flash_channel && flash_position) {
+      held = led;
+      held.position_in_cam = *flash_position;
+      lit.push_back(&held);
+    } else {
+      lit.push_back(&led);
+    }
   }
   const auto& spheres = options_.spheres;
   const double kd_object = options_.object_albedo / kPi;
@@ -598,6 +636,23 @@ void VirtualScene::RenderObjectNormals(int view, cv::Mat* normals, cv::Mat* mask
   normals->setTo(cv::Scalar::all(0), ~rendered.mask);
 }
 
+Json VirtualScene::LightTruth(int channel, const Vector3d& position, double intensity, const Vector3d& color) const {
+  Json at_spheres = Json::array();
+  for (const SphereTarget& t : options_.spheres) {
+    const Vector3d d = (position - t.center_in_cam).normalized();
+    at_spheres.push_back({{"kind", t.kind},
+                          {"direction", {d.x(), d.y(), d.z()}},
+                          {"irradiance", intensity / (position - t.center_in_cam).squaredNorm()}});
+  }
+  const Vector3d d_object = (position - Vector3d(0, 0, options_.object_distance_m)).normalized();
+  return {{"channel", channel},
+          {"position_m", {position.x(), position.y(), position.z()}},
+          {"intensity", intensity},
+          {"color_rgb", {color.x(), color.y(), color.z()}},
+          {"direction_at_object", {d_object.x(), d_object.y(), d_object.z()}},
+          {"at_spheres", at_spheres}};
+}
+
 Status VirtualScene::WriteTruth(const fs::path& dir) const {
   // Written aside and moved into place whole: a truth/ left by an earlier run (or a link out of
   // the session in its place) is replaced, never written through.
@@ -633,20 +688,7 @@ Status VirtualScene::WriteTruth(const fs::path& dir) const {
   }
   Json lights = Json::array();
   for (const VirtualLed& led : leds_) {
-    Json at_spheres = Json::array();
-    for (const SphereTarget& t : options_.spheres) {
-      const Vector3d d = LightDirection(led.channel, t.center_in_cam);
-      at_spheres.push_back({{"kind", t.kind},
-                            {"direction", {d.x(), d.y(), d.z()}},
-                            {"irradiance", Irradiance(led.channel, t.center_in_cam)}});
-    }
-    const Vector3d d_object = LightDirection(led.channel, Vector3d(0, 0, options_.object_distance_m));
-    lights.push_back({{"channel", led.channel},
-                      {"position_m", {led.position_in_cam.x(), led.position_in_cam.y(), led.position_in_cam.z()}},
-                      {"intensity", led.intensity},
-                      {"color_rgb", {led.color_rgb.x(), led.color_rgb.y(), led.color_rgb.z()}},
-                      {"direction_at_object", {d_object.x(), d_object.y(), d_object.z()}},
-                      {"at_spheres", at_spheres}});
+    lights.push_back(LightTruth(led.channel, led.position_in_cam, led.intensity, led.color_rgb));
   }
   const Json scene = {{"schema", "merge23d.virtual-scene/1"},
                       {"frame", "camera (OpenCV: x right, y down, z forward), metres"},

@@ -23,6 +23,7 @@
 #include <filesystem>
 #include <memory>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -85,7 +86,17 @@ struct VirtualSceneOptions {
   int black_level = 256;             ///< Sensor black level, counts (>= 0).
   int white_level = 16383;           ///< Sensor saturation, counts (14 bit), > black_level.
   double ambient = 0.0;              ///< Stray light (radiance added everywhere, relative), >= 0.
-  uint64_t seed = 1;                 ///< Noise seed (each shot adds its own index).
+  // A hand-held flash: fired through the controller's channel `flash_channel` (its sync cord),
+  // held by the operator at a different, unknown place for each exposure, within a cone of
+  // `flash_cone_deg` about the object-to-camera axis, `flash_min_distance_m` to
+  // `flash_max_distance_m` from the object's centre (drawn from the seed and the shot number).
+  int flash_channel = -1;              ///< -1: no hand-held flash.
+  double flash_cone_deg = 25;          ///< Half-angle of the cone, degrees.
+  double flash_inner_deg = 0;          ///< ... and at least this far off the axis, degrees (< flash_cone_deg).
+  double flash_min_distance_m = 0.45;  ///< From the object's centre, m.
+  double flash_max_distance_m = 0.7;   ///< m (>= flash_min_distance_m).
+  double flash_intensity = 1.0;        ///< Radiant intensity, relative (the LEDs' unit).
+  uint64_t seed = 1;                   ///< Noise seed (each shot adds its own index).
 
   static std::vector<SphereTarget> DefaultSpheres();
   static std::vector<LedRing> DefaultRings();
@@ -122,6 +133,16 @@ struct VirtualSceneOptions {
     visit("black_level", self.black_level, Opt().AtLeast(0).Help("sensor black level, counts"));
     visit("white_level", self.white_level, Opt().AtMost(65535).Help("sensor saturation, counts (> black_level)"));
     visit("ambient", self.ambient, Opt().AtLeast(0).Help("stray light, relative radiance"));
+    visit("flash_channel", self.flash_channel,
+          Opt().In(-1, 63).Help("controller channel of a hand-held flash (-1: none)"));
+    visit("flash_cone_deg", self.flash_cone_deg,
+          Opt().In(0, 80).Help("the flash's cone about the camera axis, degrees"));
+    visit("flash_inner_deg", self.flash_inner_deg,
+          Opt().In(0, 80).Help("the flash at least this far off the axis, degrees"));
+    visit("flash_min_distance_m", self.flash_min_distance_m,
+          Opt().Above(0).Help("flash to object centre, at least, m"));
+    visit("flash_max_distance_m", self.flash_max_distance_m, Opt().Above(0).Help("flash to object centre, at most, m"));
+    visit("flash_intensity", self.flash_intensity, Opt().Above(0).Help("the flash's radiant intensity, relative"));
     visit("seed", self.seed, Opt().Runtime());  // read as an int >= 0 beside the table
   }
   /// The virtual camera: an ideal pinhole, principal point at the image centre.
@@ -179,8 +200,16 @@ class VirtualScene {
   /// Linear radiance, CV_32FC3 (B, G, R), for view `view` with the LEDs of `lit_mask` on (bit i =
   /// channel i; 0 = all dark, leaving only `ambient`).
   cv::Mat RenderRadiance(int view, uint64_t lit_mask) const;
-  /// The same with the object at `cam_from_object` (a shot renders the turntable where it stands).
-  cv::Mat RenderRadianceAt(const Rigid3d& cam_from_object, uint64_t lit_mask) const;
+  /// The same with the object at `cam_from_object` (a shot renders the turntable where it stands),
+  /// and the hand-held flash, when lit, at `flash_position` (else its nominal place).
+  cv::Mat RenderRadianceAt(const Rigid3d& cam_from_object, uint64_t lit_mask,
+                           const std::optional<Eigen::Vector3d>& flash_position = std::nullopt) const;
+  /// Where the operator holds the hand-held flash for exposure `shot` (camera frame, m).
+  Eigen::Vector3d HandheldFlashPosition(uint64_t shot) const;
+  /// The truth of one light at `position_in_cam`: its direction and irradiance at each sphere's
+  /// centre and its direction at the object (the entries of truth/scene.json's "lights").
+  Json LightTruth(int channel, const Eigen::Vector3d& position_in_cam, double intensity,
+                  const Eigen::Vector3d& color_rgb) const;
   /// Sensor counts, CV_16UC3 (B, G, R) in [0, white_level], black level included, for an
   /// exposure of `exposure_s`; noise drawn from seed + shot.
   cv::Mat Expose(const cv::Mat& radiance, double exposure_s, uint64_t shot) const;

@@ -8,9 +8,11 @@
 // is, and the object where the firmware turned it (a lost step or a wrong direction shows).
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <string>
 
 #include "capture/virtual/scene.h"
@@ -22,6 +24,8 @@ namespace m23::virtual_rig {
 struct RigState {
   int64_t turntable_steps = 0;  ///< The turntable's position, motor steps from its home switch.
   uint64_t lit_mask = 0;        ///< LEDs lit now (bit i = channel i).
+  /// Where the hand-held flash was held, when it fired (camera frame, m): known to the shot only.
+  std::optional<Eigen::Vector3d> flash_position_m;
 };
 
 /// The lit channels of a firmware simulator's state line ("led=5 mask=0x20 ..."): its mask field.
@@ -31,6 +35,13 @@ StatusOr<uint64_t> ParseLitMask(const std::string& state_line);
 /// Reads `dir`/lights.state: a missing or unreadable file, or one without `mask=` and `stage=`,
 /// is an error (the firmware simulator is not running, or is not ours).
 StatusOr<RigState> ReadRigState(const std::filesystem::path& dir);
+
+/// The firmware simulator's status socket in the rig's directory.
+inline constexpr char kSimSocketName[] = "lights.sock";
+/// An exposure with the camera's X-sync contact wired to the controller: closes the contact
+/// through the simulator's socket in `dir`, takes the state while it is closed (the firmware has
+/// lit the armed channel: the flash fired), opens it again.
+StatusOr<RigState> ExposeWithXSync(const std::filesystem::path& dir);
 
 /// One shot to render.
 struct ShotRequest {
@@ -48,12 +59,14 @@ struct ShotRequest {
 StatusOr<double> ParseShutterSpeed(const std::string& value);
 
 /// Builds a ShotRequest from the virtual camera's environment (M23_VCAM_SHOT, M23_VCAM_RAW,
-/// M23_VCAM_JPEG, M23_VCAM_SHUTTERSPEED, M23_VCAM_ISO) and the state files of `rig_dir`.
+/// M23_VCAM_JPEG, M23_VCAM_SHUTTERSPEED, M23_VCAM_ISO) and the state of `rig_dir`, taken with the
+/// X-sync contact closed when `xsync` (ExposeWithXSync).
 StatusOr<ShotRequest> ShotRequestFromEnvironment(const std::map<std::string, std::string>& env,
-                                                 const std::filesystem::path& rig_dir);
+                                                 const std::filesystem::path& rig_dir, bool xsync = false);
 
 /// The rig state a shot was drawn with, from its DNG's ImageDescription ("merge23d virtual rig:
-/// mask=0x20 stage=400"): what the firmware's pins said at that exposure. InvalidInput naming the
+/// mask=0x20 stage=400", and "flash_m=x,y,z" when the hand-held flash fired): what the firmware's
+/// pins said at that exposure, and where the operator held the flash. InvalidInput naming the
 /// file when it has none (not a virtual rig's DNG).
 StatusOr<RigState> ReadShotState(const std::filesystem::path& dng);
 

@@ -78,7 +78,7 @@ StatusOr<std::unique_ptr<VirtualRig>> VirtualRig::Start(const VirtualRigOptions&
   // The camera: each exposure runs `render-shot`, which reads the state files at that moment.
   const std::string command = "exec " + ShellQuote(fs::absolute(options.render_executable).string()) +
                               " rig render-shot --rig " + ShellQuote(fs::absolute(options.rig_file).string()) +
-                              " --rig-dir " + ShellQuote(dir.string()) + "\n";
+                              " --rig-dir " + ShellQuote(dir.string()) + (options.xsync_wired ? " --xsync" : "") + "\n";
   M23_RETURN_IF_ERROR(WriteFileAtomic(rig->camera_root() / "render_command", command));
   M23_RETURN_IF_ERROR(WriteFileAtomic(rig->camera_root() / "camera.conf",
                                       "vendor canon\ncapture_ms " + std::to_string(options.capture_ms) + "\n"));
@@ -87,6 +87,7 @@ StatusOr<std::unique_ptr<VirtualRig>> VirtualRig::Start(const VirtualRigOptions&
   sim_options.firmware_elf = options.firmware_elf.empty() ? M23_FIRMWARE_ELF : options.firmware_elf;
   sim_options.speed = options.sim_speed;
   sim_options.status_file = (dir / "lights.state").string();
+  sim_options.status_socket = (dir / kSimSocketName).string();
   sim_options.stage_steps_per_rev = options.turntable_steps_per_rev;
   sim_options.stage_start_steps = options.turntable_start_steps;
   if (const std::string error = sim_options.Check(); !error.empty()) return InvalidInput("virtual rig: " + error);

@@ -42,6 +42,9 @@ struct VirtualRigOptions {
   /// its home switch).
   int64_t turntable_steps_per_rev = 3200;
   int64_t turntable_start_steps = 0;
+  /// The camera's X-sync contact is wired to the controller (xsync mode, a hand-held flash on a
+  /// channel): every exposure closes it (ExposeWithXSync).
+  bool xsync_wired = false;
 
   Status Check() const;
 };

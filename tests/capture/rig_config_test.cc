@@ -49,6 +49,15 @@ TEST(RigConfig, ShippedProfilesLoad) {
   EXPECT_EQ(handheld->lights[3].kind, LightKind::kHandheld);
   EXPECT_EQ(handheld->lights[3].channel, 3);  // the exposure's index: the session's channel
   EXPECT_EQ(handheld->spheres.mirror_count, 2);
+  auto virtual_handheld = LoadRigConfig(kConfigDir + "virtual-handheld.toml");
+  ASSERT_TRUE(virtual_handheld.ok()) << virtual_handheld.status().message();
+  EXPECT_TRUE(virtual_handheld->is_virtual);
+  EXPECT_TRUE(virtual_handheld->use_controller);  // the flash's sync cord is on it
+  EXPECT_EQ(virtual_handheld->handheld_trigger_channel, 40);
+  EXPECT_EQ(virtual_handheld->virtual_scene->flash_channel, 40);
+  EXPECT_EQ(virtual_handheld->lights.size(), 16u);
+  EXPECT_EQ(virtual_handheld->capture.views, 2);
+  EXPECT_EQ(virtual_handheld->stage.kind, "controller");
 }
 
 // The error for `text` (a whole rig file), or "" when it loads.
@@ -124,6 +133,15 @@ TEST(RigConfig, VirtualRigFieldsAreCheckedToo) {
             std::string::npos)
       << ErrorOf(base + stage + "max_speed_deg_s = 1000\n[virtual]\n");
   EXPECT_NE(ErrorOf(base + "[stage]\nkind = \"belt\"\n[virtual]\n").find("stage.kind"), std::string::npos);
+  // The virtual hand-held flash fires through the controller, on the scene's flash channel.
+  const std::string handheld = "[lights]\nmode = \"handheld\"\ncount = 4\n";
+  EXPECT_NE(ErrorOf(base + handheld + "[virtual]\nviews = 1\nflash_channel = 40\n").find("lights.trigger_channel"),
+            std::string::npos);
+  EXPECT_EQ(ErrorOf(base + "[lights]\nmode = \"handheld\"\ncount = 4\ntrigger_channel = 40\n[virtual]\nviews = "
+                           "1\nflash_channel = 40\n"),
+            "");
+  EXPECT_NE(ErrorOf(base + "[virtual]\nviews = 1\nflash_channel = 3\n").find("channel 3 is already used"),
+            std::string::npos);
   EXPECT_NE(ErrorOf(base + stage + "[capture]\nviews = 2\n[virtual]\nviews = 3\n").find("differs from virtual.views"),
             std::string::npos);
   EXPECT_NE(ErrorOf(base + "[virtual]\nfocal_px = -1\n").find("virtual.focal_px"), std::string::npos);

@@ -19,3 +19,9 @@ add_dependencies(pipeline_slurm merge23d)
 m23_add_test(NAME pipeline/report_viewer SRCS report_viewer_test.cc ../testing/webdriver.cc
   LINK_LIBS m23::pipeline m23::core opencv_imgcodecs PkgConfig::CPP_HTTPLIB LABELS browser TIMEOUT 180)
 set_tests_properties(pipeline/report_viewer PROPERTIES RUN_SERIAL TRUE)  # Chromium alone, as service/status_page
+
+# The hand-held flash on the virtual rig against an LED-ring session of the same object.
+m23_add_test(NAME pipeline/handheld SRCS handheld_test.cc
+  LINK_LIBS m23::pipeline m23::capture LABELS virtual-rig TIMEOUT 600)
+target_compile_definitions(pipeline_handheld PRIVATE M23_MERGE23D="$<TARGET_FILE:merge23d>")
+add_dependencies(pipeline_handheld merge23d)
