@@ -72,11 +72,22 @@ bool OnlySpaceLeft(std::istream& in) {
   return !(in >> rest);
 }
 
+// `v` / |v| when |v| > 1e-9, also for components so large that |v|^2 overflows (scaled by the
+// largest first); false for a zero (or non-finite) vector.
+bool UnitDirection(const Eigen::Vector3d& v, Eigen::Vector3d* out) {
+  const double scale = v.cwiseAbs().maxCoeff();
+  if (!std::isfinite(scale) || !(scale > 0)) return false;
+  const Eigen::Vector3d w = v / scale;
+  if (!(scale * w.norm() > 1e-9)) return false;
+  *out = w.normalized();
+  return true;
+}
+
 // Converts a y-up, z-toward-viewer direction (any length > 0) to a unit vector of ours.
 Status ImportDirection(const Eigen::Vector3d& foreign, const std::string& where, Eigen::Vector3d* out) {
-  const double norm = foreign.norm();
-  if (!(norm > 1e-9)) return InvalidInput(where + ": light direction has zero length");
-  *out = FromYUpZTowardViewer(foreign / norm);
+  Eigen::Vector3d unit;
+  if (!UnitDirection(foreign, &unit)) return InvalidInput(where + ": light direction has zero length");
+  *out = FromYUpZTowardViewer(unit);
   return Status::Ok();
 }
 
@@ -152,8 +163,7 @@ StatusOr<LightSet> ReadLightsJson(const fs::path& path) {
     Light light;
     Eigen::Vector3d direction;
     M23_RETURN_IF_ERROR(GetJsonVector3(entry, "direction", where, &direction));
-    if (!(direction.norm() > 1e-9)) return InvalidInput(where + ": 'direction' has zero length");
-    light.direction = direction.normalized();
+    if (!UnitDirection(direction, &light.direction)) return InvalidInput(where + ": 'direction' has zero length");
     if (entry.contains("intensity")) {
       M23_RETURN_IF_ERROR(GetJsonVector3(entry, "intensity", where, &light.intensity_rgb));
       M23_RETURN_IF_ERROR(CheckIntensity(light.intensity_rgb, where));

@@ -68,6 +68,22 @@ TEST(PhotometricLights, DiligentReadsIntensitiesPerChannel) {
   EXPECT_NE(short_set.status().message().find("1 intensities for 3 directions"), std::string::npos);
 }
 
+TEST(PhotometricLights, HugeComponentsStillGiveUnitDirections) {
+  // A fuzz finding: components near 1e200 overflow |v|^2, and v / |v| was not a unit vector.
+  const fs::path dir = testing::MakeTempDir("lights_huge") / "dili";
+  fs::create_directories(dir);
+  Write(dir / "light_directions.txt", "1e200 -2e200 3e200\n0 0 1e-300\n");
+  Write(dir / "light_intensities.txt", "1 1 1\n1 1 1\n");
+  auto set = ReadLightFile(dir / "light_directions.txt");
+  EXPECT_FALSE(set.ok());  // the second is zero length
+  EXPECT_NE(set.status().message().find("zero length"), std::string::npos) << set.status().message();
+  Write(dir / "light_directions.txt", "1e200 -2e200 3e200\n0 0 1\n");
+  set = ReadLightFile(dir / "light_directions.txt");
+  ASSERT_TRUE(set.ok()) << set.status().message();
+  EXPECT_NEAR(set->lights[0].direction.norm(), 1.0, 1e-12);
+  EXPECT_NEAR(std::abs(set->lights[0].direction.z()), 3 / std::sqrt(14.0), 1e-12);
+}
+
 TEST(PhotometricLights, OurJsonRoundTripsWithoutConversion) {
   const fs::path dir = testing::MakeTempDir("ps_lights");
   LightSet set;
