@@ -1,5 +1,7 @@
 #include "drivers/light/fake_light_controller.h"
 
+#include "firmware/protocol/protocol.h"
+
 namespace m23 {
 
 FakeLightController::FakeLightController(int channels) {
@@ -68,18 +70,6 @@ StatusOr<LightStatus> FakeLightController::GetStatus() {
   return status;
 }
 
-namespace {
-const char* ResultName(int result) {
-  static const char* kNames[] = {"none",
-                                 "done",
-                                 "homing timed out",
-                                 "no home switch within 1.125 turns",
-                                 "stopped: the host fell silent",
-                                 "stopped by all-off"};
-  return result >= 0 && result < 6 ? kNames[result] : "?";
-}
-}  // namespace
-
 Status FakeLightController::StageHome() {
   std::lock_guard lock(mutex_);
   M23_RETURN_IF_ERROR(Record("stage home"));
@@ -115,7 +105,7 @@ StatusOr<StageReport> FakeLightController::GetStageStatus() {
       if (stage_.homing) stage_.homed = true;
     }
     stage_.moving = stage_.homing = false;
-    stage_.last_result_name = ResultName(stage_.last_result);
+    stage_.last_result_name = proto_stage_result_name(static_cast<uint8_t>(stage_.last_result));
   }
   stage_.home_switch = stage_.homed && stage_.position_steps == 0;
   return stage_;
