@@ -3,6 +3,7 @@
 
 #include "apps/command.h"
 #include "image/decode.h"
+#include "image/row_decode.h"
 #include "pipeline/ps_files.h"
 
 namespace m23::apps {
@@ -40,6 +41,7 @@ void RegisterPs(CLI::App& app, Runner* run) {
         M23_ASSIGN_OR_RETURN(DecodedImage decoded, DecodeImage(path, decode));
         return LinearImage{decoded.image, decoded.metadata.saturation_level};
       };
+      command.open_rows = RowDecoderOpener(decode);
       return RunPsCommand(command, std::cout);
     };
   });

@@ -15,6 +15,7 @@
 #include "core/logging.h"
 #include "core/time.h"
 #include "image/decode.h"
+#include "image/row_decode.h"
 #include "reconstruct/photometric/photometric_stereo.h"
 
 namespace m23 {
@@ -237,7 +238,8 @@ StatusOr<Json> ReferenceRun(ImageStack& stack, const Scene& scene, const LightSe
 
 // The files run: `lights` 16-bit PNGs of the scene written into `dir`, then, in one run, the time
 // to decode them all on every core (nothing else), and the end-to-end photometric stereo from
-// them (decoding into the scratch file, then the solve).
+// them: decoded by rows while solving (the top-level figures), and through the scratch file
+// (`through_scratch`).
 StatusOr<Json> FilesRun(const PsBenchOptions& o, const LightSet& lights, const fs::path& dir) {
   auto log = GetLogger("bench");
   const Scene scene = MakeScene(o.width, o.height, o.channels);
@@ -276,34 +278,45 @@ StatusOr<Json> FilesRun(const PsBenchOptions& o, const LightSet& lights, const f
   for (std::thread& worker : workers) worker.join();
   const double decode_seconds = SecondsSince(decode_start);
   if (failed) return IoError(dir.string() + ": a benchmark file did not decode");
-  log->info("ps bench: end to end ({})", o.method);
-  const bool reset = ResetPeakRss();
-  const auto start = Clock::now();
-  PsOptions ps;
-  ps.method = o.method;
-  ps.tile_rows = o.tile_rows;
-  ps.threads = o.threads;
-  M23_ASSIGN_OR_RETURN(auto stack, OpenImageFiles(files, {}, decode, dir, o.tile_rows, o.threads));
-  const double open_seconds = SecondsSince(start);
-  M23_ASSIGN_OR_RETURN(PsResult result, RunPhotometricStereo(*stack, lights, {}, ps));
-  const double end_to_end = SecondsSince(start);
-  const double peak = PeakRssMb();
-  stack.reset();
+  // End to end, twice: the frames decoded by rows as the solve asks for them (what `ps` and
+  // `process` do with PNG and TIFF), and decoded whole into the scratch file first (what they do
+  // with RAW and JPEG).
+  auto end_to_end = [&](bool by_rows) -> StatusOr<Json> {
+    log->info("ps bench: end to end ({}, {})", o.method, by_rows ? "decoded by rows" : "through the scratch file");
+    const bool reset = ResetPeakRss();
+    const auto start = Clock::now();
+    PsOptions ps;
+    ps.method = o.method;
+    ps.tile_rows = o.tile_rows;
+    ps.threads = o.threads;
+    M23_ASSIGN_OR_RETURN(auto stack, OpenImageFiles(files, {}, decode, dir, o.tile_rows, o.threads,
+                                                    by_rows ? RowDecoderOpener() : RowReaderOpener()));
+    const double open_seconds = SecondsSince(start);
+    M23_ASSIGN_OR_RETURN(PsResult result, RunPhotometricStereo(*stack, lights, {}, ps));
+    const double seconds = SecondsSince(start);
+    const double peak = PeakRssMb();
+    return Json{{"end_to_end_seconds", seconds},
+                {"open_seconds", open_seconds},
+                {"solve_seconds", result.seconds},
+                {"solve_waiting_for_bands_seconds", result.read_seconds},
+                {"end_to_end_over_decode", seconds / decode_seconds},
+                {"peak_rss_mb", peak},
+                {"peak_rss_reset", reset},
+                {"mean_error_deg", MeanErrorDeg(scene, result.normals)}};
+  };
+  StatusOr<Json> rows = end_to_end(true);
+  StatusOr<Json> scratch = rows.ok() ? end_to_end(false) : rows.status();
   std::error_code ignored;
   for (const fs::path& file : files) fs::remove(file, ignored);
-  return Json{{"files", files.size()},
-              {"format", "PNG, 16-bit, " + std::to_string(o.channels) + " channels, zlib level 1"},
-              {"megapixels", scene.width * static_cast<double>(scene.height) / 1e6},
-              {"threads", threads},
-              {"decode_alone_seconds", decode_seconds},
-              {"end_to_end_seconds", end_to_end},
-              {"decode_into_scratch_seconds", open_seconds},
-              {"solve_seconds", result.seconds},
-              {"solve_waiting_for_bands_seconds", result.read_seconds},
-              {"end_to_end_over_decode", end_to_end / decode_seconds},
-              {"peak_rss_mb", peak},
-              {"peak_rss_reset", reset},
-              {"mean_error_deg", MeanErrorDeg(scene, result.normals)}};
+  M23_RETURN_IF_ERROR(scratch.status());
+  Json report = *rows;  // the figures of the path `ps` takes with these files
+  report["files"] = files.size();
+  report["format"] = "PNG, 16-bit, " + std::to_string(o.channels) + " channels, zlib level 1";
+  report["megapixels"] = scene.width * static_cast<double>(scene.height) / 1e6;
+  report["threads"] = threads;
+  report["decode_alone_seconds"] = decode_seconds;
+  report["through_scratch"] = *scratch;
+  return report;
 }
 
 Json Target(const std::string& what, double value, double bound, bool at_most) {

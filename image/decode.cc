@@ -16,35 +16,12 @@
 #include "core/file_names.h"
 #include "core/file_util.h"
 #include "core/image_io.h"
+#include "image/internal/linearize.h"
 
 namespace m23 {
 namespace fs = std::filesystem;
 
 namespace {
-
-// A lookup table from 8-bit code values to linear 16-bit.
-std::array<uint16_t, 256> EightBitTable(double gamma) {
-  std::array<uint16_t, 256> table;
-  for (int i = 0; i < 256; ++i) {
-    const double v = i / 255.0;
-    const double linear = gamma > 0 ? std::pow(v, gamma) : SrgbToLinear(v);
-    table[i] = static_cast<uint16_t>(std::lround(linear * 65535.0));
-  }
-  return table;
-}
-
-// The same curve on 16-bit code values (for 16-bit files said not to be linear).
-cv::Mat CurveOn16Bit(const cv::Mat& in, double gamma) {
-  cv::Mat out(in.size(), in.type());
-  const int n = static_cast<int>(in.total() * in.channels());
-  const auto* src = in.ptr<uint16_t>();
-  auto* dst = out.ptr<uint16_t>();
-  for (int i = 0; i < n; ++i) {
-    const double v = src[i] / 65535.0;
-    dst[i] = static_cast<uint16_t>(std::lround((gamma > 0 ? std::pow(v, gamma) : SrgbToLinear(v)) * 65535.0));
-  }
-  return out;
-}
 
 // Reads the EXIF block of a JPEG (or any file libexif understands) into `m`.
 void ReadExif(const fs::path& path, FrameMetadata* m) {
@@ -268,22 +245,12 @@ StatusOr<DecodedImage> DecodeImage(const fs::path& path, const DecodeOptions& op
   if (image.channels() == 4) cv::cvtColor(image, image, cv::COLOR_BGRA2BGR);
   if (image.channels() == 2) cv::cvtColor(image, image, cv::COLOR_GRAY2BGR);  // never produced by imread
   if (m.format == "jpeg") ReadExif(path, &m);
-  if (image.depth() == CV_8U) {
-    const std::array<uint16_t, 256> table = EightBitTable(options.gamma_8bit);
-    out.image.create(image.size(), CV_16UC(image.channels()));
-    const int n = static_cast<int>(image.total() * image.channels());
-    const uint8_t* src = image.ptr<uint8_t>();
-    uint16_t* dst = out.image.ptr<uint16_t>();
-    for (int i = 0; i < n; ++i) dst[i] = table[src[i]];
-    m.source_bits = 8;
-    m.white_level = 255;
-  } else if (image.depth() == CV_16U) {
-    out.image = options.linear_16bit ? image : CurveOn16Bit(image, options.gamma_8bit);
-    m.source_bits = 16;
-    m.white_level = 65535;
-  } else {
+  if (image.depth() != CV_8U && image.depth() != CV_16U) {
     return InvalidInput(path.string() + ": only 8- and 16-bit integer images are supported");
   }
+  m.source_bits = image.depth() == CV_8U ? 8 : 16;
+  m.white_level = image.depth() == CV_8U ? 255 : 65535;
+  image_internal::Linearizer(m.source_bits, options).Apply(image, &out.image);
   m.saturation_level = 65535;
   return out;
 }

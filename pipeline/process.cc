@@ -21,6 +21,7 @@
 #include "core/raycaster.h"
 #include "core/time.h"
 #include "image/decode.h"
+#include "image/row_decode.h"
 #include "pipeline/internal/report.h"
 #include "reconstruct/evaluation.h"
 #include "reconstruct/merge.h"
@@ -366,7 +367,8 @@ StatusOr<Json> RunPs(Context& c, const fs::path& out) {
       for (Light& light : lights.lights) light.position.reset();  // distant: directions only
     }
     M23_RETURN_IF_ERROR(EnsureDirectory(out / "scratch"));
-    M23_ASSIGN_OR_RETURN(auto stack, OpenImageFiles(frames.files, frames.ambient, decoder, out / "scratch"));
+    M23_ASSIGN_OR_RETURN(auto stack, OpenImageFiles(frames.files, frames.ambient, decoder, out / "scratch",
+                                                    ps.tile_rows, ps.threads, RowDecoderOpener(decode)));
     const cv::Mat mask =
         MaskWithoutSpheres(cv::Size(stack->width(), stack->height()), spheres, c.params.ps_step.sphere_margin);
     log->info("ps: view {}: {} lights ({} lights)", view.name, frames.files.size(), near ? "near" : "distant");

@@ -135,7 +135,8 @@ Status RunPsCommand(const PsCommandArgs& args, std::ostream& out) {
   // succeeded: a failed run leaves a previous run's outputs as they were.
   M23_ASSIGN_OR_RETURN(StagedOutputDir staged, StagedOutputDir::Make(args.out, StagedOutputDir::Mode::kReplaceEntries));
   M23_ASSIGN_OR_RETURN(std::unique_ptr<ImageStack> stack,
-                       OpenImageFiles(files, args.ambient, args.decode, staged.path(), args.options.tile_rows));
+                       OpenImageFiles(files, args.ambient, args.decode, staged.path(), args.options.tile_rows,
+                                      args.options.threads, args.open_rows));
   if (!mask.empty() && mask.size() != cv::Size(stack->width(), stack->height())) {
     return InvalidInput(mask_path.string() + ": mask is " + std::to_string(mask.cols) + "x" +
                         std::to_string(mask.rows) + " but the images are " + std::to_string(stack->width()) + "x" +

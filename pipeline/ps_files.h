@@ -39,6 +39,9 @@ struct PsCommandArgs {
   PsOptions options;
   /// Decodes one image file into linear 16-bit (apps passes drivers/camera's DecodeImage). Required.
   ImageDecoder decode;
+  /// Opens PNG and TIFF images for decoding by rows (apps passes image/row_decode.h's
+  /// RowDecoderOpener): no scratch file, decoding overlapped with the solve. Optional.
+  RowReaderOpener open_rows;
 };
 
 /// Runs the command; the summary goes to `out` (JSON with --json: pixels, seconds, rejected,

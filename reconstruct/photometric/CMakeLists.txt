@@ -1,6 +1,7 @@
 # Photometric stereo (m23_photometric): light files, radiometry, L2 and robust solvers streamed in
 # bands of rows, the `merge23d ps` command and its benchmark. Image decoding is injected by the
-# caller (ImageDecoder) because reconstruct depends on core only.
+# caller (ImageDecoder for whole frames, RowReaderOpener for frames by rows, core/row_image.h)
+# because reconstruct depends on core only.
 m23_add_library(NAME photometric
   SRCS
     photometric_stereo.cc

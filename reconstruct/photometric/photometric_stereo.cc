@@ -33,6 +33,16 @@ std::string ImageShape(const cv::Mat& image) {
   return std::to_string(image.cols) + "x" + std::to_string(image.rows) + "x" + std::to_string(image.channels());
 }
 
+// A frame of another shape than the list's first: both named.
+Status ShapeMismatch(const fs::path& frame, const cv::Vec3i& shape, const fs::path& first,
+                     const cv::Vec3i& first_shape) {
+  auto text = [](const cv::Vec3i& v) {
+    return std::to_string(v[0]) + "x" + std::to_string(v[1]) + "x" + std::to_string(v[2]);
+  };
+  return InvalidInput(frame.string() + ": image is " + text(shape) + " but " + first.string() + " is " +
+                      text(first_shape));
+}
+
 // Asks for 2 MB pages for a large buffer (honoured where transparent huge pages are "madvise" or
 // "always"): a 24 MP output is then a few hundred page faults instead of 170,000, and faults are
 // what two threads first touching their rows contend on.
@@ -168,12 +178,7 @@ class DiskImageStack : public ImageStack {
       if (!results[f].ok()) return results[f];
       const cv::Vec3i& shape = shapes[f];
       if (shape[0] < 0) continue;  // not reached after a failure
-      if (shape != shapes[0]) {
-        return InvalidInput(frames[f].string() + ": image is " + std::to_string(shape[0]) + "x" +
-                            std::to_string(shape[1]) + "x" + std::to_string(shape[2]) + " but " + frames[0].string() +
-                            " is " + std::to_string(shapes[0][0]) + "x" + std::to_string(shapes[0][1]) + "x" +
-                            std::to_string(shapes[0][2]));
-      }
+      if (shape != shapes[0]) return ShapeMismatch(frames[f], shape, frames[0], shapes[0]);
     }
     return std::unique_ptr<ImageStack>(std::move(stack));
   }
@@ -230,6 +235,83 @@ class DiskImageStack : public ImageStack {
   ScratchFile file_;
 };
 
+// Frames decoded by rows as the solve asks for their bands: no scratch file, and decoding
+// overlaps solving (RunPhotometricStereo's reader thread asks for the next bands while its
+// workers solve the last). A band of every frame is decoded on `threads` threads, a frame each.
+class StreamedImageStack : public ImageStack {
+ public:
+  int width() const override { return readers_[0]->width(); }
+  int height() const override { return readers_[0]->height(); }
+  int channels() const override { return readers_[0]->channels(); }
+  int lights() const override { return lights_; }
+  int saturation_level(int light) const override { return readers_[light]->saturation_level(); }
+  bool has_ambient() const override { return static_cast<int>(readers_.size()) > lights_; }
+
+  Status ReadRows(int y0, int rows, std::vector<cv::Mat>* images, cv::Mat* ambient) override {
+    if (y0 < 0 || rows <= 0 || y0 + rows > height()) return InvalidInput("photometric: rows out of range");
+    if (y0 != next_row_) {
+      return InvalidInput("photometric: frames decoded by rows are read from the top in order (asked for row " +
+                          std::to_string(y0) + ", the next is " + std::to_string(next_row_) + ")");
+    }
+    images->resize(lights_);
+    const int frames = static_cast<int>(readers_.size());
+    std::vector<cv::Mat*> outs(frames);
+    for (int f = 0; f < frames; ++f) {
+      outs[f] = f < lights_ ? &(*images)[f] : ambient;
+      outs[f]->create(rows, width(), CV_16UC(channels()));
+    }
+    std::vector<Status> results(frames);
+    std::atomic<int> next{0};
+    auto work = [&] {
+      for (int f = next++; f < frames; f = next++) results[f] = readers_[f]->ReadNext(outs[f]);
+    };
+    std::vector<std::thread> workers;
+    for (int t = 1; t < std::min(threads_, frames); ++t) workers.emplace_back(work);
+    work();
+    for (std::thread& worker : workers) worker.join();
+    for (const Status& result : results) M23_RETURN_IF_ERROR(result);  // the first frame's error of the list
+    next_row_ += rows;
+    return Status::Ok();
+  }
+
+  // Readers for every frame (the lights', then the ambient's), all of one shape.
+  static std::unique_ptr<ImageStack> Make(std::vector<std::unique_ptr<RowImageReader>> readers, int lights,
+                                          int threads) {
+    auto stack = std::unique_ptr<StreamedImageStack>(new StreamedImageStack());
+    stack->readers_ = std::move(readers);
+    stack->lights_ = lights;
+    stack->threads_ = threads;
+    return stack;
+  }
+
+ private:
+  StreamedImageStack() = default;
+  std::vector<std::unique_ptr<RowImageReader>> readers_;
+  int lights_ = 0, threads_ = 1, next_row_ = 0;
+};
+
+// Every frame opened by rows, or an empty vector when one cannot be (the caller decodes them
+// whole); an error names the first unreadable file, or the first of another shape than the first.
+StatusOr<std::vector<std::unique_ptr<RowImageReader>>> OpenByRows(const std::vector<fs::path>& frames,
+                                                                  const RowReaderOpener& open_rows) {
+  std::vector<std::unique_ptr<RowImageReader>> readers;
+  for (const fs::path& frame : frames) {
+    StatusOr<std::unique_ptr<RowImageReader>> reader = open_rows(frame);
+    if (!reader.ok()) return reader.status().WithContext("photometric: frame");
+    if (!*reader) return std::vector<std::unique_ptr<RowImageReader>>();
+    const RowImageReader& r = **reader;
+    const cv::Vec3i shape(r.width(), r.height(), r.channels());
+    if (r.channels() != 1 && r.channels() != 3)
+      return Failed(frame.string() + ": row reader gave neither 1 nor 3 channels");
+    if (!readers.empty()) {
+      const cv::Vec3i first(readers[0]->width(), readers[0]->height(), readers[0]->channels());
+      if (shape != first) return ShapeMismatch(frame, shape, frames[0], first);
+    }
+    readers.push_back(std::move(*reader));
+  }
+  return readers;
+}
+
 }  // namespace
 
 StatusOr<std::unique_ptr<InMemoryImageStack>> InMemoryImageStack::Create(std::vector<cv::Mat> images, cv::Mat ambient,
@@ -268,7 +350,17 @@ Status InMemoryImageStack::ReadRows(int y0, int rows, std::vector<cv::Mat>* imag
 
 StatusOr<std::unique_ptr<ImageStack>> OpenImageFiles(const std::vector<fs::path>& files, const fs::path& ambient,
                                                      const ImageDecoder& decode, const fs::path& scratch_dir,
-                                                     int band_rows, int threads) {
+                                                     int band_rows, int threads, const RowReaderOpener& open_rows) {
+  if (open_rows && !files.empty()) {
+    std::vector<fs::path> frames = files;
+    if (!ambient.empty()) frames.push_back(ambient);
+    M23_ASSIGN_OR_RETURN(std::vector<std::unique_ptr<RowImageReader>> readers, OpenByRows(frames, open_rows));
+    if (!readers.empty()) {
+      if (threads < 0) return InvalidInput("photometric: decode threads must be >= 0");
+      if (threads == 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+      return StreamedImageStack::Make(std::move(readers), static_cast<int>(files.size()), threads);
+    }
+  }
   return DiskImageStack::Open(files, ambient, decode, scratch_dir, band_rows, threads);
 }
 

@@ -23,6 +23,7 @@
 #include "core/camera.h"
 #include "core/image_io.h"
 #include "core/options.h"
+#include "core/row_image.h"
 #include "core/status.h"
 #include "lights/lights.h"
 
@@ -77,16 +78,23 @@ class InMemoryImageStack : public ImageStack {
   int saturation_level_ = 65535;
 };
 
-/// Decodes `files` (and the `ambient` frame when not empty) into a scratch file under
-/// `scratch_dir`, laid out in bands of `band_rows` rows so that each band of all lights is read
-/// back contiguously; the scratch file is unlinked at once and gone with the stack. The first file
-/// is decoded alone (it sets the shape), the others on `threads` threads (0: one a core), each
-/// holding one decoded image: peak memory is `threads` decoded images. Errors name the file:
-/// unreadable, or of another size or channel count than the first (the first such file of the list).
+/// The frames of a view as a stack, `files` one per light and the `ambient` frame when not empty.
+///  - By rows, when `open_rows` is given and opens every frame (core/row_image.h; PNG and TIFF
+///    through image/row_decode.h): nothing is decoded until the solve asks for a band, and then a
+///    band of every frame on `threads` threads (0: one a core) while the previous bands are
+///    solved. Peak memory is the solve's ring of bands; no scratch file. Bands must be read in
+///    order from the top (RunPhotometricStereo does).
+///  - Otherwise (a RAW or JPEG among them, or no `open_rows`): each frame decoded whole by `decode`
+///    into a scratch file under `scratch_dir`, laid out in bands of `band_rows` rows so that each
+///    band of all frames is read back contiguously; the file is unlinked at once and gone with the
+///    stack. The first frame decoded sets the shape, the others on `threads` threads, each
+///    holding one decoded image: peak memory is `threads` decoded images.
+/// Errors name the file: unreadable, or of another size or channel count than the first (the
+/// first such file of the list).
 StatusOr<std::unique_ptr<ImageStack>> OpenImageFiles(const std::vector<std::filesystem::path>& files,
                                                      const std::filesystem::path& ambient, const ImageDecoder& decode,
                                                      const std::filesystem::path& scratch_dir, int band_rows = 64,
-                                                     int threads = 0);
+                                                     int threads = 0, const RowReaderOpener& open_rows = {});
 
 /// Changes whenever RunPhotometricStereo's output changes for the same inputs and options, so that
 /// results computed before are not taken for current (the `process` step hashes carry it).

@@ -4,7 +4,7 @@
 # the harnesses are built in a configuration of their own: clang, M23_FUZZ=ON, AddressSanitizer
 # (scripts/build makes it in build/fuzz and builds the `fuzzers` target). The main (GCC) build
 # registers each harness as a ctest test, label `fuzz`, that runs it for M23_FUZZ_SECONDS.
-set(M23_FUZZERS mesh_ply mesh_obj protocol session rig_config lights job_request)
+set(M23_FUZZERS mesh_ply mesh_obj protocol session rig_config lights job_request image_rows)
 
 if(M23_FUZZ)
   add_custom_target(fuzzers)
@@ -26,6 +26,7 @@ if(M23_FUZZ)
   m23_add_fuzzer(rig_config SRCS fuzz_rig_config.cc LINK_LIBS m23::capture)
   m23_add_fuzzer(lights SRCS fuzz_lights.cc LINK_LIBS m23::lights)
   m23_add_fuzzer(job_request SRCS fuzz_job_request.cc LINK_LIBS m23::service)
+  m23_add_fuzzer(image_rows SRCS fuzz_image_rows.cc LINK_LIBS m23::image)
 else()
   set(M23_FUZZ_BUILD_DIR "${CMAKE_BINARY_DIR}/fuzz" CACHE PATH "Where the clang build of the fuzzers is")
   set(M23_FUZZ_SECONDS 30 CACHE STRING "How long each fuzz test runs, seconds")

@@ -14,6 +14,7 @@
 #include "core/json.h"
 #include "core/raycaster.h"
 #include "core/shapes.h"
+#include "image/row_decode.h"
 #include "pipeline/ps_files.h"
 #include "reconstruct/photometric/photometric_stereo.h"
 #include "tests/reconstruct/photometric/decoder.h"
@@ -332,20 +333,68 @@ fs::path WriteCapture(const Capture& cap, const fs::path& dir) {
   return dir / "images.txt";
 }
 
-// Arguments of a run on the capture written into `dir`, lights from our lights.json.
-PsCommandArgs ArgsFor(const Capture& cap, const fs::path& dir) {
+// Arguments of a run on the capture written into `dir`, lights from our lights.json; the PNGs
+// decoded by rows as `merge23d ps` does (`by_rows`), or whole through the scratch file.
+PsCommandArgs ArgsFor(const Capture& cap, const fs::path& dir, bool by_rows = true) {
   PsCommandArgs args;
   args.images = WriteCapture(cap, dir).string();
   args.lights = (dir / "lights.json").string();
   args.out = (dir / "out").string();
   args.decode = testing::CameraDecoder();
+  if (by_rows) args.open_rows = RowDecoderOpener();
   return args;
+}
+
+// Issue 17: frames decoded by rows while the solve runs give exactly the pixels, hence exactly the
+// normals, albedo and confidence, of frames decoded whole into the scratch file, with an ambient
+// frame and bands that do not divide the height.
+TEST(PhotometricCommand, FilesByRowsGiveExactlyTheScratchStacksResult) {
+  RenderOptions r;
+  r.lights = 12;
+  r.ambient = 0.05;
+  r.cast_shadows = true;
+  const Capture cap = Render(r);
+  const fs::path dir = testing::MakeTempDir("ps_rows");
+  std::vector<fs::path> files;
+  for (size_t i = 0; i < cap.images.size(); ++i) {
+    files.push_back(dir / ("img_" + std::to_string(i) + ".png"));
+    ASSERT_TRUE(WriteImage(files.back(), cap.images[i]).ok());
+  }
+  ASSERT_TRUE(WriteImage(dir / "ambient.png", cap.ambient).ok());
+  PsOptions options;
+  options.tile_rows = 7;
+  options.threads = 2;
+  std::vector<PsResult> results;
+  for (bool by_rows : {true, false}) {
+    auto stack = OpenImageFiles(files, dir / "ambient.png", testing::CameraDecoder(), dir, options.tile_rows, 2,
+                                by_rows ? RowDecoderOpener() : RowReaderOpener());
+    ASSERT_TRUE(stack.ok()) << stack.status().ToString();
+    ASSERT_TRUE((*stack)->has_ambient());
+    auto result = RunPhotometricStereo(**stack, cap.lights, cap.truth.mask, options);
+    ASSERT_TRUE(result.ok()) << result.status().ToString();
+    results.push_back(*std::move(result));
+  }
+  EXPECT_GT(results[0].pixels, 1000);
+  EXPECT_EQ(results[0].pixels, results[1].pixels);
+  EXPECT_EQ(cv::norm(results[0].normals.normals, results[1].normals.normals, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(results[0].normals.mask, results[1].normals.mask, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(results[0].albedo, results[1].albedo, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(results[0].confidence, results[1].confidence, cv::NORM_INF), 0.0);
+  EXPECT_LT(CompareNormalMaps(results[0].normals, cap.truth).mean_deg, 1.0);
+  // A stack by rows is read from the top in order; asking for another band is refused.
+  auto stack = OpenImageFiles(files, {}, testing::CameraDecoder(), dir, 8, 1, RowDecoderOpener());
+  ASSERT_TRUE(stack.ok());
+  std::vector<cv::Mat> band;
+  cv::Mat ambient;
+  EXPECT_FALSE((*stack)->ReadRows(8, 8, &band, &ambient).ok());
+  EXPECT_TRUE((*stack)->ReadRows(0, 8, &band, &ambient).ok());
+  EXPECT_EQ(cv::norm(band[3], cap.images[3].rowRange(0, 8), cv::NORM_INF), 0.0);
 }
 
 TEST(PhotometricCommand, FilesThroughTheScratchStackGiveTheSameAccuracy) {
   const Capture cap = Render({});
   const fs::path dir = testing::MakeTempDir("ps_command");
-  PsCommandArgs args = ArgsFor(cap, dir);
+  PsCommandArgs args = ArgsFor(cap, dir, /*by_rows=*/false);
   args.mask = (dir / "mask.png").string();
   args.truth = (dir / "truth.exr").string();
   args.json = true;
@@ -393,37 +442,43 @@ TEST(PhotometricCommand, ImageOfAnotherSizeNamesItAndTheFirst) {
   RenderOptions r;
   r.lights = 8;
   const Capture cap = Render(r);
-  const fs::path dir = testing::MakeTempDir("ps_command");
-  PsCommandArgs args = ArgsFor(cap, dir);
-  cv::Mat smaller;
-  cv::resize(cap.images[5], smaller, cv::Size(100, 80));
-  ASSERT_TRUE(WriteImage(dir / "img_5.png", smaller).ok());
-  ASSERT_TRUE(WriteImage(dir / "img_6.png", smaller).ok());
-  std::ostringstream out;
-  const Status status = RunPsCommand(args, out);
-  ASSERT_FALSE(status.ok());
-  EXPECT_EQ(status.code(), StatusCode::kInvalidInput);
-  EXPECT_NE(status.message().find("img_5.png: image is 100x80x3 but"), std::string::npos) << status.message();
-  EXPECT_NE(status.message().find("img_0.png is 200x160x3"), std::string::npos) << status.message();
+  for (bool by_rows : {true, false}) {
+    SCOPED_TRACE(by_rows ? "decoded by rows" : "through the scratch file");
+    const fs::path dir = testing::MakeTempDir("ps_command");
+    PsCommandArgs args = ArgsFor(cap, dir, by_rows);
+    cv::Mat smaller;
+    cv::resize(cap.images[5], smaller, cv::Size(100, 80));
+    ASSERT_TRUE(WriteImage(dir / "img_5.png", smaller).ok());
+    ASSERT_TRUE(WriteImage(dir / "img_6.png", smaller).ok());
+    std::ostringstream out;
+    const Status status = RunPsCommand(args, out);
+    ASSERT_FALSE(status.ok());
+    EXPECT_EQ(status.code(), StatusCode::kInvalidInput);
+    EXPECT_NE(status.message().find("img_5.png: image is 100x80x3 but"), std::string::npos) << status.message();
+    EXPECT_NE(status.message().find("img_0.png is 200x160x3"), std::string::npos) << status.message();
+  }
 }
 
 TEST(PhotometricCommand, UnreadableImageNamesTheFile) {
   RenderOptions r;
   r.lights = 6;
   const Capture cap = Render(r);
-  const fs::path dir = testing::MakeTempDir("ps_command");
-  PsCommandArgs args = ArgsFor(cap, dir);
-  std::ofstream(dir / "img_3.png", std::ios::trunc) << "this is not a PNG";
-  std::ostringstream out;
-  const Status status = RunPsCommand(args, out);
-  ASSERT_FALSE(status.ok());
-  EXPECT_NE(status.message().find("img_3.png"), std::string::npos) << status.ToString();
-  // A missing file named by the list: the list's line and the file.
-  fs::remove(dir / "img_4.png");
-  const Status missing = RunPsCommand(args, out);
-  ASSERT_FALSE(missing.ok());
-  EXPECT_NE(missing.message().find("images.txt:6"), std::string::npos) << missing.ToString();
-  EXPECT_NE(missing.message().find("img_4.png"), std::string::npos) << missing.ToString();
+  for (bool by_rows : {true, false}) {
+    SCOPED_TRACE(by_rows ? "decoded by rows" : "through the scratch file");
+    const fs::path dir = testing::MakeTempDir("ps_command");
+    PsCommandArgs args = ArgsFor(cap, dir, by_rows);
+    std::ofstream(dir / "img_3.png", std::ios::trunc) << "this is not a PNG";
+    std::ostringstream out;
+    const Status status = RunPsCommand(args, out);
+    ASSERT_FALSE(status.ok());
+    EXPECT_NE(status.message().find("img_3.png"), std::string::npos) << status.ToString();
+    // A missing file named by the list: the list's line and the file.
+    fs::remove(dir / "img_4.png");
+    const Status missing = RunPsCommand(args, out);
+    ASSERT_FALSE(missing.ok());
+    EXPECT_NE(missing.message().find("images.txt:6"), std::string::npos) << missing.ToString();
+    EXPECT_NE(missing.message().find("img_4.png"), std::string::npos) << missing.ToString();
+  }
 }
 
 }  // namespace

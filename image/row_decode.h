@@ -1,0 +1,31 @@
+// Decoding PNG and TIFF files a band of rows at a time (core/row_image.h), with exactly the pixels
+// DecodeImage gives for the same file and options: photometric stereo streams a view's frames
+// through these instead of decoding each whole into a scratch file first (docs/photometric-stereo.md,
+// "Reading the frames").
+//
+// What reads by rows: PNG that is not interlaced (any bit depth and colour type; alpha dropped,
+// grey with alpha as three equal channels, as DecodeImage does), and TIFF in strips with 8 or 16
+// unsigned bits per sample, one grey or three/four RGB(A) samples interleaved, top-left
+// orientation. Everything else (RAW, JPEG, TGA, interlaced PNG, tiled or planar TIFF, ...) opens as
+// nullptr: the caller decodes it whole.
+#pragma once
+
+#include <filesystem>
+#include <memory>
+
+#include "core/row_image.h"
+#include "core/status.h"
+#include "image/decode.h"
+
+namespace m23 {
+
+/// A reader for `path` (nullptr when it cannot be read by rows, see above); an error naming the
+/// file when it is missing, not a regular file, not the format its extension says, or claims
+/// more than 2^30 pixels.
+StatusOr<std::unique_ptr<RowImageReader>> OpenRowDecoder(const std::filesystem::path& path,
+                                                         const DecodeOptions& options = {});
+
+/// OpenRowDecoder with `options`, as the opener photometric stereo takes.
+RowReaderOpener RowDecoderOpener(const DecodeOptions& options = {});
+
+}  // namespace m23
