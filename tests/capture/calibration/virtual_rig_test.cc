@@ -190,7 +190,7 @@ TEST(CalibrationVirtualRig, DefaultRigDirectionsAndIntensities) {
 // Two mirror spheres and a matte one near the image centre: detection at sub-pixel accuracy, and
 // each light's 3D position from the two reflected rays. (Detection used to miss the matte sphere
 // here, and take the object ball for it: the Hough images and the tie-break in spheres.cc.)
-TEST(CalibrationVirtualRig, TwoMirrorsGiveLightPositions) {
+VirtualSceneOptions CentralSpheres() {
   VirtualSceneOptions scene_options;
   scene_options.object = "sphere";
   scene_options.object_radius_m = 0.01;
@@ -201,7 +201,36 @@ TEST(CalibrationVirtualRig, TwoMirrorsGiveLightPositions) {
   virtual_rig::SphereTarget second = scene_options.spheres[0];
   second.center_in_cam = Eigen::Vector3d(0.0, 0.035, 0.6);
   scene_options.spheres.push_back(second);
-  const Rendered r = Render(scene_options, 0.02, "central");
+  return scene_options;
+}
+
+// Each light's position error against the scene's LED, relative to its distance from the mirrors.
+struct PositionErrors {
+  int positions = 0;
+  double mean_m = 0, worst_m = 0, mean_relative = 0, worst_relative = 0;
+};
+PositionErrors LightPositionErrors(const LightCalibrationResult& result, const VirtualScene& scene) {
+  PositionErrors e;
+  const Eigen::Vector3d between = (scene.spheres()[0].center_in_cam + scene.spheres()[2].center_in_cam) / 2;
+  for (const auto& light : result.lights) {
+    if (!light.position_in_cam) continue;
+    ++e.positions;
+    const Eigen::Vector3d truth = scene.Led(light.channel)->position_in_cam;
+    const double error = (*light.position_in_cam - truth).norm();
+    const double relative = error / (truth - between).norm();
+    e.mean_m += error;
+    e.worst_m = std::max(e.worst_m, error);
+    e.mean_relative += relative;
+    e.worst_relative = std::max(e.worst_relative, relative);
+  }
+  e.mean_m /= std::max(1, e.positions);
+  e.mean_relative /= std::max(1, e.positions);
+  return e;
+}
+
+// Issue 19: positions within 2 % of each LED's distance once the highlights are not clipped.
+TEST(CalibrationVirtualRig, TwoMirrorsGiveLightPositions) {
+  const Rendered r = Render(CentralSpheres(), 0.02, "central");
   const VirtualScene& scene = *r.scene;
   const FrameLoader load = [&](int i) -> StatusOr<cv::Mat> { return r.frames[i]; };
   auto result = CalibrateLights(r.names, load, r.ambient, &scene.intrinsics(), Options(scene));
@@ -218,27 +247,50 @@ TEST(CalibrationVirtualRig, TwoMirrorsGiveLightPositions) {
     EXPECT_LT((s->center_px - truth.center_px).norm(), 0.1);
     EXPECT_NEAR(s->radius_px, truth.radius_px, 0.2);
   }
-  double sum = 0, worst = 0, sum_rel = 0, worst_rel = 0;
-  int positions = 0;
-  const Eigen::Vector3d between = (scene.spheres()[0].center_in_cam + scene.spheres()[2].center_in_cam) / 2;
-  for (const auto& light : result->lights) {
-    if (!light.position_in_cam) continue;
-    ++positions;
-    const Eigen::Vector3d truth = scene.Led(light.channel)->position_in_cam;
-    const double error = (*light.position_in_cam - truth).norm();
-    const double relative = error / (truth - between).norm();  // of the LED's distance from the mirrors
-    sum += error;
-    worst = std::max(worst, error);
-    sum_rel += relative;
-    worst_rel = std::max(worst_rel, relative);
-  }
+  const PositionErrors e = LightPositionErrors(*result, scene);
   std::printf(
       "measured virtual light positions (2 mirrors 70 mm apart): %d of %zu, mean error %.1f mm (%.1f%% of the "
       "distance), max %.1f mm (%.1f%%)\n",
-      positions, result->lights.size(), 1000 * sum / std::max(1, positions), 100 * sum_rel / std::max(1, positions),
-      1000 * worst, 100 * worst_rel);
-  EXPECT_EQ(positions, 24);
-  EXPECT_LT(sum / std::max(1, positions), 0.03);
+      e.positions, result->lights.size(), 1000 * e.mean_m, 100 * e.mean_relative, 1000 * e.worst_m,
+      100 * e.worst_relative);
+  EXPECT_EQ(e.positions, 24);
+  EXPECT_LT(e.mean_m, 0.03);
+
+  // Issue 19's near-light bound (each LED within 2 % of its distance) against what limits the test
+  // above: at the capture's exposure every mirror highlight is clipped (24-29 pixels at the clip
+  // level), and the centroid of a clipped blob is off the specular point by up to 0.1 px, 0.1-0.4
+  // degree of each reflected ray. The same calibration with the highlights taken from frames 300
+  // times shorter (none clipped; the spheres detected on the normal frames) meets the bound: what
+  // the capture needs to give near-light calibration is a short highlight frame per light.
+  constexpr double kShort = 0.02 / 300;
+  const cv::Mat short_ambient = RenderOne(scene, 0, kShort, 1000, "central-short");
+  std::vector<cv::Mat> short_frames;
+  for (const auto& led : scene.leds()) {
+    short_frames.push_back(RenderOne(scene, 1ull << led.channel, kShort, 1001 + led.channel, "central-short"));
+  }
+  const FrameLoader load_short = [&](int i) -> StatusOr<cv::Mat> { return short_frames[i]; };
+  auto unclipped = CalibrateLightsWithSpheres(r.names, load_short, short_ambient, &scene.intrinsics(), result->spheres,
+                                              Options(scene));
+  ASSERT_TRUE(unclipped.ok()) << unclipped.status().ToString();
+  int clipped = 0;
+  for (const auto& light : unclipped->lights) {
+    for (const auto& mirror : light.mirrors) clipped += mirror.highlight.saturated ? 1 : 0;
+  }
+  int clipped_normal = 0;
+  for (const auto& light : result->lights) {
+    for (const auto& mirror : light.mirrors) clipped_normal += mirror.highlight.saturated ? 1 : 0;
+  }
+  const PositionErrors u = LightPositionErrors(*unclipped, scene);
+  std::printf(
+      "measured virtual light positions from unclipped highlights: %d of %zu, mean %.1f mm (%.2f%%), max %.1f mm "
+      "(%.2f%%); %d of 48 highlights clipped (%d at the capture's exposure)\n",
+      u.positions, unclipped->lights.size(), 1000 * u.mean_m, 100 * u.mean_relative, 1000 * u.worst_m,
+      100 * u.worst_relative, clipped, clipped_normal);
+  EXPECT_EQ(clipped_normal, 48);  // the premise: at the capture's exposure every highlight clips
+  EXPECT_EQ(clipped, 0);
+  EXPECT_EQ(u.positions, 24);
+  EXPECT_LT(u.worst_relative, 0.02);  // the issue's bound, for every LED (measured 1.33 %)
+  EXPECT_LT(u.mean_relative, 0.01);   // measured 0.57 %
 }
 
 }  // namespace
