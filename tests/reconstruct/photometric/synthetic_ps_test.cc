@@ -420,6 +420,26 @@ TEST(PhotometricCommand, FilesThroughTheScratchStackGiveTheSameAccuracy) {
   }
 }
 
+// A frame whose pixel data ends early opens by rows (its header is whole) and fails when the solve
+// reaches the cut: the run fails naming the file, and no outputs are left that look complete.
+TEST(PhotometricCommand, FrameCutShortFailsByRowsNamingIt) {
+  RenderOptions r;
+  r.lights = 6;
+  const Capture cap = Render(r);
+  const fs::path dir = testing::MakeTempDir("ps_command");
+  PsCommandArgs args = ArgsFor(cap, dir);
+  args.options.tile_rows = 16;
+  const fs::path cut = dir / "img_2.png";
+  fs::resize_file(cut, fs::file_size(cut) * 2 / 3);
+  std::ostringstream out;
+  const Status status = RunPsCommand(args, out);
+  ASSERT_FALSE(status.ok());
+  EXPECT_EQ(status.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(status.message().find("img_2.png: PNG data"), std::string::npos) << status.ToString();
+  EXPECT_FALSE(fs::exists(dir / "out" / "normals.exr"));
+  EXPECT_FALSE(fs::exists(dir / "out" / "ps.json"));
+}
+
 TEST(PhotometricCommand, WrongLightCountNamesTheLightFile) {
   RenderOptions r;
   r.lights = 6;
