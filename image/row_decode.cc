@@ -40,10 +40,11 @@ class RowReaderBase : public RowImageReader {
   RowReaderBase(std::string name, const DecodeOptions& options) : name_(std::move(name)), options_(options) {}
 
  protected:
-
   // Checks `out` against the rows left; returns the buffer the file's code values go to (`out`
-  // itself when they are linear 16-bit already).
+  // itself when they are linear 16-bit already). After a data error, that error again: the
+  // decoder's state is not to be used past it.
   StatusOr<cv::Mat*> Target(cv::Mat* out) {
+    if (!failure_.ok()) return failure_;
     if (!linearizer_) return Failed(name_ + ": row reader used before it was set up");
     if (out->cols != width_ || out->type() != CV_16UC(channels_) || out->rows < 1 || out->rows > height_ - next_row_) {
       return InvalidInput(name_ + ": rows asked beyond the image, or into a buffer of another shape");
@@ -55,6 +56,10 @@ class RowReaderBase : public RowImageReader {
   void Finish(const cv::Mat& codes, cv::Mat* out) {
     if (&codes != out) linearizer_->Apply(codes, out);
     next_row_ += out->rows;
+  }
+  Status DataError(const std::string& what) {
+    failure_ = InvalidInput(name_ + ": " + what);
+    return failure_;
   }
   void SetUp(int width, int height, int channels, int bits) {
     width_ = width;
@@ -69,6 +74,7 @@ class RowReaderBase : public RowImageReader {
   int width_ = 0, height_ = 0, channels_ = 0, bits_ = 0, next_row_ = 0;
   std::optional<image_internal::Linearizer> linearizer_;
   cv::Mat codes_;
+  Status failure_ = Status::Ok();
 };
 
 // libpng's progressive row API, with the transformations OpenCV's PNG reader applies for
@@ -84,7 +90,7 @@ class PngRowReader final : public RowReaderBase {
 
   Status ReadNext(cv::Mat* out) override {
     M23_ASSIGN_OR_RETURN(cv::Mat * codes, Target(out));
-    if (setjmp(png_jmpbuf(png_))) return InvalidInput(name_ + ": PNG data: " + error_);
+    if (setjmp(png_jmpbuf(png_))) return DataError("PNG data: " + error_);
     for (int r = 0; r < codes->rows; ++r) png_read_row(png_, codes->ptr(r), nullptr);
     Finish(*codes, out);
     return Status::Ok();
@@ -156,8 +162,8 @@ class TiffRowReader final : public RowReaderBase {
     for (int r = 0; r < codes->rows; ++r) {
       uint8_t* row = samples_ == channels_ ? codes->ptr(r) : scanline_.data();
       if (TIFFReadScanline(tiff_, row, static_cast<uint32_t>(next_row_ + r), 0) < 0) {
-        return InvalidInput(name_ + ": TIFF data: " + (error_.empty() ? "cannot read row " : error_ + " (row ") +
-                            std::to_string(next_row_ + r) + (error_.empty() ? "" : ")"));
+        return DataError("TIFF data: " + (error_.empty() ? "cannot read row " : error_ + " (row ") +
+                         std::to_string(next_row_ + r) + (error_.empty() ? "" : ")"));
       }
       if (channels_ == 1) continue;  // grey is one sample (checked at open)
       // R, G, B(, extra) to B, G, R, in place or from the scanline buffer.

@@ -137,6 +137,8 @@ TEST(RowDecode, DamagedFilesNameTheFile) {
     for (int y = 0; y < 200 && status.ok(); y += 10) status = (*reader)->ReadNext(&band);
     ASSERT_FALSE(status.ok()) << path;
     EXPECT_NE(status.message().find(path.string()), std::string::npos) << status.message();
+    // The decoder is not used past its error: the same error again.
+    EXPECT_EQ((*reader)->ReadNext(&band).message(), status.message());
   }
 }
 
