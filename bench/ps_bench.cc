@@ -264,20 +264,39 @@ StatusOr<Json> FilesRun(const PsBenchOptions& o, const LightSet& lights, const f
     return LinearImage{decoded.image, decoded.metadata.saturation_level};
   };
   const int threads = o.threads > 0 ? o.threads : static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-  // Decoding alone, every core, one image a thread at a time.
-  log->info("ps bench: decoding the files alone on {} threads", threads);
-  const auto decode_start = Clock::now();
-  std::atomic<size_t> next{0};
-  std::atomic<bool> failed{false};
-  std::vector<std::thread> workers;
-  for (int t = 0; t < threads; ++t) {
-    workers.emplace_back([&] {
-      for (size_t f = next++; f < files.size(); f = next++) failed = failed || !decode(files[f]).ok();
-    });
-  }
-  for (std::thread& worker : workers) worker.join();
-  const double decode_seconds = SecondsSince(decode_start);
-  if (failed) return IoError(dir.string() + ": a benchmark file did not decode");
+  // Decoding alone, every core, one image a thread at a time: whole (DecodeImage, what the
+  // scratch path does), then by rows (a band at a time into one buffer a thread, what the by-rows
+  // path does, without the solve). The target compares the end to end with the faster of the two.
+  auto decode_all = [&](const std::function<Status(const fs::path&)>& one) -> StatusOr<double> {
+    const auto start = Clock::now();
+    std::atomic<size_t> next{0};
+    std::vector<Status> results(files.size());
+    std::vector<std::thread> workers;
+    for (int t = 0; t < threads; ++t) {
+      workers.emplace_back([&] {
+        for (size_t f = next++; f < files.size(); f = next++) results[f] = one(files[f]);
+      });
+    }
+    for (std::thread& worker : workers) worker.join();
+    for (const Status& result : results) M23_RETURN_IF_ERROR(result);
+    return SecondsSince(start);
+  };
+  log->info("ps bench: decoding the files alone on {} threads, whole", threads);
+  M23_ASSIGN_OR_RETURN(const double decode_seconds,
+                       decode_all([&](const fs::path& path) { return decode(path).status(); }));
+  log->info("ps bench: decoding the files alone on {} threads, by rows", threads);
+  M23_ASSIGN_OR_RETURN(const double rows_decode_seconds, decode_all([&](const fs::path& path) -> Status {
+                         M23_ASSIGN_OR_RETURN(std::unique_ptr<RowImageReader> reader, OpenRowDecoder(path));
+                         if (!reader) return InvalidInput(path.string() + ": does not open by rows");
+                         cv::Mat band;
+                         while (reader->next_row() < reader->height()) {
+                           band.create(std::min(o.tile_rows, reader->height() - reader->next_row()), reader->width(),
+                                       CV_16UC(reader->channels()));
+                           M23_RETURN_IF_ERROR(reader->ReadNext(&band));
+                         }
+                         return Status::Ok();
+                       }));
+  const double fastest_decode = std::min(decode_seconds, rows_decode_seconds);
   // End to end, twice: the frames decoded by rows as the solve asks for them (what `ps` and
   // `process` do with PNG and TIFF), and decoded whole into the scratch file first (what they do
   // with RAW and JPEG).
@@ -299,7 +318,7 @@ StatusOr<Json> FilesRun(const PsBenchOptions& o, const LightSet& lights, const f
                 {"open_seconds", open_seconds},
                 {"solve_seconds", result.seconds},
                 {"solve_waiting_for_bands_seconds", result.read_seconds},
-                {"end_to_end_over_decode", seconds / decode_seconds},
+                {"end_to_end_over_decode", seconds / fastest_decode},
                 {"peak_rss_mb", peak},
                 {"peak_rss_reset", reset},
                 {"mean_error_deg", MeanErrorDeg(scene, result.normals)}};
@@ -314,7 +333,9 @@ StatusOr<Json> FilesRun(const PsBenchOptions& o, const LightSet& lights, const f
   report["format"] = "PNG, 16-bit, " + std::to_string(o.channels) + " channels, zlib level 1";
   report["megapixels"] = scene.width * static_cast<double>(scene.height) / 1e6;
   report["threads"] = threads;
-  report["decode_alone_seconds"] = decode_seconds;
+  report["decode_alone_seconds"] = fastest_decode;  // what end_to_end_over_decode divides by
+  report["decode_whole_alone_seconds"] = decode_seconds;
+  report["decode_by_rows_alone_seconds"] = rows_decode_seconds;
   report["through_scratch"] = *scratch;
   return report;
 }
@@ -425,8 +446,8 @@ StatusOr<Json> RunPhotometricBench(const PsBenchOptions& o) {
     fs::remove_all(dir, ignored);
     M23_RETURN_IF_ERROR(files.status());
     report["files"] = *files;
-    targets.push_back(
-        Target("files: end to end over decoding alone", report["files"]["end_to_end_over_decode"], 1.2, true));
+    targets.push_back(Target("files: end to end over decoding alone (the faster of whole and by rows)",
+                             report["files"]["end_to_end_over_decode"], 1.2, true));
   }
   return report;
 }

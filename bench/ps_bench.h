@@ -42,8 +42,9 @@ struct PsBenchOptions {
 /// per-channel albedo, seeded noise, quantised to 16 bits). JSON: `reference` and
 /// `at_reference_size.{l2,robust}_{1_thread,all_threads}` (seconds, Mpixel-lights/s, mean error),
 /// `ratios` (time over the reference's; 1-thread over all-threads), `full` (solve seconds, peak
-/// RSS), `files` (decode alone, end to end, their ratio) and `targets` (each Done-when bound of
-/// the photometric-stereo issue with the measured value and whether it holds).
+/// RSS), `files` (decoding alone, whole and by rows; end to end by rows, and through the scratch
+/// file in `files.through_scratch`; each over the faster decoding) and `targets` (each Done-when
+/// bound of the photometric-stereo issue with the measured value and whether it holds).
 StatusOr<Json> RunPhotometricBench(const PsBenchOptions& options);
 
 }  // namespace m23
