@@ -20,13 +20,16 @@ namespace m23 {
 namespace fs = std::filesystem;
 namespace {
 
-// The bound OpenCV's readers put on a header's claim (CV_IO_MAX_IMAGE_PIXELS), so that a file
-// decodes by rows exactly when it decodes whole.
+// The bounds OpenCV's readers put on a header's claim (CV_IO_MAX_IMAGE_PIXELS, and 2^20 a side),
+// so that a file the whole decode refuses is refused here too, before any buffer is sized by it.
 constexpr uint64_t kMaxPixels = uint64_t{1} << 30;
+constexpr uint64_t kMaxSide = uint64_t{1} << 20;
 
-Status TooManyPixels(const std::string& name, uint64_t width, uint64_t height) {
+Status CheckClaimedSize(const std::string& name, uint64_t width, uint64_t height) {
+  if (width * height <= kMaxPixels && width <= kMaxSide && height <= kMaxSide) return Status::Ok();
   return InvalidInput(name + ": the image header claims " + std::to_string(width) + " x " + std::to_string(height) +
-                      " pixels (more than 2^30); corrupt, or not an image this program can hold");
+                      " pixels (more than 2^30, or a side over 2^20); corrupt, or not an image this program can "
+                      "hold");
 }
 
 // What both readers share: the shape, the linearising table and the band of code values.
@@ -90,8 +93,10 @@ class PngRowReader final : public RowReaderBase {
 
   Status ReadNext(cv::Mat* out) override {
     M23_ASSIGN_OR_RETURN(cv::Mat * codes, Target(out));
+    const bool last = next_row_ + codes->rows == height_;
     if (setjmp(png_jmpbuf(png_))) return DataError("PNG data: " + error_);
     for (int r = 0; r < codes->rows; ++r) png_read_row(png_, codes->ptr(r), nullptr);
+    if (last) png_read_end(png_, nullptr);  // the chunks after the pixels, checked as the whole decode does
     Finish(*codes, out);
     return Status::Ok();
   }
@@ -104,14 +109,13 @@ class PngRowReader final : public RowReaderBase {
   }
   static void OnWarning(png_structp, png_const_charp) {}  // as OpenCV's reader: warnings are not errors
 
-  // Whether the file reads by rows; an error when it is not a readable file of the format.
+  // Whether the file reads by rows; an error when its PNG header is damaged. A file that is not a
+  // PNG at all is left to the whole decode, which names what it is or is not.
   StatusOr<bool> ReadHeader(const fs::path& path) {
     file_ = std::fopen(path.c_str(), "rb");
     if (!file_) return IoError(name_ + ": cannot open: " + std::strerror(errno));
     png_byte signature[8];
-    if (std::fread(signature, 1, 8, file_) != 8 || png_sig_cmp(signature, 0, 8) != 0) {
-      return InvalidInput(name_ + ": cannot be decoded as png (no PNG signature)");
-    }
+    if (std::fread(signature, 1, 8, file_) != 8 || png_sig_cmp(signature, 0, 8) != 0) return false;
     png_ = png_create_read_struct(PNG_LIBPNG_VER_STRING, this, &OnError, &OnWarning);
     if (png_) info_ = png_create_info_struct(png_);
     if (!png_ || !info_) return Failed(name_ + ": libpng could not allocate its state");
@@ -122,7 +126,7 @@ class PngRowReader final : public RowReaderBase {
     png_uint_32 width = 0, height = 0;
     int bit_depth = 0, color_type = 0, interlace = 0;
     png_get_IHDR(png_, info_, &width, &height, &bit_depth, &color_type, &interlace, nullptr, nullptr);
-    if (static_cast<uint64_t>(width) * height > kMaxPixels) return TooManyPixels(name_, width, height);
+    M23_RETURN_IF_ERROR(CheckClaimedSize(name_, width, height));
     if (interlace != PNG_INTERLACE_NONE) return false;  // its rows arrive in seven passes
     if (bit_depth == 16) png_set_swap(png_);            // host order (x86 is little-endian)
     png_set_strip_alpha(png_);
@@ -160,12 +164,37 @@ class TiffRowReader final : public RowReaderBase {
     M23_ASSIGN_OR_RETURN(cv::Mat * codes, Target(out));
     const int bytes = bits_ / 8;
     for (int r = 0; r < codes->rows; ++r) {
-      uint8_t* row = samples_ == channels_ ? codes->ptr(r) : scanline_.data();
-      if (TIFFReadScanline(tiff_, row, static_cast<uint32_t>(next_row_ + r), 0) < 0) {
-        return DataError("TIFF data: " + (error_.empty() ? "cannot read row " : error_ + " (row ") +
-                         std::to_string(next_row_ + r) + (error_.empty() ? "" : ")"));
+      const int y = next_row_ + r;
+      const uint8_t* row = nullptr;
+      if (strip_rows_ > 0) {
+        // Strip by strip, as OpenCV reads them: a strip's data decoded in one piece, so that a
+        // run crossing a row boundary (PackBits written so) decodes as it does whole.
+        const int strip = y / strip_rows_;
+        if (strip != strip_) {
+          const int rows_in_strip = std::min(strip_rows_, height_ - strip * strip_rows_);
+          const tmsize_t want = static_cast<tmsize_t>(rows_in_strip) * static_cast<tmsize_t>(scanline_bytes_);
+          error_.clear();
+          if (TIFFReadEncodedStrip(tiff_, static_cast<uint32_t>(strip), strip_data_.data(), want) != want) {
+            return DataError("TIFF data: " + (error_.empty() ? "cannot read the strip of row " : error_ + " (row ") +
+                             std::to_string(y) + (error_.empty() ? "" : ")"));
+          }
+          strip_ = strip;
+        }
+        row = strip_data_.data() + static_cast<size_t>(y - strip * strip_rows_) * scanline_bytes_;
+        if (channels_ == 1) {
+          std::memcpy(codes->ptr(r), row, scanline_bytes_);
+          continue;
+        }
+      } else {
+        uint8_t* target = samples_ == channels_ ? codes->ptr(r) : scanline_.data();
+        error_.clear();
+        if (TIFFReadScanline(tiff_, target, static_cast<uint32_t>(y), 0) < 0) {
+          return DataError("TIFF data: " + (error_.empty() ? "cannot read row " : error_ + " (row ") +
+                           std::to_string(y) + (error_.empty() ? "" : ")"));
+        }
+        if (channels_ == 1) continue;  // grey is one sample (checked at open)
+        row = target;
       }
-      if (channels_ == 1) continue;  // grey is one sample (checked at open)
       // R, G, B(, extra) to B, G, R, in place or from the scanline buffer.
       uint8_t* dst = codes->ptr(r);
       for (int x = 0; x < width_; ++x) {
@@ -193,22 +222,25 @@ class TiffRowReader final : public RowReaderBase {
   }
   static int OnWarning(TIFF*, void*, const char*, const char*, va_list) { return 1; }
 
-  // Whether the file reads by rows; an error when it is not a readable file of the format.
+  // Whether the file reads by rows; an error when its TIFF header is damaged. A file libtiff does
+  // not open is left to the whole decode.
   StatusOr<bool> ReadHeader(const fs::path& path) {
     TIFFOpenOptions* open_options = TIFFOpenOptionsAlloc();
     if (!open_options) return Failed(name_ + ": libtiff could not allocate its options");
     TIFFOpenOptionsSetErrorHandlerExtR(open_options, &OnError, this);
     TIFFOpenOptionsSetWarningHandlerExtR(open_options, &OnWarning, this);
-    tiff_ = TIFFOpenExt(path.c_str(), "r", open_options);
+    // "m": read, not memory-map, the file: it stays open for the whole solve, and a mapped file
+    // cut short meanwhile would be a SIGBUS instead of a read error.
+    tiff_ = TIFFOpenExt(path.c_str(), "rm", open_options);
     TIFFOpenOptionsFree(open_options);
-    if (!tiff_) return InvalidInput(name_ + ": cannot be decoded as tiff" + (error_.empty() ? "" : ": " + error_));
+    if (!tiff_) return false;
     uint32_t width = 0, height = 0;
     uint16_t bits = 0, samples = 1, planar = PLANARCONFIG_CONTIG, photometric = 0, format = SAMPLEFORMAT_UINT;
     uint16_t orientation = ORIENTATION_TOPLEFT;
     if (!TIFFGetField(tiff_, TIFFTAG_IMAGEWIDTH, &width) || !TIFFGetField(tiff_, TIFFTAG_IMAGELENGTH, &height)) {
       return InvalidInput(name_ + ": cannot be decoded as tiff: no image width or length");
     }
-    if (static_cast<uint64_t>(width) * height > kMaxPixels) return TooManyPixels(name_, width, height);
+    M23_RETURN_IF_ERROR(CheckClaimedSize(name_, width, height));
     TIFFGetFieldDefaulted(tiff_, TIFFTAG_BITSPERSAMPLE, &bits);
     TIFFGetFieldDefaulted(tiff_, TIFFTAG_SAMPLESPERPIXEL, &samples);
     TIFFGetFieldDefaulted(tiff_, TIFFTAG_PLANARCONFIG, &planar);
@@ -222,16 +254,47 @@ class TiffRowReader final : public RowReaderBase {
         height == 0) {
       return false;
     }
+    if (samples == 4) {
+      // One extra sample after R, G, B. OpenCV reads 8-bit RGBA through TIFFReadRGBA, which
+      // multiplies the colours by an alpha marked unassociated and refuses a file whose extra
+      // samples leave fewer than three colours: such files are left to the whole decode. No tag
+      // (what OpenCV writes), an unspecified or an associated alpha read the same here.
+      uint16_t extras = 0;
+      uint16_t* kinds = nullptr;
+      if (TIFFGetField(tiff_, TIFFTAG_EXTRASAMPLES, &extras, &kinds) &&
+          (extras != 1 || kinds == nullptr || kinds[0] == EXTRASAMPLE_UNASSALPHA)) {
+        return false;
+      }
+    }
     samples_ = samples;
-    if (TIFFScanlineSize64(tiff_) != static_cast<uint64_t>(width) * samples * (bits / 8)) return false;
-    if (samples_ != (grey ? 1 : 3)) scanline_.resize(static_cast<size_t>(width) * samples * (bits / 8));
+    scanline_bytes_ = static_cast<size_t>(width) * samples * (bits / 8);
+    if (TIFFScanlineSize64(tiff_) != scanline_bytes_) return false;
+    uint32_t rows_per_strip = 0;
+    TIFFGetFieldDefaulted(tiff_, TIFFTAG_ROWSPERSTRIP, &rows_per_strip);
+    const uint64_t strip_rows = std::min<uint64_t>(std::max<uint32_t>(rows_per_strip, 1), height);
+    if (strip_rows * scanline_bytes_ <= kMaxStripBytes) {
+      strip_rows_ = static_cast<int>(strip_rows);
+      strip_data_.resize(strip_rows * scanline_bytes_);
+    } else if (samples_ != (grey ? 1 : 3)) {
+      scanline_.resize(scanline_bytes_);
+    }
     SetUp(static_cast<int>(width), static_cast<int>(height), grey ? 1 : 3, bits);
+    error_.clear();  // a complaint libtiff recovered from while opening is not a later error's cause
     return true;
   }
 
  private:
+  // Strips up to this size are decoded whole into a buffer; larger ones (a file written as one
+  // strip) by scanlines, which differ from the whole decode only for data the TIFF standard does
+  // not allow (a PackBits run across rows).
+  static constexpr uint64_t kMaxStripBytes = uint64_t{16} << 20;
+
   TIFF* tiff_ = nullptr;
   int samples_ = 1;
+  size_t scanline_bytes_ = 0;
+  int strip_rows_ = 0;  // > 0: read by strips into strip_data_
+  int strip_ = -1;      // the strip held in strip_data_
+  std::vector<uint8_t> strip_data_;
   std::vector<uint8_t> scanline_;  // RGBA rows, before the alpha is dropped
   std::string error_;
 };

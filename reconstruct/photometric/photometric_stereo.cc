@@ -13,6 +13,7 @@
 #include <condition_variable>
 #include <cstring>
 #include <mutex>
+#include <new>
 #include <numeric>
 #include <opencv2/core/utility.hpp>
 #include <thread>
@@ -31,6 +32,19 @@ using Clock = SteadyClock;
 
 std::string ImageShape(const cv::Mat& image) {
   return std::to_string(image.cols) + "x" + std::to_string(image.rows) + "x" + std::to_string(image.channels());
+}
+
+// `f()`, with an exception (out of memory in a decoder thread) as a failed status instead of the
+// end of the process.
+template <class F>
+Status CatchingExceptions(F&& f) {
+  try {
+    return f();
+  } catch (const std::bad_alloc&) {
+    return Failed("photometric: out of memory decoding the frames");
+  } catch (const std::exception& e) {
+    return Failed(std::string("photometric: decoding the frames: ") + e.what());
+  }
 }
 
 // A frame of another shape than the list's first: both named.
@@ -166,7 +180,8 @@ class DiskImageStack : public ImageStack {
     std::atomic<size_t> next{0};
     auto work = [&] {
       for (size_t f = next++; f < frames.size(); f = next++) {
-        results[f] = stack->AddFrame(static_cast<int>(f), frames[f], decode, &shapes[f]);
+        results[f] =
+            CatchingExceptions([&] { return stack->AddFrame(static_cast<int>(f), frames[f], decode, &shapes[f]); });
         if (!results[f].ok()) next = frames.size();  // stop handing out frames
       }
     };
@@ -248,6 +263,7 @@ class StreamedImageStack : public ImageStack {
   bool has_ambient() const override { return static_cast<int>(readers_.size()) > lights_; }
 
   Status ReadRows(int y0, int rows, std::vector<cv::Mat>* images, cv::Mat* ambient) override {
+    if (!failure_.ok()) return failure_;  // some frames moved on, others did not: not to be read past
     if (y0 < 0 || rows <= 0 || y0 + rows > height()) return InvalidInput("photometric: rows out of range");
     if (y0 != next_row_) {
       return InvalidInput("photometric: frames decoded by rows are read from the top in order (asked for row " +
@@ -263,13 +279,19 @@ class StreamedImageStack : public ImageStack {
     std::vector<Status> results(frames);
     std::atomic<int> next{0};
     auto work = [&] {
-      for (int f = next++; f < frames; f = next++) results[f] = readers_[f]->ReadNext(outs[f]);
+      for (int f = next++; f < frames; f = next++)
+        results[f] = CatchingExceptions([&] { return readers_[f]->ReadNext(outs[f]); });
     };
     std::vector<std::thread> workers;
     for (int t = 1; t < std::min(threads_, frames); ++t) workers.emplace_back(work);
     work();
     for (std::thread& worker : workers) worker.join();
-    for (const Status& result : results) M23_RETURN_IF_ERROR(result);  // the first frame's error of the list
+    for (const Status& result : results) {
+      if (!result.ok()) {
+        failure_ = result;  // the first frame's error of the list
+        return failure_;
+      }
+    }
     next_row_ += rows;
     return Status::Ok();
   }
@@ -288,6 +310,7 @@ class StreamedImageStack : public ImageStack {
   StreamedImageStack() = default;
   std::vector<std::unique_ptr<RowImageReader>> readers_;
   int lights_ = 0, threads_ = 1, next_row_ = 0;
+  Status failure_ = Status::Ok();
 };
 
 // Every frame opened by rows, or an empty vector when one cannot be (the caller decodes them

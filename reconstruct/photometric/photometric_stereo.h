@@ -130,7 +130,8 @@ struct PsOptions {
   int consensus_triples = 32;
   /// Rows per band streamed through memory, >= 1.
   int tile_rows = 64;
-  /// Worker threads, 0 for OpenCV's default (all cores).
+  /// Worker threads, 0 for OpenCV's default (all cores). `ps` and `process` decode the frames on as
+  /// many (0: one a core).
   int threads = 0;
   /// Read the next band on a thread of its own while this one is solved (one more band in
   /// memory). Off: reading and solving alternate, and `read_seconds` is all of the reading.
@@ -165,7 +166,7 @@ struct PsOptions {
     visit("consensus_triples", self.consensus_triples,
           Opt().In(0, 1000).Help("robust: sample triples tried for the consensus start"));
     visit("tile_rows", self.tile_rows, Opt().AtLeast(1).Untracked().Help("rows per band streamed through memory"));
-    visit("threads", self.threads, Opt().AtLeast(0).Untracked().Help("worker threads (0: all cores)"));
+    visit("threads", self.threads, Opt().AtLeast(0).Untracked().Help("worker threads, also decoding the frames (0: all cores)"));
     visit("prefetch_bands", self.prefetch_bands, Opt().Untracked().Help("read the next band while this one is solved"));
     visit("near_light", self.near_light, Opt().Help("near lights: per-pixel directions and fall-off"));
     visit("intrinsics", self.intrinsics, Opt().Runtime());

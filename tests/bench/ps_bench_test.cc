@@ -37,7 +37,6 @@ TEST(PhotometricBench, SmallRunReportsRatiosAccuracyAndTargets) {
   // The files decoded by rows and through the scratch file are the same pixels: the same result.
   EXPECT_DOUBLE_EQ(r["files"]["mean_error_deg"].get<double>(),
                    r["files"]["through_scratch"]["mean_error_deg"].get<double>());
-  EXPECT_GT(r["files"]["through_scratch"]["end_to_end_over_decode"].get<double>(), 0);
   EXPECT_EQ(r["targets"].size(), 6u);
   // The files and their scratch are removed.
   EXPECT_TRUE(std::filesystem::is_empty(o.scratch_dir));

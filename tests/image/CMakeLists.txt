@@ -5,4 +5,5 @@ m23_add_test(NAME image/decode SRCS decode_test.cc
   LINK_LIBS m23::image m23::virtual_rig PkgConfig::LIBEXIF_TEST opencv_imgcodecs TIMEOUT 60)
 
 find_package(PNG REQUIRED)
-m23_add_test(NAME image/row_decode SRCS row_decode_test.cc LINK_LIBS m23::image PNG::PNG opencv_imgcodecs TIMEOUT 60)
+find_package(TIFF REQUIRED)
+m23_add_test(NAME image/row_decode SRCS row_decode_test.cc LINK_LIBS m23::image PNG::PNG TIFF::TIFF opencv_imgcodecs TIMEOUT 60)

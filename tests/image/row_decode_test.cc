@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 #include <png.h>
+#include <tiffio.h>
 
 #include <cstdio>
 #include <fstream>
@@ -91,11 +92,120 @@ void WriteInterlacedPng(const fs::path& path, int width, int height) {
   std::fclose(file);
 }
 
+// A PNG written by libpng with what OpenCV never writes: palettes, transparency chunks, grey with
+// alpha, grey below 8 bits. Pixels from a fixed sequence.
+void WritePng(const fs::path& path, int width, int height, int bit_depth, int color_type, bool trns) {
+  FILE* file = std::fopen(path.c_str(), "wb");
+  ASSERT_NE(file, nullptr);
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+  png_infop info = png_create_info_struct(png);
+  png_init_io(png, file);
+  png_set_IHDR(png, info, width, height, bit_depth, color_type, PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
+               PNG_FILTER_TYPE_DEFAULT);
+  if (color_type == PNG_COLOR_TYPE_PALETTE) {
+    std::vector<png_color> palette(1 << bit_depth);
+    for (size_t i = 0; i < palette.size(); ++i) {
+      palette[i] = {static_cast<png_byte>(i * 37), static_cast<png_byte>(255 - i * 11), static_cast<png_byte>(i * 5)};
+    }
+    png_set_PLTE(png, info, palette.data(), static_cast<int>(palette.size()));
+    if (trns) {
+      std::vector<png_byte> alpha(palette.size(), 128);
+      png_set_tRNS(png, info, alpha.data(), static_cast<int>(alpha.size()), nullptr);
+    }
+  } else if (trns) {
+    png_color_16 value{};
+    value.gray = 3;
+    value.red = 3;
+    png_set_tRNS(png, info, nullptr, 0, &value);
+  }
+  png_write_info(png, info);
+  const size_t row_bytes = png_get_rowbytes(png, info);
+  std::vector<png_byte> row(row_bytes);
+  for (int y = 0; y < height; ++y) {
+    for (size_t i = 0; i < row_bytes; ++i) row[i] = static_cast<png_byte>((i * 31 + y * 17) ^ (i >> 3));
+    png_write_row(png, row.data());
+  }
+  png_write_end(png, nullptr);
+  png_destroy_write_struct(&png, &info);
+  std::fclose(file);
+}
+
+// A TIFF written by libtiff: byte order ("b" big-endian, "l" little), samples, bits, and the kind
+// of a fourth sample.
+void WriteTiff(const fs::path& path, const char* order, int samples, int bits, int extra_kind = -1, int width = 37,
+               int height = 23) {
+  TIFF* tiff = TIFFOpen(path.c_str(), (std::string("w") + order).c_str());
+  ASSERT_NE(tiff, nullptr);
+  TIFFSetField(tiff, TIFFTAG_IMAGEWIDTH, width);
+  TIFFSetField(tiff, TIFFTAG_IMAGELENGTH, height);
+  TIFFSetField(tiff, TIFFTAG_SAMPLESPERPIXEL, samples);
+  TIFFSetField(tiff, TIFFTAG_BITSPERSAMPLE, bits);
+  TIFFSetField(tiff, TIFFTAG_PLANARCONFIG, PLANARCONFIG_CONTIG);
+  TIFFSetField(tiff, TIFFTAG_PHOTOMETRIC, samples == 1 ? PHOTOMETRIC_MINISBLACK : PHOTOMETRIC_RGB);
+  TIFFSetField(tiff, TIFFTAG_COMPRESSION, COMPRESSION_LZW);
+  TIFFSetField(tiff, TIFFTAG_ROWSPERSTRIP, 5);
+  if (extra_kind >= 0) {
+    const uint16_t kind = static_cast<uint16_t>(extra_kind);
+    TIFFSetField(tiff, TIFFTAG_EXTRASAMPLES, 1, &kind);
+  }
+  std::vector<uint8_t> row(static_cast<size_t>(width) * samples * bits / 8);
+  for (int y = 0; y < height; ++y) {
+    for (size_t i = 0; i < row.size(); ++i) row[i] = static_cast<uint8_t>(i * 13 + y * 7);
+    ASSERT_EQ(TIFFWriteScanline(tiff, row.data(), y, 0), 1);
+  }
+  TIFFClose(tiff);
+}
+
+// Files OpenCV does not write, each read by rows and whole: the same pixels.
+TEST(RowDecode, PalettesTransparencyLowBitGreyAndBigEndianTiffEqualTheWholeDecode) {
+  const fs::path dir = testing::MakeTempDir("row_decode");
+  struct Png {
+    const char* name;
+    int bits, type;
+    bool trns;
+  };
+  const Png pngs[] = {{"palette.png", 8, PNG_COLOR_TYPE_PALETTE, false},
+                      {"palette_trns.png", 4, PNG_COLOR_TYPE_PALETTE, true},
+                      {"grey_trns.png", 8, PNG_COLOR_TYPE_GRAY, true},
+                      {"grey_alpha.png", 8, PNG_COLOR_TYPE_GRAY_ALPHA, false},
+                      {"grey_alpha16.png", 16, PNG_COLOR_TYPE_GRAY_ALPHA, false},
+                      {"grey1.png", 1, PNG_COLOR_TYPE_GRAY, false},
+                      {"grey2.png", 2, PNG_COLOR_TYPE_GRAY, false},
+                      {"rgb_trns16.png", 16, PNG_COLOR_TYPE_RGB, true}};
+  std::vector<fs::path> files;
+  for (const Png& p : pngs) {
+    WritePng(dir / p.name, 41, 19, p.bits, p.type, p.trns);
+    files.push_back(dir / p.name);
+  }
+  WriteTiff(dir / "big16.tif", "b", 3, 16);
+  WriteTiff(dir / "big8grey.tif", "b", 1, 8);
+  WriteTiff(dir / "rgba16_assoc.tif", "l", 4, 16, EXTRASAMPLE_ASSOCALPHA);
+  WriteTiff(dir / "rgba8_assoc.tif", "l", 4, 8, EXTRASAMPLE_ASSOCALPHA);
+  for (const char* name : {"big16.tif", "big8grey.tif", "rgba16_assoc.tif", "rgba8_assoc.tif"}) {
+    files.push_back(dir / name);
+  }
+  for (const fs::path& path : files) {
+    SCOPED_TRACE(path.string());
+    auto whole = DecodeImage(path);
+    ASSERT_TRUE(whole.ok()) << whole.status().ToString();
+    auto rows = ByRows(path);
+    ASSERT_TRUE(rows.ok()) << rows.status().ToString();
+    EXPECT_EQ(MaxDifference(*rows, whole->image), 0.0);
+  }
+}
+
 TEST(RowDecode, WhatCannotBeReadByRowsOpensAsNothing) {
   const fs::path dir = testing::MakeTempDir("row_decode");
   WriteInterlacedPng(dir / "interlaced.png", 40, 30);
   ASSERT_TRUE(cv::imwrite((dir / "frame.jpg").string(), Pattern(CV_8U, 3)));
-  for (const char* name : {"interlaced.png", "frame.jpg"}) {
+  // RGBA with an unassociated alpha: OpenCV's 8-bit reader multiplies the colours by it.
+  WriteTiff(dir / "rgba8_unassoc.tif", "l", 4, 8, EXTRASAMPLE_UNASSALPHA);
+  WriteTiff(dir / "rgba16_unassoc.tif", "l", 4, 16, EXTRASAMPLE_UNASSALPHA);
+  // Not what the extension says: left to the whole decode, which names what is wrong.
+  std::ofstream(dir / "text.png") << "this is not a PNG";
+  std::ofstream(dir / "text.tif") << "this is not a TIFF";
+  for (const char* name :
+       {"interlaced.png", "frame.jpg", "rgba8_unassoc.tif", "rgba16_unassoc.tif", "text.png", "text.tif"}) {
     auto reader = OpenRowDecoder(dir / name);
     ASSERT_TRUE(reader.ok()) << name << ": " << reader.status().ToString();
     EXPECT_EQ(*reader, nullptr) << name;
@@ -106,10 +216,11 @@ TEST(RowDecode, WhatCannotBeReadByRowsOpensAsNothing) {
 
 TEST(RowDecode, DamagedFilesNameTheFile) {
   const fs::path dir = testing::MakeTempDir("row_decode");
-  // Not a PNG at all, a missing file, and a folder under an image name: errors at open.
-  std::ofstream(dir / "text.png") << "this is not a PNG";
+  // A missing file, a folder under an image name, and a header claiming a side over 2^20 (which
+  // OpenCV refuses too): errors at open, before anything is sized by the claim.
   fs::create_directory(dir / "folder.tif");
-  for (const char* name : {"text.png", "missing.png", "folder.tif"}) {
+  WriteTiff(dir / "wide.tif", "l", 1, 8, -1, (1 << 20) + 1, 1);
+  for (const char* name : {"missing.png", "folder.tif", "wide.tif"}) {
     auto reader = OpenRowDecoder(dir / name);
     ASSERT_FALSE(reader.ok()) << name;
     EXPECT_NE(reader.status().message().find(name), std::string::npos) << reader.status().message();
