@@ -152,8 +152,8 @@ class PngRowReader final : public RowReaderBase {
   std::string error_;
 };
 
-// libtiff's scanline API on a strip-organised file. Errors go to this reader through libtiff's
-// per-file handlers (TIFFOpenExt), not to stderr.
+// libtiff on a strip-organised file, a strip (up to kMaxStripBytes) or a scanline at a time.
+// Errors go to this reader through libtiff's per-file handlers (TIFFOpenExt), not to stderr.
 class TiffRowReader final : public RowReaderBase {
  public:
   ~TiffRowReader() override {
@@ -164,39 +164,14 @@ class TiffRowReader final : public RowReaderBase {
     M23_ASSIGN_OR_RETURN(cv::Mat * codes, Target(out));
     const int bytes = bits_ / 8;
     for (int r = 0; r < codes->rows; ++r) {
-      const int y = next_row_ + r;
-      const uint8_t* row = nullptr;
-      if (strip_rows_ > 0) {
-        // Strip by strip, as OpenCV reads them: a strip's data decoded in one piece, so that a
-        // run crossing a row boundary (PackBits written so) decodes as it does whole.
-        const int strip = y / strip_rows_;
-        if (strip != strip_) {
-          const int rows_in_strip = std::min(strip_rows_, height_ - strip * strip_rows_);
-          const tmsize_t want = static_cast<tmsize_t>(rows_in_strip) * static_cast<tmsize_t>(scanline_bytes_);
-          error_.clear();
-          if (TIFFReadEncodedStrip(tiff_, static_cast<uint32_t>(strip), strip_data_.data(), want) != want) {
-            return DataError("TIFF data: " + (error_.empty() ? "cannot read the strip of row " : error_ + " (row ") +
-                             std::to_string(y) + (error_.empty() ? "" : ")"));
-          }
-          strip_ = strip;
-        }
-        row = strip_data_.data() + static_cast<size_t>(y - strip * strip_rows_) * scanline_bytes_;
-        if (channels_ == 1) {
-          std::memcpy(codes->ptr(r), row, scanline_bytes_);
-          continue;
-        }
-      } else {
-        uint8_t* target = samples_ == channels_ ? codes->ptr(r) : scanline_.data();
-        error_.clear();
-        if (TIFFReadScanline(tiff_, target, static_cast<uint32_t>(y), 0) < 0) {
-          return DataError("TIFF data: " + (error_.empty() ? "cannot read row " : error_ + " (row ") +
-                           std::to_string(y) + (error_.empty() ? "" : ")"));
-        }
-        if (channels_ == 1) continue;  // grey is one sample (checked at open)
-        row = target;
-      }
-      // R, G, B(, extra) to B, G, R, in place or from the scanline buffer.
       uint8_t* dst = codes->ptr(r);
+      M23_ASSIGN_OR_RETURN(const uint8_t* row,
+                           RowSamples(next_row_ + r, samples_ == channels_ ? dst : scanline_.data()));
+      if (channels_ == 1) {  // grey is one sample (checked at open)
+        if (row != dst) std::memcpy(dst, row, scanline_bytes_);
+        continue;
+      }
+      // R, G, B(, extra) to B, G, R, in place or from the strip or scanline buffer.
       for (int x = 0; x < width_; ++x) {
         const uint8_t* s = row + static_cast<size_t>(x) * samples_ * bytes;
         uint8_t* d = dst + static_cast<size_t>(x) * 3 * bytes;
@@ -221,6 +196,30 @@ class TiffRowReader final : public RowReaderBase {
     return 1;
   }
   static int OnWarning(TIFF*, void*, const char*, const char*, va_list) { return 1; }
+
+  // The file's samples of row `y`: in the strip buffer when reading by strips (as OpenCV reads
+  // them: a strip decoded in one piece, so that a PackBits run across a row boundary decodes as
+  // it does whole), else read as a scanline into `scanline`.
+  StatusOr<const uint8_t*> RowSamples(int y, uint8_t* scanline) {
+    error_.clear();
+    if (strip_rows_ == 0) {
+      if (TIFFReadScanline(tiff_, scanline, static_cast<uint32_t>(y), 0) < 0) return ReadError(y);
+      return scanline;
+    }
+    const int strip = y / strip_rows_;
+    if (strip != strip_) {
+      const int rows_in_strip = std::min(strip_rows_, height_ - strip * strip_rows_);
+      const tmsize_t want = static_cast<tmsize_t>(rows_in_strip) * static_cast<tmsize_t>(scanline_bytes_);
+      if (TIFFReadEncodedStrip(tiff_, static_cast<uint32_t>(strip), strip_data_.data(), want) != want) {
+        return ReadError(y);
+      }
+      strip_ = strip;
+    }
+    return strip_data_.data() + static_cast<size_t>(y - strip * strip_rows_) * scanline_bytes_;
+  }
+  Status ReadError(int y) {
+    return DataError("TIFF data, row " + std::to_string(y) + ": " + (error_.empty() ? "cannot be read" : error_));
+  }
 
   // Whether the file reads by rows; an error when its TIFF header is damaged. A file libtiff does
   // not open is left to the whole decode.

@@ -5,8 +5,8 @@
 //
 // What reads by rows: PNG that is not interlaced (any bit depth and colour type; alpha dropped,
 // grey with alpha as three equal channels, as DecodeImage does), and TIFF in strips with 8 or 16
-// unsigned bits per sample, one grey or three RGB samples interleaved (a fourth when it is a
-// 16-bit or an unspecified extra sample), top-left orientation. Everything else (RAW, JPEG, TGA,
+// unsigned bits per sample, one grey or three RGB samples interleaved (and a fourth, dropped,
+// unless it is an unassociated alpha), top-left orientation. Everything else (RAW, JPEG, TGA,
 // interlaced PNG, tiled or planar TIFF, a file that is not what its extension says, ...) opens as
 // nullptr: the caller decodes it whole. One difference is known and kept: OpenCV reads 8-bit TIFF
 // through TIFFReadRGBA, which on a malformed file may return an image with black strips where

@@ -12,6 +12,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <cstring>
+#include <functional>
 #include <mutex>
 #include <new>
 #include <numeric>
@@ -45,6 +46,24 @@ Status CatchingExceptions(F&& f) {
   } catch (const std::exception& e) {
     return Failed(std::string("photometric: decoding the frames: ") + e.what());
   }
+}
+
+// `one(i)` for i in [0, count) on `threads` threads (this one among them), each taking the next
+// index; after a failure no more are handed out. Each index's status (Ok where not run).
+std::vector<Status> EachOnThreads(int count, int threads, const std::function<Status(int)>& one) {
+  std::vector<Status> results(count);
+  std::atomic<int> next{0};
+  auto work = [&] {
+    for (int i = next++; i < count; i = next++) {
+      results[i] = CatchingExceptions([&] { return one(i); });
+      if (!results[i].ok()) next = count;
+    }
+  };
+  std::vector<std::thread> workers;
+  for (int t = 1; t < std::min(threads, count); ++t) workers.emplace_back(work);
+  work();
+  for (std::thread& worker : workers) worker.join();
+  return results;
 }
 
 // A frame of another shape than the list's first: both named.
@@ -152,43 +171,28 @@ class DiskImageStack : public ImageStack {
     return Status::Ok();
   }
 
-  static StatusOr<std::unique_ptr<ImageStack>> Open(const std::vector<fs::path>& files, const fs::path& ambient_file,
+  // `frames`: the lights' files, then the ambient frame's when `has_ambient`. `threads` >= 1.
+  static StatusOr<std::unique_ptr<ImageStack>> Open(const std::vector<fs::path>& frames, bool has_ambient,
                                                     const ImageDecoder& decode, const fs::path& scratch_dir,
                                                     int band_rows, int threads) {
-    if (files.empty()) return InvalidInput("photometric: no images");
     if (!decode) return InvalidInput("photometric: no image decoder given");
     if (band_rows < 1) return InvalidInput("photometric: band_rows must be >= 1");
-    if (threads < 0) return InvalidInput("photometric: decode threads must be >= 0");
     M23_RETURN_IF_ERROR(EnsureDirectory(scratch_dir));
     auto stack = std::unique_ptr<DiskImageStack>(new DiskImageStack());
-    stack->lights_ = static_cast<int>(files.size());
-    stack->has_ambient_ = !ambient_file.empty();
+    stack->lights_ = static_cast<int>(frames.size()) - (has_ambient ? 1 : 0);
+    stack->has_ambient_ = has_ambient;
     stack->band_rows_ = band_rows;
     static std::atomic<int> counter{0};
     M23_RETURN_IF_ERROR(stack->file_.Create(
         scratch_dir / ("ps_scratch_" + std::to_string(::getpid()) + "_" + std::to_string(counter++) + ".bin")));
-    std::vector<fs::path> frames = files;
-    if (stack->has_ambient_) frames.push_back(ambient_file);
-    stack->saturation_.assign(files.size(), 0);
+    stack->saturation_.assign(stack->lights_, 0);
     // Every frame on `threads` threads, each holding one decoded image at a time. The first frame
     // decoded sets the layout; a frame of another shape is not written, and the error names the
     // first bad file of the list against the list's first file, whatever the timing.
-    if (threads == 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
-    threads = std::min<int>(threads, static_cast<int>(frames.size()));
-    std::vector<Status> results(frames.size());
     std::vector<cv::Vec3i> shapes(frames.size(), cv::Vec3i(-1, -1, -1));
-    std::atomic<size_t> next{0};
-    auto work = [&] {
-      for (size_t f = next++; f < frames.size(); f = next++) {
-        results[f] =
-            CatchingExceptions([&] { return stack->AddFrame(static_cast<int>(f), frames[f], decode, &shapes[f]); });
-        if (!results[f].ok()) next = frames.size();  // stop handing out frames
-      }
-    };
-    std::vector<std::thread> workers;
-    for (int t = 1; t < threads; ++t) workers.emplace_back(work);
-    work();
-    for (std::thread& worker : workers) worker.join();
+    const std::vector<Status> results = EachOnThreads(static_cast<int>(frames.size()), threads, [&](int f) {
+      return stack->AddFrame(f, frames[f], decode, &shapes[f]);
+    });
     for (size_t f = 0; f < frames.size(); ++f) {
       if (!results[f].ok()) return results[f];
       const cv::Vec3i& shape = shapes[f];
@@ -276,16 +280,8 @@ class StreamedImageStack : public ImageStack {
       outs[f] = f < lights_ ? &(*images)[f] : ambient;
       outs[f]->create(rows, width(), CV_16UC(channels()));
     }
-    std::vector<Status> results(frames);
-    std::atomic<int> next{0};
-    auto work = [&] {
-      for (int f = next++; f < frames; f = next++)
-        results[f] = CatchingExceptions([&] { return readers_[f]->ReadNext(outs[f]); });
-    };
-    std::vector<std::thread> workers;
-    for (int t = 1; t < std::min(threads_, frames); ++t) workers.emplace_back(work);
-    work();
-    for (std::thread& worker : workers) worker.join();
+    const std::vector<Status> results =
+        EachOnThreads(frames, threads_, [&](int f) { return readers_[f]->ReadNext(outs[f]); });
     for (const Status& result : results) {
       if (!result.ok()) {
         failure_ = result;  // the first frame's error of the list
@@ -374,17 +370,18 @@ Status InMemoryImageStack::ReadRows(int y0, int rows, std::vector<cv::Mat>* imag
 StatusOr<std::unique_ptr<ImageStack>> OpenImageFiles(const std::vector<fs::path>& files, const fs::path& ambient,
                                                      const ImageDecoder& decode, const fs::path& scratch_dir,
                                                      int band_rows, int threads, const RowReaderOpener& open_rows) {
-  if (open_rows && !files.empty()) {
-    std::vector<fs::path> frames = files;
-    if (!ambient.empty()) frames.push_back(ambient);
+  if (files.empty()) return InvalidInput("photometric: no images");
+  if (threads < 0) return InvalidInput("photometric: decode threads must be >= 0");
+  if (threads == 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
+  std::vector<fs::path> frames = files;
+  if (!ambient.empty()) frames.push_back(ambient);
+  if (open_rows) {
     M23_ASSIGN_OR_RETURN(std::vector<std::unique_ptr<RowImageReader>> readers, OpenByRows(frames, open_rows));
     if (!readers.empty()) {
-      if (threads < 0) return InvalidInput("photometric: decode threads must be >= 0");
-      if (threads == 0) threads = static_cast<int>(std::max(1u, std::thread::hardware_concurrency()));
       return StreamedImageStack::Make(std::move(readers), static_cast<int>(files.size()), threads);
     }
   }
-  return DiskImageStack::Open(files, ambient, decode, scratch_dir, band_rows, threads);
+  return DiskImageStack::Open(frames, !ambient.empty(), decode, scratch_dir, band_rows, threads);
 }
 
 Status PsOptions::Check() const {

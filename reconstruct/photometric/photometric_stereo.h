@@ -166,7 +166,8 @@ struct PsOptions {
     visit("consensus_triples", self.consensus_triples,
           Opt().In(0, 1000).Help("robust: sample triples tried for the consensus start"));
     visit("tile_rows", self.tile_rows, Opt().AtLeast(1).Untracked().Help("rows per band streamed through memory"));
-    visit("threads", self.threads, Opt().AtLeast(0).Untracked().Help("worker threads, also decoding the frames (0: all cores)"));
+    visit("threads", self.threads,
+          Opt().AtLeast(0).Untracked().Help("worker threads, also decoding the frames (0: all cores)"));
     visit("prefetch_bands", self.prefetch_bands, Opt().Untracked().Help("read the next band while this one is solved"));
     visit("near_light", self.near_light, Opt().Help("near lights: per-pixel directions and fall-off"));
     visit("intrinsics", self.intrinsics, Opt().Runtime());

@@ -133,7 +133,7 @@ void WritePng(const fs::path& path, int width, int height, int bit_depth, int co
 // A TIFF written by libtiff: byte order ("b" big-endian, "l" little), samples, bits, and the kind
 // of a fourth sample.
 void WriteTiff(const fs::path& path, const char* order, int samples, int bits, int extra_kind = -1, int width = 37,
-               int height = 23) {
+               int height = 23, int rows_per_strip = 5) {
   TIFF* tiff = TIFFOpen(path.c_str(), (std::string("w") + order).c_str());
   ASSERT_NE(tiff, nullptr);
   TIFFSetField(tiff, TIFFTAG_IMAGEWIDTH, width);
@@ -143,7 +143,7 @@ void WriteTiff(const fs::path& path, const char* order, int samples, int bits, i
   TIFFSetField(tiff, TIFFTAG_PLANARCONFIG, PLANARCONFIG_CONTIG);
   TIFFSetField(tiff, TIFFTAG_PHOTOMETRIC, samples == 1 ? PHOTOMETRIC_MINISBLACK : PHOTOMETRIC_RGB);
   TIFFSetField(tiff, TIFFTAG_COMPRESSION, COMPRESSION_LZW);
-  TIFFSetField(tiff, TIFFTAG_ROWSPERSTRIP, 5);
+  TIFFSetField(tiff, TIFFTAG_ROWSPERSTRIP, rows_per_strip);
   if (extra_kind >= 0) {
     const uint16_t kind = static_cast<uint16_t>(extra_kind);
     TIFFSetField(tiff, TIFFTAG_EXTRASAMPLES, 1, &kind);
@@ -181,7 +181,11 @@ TEST(RowDecode, PalettesTransparencyLowBitGreyAndBigEndianTiffEqualTheWholeDecod
   WriteTiff(dir / "big8grey.tif", "b", 1, 8);
   WriteTiff(dir / "rgba16_assoc.tif", "l", 4, 16, EXTRASAMPLE_ASSOCALPHA);
   WriteTiff(dir / "rgba8_assoc.tif", "l", 4, 8, EXTRASAMPLE_ASSOCALPHA);
-  for (const char* name : {"big16.tif", "big8grey.tif", "rgba16_assoc.tif", "rgba8_assoc.tif"}) {
+  // One strip over the strip buffer's 16 MB: read by scanlines (RGBA 18 MB, grey 20 MB).
+  WriteTiff(dir / "one_strip16.tif", "l", 4, 16, EXTRASAMPLE_ASSOCALPHA, 1500, 1500, 1500);
+  WriteTiff(dir / "one_strip8grey.tif", "l", 1, 8, -1, 4500, 4500, 4500);
+  for (const char* name :
+       {"big16.tif", "big8grey.tif", "rgba16_assoc.tif", "rgba8_assoc.tif", "one_strip16.tif", "one_strip8grey.tif"}) {
     files.push_back(dir / name);
   }
   for (const fs::path& path : files) {
