@@ -54,6 +54,7 @@ CapturePlan MakeCapturePlan(const RigConfig& rig) {
   plan.ambient_frame = rig.capture.ambient_frame;
   plan.frame_check = rig.capture.frames;
   plan.handheld_interval_ms = rig.capture.handheld_interval_ms;
+  plan.highlight_shutter = rig.capture.highlight_shutter;
   plan.handheld_trigger_channel = rig.handheld_trigger_channel;
   plan.nominal_poses = NominalViewPoses(rig);
   plan.views_tied = !plan.nominal_poses.empty();

@@ -9,6 +9,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "capture/capture_job.h"
 #include "capture/rig_config.h"
 #include "capture/rig_devices.h"
 #include "core/file_util.h"
@@ -305,7 +306,7 @@ void CheckController(const RigConfig& rig, const RigDevices& devices, Checks* ch
 
 // Room for a whole session (its frames at the profile's expected size, plus 10 %) where it will be written.
 void CheckDisk(const RigConfig& rig, const fs::path& session_parent, Checks* checks) {
-  const int frames = rig.capture.views * (static_cast<int>(rig.lights.size()) + (rig.capture.ambient_frame ? 1 : 0));
+  const int frames = MakeCapturePlan(rig).FrameCount();
   const double needed_mb = frames * rig.capture.expected_frame_mb * 1.1;
   std::error_code error;
   const fs::path where = fs::absolute(session_parent, error);

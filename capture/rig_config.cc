@@ -224,6 +224,17 @@ StatusOr<RigConfig> ParseRigConfig(const std::string& text, const std::string& s
     if (!k.ok()) return InvalidInput(source + ": intrinsics: " + k.message());
   }
 
+  if (!rig.capture.highlight_shutter.empty()) {
+    const std::map<std::string, std::string> settings(rig.camera_settings.begin(), rig.camera_settings.end());
+    M23_RETURN_IF_ERROR(InFile(source, CheckHighlightShutter(rig.capture.highlight_shutter, settings, rig.light_mode)
+                                           .WithContext("capture.highlight_shutter")));
+    if (rig.spheres.mirror_count == 0) {
+      return InvalidInput(source +
+                          ": capture.highlight_shutter: highlight frames are for the mirror spheres, and "
+                          "spheres.mirror_count is 0");
+    }
+  }
+
   // The lights, in capture order.
   if (rig.light_mode == LightKind::kHandheld) {
     if (handheld_count <= 0 || handheld_count > 1000) {

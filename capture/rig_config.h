@@ -35,6 +35,9 @@ struct CaptureSettings {
   FrameCheckOptions frames;             ///< The frame checks: `frame_retries`, `min_lit_over_ambient`, ...
   int handheld_interval_ms = 0;         ///< Hand-held mode: wait this long between exposures; 0 prompts instead.
   double expected_frame_mb = 8;         ///< Size of one frame on disk, MB (for the free-space check; > 0).
+  /// Each LED again at this shutter after a view's lit frames (CapturePlan::highlight_shutter),
+  /// e.g. "1/8000"; empty: none.
+  std::string highlight_shutter;
 
   Status Check() const;
   template <typename Self, typename Visit>
@@ -46,6 +49,8 @@ struct CaptureSettings {
     visit("handheld_interval_ms", self.handheld_interval_ms,
           Opt().AtLeast(0).Help("hand-held mode: ms between exposures (0 prompts)"));
     visit("expected_frame_mb", self.expected_frame_mb, Opt().Above(0).Help("one frame on disk, MB"));
+    visit("highlight_shutter", self.highlight_shutter,
+          Opt().Help("each LED again at this shutter for unclipped mirror highlights, e.g. \"1/8000\" (empty: none)"));
   }
 };
 

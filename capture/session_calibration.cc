@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <optional>
 
 #include "core/file_util.h"
 #include "core/geometry.h"
@@ -184,56 +185,78 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
     if (ambient_frame) {
       M23_ASSIGN_OR_RETURN(ambient, decode(*ambient_frame));
     }
+    // The highlight frames (a short exposure of each light), when the session has them for every light.
+    std::vector<const FrameRecord*> highlight_lit;
+    for (const FrameRecord* f : lit) {
+      if (const FrameRecord* h = session.FindFrame(view.index, f->light, true)) highlight_lit.push_back(h);
+    }
+    std::optional<HighlightFrames> highlights;
+    if (highlight_lit.size() == lit.size()) {
+      highlights.emplace();
+      highlights->load = [&](int i) { return decode(*highlight_lit[i]); };
+      if (const FrameRecord* h = session.FindFrame(view.index, kAmbientLight, true)) {
+        M23_ASSIGN_OR_RETURN(highlights->ambient, decode(*h));
+      }
+    } else if (!highlight_lit.empty()) {
+      out.warnings.push_back(view.name + ": highlight frames for " + std::to_string(highlight_lit.size()) + " of " +
+                             std::to_string(lit.size()) + " lights; the highlights are taken from the lit frames");
+    }
+    const HighlightFrames* highlight_frames = highlights ? &*highlights : nullptr;
     LightCalibrationOptions options = base;
     if (!ambient_frame) (void)load(0);  // learn the saturation level (decoding the ambient taught it)
     options.highlight.saturation_level = saturation;
     log->info("view {}: calibrating {} lights", view.name, lit.size());
     M23_ASSIGN_OR_RETURN(LightCalibrationResult result,
-                         CalibrateLights(frames, load, ambient, intrinsics, options, view.index));
-    // With the ring's nominal LED positions and the mirror's 3D centre, the LED's distance removes
-    // the parallax of the highlight's offset from the sphere centre (docs/light-calibration.md).
-    std::optional<Eigen::Vector3d> mirror_center;
+                         CalibrateLights(frames, load, ambient, intrinsics, options, view.index, highlight_frames));
+    // With the ring's nominal LED positions and the mirrors' 3D centres, the LEDs' mean distance
+    // removes the parallax of the highlight's offset from each sphere's centre
+    // (docs/light-calibration.md).
+    std::vector<Eigen::Vector3d> mirror_centers;
     for (const DetectedSphere& s : result.spheres.spheres) {
-      if (s.kind == SphereKind::kMirror && s.center_in_cam) mirror_center = *s.center_in_cam;
+      if (s.kind == SphereKind::kMirror && s.center_in_cam) mirror_centers.push_back(*s.center_in_cam);
     }
     double distance = 0;
     int n = 0;
     for (const LightInfo& light : lights) {
-      if (light.nominal_position && mirror_center) {
-        distance += (*light.nominal_position - *mirror_center).norm();
+      for (const Eigen::Vector3d& center : mirror_centers) {
+        if (!light.nominal_position) continue;
+        distance += (*light.nominal_position - center).norm();
         ++n;
       }
     }
-    if (n == 0 && mirror_center) {
+    if (n == 0 && !mirror_centers.empty()) {
       // Lights the rig does not know (a hand-held flash), triangulated by two mirrors: their mean
       // distance removes most of the parallax (what is left scales with the spread of distances).
       for (const CalibratedLight& light : result.lights) {
-        if (light.position_in_cam) {
-          distance += (*light.position_in_cam - *mirror_center).norm();
+        for (const Eigen::Vector3d& center : mirror_centers) {
+          if (!light.position_in_cam) continue;
+          distance += (*light.position_in_cam - center).norm();
           ++n;
         }
       }
       if (n > 0 && result.spheres.usable()) {
         options.nominal_light_distance_m = distance / n;
-        M23_ASSIGN_OR_RETURN(result,
-                             CalibrateLightsWithSpheres(frames, load, ambient, intrinsics, result.spheres, options));
+        M23_ASSIGN_OR_RETURN(result, CalibrateLightsWithSpheres(frames, load, ambient, intrinsics, result.spheres,
+                                                                options, highlight_frames));
       }
       n = 0;
     }
     if (n > 0 && result.spheres.usable()) {
       options.nominal_light_distance_m = distance / n;
-      // Compare each light with its nominal direction where it is measured: at the mirror.
+      // Compare each light with its nominal direction where it is measured: at the mirrors, as
+      // their mean (what a light's calibrated direction is with several mirrors).
       options.nominal_directions.clear();
       for (const FrameRecord* f : lit) {
         for (const LightInfo& light : lights) {
-          if (light.channel == f->light && light.nominal_position) {
-            options.nominal_directions.push_back((*light.nominal_position - *mirror_center).normalized());
-          }
+          if (light.channel != f->light || !light.nominal_position) continue;
+          Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+          for (const Eigen::Vector3d& center : mirror_centers) sum += (*light.nominal_position - center).normalized();
+          options.nominal_directions.push_back(sum.normalized());
         }
       }
       if (options.nominal_directions.size() != lit.size()) options.nominal_directions.clear();
-      M23_ASSIGN_OR_RETURN(result,
-                           CalibrateLightsWithSpheres(frames, load, ambient, intrinsics, result.spheres, options));
+      M23_ASSIGN_OR_RETURN(result, CalibrateLightsWithSpheres(frames, load, ambient, intrinsics, result.spheres,
+                                                              options, highlight_frames));
     }
     const fs::path view_dir = calib / view.name;
     Status written = WriteLightCalibration(view_dir, result);

@@ -4,6 +4,16 @@ target_include_directories(m23_testing PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(m23_testing PUBLIC GTest::gtest)
 add_library(m23::testing ALIAS m23_testing)
 
+# JPEG frames with EXIF (exposure, aperture, ISO), for tests of what the decoder reads from them.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBEXIF_TESTING REQUIRED IMPORTED_TARGET libexif)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgcodecs)
+add_library(m23_testing_exif STATIC testing/exif_jpeg.cc)
+target_include_directories(m23_testing_exif PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_options(m23_testing_exif PRIVATE ${M23_WARNINGS})
+target_link_libraries(m23_testing_exif PUBLIC opencv_core PRIVATE PkgConfig::LIBEXIF_TESTING opencv_imgcodecs)
+add_library(m23::testing_exif ALIAS m23_testing_exif)
+
 add_subdirectory(core)
 add_subdirectory(image)
 add_subdirectory(lights)

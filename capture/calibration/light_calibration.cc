@@ -279,46 +279,65 @@ Highlight FindHighlight(const cv::Mat& frame, const cv::Mat& ambient, const Dete
     h.message = buffer;
     return h;
   }
-  // The blob: pixels connected (8-neighbours) to the peak that are saturated (when the peak is)
-  // or above threshold_fraction of the peak.
-  h.saturated = raw_max.at<float>(peak_at) >= clip;
-  const double threshold = options.threshold_fraction * peak;
-  auto member = [&](int x, int y) {
-    return h.saturated ? raw_max.at<float>(y, x) >= clip : lum.at<float>(y, x) > threshold;
+  // The blob: pixels connected (8-neighbours) to the peak that are above threshold_fraction of the
+  // peak, weighted by their excess over it; or, when the peak is clipped over a core of at least a
+  // quarter of that blob, the clipped core taken as a unit (its pixels' levels say nothing). A
+  // clipped core smaller than that (a few pixels of a short highlight frame's brightest LEDs) keeps
+  // the weighted centroid: its clipped pixels are only slightly under-weighted.
+  struct Blob {
+    double sw = 0, sx = 0, sy = 0;
+    int pixels = 0;
   };
-  cv::Mat visited(roi.size(), CV_8U, cv::Scalar(0));
-  std::deque<cv::Point> queue = {peak_at};
-  visited.at<uint8_t>(peak_at - roi.tl()) = 1;
-  double sw = 0, sx = 0, sy = 0;
-  while (!queue.empty()) {
-    const cv::Point p = queue.front();
-    queue.pop_front();
-    const double w = h.saturated ? 1.0 : lum.at<float>(p) - threshold;
-    sw += w;
-    sx += w * p.x;
-    sy += w * p.y;
-    ++h.pixels;
-    for (int dy = -1; dy <= 1; ++dy) {
-      for (int dx = -1; dx <= 1; ++dx) {
-        const cv::Point q(p.x + dx, p.y + dy);
-        if (!roi.contains(q) || visited.at<uint8_t>(q - roi.tl()) || !inside(q.x, q.y) || !member(q.x, q.y)) continue;
-        visited.at<uint8_t>(q - roi.tl()) = 1;
-        queue.push_back(q);
+  auto flood = [&](const auto& member, const auto& weight) {
+    Blob blob;
+    cv::Mat visited(roi.size(), CV_8U, cv::Scalar(0));
+    std::deque<cv::Point> queue = {peak_at};
+    visited.at<uint8_t>(peak_at - roi.tl()) = 1;
+    while (!queue.empty()) {
+      const cv::Point p = queue.front();
+      queue.pop_front();
+      const double w = weight(p);
+      blob.sw += w;
+      blob.sx += w * p.x;
+      blob.sy += w * p.y;
+      ++blob.pixels;
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          const cv::Point q(p.x + dx, p.y + dy);
+          if (!roi.contains(q) || visited.at<uint8_t>(q - roi.tl()) || !inside(q.x, q.y) || !member(q.x, q.y)) continue;
+          visited.at<uint8_t>(q - roi.tl()) = 1;
+          queue.push_back(q);
+        }
       }
     }
+    return blob;
+  };
+  const double threshold = options.threshold_fraction * peak;
+  Blob blob = flood([&](int x, int y) { return lum.at<float>(y, x) > threshold; },
+                    [&](const cv::Point& p) { return lum.at<float>(p) - threshold; });
+  if (raw_max.at<float>(peak_at) >= clip) {
+    const Blob core =
+        flood([&](int x, int y) { return raw_max.at<float>(y, x) >= clip; }, [](const cv::Point&) { return 1.0; });
+    h.clipped_pixels = core.pixels;
+    if (4 * core.pixels >= blob.pixels) {
+      h.saturated = true;
+      blob = core;
+    }
   }
-  if (!(sw > 0)) {
+  h.pixels = blob.pixels;
+  if (!(blob.sw > 0)) {
     h.message = "no highlight: empty blob";
     return h;
   }
-  h.pixel = Eigen::Vector2d(sx / sw, sy / sw);
+  h.pixel = Eigen::Vector2d(blob.sx / blob.sw, blob.sy / blob.sw);
   h.found = true;
   return h;
 }
 
 StatusOr<LightCalibrationResult> CalibrateLights(const std::vector<CalibrationFrame>& frames, const FrameLoader& load,
                                                  const cv::Mat& ambient, const CameraIntrinsics* intrinsics,
-                                                 const LightCalibrationOptions& options, int view) {
+                                                 const LightCalibrationOptions& options, int view,
+                                                 const HighlightFrames* highlights) {
   M23_RETURN_IF_ERROR(options.Check());
   if (frames.empty()) return InvalidInput("CalibrateLights: no frames");
   ViewStatsAccumulator accumulator;
@@ -336,7 +355,7 @@ StatusOr<LightCalibrationResult> CalibrateLights(const std::vector<CalibrationFr
     result.message = spheres.message;
     return result;
   }
-  return CalibrateLightsWithSpheres(frames, load, ambient, intrinsics, spheres, options);
+  return CalibrateLightsWithSpheres(frames, load, ambient, intrinsics, spheres, options, highlights);
 }
 
 namespace {
@@ -503,7 +522,8 @@ StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<Ca
                                                             const FrameLoader& load, const cv::Mat& ambient,
                                                             const CameraIntrinsics* intrinsics,
                                                             const SphereDetectionResult& spheres,
-                                                            const LightCalibrationOptions& options) {
+                                                            const LightCalibrationOptions& options,
+                                                            const HighlightFrames* highlights) {
   const auto start = SteadyClock::now();
   M23_RETURN_IF_ERROR(options.Check());
   if (!options.nominal_directions.empty() && options.nominal_directions.size() != frames.size()) {
@@ -515,6 +535,7 @@ StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<Ca
   LightCalibrationResult result;
   result.spheres = spheres;
   result.perspective = camera != nullptr;
+  result.highlight_frames = highlights != nullptr;
   const std::vector<const DetectedSphere*> mirrors = spheres.OfKind(SphereKind::kMirror);
   const std::vector<const DetectedSphere*> mattes = spheres.OfKind(SphereKind::kMatte);
   std::vector<DiscPixel> matte_disc;
@@ -531,7 +552,21 @@ StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<Ca
     light.index = static_cast<int>(i);
     light.channel = frames[i].channel >= 0 ? frames[i].channel : static_cast<int>(i);
     light.image = frames[i].image;
-    const ReflectedRays rays = ObserveMirrors(frame, ambient, spheres, mirrors, camera, options, &light);
+    cv::Mat highlight_frame = frame;
+    const cv::Mat* highlight_ambient = &ambient;
+    if (highlights != nullptr && !mirrors.empty()) {
+      M23_ASSIGN_OR_RETURN(highlight_frame, highlights->load(static_cast<int>(i)));
+      if (highlight_frame.size() != frame.size() || highlight_frame.type() != frame.type()) {
+        return InvalidInput(frames[i].image + ": its highlight frame's size or type differs from the frame's");
+      }
+      if (!highlights->ambient.empty() &&
+          (highlights->ambient.size() != frame.size() || highlights->ambient.type() != frame.type())) {
+        return InvalidInput(frames[i].image + ": the ambient highlight frame's size or type differs from the frame's");
+      }
+      highlight_ambient = &highlights->ambient;
+    }
+    const ReflectedRays rays =
+        ObserveMirrors(highlight_frame, *highlight_ambient, spheres, mirrors, camera, options, &light);
     TriangulateNearLight(rays, &light);
     if (auto warning = CheckMirrorAgreement(rays, options, &light)) result.warnings.push_back(*warning);
     if (!mattes.empty()) FitMatteForLight(frame, ambient, *mattes[0], matte_disc, options, &light);
@@ -623,7 +658,8 @@ Json LightsCalibrationToJson(const LightCalibrationResult& result) {
                 {"pixel", Vec(obs.highlight.pixel)},
                 {"peak", obs.highlight.peak},
                 {"pixels", obs.highlight.pixels},
-                {"saturated", obs.highlight.saturated}};
+                {"saturated", obs.highlight.saturated},
+                {"clipped_pixels", obs.highlight.clipped_pixels}};
       if (obs.valid) h["direction"] = Vec(obs.direction);
       if (obs.surface_point_in_cam) h["surface_point_in_cam"] = Vec(*obs.surface_point_in_cam);
       if (!obs.highlight.message.empty()) h["message"] = obs.highlight.message;
@@ -655,6 +691,7 @@ Json LightsCalibrationToJson(const LightCalibrationResult& result) {
   return {{"frame", kLightsFrameName},
           {"view", result.spheres.view},
           {"perspective", result.perspective},
+          {"highlights_from", result.highlight_frames ? "highlight frames" : "lit frames"},
           {"intensity_normalisation",
            "relative_intensity: mean over the view's lights = 1; intensity [r, g, b]: "
            "relative_intensity * color, or the radiant intensity for lights with a position"},

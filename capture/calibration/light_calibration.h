@@ -37,14 +37,17 @@ struct Highlight {
   Eigen::Vector2d pixel = Eigen::Vector2d::Zero();  ///< Sub-pixel centroid, px.
   double peak = 0;                                  ///< Brightest luminance in the blob, ambient subtracted.
   int pixels = 0;                                   ///< Pixels in the blob.
-  bool saturated = false;  ///< The blob's core is clipped: its centroid is the unweighted one of the clipped pixels.
+  /// The blob's core is clipped (a quarter of the blob or more): its centroid is the unweighted one
+  /// of the clipped pixels.
+  bool saturated = false;
+  int clipped_pixels = 0;  ///< Pixels at the clip level connected to the peak (0: the peak is not clipped).
   std::string message;     ///< Why none was found.
 };
 
 /// Finds the highlight on `sphere` in a linear frame (CV_16UC3/CV_16UC1/CV_32F), `ambient`
-/// (same type, may be empty) subtracted. Saturated blobs are taken as a unit (centroid of the
-/// clipped pixels, connected to the peak); others as the intensity-weighted centroid of the
-/// connected blob above threshold_fraction of the peak.
+/// (same type, may be empty) subtracted: the intensity-weighted centroid of the connected blob
+/// above threshold_fraction of the peak, or, when a quarter of that blob or more is clipped, the
+/// unweighted centroid of the clipped pixels connected to the peak (`saturated`).
 Highlight FindHighlight(const cv::Mat& frame, const cv::Mat& ambient, const DetectedSphere& sphere,
                         const HighlightOptions& options);
 
@@ -56,6 +59,16 @@ struct CalibrationFrame {
 
 /// Loads frame `index` as a linear image (CV_16UC3 B, G, R or CV_16UC1), e.g. DecodeImage's output.
 using FrameLoader = std::function<StatusOr<cv::Mat>(int index)>;
+
+/// A view's highlight frames (a session's, `[capture] highlight_shutter`): each light again at a
+/// much shorter exposure, so that the mirror spheres' highlights do not clip (a clipped blob's
+/// centroid is off the specular point by up to 0.1 px, which puts a triangulated light several
+/// per cent of its distance off; docs/light-calibration.md). When given, the highlights are found
+/// in these, and the spheres and the matte fit still use the lit frames.
+struct HighlightFrames {
+  FrameLoader load;  ///< Frame i's highlight frame: the same light as frames[i], same size and type.
+  cv::Mat ambient;   ///< The ambient highlight frame (all lights off, the same shutter), or empty.
+};
 
 /// Every knob of the calibration; Check() names a bad field.
 struct LightCalibrationOptions {
@@ -121,6 +134,7 @@ struct LightCalibrationResult {
   SphereDetectionResult spheres;
   std::vector<CalibratedLight> lights;  ///< In frame order.
   bool perspective = false;             ///< Whether intrinsics were used.
+  bool highlight_frames = false;        ///< Whether the highlights came from highlight frames.
   std::vector<std::string> warnings;
   std::string message;
   int lights_calibrated = 0;  ///< Lights with a direction.
@@ -135,18 +149,21 @@ struct LightCalibrationResult {
 /// Calibrates the lights of one view: ViewStats over the frames (one at a time through `load`),
 /// sphere detection, then per frame highlight, direction and intensity. `frames` names each
 /// frame's light (size = frame count). `ambient`: the all-lights-off frame or empty. `intrinsics`
-/// null (or options.orthographic): orthographic mode. InvalidInput for bad options or frames; a
-/// result that is not usable() when the spheres are not found or some light has no direction.
+/// null (or options.orthographic): orthographic mode. `highlights` (may be null): find the
+/// highlights in these instead. InvalidInput for bad options or frames; a result that is not
+/// usable() when the spheres are not found or some light has no direction.
 StatusOr<LightCalibrationResult> CalibrateLights(const std::vector<CalibrationFrame>& frames, const FrameLoader& load,
                                                  const cv::Mat& ambient, const CameraIntrinsics* intrinsics,
-                                                 const LightCalibrationOptions& options, int view = 0);
+                                                 const LightCalibrationOptions& options, int view = 0,
+                                                 const HighlightFrames* highlights = nullptr);
 
 /// The same from sphere detection already done (e.g. with fixed hints, or one detection for several views).
 StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<CalibrationFrame>& frames,
                                                             const FrameLoader& load, const cv::Mat& ambient,
                                                             const CameraIntrinsics* intrinsics,
                                                             const SphereDetectionResult& spheres,
-                                                            const LightCalibrationOptions& options);
+                                                            const LightCalibrationOptions& options,
+                                                            const HighlightFrames* highlights = nullptr);
 
 /// calib/lights.json: {"frame": kLightsFrameName (lights/lights.h), "lights": [...]}
 /// with per light direction, intensity [r, g, b] (relative irradiance at the matte sphere, or the

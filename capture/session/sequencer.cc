@@ -159,6 +159,39 @@ Status CapturePlan::Check() const {
   if (handheld_interval_ms < 0) {
     return InvalidInput("plan.handheld_interval_ms: must be >= 0, got " + std::to_string(handheld_interval_ms));
   }
+  if (!highlight_shutter.empty()) {
+    for (const LightInfo& light : lights) {
+      M23_RETURN_IF_ERROR(
+          CheckHighlightShutter(highlight_shutter, camera_settings, light.kind).WithContext("plan.highlight_shutter"));
+    }
+  }
+  return Status::Ok();
+}
+
+int CapturePlan::FrameCount() const {
+  const int per_view = static_cast<int>(lights.size()) + (ambient_frame ? 1 : 0);
+  return static_cast<int>(views.size()) * per_view * (highlight_shutter.empty() ? 1 : 2);
+}
+
+Status CheckHighlightShutter(const std::string& highlight_shutter,
+                             const std::map<std::string, std::string>& camera_settings, LightKind lights) {
+  M23_ASSIGN_OR_RETURN(const double highlight_s, ParseShutterSpeed(highlight_shutter));
+  const auto shutter = camera_settings.find("shutter");
+  if (shutter == camera_settings.end()) {
+    return InvalidInput("'" + highlight_shutter +
+                        "' needs the lit frames' shutter in the camera settings (shutter = ...), to set it back "
+                        "after the highlight frames");
+  }
+  M23_ASSIGN_OR_RETURN(const double lit_s, ParseShutterSpeed(shutter->second));
+  if (!(highlight_s < lit_s)) {
+    return InvalidInput("'" + highlight_shutter + "' must be shorter than the lit frames' shutter '" + shutter->second +
+                        "'");
+  }
+  if (lights != LightKind::kLed) {
+    return InvalidInput(std::string("highlight frames need LEDs (a flash's pulse is not shortened by the shutter, and "
+                                    "a hand-held light moves between exposures), not ") +
+                        LightKindName(lights) + " lights");
+  }
   return Status::Ok();
 }
 
@@ -244,6 +277,7 @@ SessionHeader MakeSessionHeader(const CapturePlan& plan, const Camera& camera, c
   header.camera.model = camera.info().model;
   header.camera.port = camera.info().port;
   header.camera.settings = plan.camera_settings;
+  header.camera.highlight_shutter = plan.highlight_shutter;
   for (size_t i = 0; i < plan.views.size(); ++i) {
     ViewInfo view{static_cast<int>(i), plan.views[i]};
     if (!plan.nominal_poses.empty()) view.nominal_cam_from_world = plan.nominal_poses[i];
@@ -319,11 +353,18 @@ class Sequencer {
     }
   }
 
-  Status TakeFrame(int view, const LightInfo* light, const FrameExposure* ambient);
-  std::optional<CheckFailure> CheckFrame(const CaptureResult& capture, const LightInfo* light,
+  // The frames of view `view` the plan has and the session does not record yet.
+  int MissingFrames(int view) const;
+  // Takes a view's highlight frames that are missing, at the plan's highlight shutter, and sets
+  // the lit frames' shutter back (also when one fails).
+  Status TakeHighlightFrames(const ViewInfo& view, Progress* progress);
+  // `highlight`: a highlight frame (the plan's highlight shutter is set).
+  Status TakeFrame(int view, const LightInfo* light, const FrameExposure* ambient, bool highlight = false);
+  std::optional<CheckFailure> CheckFrame(const CaptureResult& capture, const LightInfo* light, bool highlight,
                                          const FrameExposure* ambient, FrameExposure* exposure);
-  Status StoreFrame(int view, const LightInfo* light, const CaptureResult& capture, const FrameExposure& exposure);
-  std::string FrameName(int view, const LightInfo* light) const;
+  Status StoreFrame(int view, const LightInfo* light, bool highlight, const CaptureResult& capture,
+                    const FrameExposure& exposure);
+  std::string FrameName(int view, const LightInfo* light, bool highlight) const;
 
   const CapturePlan& plan_;
   SequencerDevices devices_;
@@ -334,10 +375,11 @@ class Sequencer {
   Clock::time_point frame_start_;
 };
 
-std::string Sequencer::FrameName(int view, const LightInfo* light) const {
+std::string Sequencer::FrameName(int view, const LightInfo* light, bool highlight) const {
   std::string name = "view " + std::to_string(view) + " (" + writer_->session().views()[view].name + "), ";
-  if (light == nullptr) return name + "ambient frame";
-  return name + "light " + std::to_string(light->channel) + " (" + light->name + ")";
+  const char* kind = highlight ? " highlight frame" : "";
+  if (light == nullptr) return name + (highlight ? "ambient highlight frame" : "ambient frame");
+  return name + "light " + std::to_string(light->channel) + " (" + light->name + ")" + kind;
 }
 
 Status Sequencer::Run(SessionWriter* writer) {
@@ -355,12 +397,8 @@ Status Sequencer::Run(SessionWriter* writer) {
 
   // What is left to take: the frames the journal does not record.
   int todo = 0;
-  for (const ViewInfo& view : session.views()) {
-    if (plan_.ambient_frame && session.FindFrame(view.index, kAmbientLight) == nullptr) ++todo;
-    for (const LightInfo& light : session.lights())
-      if (session.FindFrame(view.index, light.channel) == nullptr) ++todo;
-  }
-  result_->frames_total = static_cast<int>(session.views().size() * (session.lights().size() + plan_.ambient_frame));
+  for (const ViewInfo& view : session.views()) todo += MissingFrames(view.index);
+  result_->frames_total = plan_.FrameCount();
   result_->frames_skipped = result_->frames_total - todo;
   if (result_->frames_skipped > 0) {
     log_->info("resuming: {} of {} frames already recorded, {} to take", result_->frames_skipped, result_->frames_total,
@@ -372,11 +410,8 @@ Status Sequencer::Run(SessionWriter* writer) {
   FixedStage fixed_stage;
   if (stage == nullptr) stage = &fixed_stage;
   for (const ViewInfo& view : session.views()) {
+    if (MissingFrames(view.index) == 0) continue;
     const bool ambient_todo = plan_.ambient_frame && session.FindFrame(view.index, kAmbientLight) == nullptr;
-    bool view_todo = ambient_todo;
-    for (const LightInfo& light : session.lights())
-      view_todo = view_todo || session.FindFrame(view.index, light.channel) == nullptr;
-    if (!view_todo) continue;
     if (StopRequested(devices_.stop)) return Cancelled("stopped before view " + view.name);
     log_->info("view {} ({})", view.index, view.name);
     M23_RETURN_IF_ERROR(stage->MoveToView(view.index, view.name).WithContext("stage: view " + view.name));
@@ -404,15 +439,54 @@ Status Sequencer::Run(SessionWriter* writer) {
       M23_RETURN_IF_ERROR(TakeFrame(view.index, &light, ambient ? &*ambient : nullptr));
       progress.Step();
     }
+    if (!plan_.highlight_shutter.empty()) M23_RETURN_IF_ERROR(TakeHighlightFrames(view, &progress));
     M23_RETURN_IF_ERROR(writer->WriteManifest());  // a milestone: the manifest catches up with the journal
   }
   progress.Finish();
   return Status::Ok();
 }
 
-Status Sequencer::TakeFrame(int view, const LightInfo* light, const FrameExposure* ambient) {
+int Sequencer::MissingFrames(int view) const {
+  const Session& session = writer_->session();
+  int missing = 0;
+  for (const bool highlight : {false, true}) {
+    if (highlight && plan_.highlight_shutter.empty()) continue;
+    if (plan_.ambient_frame && session.FindFrame(view, kAmbientLight, highlight) == nullptr) ++missing;
+    for (const LightInfo& light : session.lights())
+      missing += session.FindFrame(view, light.channel, highlight) == nullptr;
+  }
+  return missing;
+}
+
+Status Sequencer::TakeHighlightFrames(const ViewInfo& view, Progress* progress) {
+  const Session& session = writer_->session();
+  std::vector<const LightInfo*> todo;  // null: the ambient highlight frame
+  if (plan_.ambient_frame && session.FindFrame(view.index, kAmbientLight, true) == nullptr) todo.push_back(nullptr);
+  for (const LightInfo& light : session.lights())
+    if (session.FindFrame(view.index, light.channel, true) == nullptr) todo.push_back(&light);
+  if (todo.empty()) return Status::Ok();
+  const std::string lit_shutter = plan_.camera_settings.at("shutter");  // CheckHighlightShutter: it is there
+  M23_RETURN_IF_ERROR(
+      WithRetries("view " + view.name + ": camera: shutter = " + plan_.highlight_shutter + " (highlight frames)",
+                  [&] { return devices_.camera->SetSetting("shutter", plan_.highlight_shutter); }));
+  Status taken = Status::Ok();
+  for (const LightInfo* light : todo) {
+    taken = TakeFrame(view.index, light, nullptr, /*highlight=*/true);
+    if (!taken.ok()) break;
+    progress->Step();
+  }
+  // Set back whatever happened: a failed run leaves the camera as the profile says. (A crash
+  // does not; the next run sets every camera setting before its first frame.)
+  const Status restored =
+      WithRetries("view " + view.name + ": camera: shutter = " + lit_shutter + " (after the highlight frames)",
+                  [&] { return devices_.camera->SetSetting("shutter", lit_shutter); });
+  M23_RETURN_IF_ERROR(taken);
+  return restored;
+}
+
+Status Sequencer::TakeFrame(int view, const LightInfo* light, const FrameExposure* ambient, bool highlight) {
   const Clock::time_point frame_start = Clock::now();
-  const std::string frame_name = FrameName(view, light);
+  const std::string frame_name = FrameName(view, light, highlight);
   FrameTimings t;
   std::string last_failure;
   for (int attempt = 0; attempt <= plan_.frame_check.frame_retries; ++attempt) {
@@ -484,7 +558,7 @@ Status Sequencer::TakeFrame(int view, const LightInfo* light, const FrameExposur
 
     start = Clock::now();
     FrameExposure exposure;
-    const std::optional<CheckFailure> failure = CheckFrame(*capture, light, ambient, &exposure);
+    const std::optional<CheckFailure> failure = CheckFrame(*capture, light, highlight, ambient, &exposure);
     t.check_ms += MsSince(start);
     if (failure) {
       last_failure = failure->reason;
@@ -493,7 +567,7 @@ Status Sequencer::TakeFrame(int view, const LightInfo* light, const FrameExposur
     }
 
     start = Clock::now();
-    M23_RETURN_IF_ERROR(StoreFrame(view, light, *capture, exposure));
+    M23_RETURN_IF_ERROR(StoreFrame(view, light, highlight, *capture, exposure));
     t.store_ms += MsSince(start);
     t.total_ms = MsSince(frame_start);
     log_->debug("{}: light {:.1f} ms, capture {:.1f} ms, download {:.1f} ms, check {:.1f} ms, store {:.1f} ms",
@@ -516,7 +590,7 @@ Status Sequencer::TakeFrame(int view, const LightInfo* light, const FrameExposur
                                 : "all " + std::to_string(exposures) + " exposures rejected)"));
 }
 
-std::optional<CheckFailure> Sequencer::CheckFrame(const CaptureResult& capture, const LightInfo* light,
+std::optional<CheckFailure> Sequencer::CheckFrame(const CaptureResult& capture, const LightInfo* light, bool highlight,
                                                   const FrameExposure* ambient, FrameExposure* exposure) {
   for (const CapturedFile& file : capture.files) {
     auto sha = Sha256OfFile(file.path);
@@ -541,6 +615,18 @@ std::optional<CheckFailure> Sequencer::CheckFrame(const CaptureResult& capture, 
                   stats.saturated_fraction * 100, plan_.frame_check.max_saturated_fraction * 100);
     return CheckFailure{text};
   }
+  if (highlight) {
+    // A highlight frame is dark but for the mirrors' highlights: no black check. What can go wrong
+    // is a camera that kept the lit frames' shutter (the highlights clip again), which its file says.
+    const double wanted_s = *ParseShutterSpeed(plan_.highlight_shutter);  // checked with the plan
+    if (meta.exposure_s > 0 && std::abs(std::log2(meta.exposure_s / wanted_s)) > 1.0 / 3) {
+      char text[160];
+      std::snprintf(text, sizeof text, "exposed %.6g s, not the highlight shutter %s (%.6g s)", meta.exposure_s,
+                    plan_.highlight_shutter.c_str(), wanted_s);
+      return CheckFailure{text};
+    }
+    return std::nullopt;
+  }
   const bool black_check = !(plan_.frame_check.min_lit_over_ambient == 1 && plan_.frame_check.min_lit_increase == 0);
   if (light != nullptr && black_check) {
     const double ambient_high = ambient != nullptr ? ambient->high_level : 0;
@@ -560,18 +646,19 @@ std::optional<CheckFailure> Sequencer::CheckFrame(const CaptureResult& capture, 
   return std::nullopt;
 }
 
-Status Sequencer::StoreFrame(int view, const LightInfo* light, const CaptureResult& capture,
+Status Sequencer::StoreFrame(int view, const LightInfo* light, bool highlight, const CaptureResult& capture,
                              const FrameExposure& exposure) {
   M23_ASSIGN_OR_RETURN(const fs::path view_dir, writer_->ViewFrameDir(view));
   FrameRecord record;
   record.view = view;
   record.light = light == nullptr ? kAmbientLight : light->channel;
+  record.highlight = highlight;
   record.exposure = exposure;
   record.capture_time = UtcTimestampNow();
   std::set<std::string> used;
   for (const CapturedFile& file : capture.files) {
     std::string relative =
-        SessionWriter::FramePath(view, record.light, fs::path(file.camera_name).extension().string());
+        SessionWriter::FramePath(view, record.light, fs::path(file.camera_name).extension().string(), highlight);
     if (!used.insert(relative).second) {
       return DeviceError("camera: the exposure gave two files of the same type (" + file.camera_name + ")", 0);
     }
@@ -621,6 +708,11 @@ Status CheckResumable(const SessionHeader& stored, const SessionHeader& planned)
   }
   if (!SameLights(stored.lights, planned.lights)) {
     return InvalidInput("the plan's lights differ from the session's (session.json: lights); resume with the same rig");
+  }
+  if (stored.camera.highlight_shutter != planned.camera.highlight_shutter) {
+    return InvalidInput("the plan's highlight shutter ('" + planned.camera.highlight_shutter +
+                        "') differs from the session's (session.json: camera.highlight_shutter, '" +
+                        stored.camera.highlight_shutter + "'); resume with the same rig");
   }
   if (stored.camera.settings != planned.camera.settings) {
     return InvalidInput(

@@ -4,6 +4,8 @@
 // Per view: Stage::MoveToView, an ambient frame with every light off, then for each light: light
 // it (LED), arm it (X-sync flash) or ask the operator (hand-held); capture and download; check the
 // frame (checksum, it decodes, brighter than the ambient, not saturated); light off; journal; next.
+// With a highlight shutter, each view ends with every light (and the ambient) again at that
+// shutter: the highlight frames light calibration reads the mirror spheres from.
 // Transient device faults (kBusy, kTimeout) and failed frame checks are retried; anything else
 // stops the session with a message naming the view, the light and the device. Every exit path
 // turns the lights off (an RAII guard). A stop request (SIGINT/SIGTERM through
@@ -80,6 +82,12 @@ struct CapturePlan {
   int device_retries = 3;      ///< Retries of a camera or light call that is Busy or timed out (>= 0).
   int retry_backoff_ms = 200;  ///< Wait before a device retry, doubled each time, ms (>= 0).
 
+  /// The shutter of each light's highlight frame, e.g. "1/8000" (empty: none). After a view's lit
+  /// frames the sequencer sets it, takes every light again (and the ambient frame, when the plan
+  /// has one) as highlight frames, and sets camera_settings' "shutter" back. Only for LEDs, and
+  /// it must be shorter than that "shutter" (CheckHighlightShutter).
+  std::string highlight_shutter;
+
   /// Hand-held lights: wait this long before each exposure instead of prompting the operator
   /// (used when no Operator is given), ms (>= 0; 0: an Operator is required).
   int handheld_interval_ms = 0;
@@ -87,8 +95,21 @@ struct CapturePlan {
   /// exposure (the camera's X-sync contact fires it) and turned off after; -1: none.
   int handheld_trigger_channel = -1;
 
+  /// Frames a whole session of this plan holds: per view, each light and the ambient frame, and
+  /// each of those again as a highlight frame when there is a highlight shutter.
+  int FrameCount() const;
+
   Status Check() const;
 };
+
+/// Whether highlight frames at `highlight_shutter` can be taken with these settings and lights
+/// of this kind:
+/// a shutter speed (ParseShutterSpeed), shorter than camera_settings' "shutter" (which must be
+/// there: the lit frames' exposure, set again after the highlight frames), and LEDs only (a flash's
+/// pulse is not shortened by the shutter; a hand-held light moves between exposures). The error
+/// names no field: the caller prefixes its own (plan.highlight_shutter, capture.highlight_shutter).
+Status CheckHighlightShutter(const std::string& highlight_shutter,
+                             const std::map<std::string, std::string>& camera_settings, LightKind lights);
 
 /// Moves the object (or asks for it to be moved) to a view.
 class Stage {

@@ -7,6 +7,7 @@
 #include <ctime>
 #include <random>
 #include <set>
+#include <tuple>
 
 #include "core/file_util.h"
 #include "core/hash.h"
@@ -67,12 +68,14 @@ Json FrameToJson(const FrameRecord& frame) {
   }
   Json exposure = Json::object();
   for (const auto& [name, member] : kExposureFields) exposure[name] = frame.exposure.*member;
-  return {{"view", frame.view},
-          {"light", frame.light},
-          {"files", files},
-          {"exposure", exposure},
-          {"capture_time", frame.capture_time},
-          {"status", frame.status}};
+  Json j = {{"view", frame.view},
+            {"light", frame.light},
+            {"files", files},
+            {"exposure", exposure},
+            {"capture_time", frame.capture_time},
+            {"status", frame.status}};
+  if (frame.highlight) j["highlight"] = true;  // absent: a normal frame (sessions before 2026-12-23 have none)
+  return j;
 }
 
 Status ParseLight(const Json& j, const std::string& context, LightInfo* light) {
@@ -98,6 +101,7 @@ Status ParseLight(const Json& j, const std::string& context, LightInfo* light) {
 Status ParseFrame(const Json& j, const std::string& context, FrameRecord* frame) {
   M23_RETURN_IF_ERROR(GetJsonField(j, "view", context, &frame->view));
   M23_RETURN_IF_ERROR(GetJsonField(j, "light", context, &frame->light));
+  if (j.contains("highlight")) M23_RETURN_IF_ERROR(GetJsonField(j, "highlight", context, &frame->highlight));
   const std::string keyed = context + " (" + frame->Key() + ")";
   Json files;
   M23_RETURN_IF_ERROR(GetJsonField(j, "files", keyed, &files));
@@ -174,6 +178,9 @@ Status CheckFrame(const Session& session, const FrameRecord& frame, const std::s
   if (frame.light != kAmbientLight && session.FindLight(frame.light) == nullptr) {
     return InvalidInput(keyed + ": light " + std::to_string(frame.light) + " is not in the lights list");
   }
+  if (frame.highlight && session.header().camera.highlight_shutter.empty()) {
+    return InvalidInput(keyed + ": a highlight frame, and the session has no camera.highlight_shutter");
+  }
   if (frame.files.empty()) return InvalidInput(keyed + ": no files");
   for (const FrameFile& file : frame.files) {
     M23_RETURN_IF_ERROR(CheckFramePath(session.dir(), file.path, keyed));
@@ -209,6 +216,10 @@ Status ParseHeader(const Json& j, const std::string& context, SessionHeader* hea
   M23_RETURN_IF_ERROR(GetJsonField(camera, "model", context + ": camera", &header->camera.model));
   M23_RETURN_IF_ERROR(GetJsonField(camera, "port", context + ": camera", &header->camera.port));
   M23_RETURN_IF_ERROR(GetJsonField(camera, "settings", context + ": camera", &header->camera.settings));
+  if (camera.contains("highlight_shutter")) {
+    M23_RETURN_IF_ERROR(
+        GetJsonField(camera, "highlight_shutter", context + ": camera", &header->camera.highlight_shutter));
+  }
   Json views, lights;
   M23_RETURN_IF_ERROR(GetJsonField(j, "views", context, &views));
   M23_RETURN_IF_ERROR(GetJsonField(j, "lights", context, &lights));
@@ -289,10 +300,11 @@ const char* SessionStatusName(SessionStatus status) {
 std::string FrameRecord::Key() const {
   char view_part[16];
   std::snprintf(view_part, sizeof view_part, "v%02d/", view);
-  if (light == kAmbientLight) return std::string(view_part) + "ambient";
+  const char* suffix = highlight ? "-highlight" : "";
+  if (light == kAmbientLight) return std::string(view_part) + "ambient" + suffix;
   char light_part[16];
   std::snprintf(light_part, sizeof light_part, "l%02d", light);
-  return std::string(view_part) + light_part;
+  return std::string(view_part) + light_part + suffix;
 }
 
 // ---- Session ----------------------------------------------------------------------------------
@@ -307,16 +319,16 @@ const LightInfo* Session::FindLight(int channel) const {
   return nullptr;
 }
 
-const FrameRecord* Session::FindFrame(int view, int light) const {
+const FrameRecord* Session::FindFrame(int view, int light, bool highlight) const {
   for (const FrameRecord& frame : frames_)
-    if (frame.view == view && frame.light == light) return &frame;
+    if (frame.view == view && frame.light == light && frame.highlight == highlight) return &frame;
   return nullptr;
 }
 
 std::vector<const FrameRecord*> Session::FramesOfView(int view) const {
   std::vector<const FrameRecord*> out;
   for (const FrameRecord& frame : frames_)
-    if (frame.view == view) out.push_back(&frame);
+    if (frame.view == view && !frame.highlight) out.push_back(&frame);
   return out;
 }
 
@@ -331,13 +343,14 @@ Json Session::ToJson() const {
   }
   for (const LightInfo& l : header_.lights) lights.push_back(LightToJson(l));
   for (const FrameRecord& f : frames_) frames.push_back(FrameToJson(f));
+  Json camera = {{"model", header_.camera.model}, {"port", header_.camera.port}, {"settings", header_.camera.settings}};
+  if (!header_.camera.highlight_shutter.empty()) camera["highlight_shutter"] = header_.camera.highlight_shutter;
   return {{"schema_version", header_.schema_version},
           {"session_id", header_.session_id},
           {"created_time", header_.created_time},
           {"rig_name", header_.rig_name},
           {"rig_config", kRigName},
-          {"camera",
-           {{"model", header_.camera.model}, {"port", header_.camera.port}, {"settings", header_.camera.settings}}},
+          {"camera", camera},
           {"views", views},
           {"lights", lights},
           {"frames", frames},
@@ -358,12 +371,13 @@ StatusOr<Session> LoadSession(const fs::path& dir, const LoadSessionOptions& opt
   Json frames;
   M23_RETURN_IF_ERROR(GetJsonField(manifest, "frames", kManifestName, &frames));
   if (!frames.is_array()) return InvalidInput(std::string(kManifestName) + ": 'frames' must be an array");
-  std::map<std::pair<int, int>, size_t> index_of;
+  std::map<std::tuple<int, int, bool>, size_t> index_of;
   for (size_t i = 0; i < frames.size(); ++i) {
     const std::string origin = std::string(kManifestName) + ": frames[" + std::to_string(i) + "]";
     FrameRecord frame;
     M23_RETURN_IF_ERROR(ParseFrame(frames[i], origin, &frame));
-    auto [it, inserted] = index_of.emplace(std::make_pair(frame.view, frame.light), session.frames_.size());
+    auto [it, inserted] =
+        index_of.emplace(std::make_tuple(frame.view, frame.light, frame.highlight), session.frames_.size());
     if (!inserted) {
       return InvalidInput(origin + " (" + frame.Key() + "): duplicate frame entry (also " + origins[it->second] + ")");
     }
@@ -382,7 +396,7 @@ StatusOr<Session> LoadSession(const fs::path& dir, const LoadSessionOptions& opt
   M23_ASSIGN_OR_RETURN(const JournalContents journal, ReadJournal(dir / kJournalName));
   session.journal_torn_tail_ = journal.torn_tail;
   session.journal_valid_bytes_ = journal.valid_bytes;
-  std::set<std::pair<int, int>> journaled;
+  std::set<std::tuple<int, int, bool>> journaled;
   for (size_t i = 0; i < journal.entries.size(); ++i) {
     const Json& entry = journal.entries[i];
     const std::string origin = std::string(kJournalName) + ": line " + std::to_string(journal.line_numbers[i]);
@@ -393,7 +407,7 @@ StatusOr<Session> LoadSession(const fs::path& dir, const LoadSessionOptions& opt
       M23_RETURN_IF_ERROR(GetJsonField(entry, "frame", origin, &frame_json));
       FrameRecord frame;
       M23_RETURN_IF_ERROR(ParseFrame(frame_json, origin, &frame));
-      const auto key = std::make_pair(frame.view, frame.light);
+      const auto key = std::make_tuple(frame.view, frame.light, frame.highlight);
       if (!journaled.insert(key).second) {
         return InvalidInput(origin + " (" + frame.Key() + "): duplicate frame entry (journaled twice)");
       }
@@ -528,10 +542,11 @@ fs::path SessionWriter::IncomingDir() const {
   return session_.dir_ / kFramesDir / kIncomingDir;
 }
 
-std::string SessionWriter::FramePath(int view, int light, const std::string& extension) {
+std::string SessionWriter::FramePath(int view, int light, const std::string& extension, bool highlight) {
   FrameRecord key;
   key.view = view;
   key.light = light;
+  key.highlight = highlight;
   std::string ext = extension;
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
   return std::string(kFramesDir) + "/" + key.Key() + ext;
@@ -539,7 +554,7 @@ std::string SessionWriter::FramePath(int view, int light, const std::string& ext
 
 Status SessionWriter::AppendFrame(FrameRecord frame) {
   const std::string context = "new frame";
-  if (session_.FindFrame(frame.view, frame.light) != nullptr) {
+  if (session_.FindFrame(frame.view, frame.light, frame.highlight) != nullptr) {
     return InvalidInput(context + " (" + frame.Key() + "): already recorded in the session");
   }
   // The files were just verified by the caller; the paths and the lists are checked here.

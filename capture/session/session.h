@@ -60,6 +60,9 @@ struct SessionCamera {
   std::string model;                            ///< e.g. "Canon EOS 5D Mark III".
   std::string port;                             ///< e.g. "usb:001,007".
   std::map<std::string, std::string> settings;  ///< Logical name -> value applied (iso, shutter, ...).
+  /// The shutter of each light's highlight frame (`[capture] highlight_shutter`), e.g. "1/8000";
+  /// empty when the session takes none.
+  std::string highlight_shutter;
 
   bool operator==(const SessionCamera&) const = default;
 };
@@ -98,15 +101,21 @@ struct FrameExposure {
 };
 
 /// One exposure of the session, recorded once it has been downloaded, checked and journaled.
+/// A frame is identified by its view, its light and whether it is a highlight frame.
 struct FrameRecord {
-  int view = 0;                  ///< ViewInfo::index.
-  int light = kAmbientLight;     ///< LightInfo::channel, or kAmbientLight for the ambient frame.
+  int view = 0;               ///< ViewInfo::index.
+  int light = kAmbientLight;  ///< LightInfo::channel, or kAmbientLight for the ambient frame.
+  /// A highlight frame: the same light at the session's highlight shutter (much shorter), taken so
+  /// that the mirror spheres' highlights do not clip; light calibration reads only these for the
+  /// highlights, and nothing else reads them (docs/light-calibration.md).
+  bool highlight = false;
   std::vector<FrameFile> files;  ///< RAW first when there are several.
   FrameExposure exposure;
   std::string capture_time;   ///< ISO 8601 UTC with milliseconds.
   std::string status = "ok";  ///< "ok": it passed the frame checks (the only status written now).
 
-  /// "v01/l05" or "v01/ambient": how messages name the frame.
+  /// "v01/l05", "v01/ambient" or "v01/l05-highlight": how messages name the frame, and its file's
+  /// name under frames/.
   std::string Key() const;
   bool operator==(const FrameRecord&) const = default;
 };
@@ -135,9 +144,11 @@ class Session {
 
   /// The light of `channel`, or null.
   const LightInfo* FindLight(int channel) const;
-  /// The frame of view `view` under light `light` (kAmbientLight for ambient), or null.
-  const FrameRecord* FindFrame(int view, int light) const;
-  /// The frames of one view, in capture order (ambient first when there is one).
+  /// The frame of view `view` under light `light` (kAmbientLight for ambient), or null;
+  /// `highlight`: its highlight frame instead.
+  const FrameRecord* FindFrame(int view, int light, bool highlight = false) const;
+  /// The frames of one view, in capture order (ambient first when there is one), without the
+  /// highlight frames (FindFrame(view, light, true) finds those).
   std::vector<const FrameRecord*> FramesOfView(int view) const;
   /// The absolute path of a frame's file.
   std::filesystem::path PathOf(const FrameFile& file) const { return dir_ / file.path; }
@@ -193,9 +204,9 @@ class SessionWriter {
   StatusOr<std::filesystem::path> ViewFrameDir(int view) const;
   /// A folder for the camera's downloads before they are renamed into place (frames/.incoming).
   std::filesystem::path IncomingDir() const;
-  /// The final relative path of a frame's file: "frames/v00/l05.dng", "frames/v00/ambient.jpg"
-  /// (`extension` with its dot, any case; written in lower case).
-  static std::string FramePath(int view, int light, const std::string& extension);
+  /// The final relative path of a frame's file: "frames/v00/l05.dng", "frames/v00/ambient.jpg",
+  /// "frames/v00/l05-highlight.dng" (`extension` with its dot, any case; written in lower case).
+  static std::string FramePath(int view, int light, const std::string& extension, bool highlight = false);
 
   /// Records a frame whose files are already in place and synced: validates it (view and light
   /// exist, not recorded already, files inside the session), then appends it to the journal.

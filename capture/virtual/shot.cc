@@ -16,6 +16,7 @@
 
 #include "capture/virtual/internal/dng_writer.h"
 #include "core/file_util.h"
+#include "drivers/camera/camera.h"
 #include "image/decode.h"
 
 namespace m23::virtual_rig {
@@ -168,30 +169,6 @@ StatusOr<RigState> ReadShotState(const fs::path& dng) {
     return InvalidInput(dng.string() + ": no 'stage=' (or a bad 'flash_m=') in '" + description + "'");
   }
   return state;
-}
-
-StatusOr<double> ParseShutterSpeed(const std::string& value) {
-  std::string v = value;
-  if (!v.empty() && v.back() == 's') v.pop_back();
-  try {
-    size_t used = 0;
-    double seconds = 0;
-    if (const size_t slash = v.find('/'); slash != std::string::npos) {
-      const double num = std::stod(v.substr(0, slash), &used);
-      if (used != slash) throw std::invalid_argument(v);
-      const std::string den_text = v.substr(slash + 1);
-      const double den = std::stod(den_text, &used);
-      if (used != den_text.size() || den <= 0) throw std::invalid_argument(v);
-      seconds = num / den;
-    } else {
-      seconds = std::stod(v, &used);
-      if (used != v.size()) throw std::invalid_argument(v);
-    }
-    if (!(seconds > 0) || !std::isfinite(seconds)) throw std::invalid_argument(v);
-    return seconds;
-  } catch (const std::exception&) {
-    return InvalidInput("shutter speed '" + value + "': expected e.g. 1/60, 0.5 or 2s");
-  }
 }
 
 StatusOr<ShotRequest> ShotRequestFromEnvironment(const std::map<std::string, std::string>& env, const fs::path& rig_dir,

@@ -54,10 +54,6 @@ struct ShotRequest {
   bool png = false;              ///< Also write `<stem>.png` (the JPEG's pixels, lossless; for looking at).
 };
 
-/// Parses a shutter speed as cameras name it: "1/60", "0.5", "2", "2s", "0.0080s". InvalidInput
-/// naming the value otherwise.
-StatusOr<double> ParseShutterSpeed(const std::string& value);
-
 /// Builds a ShotRequest from the virtual camera's environment (M23_VCAM_SHOT, M23_VCAM_RAW,
 /// M23_VCAM_JPEG, M23_VCAM_SHUTTERSPEED, M23_VCAM_ISO) and the state of `rig_dir`, taken with the
 /// X-sync contact closed when `xsync` (ExposeWithXSync).

@@ -1,5 +1,6 @@
 #include "drivers/camera/camera.h"
 
+#include <cmath>
 #include <cstdlib>
 #include <map>
 
@@ -11,6 +12,30 @@ namespace m23 {
 const std::vector<std::string>& LogicalSettingNames() {
   static const std::vector<std::string> kNames = {"iso", "shutter", "aperture", "image_format", "capture_target"};
   return kNames;
+}
+
+StatusOr<double> ParseShutterSpeed(const std::string& value) {
+  std::string v = value;
+  if (!v.empty() && v.back() == 's') v.pop_back();
+  try {
+    size_t used = 0;
+    double seconds = 0;
+    if (const size_t slash = v.find('/'); slash != std::string::npos) {
+      const double num = std::stod(v.substr(0, slash), &used);
+      if (used != slash) throw std::invalid_argument(v);
+      const std::string den_text = v.substr(slash + 1);
+      const double den = std::stod(den_text, &used);
+      if (used != den_text.size() || den <= 0) throw std::invalid_argument(v);
+      seconds = num / den;
+    } else {
+      seconds = std::stod(v, &used);
+      if (used != v.size()) throw std::invalid_argument(v);
+    }
+    if (!(seconds > 0) || !std::isfinite(seconds)) throw std::invalid_argument(v);
+    return seconds;
+  } catch (const std::exception&) {
+    return InvalidInput("shutter speed '" + value + "': expected e.g. 1/60, 0.5 or 2s");
+  }
 }
 
 std::string VirtualCamlibsDir() {

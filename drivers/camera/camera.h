@@ -26,6 +26,10 @@ const std::vector<std::string>& LogicalSettingNames();
 /// The vendor widget names tried, in order, for a logical setting (empty for an unknown name).
 const std::vector<std::string>& WidgetNamesFor(const std::string& logical_name);
 
+/// Parses a shutter speed as cameras name it: "1/60", "0.5", "2", "2s", "0.0080s" -> seconds.
+/// InvalidInput naming the value otherwise.
+StatusOr<double> ParseShutterSpeed(const std::string& value);
+
 /// The directory holding the virtual camlib built with this library ($M23_VCAM_CAMLIBS when set):
 /// what CameraOptions::camlibs_dir is for the virtual camera.
 std::string VirtualCamlibsDir();

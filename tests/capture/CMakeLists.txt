@@ -27,3 +27,11 @@ m23_add_test(NAME capture/rig_doctor SRCS doctor_test.cc
 target_compile_definitions(capture_rig_doctor PRIVATE
   M23_MERGE23D="$<TARGET_FILE:merge23d>" M23_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(capture_rig_doctor merge23d)
+
+# Near-light calibration of a captured session: the shipped two-mirror profile with its highlight
+# frames, one view of 24 LEDs at 1024 x 768 (50 frames), positions against the truth.
+m23_add_test(NAME capture/near_light_session SRCS near_light_session_test.cc
+  LINK_LIBS m23::capture LABELS virtual-rig camera-virtual firmware-sim TIMEOUT 600)
+target_compile_definitions(capture_near_light_session PRIVATE
+  M23_MERGE23D="$<TARGET_FILE:merge23d>" M23_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(capture_near_light_session merge23d)

@@ -58,6 +58,12 @@ TEST(RigConfig, ShippedProfilesLoad) {
   EXPECT_EQ(virtual_handheld->lights.size(), 16u);
   EXPECT_EQ(virtual_handheld->capture.views, 2);
   EXPECT_EQ(virtual_handheld->stage.kind, "controller");
+  auto near_light = LoadRigConfig(kConfigDir + "virtual-near-light.toml");
+  ASSERT_TRUE(near_light.ok()) << near_light.status().message();
+  EXPECT_EQ(near_light->capture.highlight_shutter, "1/8000");
+  EXPECT_EQ(near_light->spheres.mirror_count, 2);
+  EXPECT_EQ(near_light->virtual_scene->spheres.size(), 3u);
+  EXPECT_EQ(near_light->lights.size(), 24u);
 }
 
 // The error for `text` (a whole rig file), or "" when it loads.
@@ -74,6 +80,26 @@ channels = [0, 1, 2]
 [lights.controller]
 kind = "fake"
 )";
+
+TEST(RigConfig, HighlightShutterIsChecked) {
+  const std::string base = std::string(kMinimal) + "[camera.settings]\nshutter = \"1/30\"\n";
+  EXPECT_EQ(ErrorOf(base + "[capture]\nhighlight_shutter = \"1/8000\"\n"), "");
+  EXPECT_EQ(ErrorOf(base + "[capture]\nhighlight_shutter = \"quick\"\n"),
+            "rig.toml: capture.highlight_shutter: shutter speed 'quick': expected e.g. 1/60, 0.5 or 2s");
+  EXPECT_EQ(ErrorOf(base + "[capture]\nhighlight_shutter = \"1/15\"\n"),
+            "rig.toml: capture.highlight_shutter: '1/15' must be shorter than the lit frames' shutter '1/30'");
+  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nhighlight_shutter = \"1/8000\"\n")
+                .find("capture.highlight_shutter: '1/8000' needs the lit frames' shutter in the camera settings"),
+            std::string::npos);
+  EXPECT_NE(ErrorOf(base + "[capture]\nhighlight_shutter = \"1/8000\"\n[spheres]\nmirror_count = 0\n")
+                .find("capture.highlight_shutter: highlight frames are for the mirror spheres"),
+            std::string::npos);
+  const std::string handheld =
+      "[rig]\nname = \"t\"\n[camera.settings]\nshutter = \"1/30\"\n[lights]\nmode = \"handheld\"\ncount = 4\n"
+      "[capture]\nhighlight_shutter = \"1/8000\"\n";
+  EXPECT_NE(ErrorOf(handheld).find("capture.highlight_shutter: highlight frames need LEDs"), std::string::npos)
+      << ErrorOf(handheld);
+}
 
 TEST(RigConfig, MistakesAreNamedByFileLineAndField) {
   EXPECT_EQ(ErrorOf(kMinimal), "");

@@ -3,7 +3,6 @@
 #include "image/decode.h"
 
 #include <gtest/gtest.h>
-#include <libexif/exif-data.h>
 
 #include <cmath>
 #include <fstream>
@@ -11,6 +10,7 @@
 
 #include "capture/virtual/internal/dng_writer.h"
 #include "core/file_util.h"
+#include "tests/testing/exif_jpeg.h"
 #include "tests/testing/testing.h"
 
 namespace m23 {
@@ -181,44 +181,12 @@ TEST(ImageDecode, SixteenBitPngIsLinearUnlessTold) {
 
 // A JPEG with an EXIF block (libexif) inserted after SOI.
 void WriteJpegWithExif(const fs::path& path, const cv::Mat& image) {
-  std::vector<uchar> jpeg;
-  ASSERT_TRUE(cv::imencode(".jpg", image, jpeg, {cv::IMWRITE_JPEG_QUALITY, 100}));
-  ExifData* exif = exif_data_new();
-  exif_data_set_byte_order(exif, EXIF_BYTE_ORDER_INTEL);
-  auto put_rational = [&](ExifIfd ifd, ExifTag tag, ExifRational value) {
-    ExifEntry* e = exif_entry_new();
-    exif_content_add_entry(exif->ifd[ifd], e);
-    exif_entry_initialize(e, tag);
-    if (!e->data) {  // tags libexif does not default: allocate one rational
-      e->format = EXIF_FORMAT_RATIONAL;
-      e->components = 1;
-      e->size = 8;
-      e->data = static_cast<unsigned char*>(calloc(1, 8));
-    }
-    exif_set_rational(e->data, EXIF_BYTE_ORDER_INTEL, value);
-    exif_entry_unref(e);
-  };
-  put_rational(EXIF_IFD_EXIF, EXIF_TAG_EXPOSURE_TIME, {1, 250});
-  put_rational(EXIF_IFD_EXIF, EXIF_TAG_FNUMBER, {56, 10});
-  put_rational(EXIF_IFD_EXIF, EXIF_TAG_FOCAL_LENGTH, {85, 1});
-  ExifEntry* iso = exif_entry_new();
-  exif_content_add_entry(exif->ifd[EXIF_IFD_EXIF], iso);
-  exif_entry_initialize(iso, EXIF_TAG_ISO_SPEED_RATINGS);
-  exif_set_short(iso->data, EXIF_BYTE_ORDER_INTEL, 800);
-  exif_entry_unref(iso);
-  unsigned char* blob = nullptr;
-  unsigned int size = 0;
-  exif_data_save_data(exif, &blob, &size);
-  exif_data_unref(exif);
-  ASSERT_GT(size, 6u);
-  std::string app1 = "\xFF\xE1";
-  app1 += static_cast<char>((size + 2) >> 8);
-  app1 += static_cast<char>((size + 2) & 0xFF);
-  app1.append(reinterpret_cast<char*>(blob), size);
-  free(blob);
-  std::string bytes(jpeg.begin(), jpeg.end());
-  bytes.insert(2, app1);
-  ASSERT_TRUE(WriteFileAtomic(path, bytes).ok());
+  testing::JpegExif exif;
+  exif.exposure_time = {1, 250};
+  exif.f_number = {56, 10};
+  exif.focal_length = {85, 1};
+  exif.iso = 800;
+  ASSERT_TRUE(WriteFileAtomic(path, testing::JpegWithExif(image, exif)).ok());
 }
 
 TEST(ImageDecode, JpegExifAndInverseSrgb) {

@@ -5,7 +5,7 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgcodecs)
 add_library(m23_session_test_rig STATIC fake_rig.cc)
 target_include_directories(m23_session_test_rig PUBLIC ${PROJECT_SOURCE_DIR})
 target_compile_options(m23_session_test_rig PRIVATE ${M23_WARNINGS})
-target_link_libraries(m23_session_test_rig PUBLIC m23::session PRIVATE opencv_imgcodecs)
+target_link_libraries(m23_session_test_rig PUBLIC m23::session PRIVATE m23::testing_exif opencv_imgcodecs)
 
 m23_add_test(NAME capture/session_store SRCS session_store_test.cc
   LINK_LIBS m23::session LABELS session TIMEOUT 30)

@@ -1,8 +1,12 @@
 #include "tests/capture/session/fake_rig.h"
 
 #include <chrono>
+#include <cmath>
 #include <opencv2/imgcodecs.hpp>
 #include <thread>
+
+#include "drivers/camera/camera.h"
+#include "tests/testing/exif_jpeg.h"
 
 namespace m23::testing {
 
@@ -26,6 +30,8 @@ StatusOr<std::string> FakeRig::Render(int shot, const std::string& name) {
   int light = lights_.lit_channel();
   if (light < 0) light = lights_.armed_channel();
   lit_at_shot_.push_back(light);
+  const auto shutter = camera_->GetSetting("shutter");
+  shutter_at_shot_.push_back(shutter.ok() ? shutter->value : "?");
   int level = options_.ambient_level;
   if (light >= 0 && !options_.dead_channels.count(light) && !options_.dead_shots.count(shot)) {
     level = options_.saturating_channels.count(light) ? 255 : level + options_.lit_level + light;
@@ -38,6 +44,15 @@ StatusOr<std::string> FakeRig::Render(int shot, const std::string& name) {
       const int v = std::min(255, level + (level < 255 ? x / 8 : 0));
       p = cv::Vec3b(v, v, v);
     }
+  if (options_.exif_exposure) {
+    const std::string shutter =
+        options_.exif_fixed_shutter.empty() ? shutter_at_shot_.back() : options_.exif_fixed_shutter;
+    M23_ASSIGN_OR_RETURN(const double seconds, ParseShutterSpeed(shutter));
+    JpegExif exif;
+    exif.exposure_time = seconds < 1 ? ExifRationalValue{1, static_cast<unsigned>(std::lround(1 / seconds))}
+                                     : ExifRationalValue{static_cast<unsigned>(std::lround(seconds)), 1};
+    return JpegWithExif(image, exif);
+  }
   std::vector<uchar> bytes;
   if (!cv::imencode(".jpg", image, bytes, {cv::IMWRITE_JPEG_QUALITY, 95})) return IoError("fake rig: imencode failed");
   return std::string(bytes.begin(), bytes.end());

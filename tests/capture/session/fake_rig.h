@@ -30,6 +30,11 @@ struct FakeRigOptions {
   /// At these shots (1-based), during the exposure, the controller's next `first` calls start
   /// failing with `second` (a serial line dropping mid-session).
   std::map<int, std::pair<int, Status>> light_faults_at_shot;
+  /// Frames carry EXIF with their exposure time: the camera's shutter setting at the exposure.
+  bool exif_exposure = false;
+  /// With exif_exposure: the exposure time every frame's EXIF gives instead, e.g. "1/30" (a
+  /// camera that ignores the shutter setting); empty: the setting's.
+  std::string exif_fixed_shutter;
   int stop_at_shot = 0;  ///< Set `stop` when this shot is taken (0: never).
   std::atomic<bool>* stop = nullptr;
 };
@@ -43,6 +48,8 @@ class FakeRig {
   FakeLightController& lights() { return lights_; }
   /// Channels lit (or armed) at each exposure, in order (-1: none).
   const std::vector<int>& lit_at_shot() const { return lit_at_shot_; }
+  /// The camera's shutter setting at each exposure, in order.
+  const std::vector<std::string>& shutter_at_shot() const { return shutter_at_shot_; }
 
  private:
   StatusOr<std::string> Render(int shot, const std::string& name);
@@ -51,6 +58,7 @@ class FakeRig {
   FakeLightController lights_;
   std::unique_ptr<FakeCamera> camera_;
   std::vector<int> lit_at_shot_;
+  std::vector<std::string> shutter_at_shot_;
 };
 
 /// A plan for the fake rig: `views` views, lights 0..lights-1 (LEDs), JPEG frames, fast retries.

@@ -380,6 +380,145 @@ TEST(Sequencer, StopSignalsSetTheFlag) {
   EXPECT_EQ(current.sa_handler, SIG_DFL) << "the previous handler is back";
 }
 
+// With a highlight shutter each view ends with every light again at that shutter, recorded as
+// highlight frames; the lit frames' shutter is set back after them, and a resume that stops among
+// them takes only the missing ones.
+CapturePlan HighlightPlan(int views, int lights) {
+  CapturePlan plan = FakeRigPlan(views, lights);
+  plan.camera_settings["shutter"] = "1/30";
+  plan.highlight_shutter = "1/250";
+  return plan;
+}
+
+TEST(Sequencer, HighlightFramesAtTheirShutterAfterEachView) {
+  const fs::path dir = testing::MakeTempDir("seq") / "session";
+  FakeRigOptions options;
+  options.exif_exposure = true;  // each frame's EXIF says the shutter it was taken at
+  FakeRig rig(options);
+  RecordingStage stage;
+  const CaptureSessionResult result = RunOn(rig, HighlightPlan(2, 3), dir, &stage);
+  ASSERT_TRUE(result.usable()) << result.BriefReport();
+  EXPECT_EQ(result.frames_total, 16);
+  EXPECT_EQ(result.frames_captured, 16);
+  const std::vector<int> view_lights = {-1, 0, 1, 2, -1, 0, 1, 2};
+  std::vector<int> lights = view_lights;
+  lights.insert(lights.end(), view_lights.begin(), view_lights.end());
+  EXPECT_EQ(rig.lit_at_shot(), lights);
+  const std::vector<std::string> view_shutters = {"1/30", "1/30", "1/30", "1/30", "1/250", "1/250", "1/250", "1/250"};
+  std::vector<std::string> shutters = view_shutters;
+  shutters.insert(shutters.end(), view_shutters.begin(), view_shutters.end());
+  EXPECT_EQ(rig.shutter_at_shot(), shutters);
+  EXPECT_EQ(rig.camera().GetSetting("shutter")->value, "1/30");  // set back
+  EXPECT_EQ(rig.lights().lit_channel(), -1);
+
+  auto session = LoadSession(dir);
+  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  EXPECT_EQ(session->header().camera.highlight_shutter, "1/250");
+  EXPECT_EQ(session->frames().size(), 16u);
+  for (int v = 0; v < 2; ++v) {
+    EXPECT_EQ(session->FramesOfView(v).size(), 4u) << "the highlight frames are not the view's frames";
+    for (int light = -1; light < 3; ++light) {
+      const FrameRecord* lit = session->FindFrame(v, light);
+      const FrameRecord* highlight = session->FindFrame(v, light, true);
+      ASSERT_NE(lit, nullptr);
+      ASSERT_NE(highlight, nullptr);
+      EXPECT_FALSE(lit->highlight);
+      EXPECT_TRUE(highlight->highlight);
+      EXPECT_NE(lit->files[0].path, highlight->files[0].path);
+      EXPECT_NEAR(lit->exposure.exposure_s, 1.0 / 30, 1e-9);
+      EXPECT_NEAR(highlight->exposure.exposure_s, 1.0 / 250, 1e-9);
+    }
+  }
+  EXPECT_EQ(session->FindFrame(1, 2, true)->files[0].path, "frames/v01/l02-highlight.jpg");
+  EXPECT_EQ(session->FindFrame(0, kAmbientLight, true)->Key(), "v00/ambient-highlight");
+}
+
+// A camera that keeps the lit frames' shutter (its files say so) gives no highlight frame: each
+// is retaken, then the session fails naming the exposure; the lit frames stay recorded.
+TEST(Sequencer, HighlightFrameAtTheWrongExposureIsRefused) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  FakeRigOptions options;
+  options.exif_exposure = true;
+  options.exif_fixed_shutter = "1/30";
+  FakeRig rig(options);
+  RecordingStage stage;
+  const CaptureSessionResult result = RunOn(rig, HighlightPlan(1, 2), dir, &stage);
+  EXPECT_EQ(result.outcome, CaptureOutcome::kFailed);
+  EXPECT_NE(result.message.find("view 0 (view0), ambient highlight frame: exposed 0.0333333 s, not the highlight "
+                                "shutter 1/250 (0.004 s) (all 3 exposures rejected)"),
+            std::string::npos)
+      << result.message;
+  EXPECT_EQ(rig.camera().capture_count(), 3 + 3);
+  EXPECT_EQ(rig.camera().GetSetting("shutter")->value, "1/30");
+  auto session = LoadSession(dir);
+  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  EXPECT_EQ(session->frames().size(), 3u);
+  EXPECT_EQ(session->FindFrame(0, kAmbientLight, true), nullptr);
+}
+
+TEST(Sequencer, ResumeAmongTheHighlightFrames) {
+  const fs::path dir = testing::MakeTempDir("seq");
+  std::atomic<bool> stop{false};
+  FakeRigOptions options;
+  options.stop_at_shot = 5;  // view 0: ambient, 0, 1, then highlight frames ambient, 0 (stop), 1
+  options.stop = &stop;
+  FakeRig rig(options);
+  RecordingStage stage;
+  ASSERT_EQ(RunOn(rig, HighlightPlan(2, 2), dir, &stage, &stop).outcome, CaptureOutcome::kInterrupted);
+  EXPECT_EQ(rig.camera().GetSetting("shutter")->value, "1/30") << "set back when the run stops";
+  // A plan with another highlight shutter does not resume it.
+  CapturePlan other = HighlightPlan(2, 2);
+  other.highlight_shutter = "1/125";
+  stop = false;
+  FakeRig rig2;
+  const CaptureSessionResult refused = RunOn(rig2, other, dir, &stage, &stop);
+  EXPECT_EQ(refused.outcome, CaptureOutcome::kFailed);
+  EXPECT_NE(refused.message.find("highlight shutter"), std::string::npos) << refused.message;
+  EXPECT_EQ(rig2.camera().capture_count(), 0);
+
+  FakeRig rig3;
+  const CaptureSessionResult resumed = RunOn(rig3, HighlightPlan(2, 2), dir, &stage, &stop);
+  ASSERT_TRUE(resumed.usable()) << resumed.BriefReport();
+  EXPECT_EQ(resumed.frames_skipped, 5);
+  EXPECT_EQ(resumed.frames_captured, 7);
+  EXPECT_EQ(rig3.lit_at_shot(), (std::vector<int>{1, -1, 0, 1, -1, 0, 1}));
+  EXPECT_EQ(rig3.shutter_at_shot(),
+            (std::vector<std::string>{"1/250", "1/30", "1/30", "1/30", "1/250", "1/250", "1/250"}));
+  auto session = LoadSession(dir);
+  ASSERT_TRUE(session.ok()) << session.status().ToString();
+  EXPECT_EQ(session->frames().size(), 12u);
+}
+
+TEST(Sequencer, HighlightShutterIsChecked) {
+  CapturePlan plan = HighlightPlan(1, 2);
+  EXPECT_TRUE(plan.Check().ok()) << plan.Check().ToString();
+  plan.highlight_shutter = "fast";
+  EXPECT_EQ(plan.Check().message(), "plan.highlight_shutter: shutter speed 'fast': expected e.g. 1/60, 0.5 or 2s");
+  plan.highlight_shutter = "1/15";
+  EXPECT_EQ(plan.Check().message(),
+            "plan.highlight_shutter: '1/15' must be shorter than the lit frames' shutter '1/30'");
+  plan = HighlightPlan(1, 2);
+  plan.camera_settings.erase("shutter");
+  EXPECT_NE(plan.Check().message().find("plan.highlight_shutter: '1/250' needs the lit frames' shutter"),
+            std::string::npos)
+      << plan.Check().message();
+  plan = HighlightPlan(1, 2);
+  plan.lights[1].kind = LightKind::kFlash;
+  EXPECT_NE(plan.Check().message().find("plan.highlight_shutter: highlight frames need LEDs"), std::string::npos)
+      << plan.Check().message();
+  // A shutter the camera does not offer stops the run at the first highlight frame, the camera set back.
+  const fs::path dir = testing::MakeTempDir("seq");
+  FakeRig rig;
+  plan = HighlightPlan(1, 2);
+  plan.highlight_shutter = "1/320";
+  RecordingStage stage;
+  const CaptureSessionResult result = RunOn(rig, plan, dir, &stage);
+  EXPECT_EQ(result.outcome, CaptureOutcome::kFailed);
+  EXPECT_NE(result.message.find("camera: shutter = 1/320 (highlight frames)"), std::string::npos) << result.message;
+  EXPECT_EQ(rig.camera().capture_count(), 3);  // the lit frames are kept
+  EXPECT_EQ(LoadSession(dir)->frames().size(), 3u);
+}
+
 TEST(Sequencer, PlanCheckNamesTheField) {
   CapturePlan plan = FakeRigPlan(1, 2);
   EXPECT_TRUE(plan.Check().ok());

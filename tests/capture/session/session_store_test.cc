@@ -29,14 +29,15 @@ SessionHeader TestHeader() {
   return header;
 }
 
-// Writes a frame's file into place and records it.
-Status AddFrame(SessionWriter* writer, int view, int light, const std::string& bytes) {
-  const std::string relative = SessionWriter::FramePath(view, light, ".JPG");
+// Writes a frame's file into place and records it (`highlight`: as a highlight frame).
+Status AddFrame(SessionWriter* writer, int view, int light, const std::string& bytes, bool highlight = false) {
+  const std::string relative = SessionWriter::FramePath(view, light, ".JPG", highlight);
   const fs::path dir = writer->session().dir();
   M23_RETURN_IF_ERROR(WriteFileAtomic(dir / relative, bytes));
   FrameRecord frame;
   frame.view = view;
   frame.light = light;
+  frame.highlight = highlight;
   frame.files = {{relative, Sha256OfBytes(bytes), bytes.size()}};
   frame.exposure.exposure_s = 1.0 / 60;
   frame.exposure.high_level = 1000 + light;
@@ -347,6 +348,55 @@ TEST(SessionStore, AppendFrameRejectsDuplicatesAndUnknownLights) {
   const Status unknown = AddFrame(writer->get(), 0, 3, "a");
   EXPECT_NE(unknown.message().find("(v00/l03): light 3 is not in the lights list"), std::string::npos)
       << unknown.message();
+}
+
+// Highlight frames (a second, short exposure of a light) are frames of their own: recorded beside
+// the lit frame of the same light, read back from the journal and from the manifest, not among a
+// view's frames, and only in a session that has a highlight shutter.
+TEST(SessionStore, HighlightFramesBesideTheLitFrames) {
+  const fs::path dir = testing::MakeTempDir("store");
+  SessionHeader header = TestHeader();
+  header.camera.highlight_shutter = "1/8000";
+  {
+    auto writer = SessionWriter::Create(dir, header, "");
+    ASSERT_TRUE(writer.ok()) << writer.status().ToString();
+    ASSERT_TRUE(AddFrame(writer->get(), 0, kAmbientLight, "ambient").ok());
+    ASSERT_TRUE(AddFrame(writer->get(), 0, 5, "lit").ok());
+    ASSERT_TRUE(AddFrame(writer->get(), 0, kAmbientLight, "ambient short", true).ok());
+    ASSERT_TRUE(AddFrame(writer->get(), 0, 5, "lit short", true).ok());
+    const Status twice = AddFrame(writer->get(), 0, 5, "lit short", true);
+    EXPECT_NE(twice.message().find("(v00/l05-highlight): already recorded"), std::string::npos) << twice.message();
+  }
+  for (const bool from_manifest : {false, true}) {  // the journal alone, then the manifest alone
+    if (from_manifest) {
+      auto writer = SessionWriter::Resume(dir);
+      ASSERT_TRUE(writer.ok()) << writer.status().ToString();
+      ASSERT_TRUE((*writer)->SetStatus(SessionStatus::kComplete).ok());
+      fs::remove(dir / "journal.jsonl");
+    }
+    auto session = LoadSession(dir);
+    ASSERT_TRUE(session.ok()) << session.status().ToString();
+    EXPECT_EQ(session->header().camera.highlight_shutter, "1/8000");
+    EXPECT_EQ(session->frames().size(), 4u);
+    ASSERT_EQ(session->FramesOfView(0).size(), 2u);
+    for (const FrameRecord* f : session->FramesOfView(0)) EXPECT_FALSE(f->highlight);
+    const FrameRecord* lit = session->FindFrame(0, 5);
+    const FrameRecord* shorter = session->FindFrame(0, 5, true);
+    ASSERT_TRUE(lit && shorter);
+    EXPECT_EQ(lit->files[0].path, "frames/v00/l05.jpg");
+    EXPECT_EQ(shorter->files[0].path, "frames/v00/l05-highlight.jpg");
+    EXPECT_TRUE(shorter->highlight);
+    EXPECT_EQ(*ReadTextFile(session->PathOf(shorter->files[0])), "lit short");
+    EXPECT_EQ(session->FindFrame(0, kAmbientLight, true)->Key(), "v00/ambient-highlight");
+    EXPECT_EQ(session->FindFrame(0, 0, true), nullptr);
+  }
+  // Without its shutter the session's highlight frames are an error naming the frame.
+  const std::string message = LoadAfterEdit(dir, [](Json& m) { m["camera"].erase("highlight_shutter"); });
+  EXPECT_NE(message.find("(v00/ambient-highlight): a highlight frame, and the session has no camera.highlight_shutter"),
+            std::string::npos)
+      << message;
+  EXPECT_NE(LoadAfterEdit(dir, [](Json& m) { m["frames"][2]["highlight"] = "yes"; }).find("highlight"),
+            std::string::npos);
 }
 
 }  // namespace
