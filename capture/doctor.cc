@@ -183,6 +183,24 @@ void CheckCameraOpens(const CameraOptions& camera_options, const RigConfig& rig,
                "change [camera.settings] " + name + " in " + rig_file.string() + " to a value the camera offers"));
     }
   }
+  // The highlight frames' shutter, then the lit frames' again (the profile requires one).
+  if (const std::string& highlight = rig.capture.highlight_shutter; !highlight.empty()) {
+    const Status set = (*camera)->SetSetting("shutter", highlight);
+    std::string lit;
+    for (const auto& [name, value] : rig.camera_settings)
+      if (name == "shutter") lit = value;
+    const Status back = lit.empty() ? Status::Ok() : (*camera)->SetSetting("shutter", lit);
+    if (!set.ok()) {
+      checks->push_back(Fail("highlight shutter", set.message(),
+                             "change [capture] highlight_shutter in " + rig_file.string() +
+                                 " to a shutter the camera offers (many bodies stop at 1/4000)"));
+    } else if (!back.ok()) {
+      checks->push_back(Fail("highlight shutter", "setting the lit frames' shutter " + lit + " back: " + back.message(),
+                             "check the camera"));
+    } else {
+      checks->push_back(Pass("highlight shutter", highlight + ", and " + lit + " back"));
+    }
+  }
 }
 
 // A serial port that exists and that this user may open.

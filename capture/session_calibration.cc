@@ -196,6 +196,9 @@ StatusOr<SessionCalibrationResult> CalibrateSession(const Session& session, cons
       highlights->load = [&](int i) { return decode(*highlight_lit[i]); };
       if (const FrameRecord* h = session.FindFrame(view.index, kAmbientLight, true)) {
         M23_ASSIGN_OR_RETURN(highlights->ambient, decode(*h));
+      } else if (ambient_frame) {
+        out.warnings.push_back(view.name +
+                               ": no ambient highlight frame; the highlights are found with nothing subtracted");
       }
     } else if (!highlight_lit.empty()) {
       out.warnings.push_back(view.name + ": highlight frames for " + std::to_string(highlight_lit.size()) + " of " +

@@ -317,7 +317,8 @@ Highlight FindHighlight(const cv::Mat& frame, const cv::Mat& ambient, const Dete
                     [&](const cv::Point& p) { return lum.at<float>(p) - threshold; });
   if (raw_max.at<float>(peak_at) >= clip) {
     const Blob core =
-        flood([&](int x, int y) { return raw_max.at<float>(y, x) >= clip; }, [](const cv::Point&) { return 1.0; });
+        flood([&](int x, int y) { return raw_max.at<float>(y, x) >= clip && lum.at<float>(y, x) > threshold; },
+              [](const cv::Point&) { return 1.0; });
     h.clipped_pixels = core.pixels;
     if (4 * core.pixels >= blob.pixels) {
       h.saturated = true;
@@ -565,8 +566,24 @@ StatusOr<LightCalibrationResult> CalibrateLightsWithSpheres(const std::vector<Ca
       }
       highlight_ambient = &highlights->ambient;
     }
-    const ReflectedRays rays =
-        ObserveMirrors(highlight_frame, *highlight_ambient, spheres, mirrors, camera, options, &light);
+    ReflectedRays rays = ObserveMirrors(highlight_frame, *highlight_ambient, spheres, mirrors, camera, options, &light);
+    if (highlights != nullptr && ValidMirrors(light) < static_cast<int>(mirrors.size())) {
+      // A highlight frame that misses a highlight (the LED did not light for it): the lit frame's
+      // clipped highlights are better than none.
+      CalibratedLight lit = light;
+      lit.mirrors.clear();
+      lit.flags.clear();
+      lit.usable = false;
+      ReflectedRays lit_rays = ObserveMirrors(frame, ambient, spheres, mirrors, camera, options, &lit);
+      if (const int seen = ValidMirrors(light); ValidMirrors(lit) > seen) {
+        result.warnings.push_back(fmt::format(
+            "light {} ({}): its highlight frame shows {} of {} highlights; they are taken from the lit frame",
+            light.channel, light.image, seen, mirrors.size()));
+        light = std::move(lit);
+        rays = std::move(lit_rays);
+        light.flags.push_back("highlight_frame_dark");
+      }
+    }
     TriangulateNearLight(rays, &light);
     if (auto warning = CheckMirrorAgreement(rays, options, &light)) result.warnings.push_back(*warning);
     if (!mattes.empty()) FitMatteForLight(frame, ambient, *mattes[0], matte_disc, options, &light);

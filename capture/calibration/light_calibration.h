@@ -64,7 +64,9 @@ using FrameLoader = std::function<StatusOr<cv::Mat>(int index)>;
 /// much shorter exposure, so that the mirror spheres' highlights do not clip (a clipped blob's
 /// centroid is off the specular point by up to 0.1 px, which puts a triangulated light several
 /// per cent of its distance off; docs/light-calibration.md). When given, the highlights are found
-/// in these, and the spheres and the matte fit still use the lit frames.
+/// in these, and the spheres and the matte fit still use the lit frames. A light whose highlight
+/// frame shows fewer highlights than its lit frame takes them from the lit frame (flag
+/// "highlight_frame_dark", and a warning).
 struct HighlightFrames {
   FrameLoader load;  ///< Frame i's highlight frame: the same light as frames[i], same size and type.
   cv::Mat ambient;   ///< The ambient highlight frame (all lights off, the same shutter), or empty.
@@ -123,10 +125,11 @@ struct CalibratedLight {
   double radiant_intensity = 0;
   std::optional<Eigen::Vector3d> matte_direction;  ///< Direction fitted on the matte sphere.
   double matte_mirror_angle_deg = 0;               ///< Angle between the matte and the mirror direction.
-  double matte_residual = 0;       ///< RMS relative residual of the Lambertian fit (over its fit's inliers).
-  int matte_pixels = 0;            ///< Pixels used by the matte fit.
-  std::vector<std::string> flags;  ///< e.g. "no_highlight", "saturated", "spheres_disagree", "off_nominal".
-  bool usable = false;             ///< A direction was found.
+  double matte_residual = 0;  ///< RMS relative residual of the Lambertian fit (over its fit's inliers).
+  int matte_pixels = 0;       ///< Pixels used by the matte fit.
+  std::vector<std::string>
+      flags;  ///< e.g. "no_highlight", "saturated", "spheres_disagree", "off_nominal", "highlight_frame_dark".
+  bool usable = false;  ///< A direction was found.
 };
 
 /// The outcome of a view's calibration.

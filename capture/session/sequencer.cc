@@ -175,6 +175,11 @@ int CapturePlan::FrameCount() const {
 
 Status CheckHighlightShutter(const std::string& highlight_shutter,
                              const std::map<std::string, std::string>& camera_settings, LightKind lights) {
+  if (lights != LightKind::kLed) {
+    return InvalidInput(std::string("highlight frames need LEDs (a flash's pulse is not shortened by the shutter, and "
+                                    "a hand-held light moves between exposures), not ") +
+                        LightKindName(lights) + " lights");
+  }
   M23_ASSIGN_OR_RETURN(const double highlight_s, ParseShutterSpeed(highlight_shutter));
   const auto shutter = camera_settings.find("shutter");
   if (shutter == camera_settings.end()) {
@@ -182,15 +187,16 @@ Status CheckHighlightShutter(const std::string& highlight_shutter,
                         "' needs the lit frames' shutter in the camera settings (shutter = ...), to set it back "
                         "after the highlight frames");
   }
-  M23_ASSIGN_OR_RETURN(const double lit_s, ParseShutterSpeed(shutter->second));
-  if (!(highlight_s < lit_s)) {
+  const StatusOr<double> lit_s = ParseShutterSpeed(shutter->second);
+  if (!lit_s.ok()) {
+    return InvalidInput(
+        "the lit frames' shutter (the camera settings' shutter) must be a shutter speed to compare "
+        "with: " +
+        lit_s.status().message());
+  }
+  if (!(highlight_s < *lit_s)) {
     return InvalidInput("'" + highlight_shutter + "' must be shorter than the lit frames' shutter '" + shutter->second +
                         "'");
-  }
-  if (lights != LightKind::kLed) {
-    return InvalidInput(std::string("highlight frames need LEDs (a flash's pulse is not shortened by the shutter, and "
-                                    "a hand-held light moves between exposures), not ") +
-                        LightKindName(lights) + " lights");
   }
   return Status::Ok();
 }
@@ -333,8 +339,9 @@ class Sequencer {
  private:
   // Calls `call` (returning Status) again while it fails with Busy or Timeout, up to the plan's
   // device_retries; the error names `what`.
+  // `stoppable` false: a stop request does not cut the retries short (setting the camera back).
   template <typename Call>
-  Status WithRetries(const std::string& what, Call&& call) {
+  Status WithRetries(const std::string& what, Call&& call, bool stoppable = true) {
     int backoff_ms = plan_.retry_backoff_ms;
     for (int attempt = 0;; ++attempt) {
       const Status s = call();
@@ -348,7 +355,7 @@ class Sequencer {
       log_->warn("{}: {}; retrying in {} ms", what, s.ToString(), backoff_ms);
       std::this_thread::sleep_for(std::chrono::milliseconds(backoff_ms));
       // A stop request does not wait for a device that keeps failing.
-      if (StopRequested(devices_.stop)) return s.WithContext(what + " (stopped while retrying)");
+      if (stoppable && StopRequested(devices_.stop)) return s.WithContext(what + " (stopped while retrying)");
       backoff_ms *= 2;
     }
   }
@@ -465,23 +472,28 @@ Status Sequencer::TakeHighlightFrames(const ViewInfo& view, Progress* progress) 
   for (const LightInfo& light : session.lights())
     if (session.FindFrame(view.index, light.channel, true) == nullptr) todo.push_back(&light);
   if (todo.empty()) return Status::Ok();
+  if (StopRequested(devices_.stop)) return Cancelled("stopped before the highlight frames of view " + view.name);
   const std::string lit_shutter = plan_.camera_settings.at("shutter");  // CheckHighlightShutter: it is there
-  M23_RETURN_IF_ERROR(
+  Status taken =
       WithRetries("view " + view.name + ": camera: shutter = " + plan_.highlight_shutter + " (highlight frames)",
-                  [&] { return devices_.camera->SetSetting("shutter", plan_.highlight_shutter); }));
-  Status taken = Status::Ok();
+                  [&] { return devices_.camera->SetSetting("shutter", plan_.highlight_shutter); });
   for (const LightInfo* light : todo) {
-    taken = TakeFrame(view.index, light, nullptr, /*highlight=*/true);
     if (!taken.ok()) break;
-    progress->Step();
+    taken = TakeFrame(view.index, light, nullptr, /*highlight=*/true);
+    if (taken.ok()) progress->Step();
   }
-  // Set back whatever happened: a failed run leaves the camera as the profile says. (A crash
-  // does not; the next run sets every camera setting before its first frame.)
-  const Status restored =
-      WithRetries("view " + view.name + ": camera: shutter = " + lit_shutter + " (after the highlight frames)",
-                  [&] { return devices_.camera->SetSetting("shutter", lit_shutter); });
-  M23_RETURN_IF_ERROR(taken);
-  return restored;
+  // Set back whatever happened, a failed set included (the camera may have applied it before
+  // failing), and a stop request does not cut it short: a failed or stopped run leaves the camera
+  // as the profile says. (A crash does not; the next run sets every camera setting first.)
+  const Status restored = WithRetries(
+      "view " + view.name + ": camera: shutter = " + lit_shutter + " (after the highlight frames)",
+      [&] { return devices_.camera->SetSetting("shutter", lit_shutter); }, /*stoppable=*/false);
+  if (taken.ok()) return restored;
+  if (!restored.ok()) {
+    log_->error("{}; the camera may still be at {}", restored.ToString(), plan_.highlight_shutter);
+    return Status(taken.code(), taken.message() + "; and then " + restored.message(), taken.device_code());
+  }
+  return taken;
 }
 
 Status Sequencer::TakeFrame(int view, const LightInfo* light, const FrameExposure* ambient, bool highlight) {

@@ -81,19 +81,26 @@ TEST(RigDoctor, TheVirtualRigsFoldersAreRemovedHoweverItEnds) {
   EXPECT_TRUE(WorkDirsOf(getpid()).empty()) << "the failed rig's folder was left behind";
 }
 
-TEST(RigDoctor, ASettingTheCameraDoesNotOfferFailsWithAdvice) {
-  const auto dir = testing::MakeTempDir("doctor_bad");
-  auto text = ReadTextFile(std::string(M23_SOURCE_DIR) + "/config/virtual-rig.toml");
-  ASSERT_TRUE(text.ok());
-  std::string rig = *text;
-  const std::string from = "iso = \"100\"";
-  rig.replace(rig.find(from), from.size(), "iso = \"123\"");
-  ASSERT_TRUE(WriteFileAtomic(dir / "rig.toml", rig).ok());
+// The doctor on shipped profile `profile` with its text `from` replaced by `to`, in `dir`.
+DoctorReport DoctorOnEditedProfile(const std::string& profile, const std::string& from, const std::string& to,
+                                   const fs::path& dir) {
+  auto text = ReadTextFile(std::string(M23_SOURCE_DIR) + "/config/" + profile);
+  EXPECT_TRUE(text.ok());
+  std::string rig = text.ok() ? *text : "";
+  const size_t at = rig.find(from);
+  EXPECT_NE(at, std::string::npos) << from;
+  if (at != std::string::npos) rig.replace(at, from.size(), to);
+  EXPECT_TRUE(WriteFileAtomic(dir / "rig.toml", rig).ok());
   DoctorOptions options;
   options.rig_file = dir / "rig.toml";
   options.render_executable = M23_MERGE23D;
   options.session_parent = dir;
-  const DoctorReport report = RunRigDoctor(options);
+  return RunRigDoctor(options);
+}
+
+TEST(RigDoctor, ASettingTheCameraDoesNotOfferFailsWithAdvice) {
+  const auto dir = testing::MakeTempDir("doctor_bad");
+  const DoctorReport report = DoctorOnEditedProfile("virtual-rig.toml", "iso = \"100\"", "iso = \"123\"", dir);
   EXPECT_FALSE(report.ok());
   const DoctorCheck* iso = Find(report, "camera setting iso");
   ASSERT_NE(iso, nullptr) << report.ToText();
@@ -103,6 +110,27 @@ TEST(RigDoctor, ASettingTheCameraDoesNotOfferFailsWithAdvice) {
   // The other checks still ran and passed.
   ASSERT_NE(Find(report, "controller hello"), nullptr);
   EXPECT_TRUE(Find(report, "controller hello")->ok);
+}
+
+// The near-light profile's highlight shutter is tried on the camera (then the lit one set back);
+// one the camera does not offer fails before any session is taken.
+TEST(RigDoctor, TheHighlightShutterIsTriedOnTheCamera) {
+  const auto dir = testing::MakeTempDir("doctor_highlight");
+  for (const std::string shutter : {"1/8000", "1/16000"}) {
+    const DoctorReport report = DoctorOnEditedProfile("virtual-near-light.toml", "highlight_shutter = \"1/8000\"",
+                                                      "highlight_shutter = \"" + shutter + "\"", dir);
+    const DoctorCheck* check = Find(report, "highlight shutter");
+    ASSERT_NE(check, nullptr) << report.ToText();
+    if (shutter == "1/8000") {
+      EXPECT_TRUE(report.ok()) << report.ToText();
+      EXPECT_EQ(check->detail, "1/8000, and 1/30 back");
+    } else {
+      EXPECT_FALSE(report.ok());
+      EXPECT_FALSE(check->ok);
+      EXPECT_NE(check->detail.find("1/16000"), std::string::npos) << check->detail;
+      EXPECT_NE(check->advice.find("[capture] highlight_shutter"), std::string::npos) << check->advice;
+    }
+  }
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 // Issue 19's bound: each LED's triangulated position within 2 % of its distance.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 
 #include "capture/capture_job.h"
@@ -69,6 +70,7 @@ TEST(NearLightSession, HighlightFramesPutEachLedWithinTwoPercentOfItsDistance) {
   for (const CalibratedLight& light : view.result.lights) {
     for (const MirrorObservation& mirror : light.mirrors) {
       saturated += mirror.highlight.saturated ? 1 : 0;
+      EXPECT_LE(mirror.highlight.clipped_pixels, 1) << "LED " << light.channel << ", sphere " << mirror.sphere;
       if (mirror.highlight.clipped_pixels == 0) continue;
       ++clipped;
       which += " LED " + std::to_string(light.channel) + " on sphere " + std::to_string(mirror.sphere) + ": " +
@@ -127,6 +129,31 @@ TEST(NearLightSession, HighlightFramesPutEachLedWithinTwoPercentOfItsDistance) {
   EXPECT_EQ(lit_saturated, 48);
   EXPECT_GT(lit_worst, worst_position);
   EXPECT_GT(lit_mean, mean_position);
+
+  // A highlight frame in which its LED did not light (a copy whose LED 5 highlight frame is the
+  // ambient highlight frame's file): that light's highlights come from its lit frame, flagged.
+  const fs::path dark = dir / "dark-highlight";
+  fs::copy(job.session_dir, dark, fs::copy_options::recursive);
+  auto dark_manifest = ReadJsonFile(dark / "session.json");
+  ASSERT_TRUE(dark_manifest.ok()) << dark_manifest.status().message();
+  Json ambient_files;
+  for (const Json& f : (*dark_manifest)["frames"])
+    if (f.contains("highlight") && f["light"] == kAmbientLight) ambient_files = f["files"];
+  ASSERT_FALSE(ambient_files.is_null());
+  for (Json& f : (*dark_manifest)["frames"])
+    if (f.contains("highlight") && f["light"] == 5) f["files"] = ambient_files;
+  ASSERT_TRUE(WriteJsonFile(dark / "session.json", *dark_manifest).ok());
+  fs::remove(dark / "journal.jsonl");
+  auto dark_session = LoadSession(dark);
+  ASSERT_TRUE(dark_session.ok()) << dark_session.status().message();
+  auto from_dark = CalibrateSession(*dark_session, *rig);
+  ASSERT_TRUE(from_dark.ok()) << from_dark.status().message();
+  ASSERT_TRUE(from_dark->usable()) << from_dark->message;
+  for (const CalibratedLight& light : from_dark->views[0].result.lights) {
+    const bool flagged = std::find(light.flags.begin(), light.flags.end(), "highlight_frame_dark") != light.flags.end();
+    EXPECT_EQ(flagged, light.channel == 5) << "LED " << light.channel;
+    EXPECT_TRUE(light.position_in_cam.has_value()) << "LED " << light.channel;
+  }
 
   // lights.json says where the highlights came from.
   auto lights = ReadJsonFile(job.session_dir / "calib" / "lights.json");

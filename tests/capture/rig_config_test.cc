@@ -88,6 +88,11 @@ TEST(RigConfig, HighlightShutterIsChecked) {
             "rig.toml: capture.highlight_shutter: shutter speed 'quick': expected e.g. 1/60, 0.5 or 2s");
   EXPECT_EQ(ErrorOf(base + "[capture]\nhighlight_shutter = \"1/15\"\n"),
             "rig.toml: capture.highlight_shutter: '1/15' must be shorter than the lit frames' shutter '1/30'");
+  EXPECT_NE(ErrorOf(std::string(kMinimal) + "[camera.settings]\nshutter = \"bulb\"\n[capture]\nhighlight_shutter = "
+                                            "\"1/8000\"\n")
+                .find("capture.highlight_shutter: the lit frames' shutter (the camera settings' shutter) must be a "
+                      "shutter speed to compare with: shutter speed 'bulb'"),
+            std::string::npos);
   EXPECT_NE(ErrorOf(std::string(kMinimal) + "[capture]\nhighlight_shutter = \"1/8000\"\n")
                 .find("capture.highlight_shutter: '1/8000' needs the lit frames' shutter in the camera settings"),
             std::string::npos);

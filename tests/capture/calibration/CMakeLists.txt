@@ -3,3 +3,4 @@ m23_add_test(NAME capture/calibration_camera SRCS camera_calibration_test.cc LIN
 m23_add_test(NAME capture/calibration_lights_io SRCS lights_io_test.cc LINK_LIBS m23::calibration m23::lights)
 m23_add_test(NAME capture/calibration_uw_chrome SRCS uw_chrome_test.cc LINK_LIBS m23::calibration m23::image m23::lights opencv_imgproc)
 m23_add_test(NAME capture/calibration_virtual_rig SRCS virtual_rig_test.cc LINK_LIBS m23::calibration m23::virtual_rig m23::lights opencv_imgcodecs TIMEOUT 900)
+m23_add_test(NAME capture/calibration_highlight SRCS highlight_test.cc LINK_LIBS m23::calibration)

@@ -274,11 +274,11 @@ TEST(CalibrationVirtualRig, TwoMirrorsGiveLightPositions) {
   ASSERT_TRUE(unclipped.ok()) << unclipped.status().ToString();
   int clipped = 0;
   for (const auto& light : unclipped->lights) {
-    for (const auto& mirror : light.mirrors) clipped += mirror.highlight.saturated ? 1 : 0;
+    for (const auto& mirror : light.mirrors) clipped += mirror.highlight.clipped_pixels > 0 ? 1 : 0;
   }
   int clipped_normal = 0;
   for (const auto& light : result->lights) {
-    for (const auto& mirror : light.mirrors) clipped_normal += mirror.highlight.saturated ? 1 : 0;
+    for (const auto& mirror : light.mirrors) clipped_normal += mirror.highlight.clipped_pixels > 0 ? 1 : 0;
   }
   const PositionErrors u = LightPositionErrors(*unclipped, scene);
   std::printf(

@@ -506,7 +506,8 @@ TEST(Sequencer, HighlightShutterIsChecked) {
   plan.lights[1].kind = LightKind::kFlash;
   EXPECT_NE(plan.Check().message().find("plan.highlight_shutter: highlight frames need LEDs"), std::string::npos)
       << plan.Check().message();
-  // A shutter the camera does not offer stops the run at the first highlight frame, the camera set back.
+  // A shutter the camera does not offer stops the run before the first highlight frame; the lit
+  // frames stay recorded and the camera at their shutter.
   const fs::path dir = testing::MakeTempDir("seq");
   FakeRig rig;
   plan = HighlightPlan(1, 2);
@@ -517,6 +518,7 @@ TEST(Sequencer, HighlightShutterIsChecked) {
   EXPECT_NE(result.message.find("camera: shutter = 1/320 (highlight frames)"), std::string::npos) << result.message;
   EXPECT_EQ(rig.camera().capture_count(), 3);  // the lit frames are kept
   EXPECT_EQ(LoadSession(dir)->frames().size(), 3u);
+  EXPECT_EQ(rig.camera().GetSetting("shutter")->value, "1/30");
 }
 
 TEST(Sequencer, PlanCheckNamesTheField) {

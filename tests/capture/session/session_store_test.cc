@@ -395,8 +395,8 @@ TEST(SessionStore, HighlightFramesBesideTheLitFrames) {
   EXPECT_NE(message.find("(v00/ambient-highlight): a highlight frame, and the session has no camera.highlight_shutter"),
             std::string::npos)
       << message;
-  EXPECT_NE(LoadAfterEdit(dir, [](Json& m) { m["frames"][2]["highlight"] = "yes"; }).find("highlight"),
-            std::string::npos);
+  EXPECT_EQ(LoadAfterEdit(dir, [](Json& m) { m["frames"][2]["highlight"] = "yes"; }),
+            "session.json: frames[2]: field 'highlight' has the wrong type (string)");
 }
 
 }  // namespace
