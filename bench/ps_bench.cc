@@ -426,8 +426,10 @@ StatusOr<Json> RunPhotometricBench(const PsBenchOptions& o) {
                            report["ratios"]["l2_1_thread_time_over_reference"].get<double>(), 1.0, true));
   targets.push_back(Target("robust time over the reference (1 thread each)",
                            report["ratios"]["robust_1_thread_time_over_reference"].get<double>(), 2.5, true));
-  targets.push_back(Target("robust: 1 thread over all threads",
-                           report["ratios"]["robust_1_thread_over_all_threads"].get<double>(), 1.8, false));
+  for (const std::string method : {"l2", "robust"}) {
+    targets.push_back(Target(method + ": 1 thread over all threads",
+                             report["ratios"][method + "_1_thread_over_all_threads"].get<double>(), 1.8, false));
+  }
 
   if (o.full_size) {
     log->info("ps bench: {}x{} x {} lights, {} (bands generated in turn, not timed)", o.width, o.height, o.lights,

@@ -10,6 +10,7 @@ m23_add_library(NAME core
     hash.cc
     image_io.cc
     json.cc
+    large_mat.cc
     logging.cc
     mesh.cc
     mesh_io.cc

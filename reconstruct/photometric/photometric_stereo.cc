@@ -1,7 +1,6 @@
 #include "reconstruct/photometric/photometric_stereo.h"
 
 #include <fcntl.h>
-#include <sys/mman.h>
 #include <unistd.h>
 
 #include <Eigen/Dense>
@@ -20,6 +19,7 @@
 #include <thread>
 
 #include "core/file_util.h"
+#include "core/large_mat.h"
 #include "core/logging.h"
 #include "core/progress.h"
 #include "core/time.h"
@@ -74,17 +74,6 @@ Status ShapeMismatch(const fs::path& frame, const cv::Vec3i& shape, const fs::pa
   };
   return InvalidInput(frame.string() + ": image is " + text(shape) + " but " + first.string() + " is " +
                       text(first_shape));
-}
-
-// Asks for 2 MB pages for a large buffer (honoured where transparent huge pages are "madvise" or
-// "always"): a 24 MP output is then a few hundred page faults instead of 170,000, and faults are
-// what two threads first touching their rows contend on.
-void AdviseHugePages(const cv::Mat& image) {
-  constexpr uintptr_t kHuge = uintptr_t{2} << 20;
-  const uintptr_t begin = reinterpret_cast<uintptr_t>(image.datastart);
-  const uintptr_t end = reinterpret_cast<uintptr_t>(image.dataend);
-  const uintptr_t first = (begin + kHuge - 1) & ~(kHuge - 1), last = end & ~(kHuge - 1);
-  if (last > first) ::madvise(reinterpret_cast<void*>(first), last - first, MADV_HUGEPAGE);  // a hint
 }
 
 // The scratch file: a descriptor for positional reads and writes from several threads,
@@ -433,14 +422,11 @@ StatusOr<PsResult> RunPhotometricStereo(ImageStack& stack, const LightSet& light
   PsResult result;
   result.lights = m;
   // Not initialised here: the workers write every pixel (zeros where nothing is solved), so the
-  // outputs' pages are first touched in parallel.
-  result.normals.normals = cv::Mat(height, width, CV_32FC3);
-  result.normals.mask = cv::Mat(height, width, CV_8UC1);
-  result.albedo = cv::Mat(height, width, CV_32FC(channels));
-  result.confidence = cv::Mat(height, width, CV_32FC1);
-  for (const cv::Mat* output : {&result.normals.normals, &result.normals.mask, &result.albedo, &result.confidence}) {
-    AdviseHugePages(*output);
-  }
+  // outputs' pages are first touched in parallel, and in 2 MB pages (core/large_mat.h).
+  result.normals.normals = NewLargeMat(height, width, CV_32FC3);
+  result.normals.mask = NewLargeMat(height, width, CV_8UC1);
+  result.albedo = NewLargeMat(height, width, CV_32FC(channels));
+  result.confidence = NewLargeMat(height, width, CV_32FC1);
   std::vector<ps_internal::BlockTotals> row_totals(height);
 
   // The rows of a band, solved into the outputs (every pixel written, zeros where unsolved).

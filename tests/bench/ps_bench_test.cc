@@ -37,7 +37,7 @@ TEST(PhotometricBench, SmallRunReportsRatiosAccuracyAndTargets) {
   // The files decoded by rows and through the scratch file are the same pixels: the same result.
   EXPECT_DOUBLE_EQ(r["files"]["mean_error_deg"].get<double>(),
                    r["files"]["through_scratch"]["mean_error_deg"].get<double>());
-  EXPECT_EQ(r["targets"].size(), 6u);
+  EXPECT_EQ(r["targets"].size(), 7u);
   // The files and their scratch are removed.
   EXPECT_TRUE(std::filesystem::is_empty(o.scratch_dir));
 }

@@ -1,0 +1,90 @@
+#include "core/large_mat.h"
+
+#include <gtest/gtest.h>
+#include <sys/mman.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdint>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace m23 {
+namespace {
+
+constexpr uintptr_t kHugePage = uintptr_t{2} << 20;
+
+// The VmFlags line of the mapping of /proc/self/smaps that holds `address`, or "" if none does.
+std::string VmFlagsAt(const void* address) {
+  const uintptr_t a = reinterpret_cast<uintptr_t>(address);
+  std::ifstream smaps("/proc/self/smaps");
+  std::string line;
+  bool inside = false;
+  while (std::getline(smaps, line)) {
+    uintptr_t begin = 0, end = 0;
+    char dash = 0;
+    std::istringstream header(line);
+    if (header >> std::hex >> begin >> dash >> end && dash == '-') {
+      inside = begin <= a && a < end;
+    } else if (inside && line.rfind("VmFlags:", 0) == 0) {
+      return line;
+    }
+  }
+  return "";
+}
+
+// Whether every page of [p, p + bytes) is mapped (mincore fails with ENOMEM on an unmapped page).
+bool Mapped(const void* p, size_t bytes) {
+  const size_t page = static_cast<size_t>(::sysconf(_SC_PAGESIZE));
+  std::vector<unsigned char> residency((bytes + page - 1) / page);
+  return ::mincore(const_cast<void*>(p), bytes, residency.data()) == 0;
+}
+
+TEST(LargeMat, LargeBuffersAreAlignedContinuousAndAdvisedForHugePages) {
+  cv::Mat m = NewLargeMat(1000, 1000, CV_32FC3);  // 12 MB
+  ASSERT_EQ(m.rows, 1000);
+  ASSERT_EQ(m.cols, 1000);
+  ASSERT_EQ(m.type(), CV_32FC3);
+  EXPECT_TRUE(m.isContinuous());
+  EXPECT_EQ(m.step[0], 1000 * 3 * sizeof(float));
+  EXPECT_EQ(reinterpret_cast<uintptr_t>(m.data) % kHugePage, 0u);
+  EXPECT_EQ(m.u->currAllocator, LargeMatAllocator());
+  // The mapping carries the MADV_HUGEPAGE flag ("hg"), whether or not the kernel then uses 2 MB pages.
+  const std::string flags = VmFlagsAt(m.data + m.total() * m.elemSize() - 1);
+  ASSERT_FALSE(flags.empty()) << "no mapping in /proc/self/smaps holds the buffer";
+  EXPECT_NE(flags.find(" hg"), std::string::npos) << flags;
+
+  // A usable matrix: written, read back, cloned (the clone through OpenCV's allocator).
+  for (int y = 0; y < m.rows; ++y) {
+    for (int x = 0; x < m.cols; ++x) m.at<cv::Vec3f>(y, x) = cv::Vec3f(y, x, y * 1000.f + x);
+  }
+  const cv::Mat copy = m.clone();
+  EXPECT_EQ(cv::norm(copy, m, cv::NORM_INF), 0.0);
+  EXPECT_EQ(m.at<cv::Vec3f>(999, 998)[2], 999998.f);
+}
+
+TEST(LargeMat, TheMappingLivesAsLongAsAnyViewAndIsUnmappedAfterTheLast) {
+  cv::Mat m = NewLargeMat(2048, 2048, CV_8UC1);  // 4 MB, two huge pages exactly
+  const uchar* data = m.data;
+  const size_t bytes = m.total() * m.elemSize();
+  cv::Mat view = m(cv::Rect(100, 1500, 50, 50));
+  view.setTo(7);
+  m.release();
+  ASSERT_TRUE(Mapped(data, bytes));  // the view holds it
+  EXPECT_EQ(view.at<uchar>(49, 49), 7);
+  view.release();
+  EXPECT_FALSE(Mapped(data, bytes));
+}
+
+TEST(LargeMat, SmallBuffersGoToOpenCvsAllocator) {
+  cv::Mat m = NewLargeMat(100, 100, CV_32FC1);  // 40 KB
+  ASSERT_EQ(m.size(), cv::Size(100, 100));
+  EXPECT_EQ(m.u->currAllocator, cv::Mat::getStdAllocator());
+  m.setTo(1.5f);
+  EXPECT_EQ(cv::sum(m)[0], 15000.0);
+}
+
+}  // namespace
+}  // namespace m23
