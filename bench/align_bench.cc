@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <filesystem>
 
+#include "bench/render_bench.h"
 #include "core/logging.h"
 #include "reconstruct/merge.h"
 #include "reconstruct/synthetic.h"
@@ -53,14 +54,24 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
     }
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     int evaluations = 0;
-    for (const AlignmentResult& a : aligned.alignments) evaluations += a.evaluations;
-    if (aligned.tied) evaluations = aligned.alignments.front().evaluations;
+    int64_t rays = 0;
+    for (const AlignmentResult& a : aligned.alignments) {
+      evaluations += a.evaluations;
+      rays += a.rays;
+    }
+    if (aligned.tied) {
+      evaluations = aligned.alignments.front().evaluations;
+      rays = aligned.alignments.front().rays;
+    }
     Json reference = nullptr;
     if (options.reference && options.passes == 1) {
-      // The reference: every pixel rendered and scored (the old settings).
+      // The reference: the alignment as issue 15 found it (every output of the full render, every
+      // pixel, one ray at a time, every pixel scored).
       AlignmentOptions full = alignment;
+      full.lean_render = false;
       full.bounded_render = false;
       full.fine_pixel_step = 1;
+      full.packet_rays = false;
       const auto ref_start = std::chrono::steady_clock::now();
       M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(scene.coarse));
       M23_ASSIGN_OR_RETURN(const ViewsAlignment ref, AlignViews(*caster, inputs, full));
@@ -71,13 +82,20 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
         ref_against_truth.pose_errors[i] =
             ComparePoses(ref.alignments[i].cam_from_world, scene.views[i].cam_from_world_true, scene.bounding_sphere);
       const PoseError ref_worst = ref_against_truth.Worst();
+      const int64_t ref_rays = ref.tied ? ref.alignments.front().rays : [&] {
+        int64_t sum = 0;
+        for (const AlignmentResult& a : ref.alignments) sum += a.rays;
+        return sum;
+      }();
       reference = {{"seconds", ref_seconds},
                    {"seconds_per_view", ref_seconds / static_cast<double>(inputs.size())},
+                   {"rays_per_second", static_cast<double>(ref_rays) / ref_seconds},
                    {"speedup", ref_seconds / seconds},
                    {"worst_rotation_error_deg", ref_worst.rotation_deg},
                    {"worst_translation_error_frac", ref_worst.translation_frac}};
       log->info(
-          "seed {}: reference (every pixel rendered and scored) {:.1f} s, worst view {:.3f} deg, {:.5f}; "
+          "seed {}: reference (the full render of every pixel, one ray at a time) {:.1f} s, worst view {:.3f} deg, "
+          "{:.5f}; "
           "these settings {:.1f} s: {:.2f}x faster",
           seed, ref_seconds, ref_worst.rotation_deg, ref_worst.translation_frac, seconds, ref_seconds / seconds);
     }
@@ -106,10 +124,33 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
                      {"seconds", seconds},
                      {"seconds_per_view", seconds / static_cast<double>(inputs.size())},
                      {"evaluations_per_second", evaluations / seconds},
+                     {"rays", rays},
+                     {"rays_per_second", static_cast<double>(rays) / seconds},
                      {"reference", reference}});
+  }
+  // Beside the alignment's rays per second: Embree alone on the same coarse mesh (seed 1's), at
+  // the finest level's size, from the true poses, as `bench render` measures it.
+  Json raw = nullptr;
+  {
+    simulate.seed = 1;
+    M23_ASSIGN_OR_RETURN(const SyntheticScene scene, Simulate(simulate));
+    CameraIntrinsics k = scene.views.front().intrinsics;
+    for (int level = 0; level < alignment.finest_level && k.width / 2 >= alignment.coarsest_width; ++level) {
+      k = k.Scaled(0.5);
+    }
+    std::vector<Rigid3d> poses;
+    for (const SyntheticView& v : scene.views) poses.push_back(v.cam_from_world_true);
+    M23_ASSIGN_OR_RETURN(const double one, RawEmbreeRaysPerSecond(scene.coarse, k, poses, 20, false));
+    M23_ASSIGN_OR_RETURN(const double packets, RawEmbreeRaysPerSecond(scene.coarse, k, poses, 20, true));
+    raw = {{"resolution", std::to_string(k.width) + "x" + std::to_string(k.height)},
+           {"rays_per_second_one_at_a_time", one},
+           {"rays_per_second_in_packets", packets}};
+    log->info("Embree alone on the coarse mesh at {}x{}: {:.3g} rays/s one at a time, {:.3g} in packets of 8", k.width,
+              k.height, one, packets);
   }
   return Json{
       {"benchmark", "align"},
+      {"raw_embree", raw},
       {"scene", options.scene},
       {"views", options.views},
       {"from_truth", options.from_truth},

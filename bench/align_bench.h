@@ -50,7 +50,8 @@ struct AlignBenchOptions {
     visit("reference", self.reference,
           Opt()
               .Flag("--reference")
-              .Help("also align each seed rendering and scoring every pixel: speed ratio, its errors"));
+              .Help("also align each seed as issue 15 found it (full render of every pixel, one ray at a time): speed "
+                    "ratio, its errors"));
     visit("passes", self.passes, Opt().In(1, 100).Flag("--passes").Help("merge pipeline passes; errors of the last"));
     visit("alignment", self.alignment, Opt().Runtime());  // its own table, its own flags
   }

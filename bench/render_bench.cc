@@ -67,41 +67,10 @@ StatusOr<Json> RunRenderBench(const RenderBenchOptions& options) {
   for (int r = 0; r < options.repeats; ++r) hits += cv::countNonZero(caster->Render(k, poses[r % poses.size()]).mask);
   const double ours = static_cast<double>(rays_per_render) * options.repeats / Seconds(start);
 
-  // The reference: the same rays straight into Embree (rtcIntersect1 on a scene of its own), no
-  // outputs assembled: the floor our renderer is built on.
-  Mesh cleaned = mesh;
-  RemoveDegenerateFaces(&cleaned);
-  std::vector<float> positions;
-  for (const auto& v : cleaned.vertices)
-    for (int c = 0; c < 3; ++c) positions.push_back(static_cast<float>(v[c]));
-  std::vector<uint32_t> indices;
-  for (const auto& f : cleaned.faces)
-    for (int c = 0; c < 3; ++c) indices.push_back(static_cast<uint32_t>(f[c]));
-  const embree::ScenePtr scene =
-      embree::MakeTriangleScene(positions.data(), cleaned.vertices.size(), indices.data(), cleaned.faces.size());
-  if (!scene) return Failed("bench render: Embree could not build the reference scene");
-  const auto pixel_rays = k.PixelRays();
-  auto cast_all = [&](const Rigid3d& pose) {
-    const Rigid3d world_from_cam = pose.Inverse();
-    const Eigen::Matrix3f rotation = world_from_cam.RotationMatrix().cast<float>();
-    const Eigen::Vector3f origin = world_from_cam.translation.cast<float>();
-    std::atomic<int64_t> count{0};
-    cv::parallel_for_(cv::Range(0, k.height), [&](const cv::Range& rows) {
-      int64_t local = 0;
-      for (int y = rows.start; y < rows.end; ++y) {
-        for (int x = 0; x < k.width; ++x) {
-          const Eigen::Vector3f d = rotation * pixel_rays[static_cast<size_t>(y) * k.width + x].cast<float>();
-          local += std::isfinite(embree::Intersect(scene.get(), origin, d).t);
-        }
-      }
-      count += local;
-    });
-    return count.load();
-  };
-  cast_all(poses[0]);
-  start = std::chrono::steady_clock::now();
-  for (int r = 0; r < options.repeats; ++r) cast_all(poses[r % poses.size()]);
-  const double raw = static_cast<double>(rays_per_render) * options.repeats / Seconds(start);
+  // The reference: the same rays straight into Embree on a scene of its own, no outputs
+  // assembled: the floor our renderer is built on.
+  M23_ASSIGN_OR_RETURN(const double raw, RawEmbreeRaysPerSecond(mesh, k, poses, options.repeats, false));
+  M23_ASSIGN_OR_RETURN(const double raw_packets, RawEmbreeRaysPerSecond(mesh, k, poses, options.repeats, true));
 
   const Json result = {
       {"benchmark", "render"},
@@ -113,12 +82,60 @@ StatusOr<Json> RunRenderBench(const RenderBenchOptions& options) {
       {"build_seconds", build_seconds},
       {"rays_per_second", ours},
       {"raw_rays_per_second", raw},
+      {"raw_packet_rays_per_second", raw_packets},
       {"ratio_to_raw", ours / raw}};
   log->info(
-      "render: {:.3g} rays/s with depth, normals, ids and barycentrics; Embree rtcIntersect1 alone {:.3g} rays/s; "
-      "ratio {:.2f}",
-      ours, raw, ours / raw);
+      "render: {:.3g} rays/s with depth, normals, ids and barycentrics; Embree alone {:.3g} rays/s one at a time "
+      "(rtcIntersect1), {:.3g} in packets of 8; ratio {:.2f}",
+      ours, raw, raw_packets, ours / raw);
   return result;
+}
+
+StatusOr<double> RawEmbreeRaysPerSecond(const Mesh& mesh, const CameraIntrinsics& k, const std::vector<Rigid3d>& poses,
+                                        int repeats, bool packets) {
+  if (poses.empty() || repeats < 1) return InvalidInput("raw Embree rays: no pose or no repeat");
+  Mesh cleaned = mesh;
+  RemoveDegenerateFaces(&cleaned);
+  std::vector<float> positions;
+  for (const auto& v : cleaned.vertices)
+    for (int c = 0; c < 3; ++c) positions.push_back(static_cast<float>(v[c]));
+  std::vector<uint32_t> indices;
+  for (const auto& f : cleaned.faces)
+    for (int c = 0; c < 3; ++c) indices.push_back(static_cast<uint32_t>(f[c]));
+  const embree::ScenePtr scene =
+      embree::MakeTriangleScene(positions.data(), cleaned.vertices.size(), indices.data(), cleaned.faces.size());
+  if (!scene) return Failed("raw Embree rays: Embree could not build the scene");
+  const auto pixel_rays = k.PixelRays();
+  auto cast_all = [&](const Rigid3d& pose) {
+    const Rigid3d world_from_cam = pose.Inverse();
+    const Eigen::Matrix3f rotation = world_from_cam.RotationMatrix().cast<float>();
+    const Eigen::Vector3f origin = world_from_cam.translation.cast<float>();
+    std::atomic<int64_t> count{0};
+    cv::parallel_for_(cv::Range(0, k.height), [&](const cv::Range& rows) {
+      int64_t local = 0;
+      Eigen::Vector3f directions[embree::kPacketRays];
+      embree::Hit hits[embree::kPacketRays];
+      for (int y = rows.start; y < rows.end; ++y) {
+        for (int x0 = 0; x0 < k.width; x0 += packets ? embree::kPacketRays : 1) {
+          const int n = packets ? std::min(embree::kPacketRays, k.width - x0) : 1;
+          for (int i = 0; i < n; ++i)
+            directions[i] = rotation * pixel_rays[static_cast<size_t>(y) * k.width + x0 + i].cast<float>();
+          if (packets) {
+            embree::IntersectPacket(scene.get(), origin, directions, n, hits);
+          } else {
+            hits[0] = embree::Intersect(scene.get(), origin, directions[0]);
+          }
+          for (int i = 0; i < n; ++i) local += std::isfinite(hits[i].t);
+        }
+      }
+      count += local;
+    });
+    return count.load();
+  };
+  cast_all(poses[0]);  // warm-up
+  const auto start = std::chrono::steady_clock::now();
+  for (int r = 0; r < repeats; ++r) cast_all(poses[r % poses.size()]);
+  return static_cast<double>(k.width) * k.height * repeats / Seconds(start);
 }
 
 }  // namespace m23::bench

@@ -3,8 +3,12 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
+#include "core/camera.h"
+#include "core/geometry.h"
 #include "core/json.h"
+#include "core/mesh.h"
 #include "core/status.h"
 
 namespace m23::bench {
@@ -22,7 +26,14 @@ struct RenderBenchOptions {
 
 /// Runs the benchmark and returns its measurements (also logged): `triangles`,
 /// `build_seconds`, `rays_per_second` (our Render, full outputs), `raw_rays_per_second` (Embree
-/// alone) and `ratio_to_raw`.
+/// alone, rtcIntersect1), `raw_packet_rays_per_second` (Embree alone, rtcIntersect8 on 8
+/// neighbouring pixels) and `ratio_to_raw`.
 StatusOr<Json> RunRenderBench(const RenderBenchOptions& options);
+
+/// Embree alone on `mesh`: every pixel's primary ray of `k` from each pose in turn, `repeats`
+/// renders in all on every core, nothing assembled but a hit count; one ray at a time or in
+/// packets of 8. Rays per second.
+StatusOr<double> RawEmbreeRaysPerSecond(const Mesh& mesh, const CameraIntrinsics& k, const std::vector<Rigid3d>& poses,
+                                        int repeats, bool packets);
 
 }  // namespace m23::bench

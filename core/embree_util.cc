@@ -41,6 +41,44 @@ Hit Intersect(RTCScene scene, const Eigen::Vector3f& origin, const Eigen::Vector
   return hit;
 }
 
+void IntersectPacket(RTCScene scene, const Eigen::Vector3f& origin, const Eigen::Vector3f* directions, int count,
+                     Hit* hits) {
+  alignas(32) int valid[kPacketRays];
+  alignas(32) RTCRayHit8 packet;
+  const bool origin_finite = origin.allFinite();
+  for (int i = 0; i < kPacketRays; ++i) {
+    const bool active =
+        i < count && origin_finite && directions[i].allFinite() && !directions[i].isZero();  // as Intersect
+    valid[i] = active ? -1 : 0;
+    const Eigen::Vector3f d = active ? directions[i] : Eigen::Vector3f(0, 0, 1);
+    packet.ray.org_x[i] = origin.x();
+    packet.ray.org_y[i] = origin.y();
+    packet.ray.org_z[i] = origin.z();
+    packet.ray.dir_x[i] = d.x();
+    packet.ray.dir_y[i] = d.y();
+    packet.ray.dir_z[i] = d.z();
+    packet.ray.tnear[i] = 0;
+    packet.ray.tfar[i] = std::numeric_limits<float>::infinity();
+    packet.ray.mask[i] = static_cast<unsigned>(-1);
+    packet.ray.flags[i] = 0;
+    packet.ray.time[i] = 0;
+    packet.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+    packet.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+  }
+  RTCIntersectContext context;
+  rtcInitIntersectContext(&context);
+  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  rtcIntersect8(valid, scene, &context, &packet);
+  for (int i = 0; i < count; ++i) {
+    hits[i] = Hit{};
+    if (!valid[i] || packet.hit.geomID[i] == RTC_INVALID_GEOMETRY_ID) continue;
+    hits[i].t = packet.ray.tfar[i];
+    hits[i].primitive = packet.hit.primID[i];
+    hits[i].u = packet.hit.u[i];
+    hits[i].v = packet.hit.v[i];
+  }
+}
+
 ScenePtr MakeTriangleScene(const float* positions, size_t vertex_count, const uint32_t* indices, size_t face_count) {
   RTCDevice device = SharedDevice();
   if (!device) return nullptr;

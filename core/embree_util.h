@@ -28,6 +28,13 @@ struct Hit {
 };
 Hit Intersect(RTCScene scene, const Eigen::Vector3f& origin, const Eigen::Vector3f& direction);
 
+/// Rays in one packet (rtcIntersect8, for coherent rays such as neighbouring pixels' primary
+/// rays): the first hit of each of directions[0..count), count in [0, 8], from one origin, into
+/// hits[0..count), as Intersect gives them. A non-finite or zero ray hits nothing.
+constexpr int kPacketRays = 8;
+void IntersectPacket(RTCScene scene, const Eigen::Vector3f& origin, const Eigen::Vector3f* directions, int count,
+                     Hit* hits);
+
 /// A committed scene of one triangle geometry (float32 xyz per vertex, three indices per face);
 /// null on failure.
 ScenePtr MakeTriangleScene(const float* positions, size_t vertex_count, const uint32_t* indices, size_t face_count);

@@ -3,6 +3,7 @@
 #include <open3d/core/Tensor.h>
 #include <open3d/t/geometry/RaycastingScene.h>
 
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <opencv2/core/utility.hpp>
@@ -135,8 +136,8 @@ RenderedView RayCaster::Render(const CameraIntrinsics& intrinsics, const Rigid3d
   return view;
 }
 
-void RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world, const cv::Rect& roi,
-                              bool face_normals, cv::Mat* normals, cv::Mat* mask, int step) const {
+int64_t RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world, const cv::Rect& roi,
+                                 bool face_normals, cv::Mat* normals, cv::Mat* mask, int step, bool packets) const {
   step = std::max(step, 1);
   const auto pixel_rays = PixelRaysFor(intrinsics);
   const int width = intrinsics.width, height = intrinsics.height;
@@ -145,29 +146,52 @@ void RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d&
   if (mask->rows != height || mask->cols != width || mask->type() != CV_8U) mask->create(height, width, CV_8U);
   mask->setTo(0);
   const cv::Rect box = roi & cv::Rect(0, 0, width, height);
-  if (box.empty() || !CameraInRange(cam_from_world)) return;
+  if (box.empty() || !CameraInRange(cam_from_world)) return 0;
   const Rigid3d world_from_cam = cam_from_world.Inverse();
   const Eigen::Matrix3f world_from_cam_rotation = world_from_cam.RotationMatrix().cast<float>();
   const Eigen::Vector3f center = world_from_cam.translation.cast<float>();
   const Eigen::Matrix3d cam_from_world_rotation = cam_from_world.RotationMatrix();
+  std::atomic<int64_t> rays{0};
   cv::parallel_for_(cv::Range(box.y, box.y + box.height), [&](const cv::Range& rows) {
+    int64_t cast = 0;
+    Eigen::Vector3f directions[embree::kPacketRays];
+    embree::Hit hits[embree::kPacketRays];
+    int xs[embree::kPacketRays];
     for (int y = rows.start; y < rows.end; ++y) {
       cv::Vec3f* n_row = normals->ptr<cv::Vec3f>(y);
       uint8_t* m_row = mask->ptr<uint8_t>(y);
-      for (int x = box.x + ((step - (box.x + y) % step) % step); x < box.x + box.width; x += step) {
-        const Eigen::Vector3f direction =
-            world_from_cam_rotation * (*pixel_rays)[static_cast<size_t>(y) * width + x].cast<float>();
-        const embree::Hit hit = embree::Intersect(impl_->scene.get(), center, direction);
-        if (!std::isfinite(hit.t)) continue;
+      auto shade = [&](int x, const embree::Hit& hit) {
+        if (!std::isfinite(hit.t)) return;
         const int face_index = face_of_primitive_[hit.primitive];
         const Eigen::Vector3d n = cam_from_world_rotation *
                                   (face_normals ? face_normals_[face_index]
                                                 : SurfaceNormalAt(mesh_, face_index, Eigen::Vector2d(hit.u, hit.v)));
         n_row[x] = cv::Vec3f(n.x(), n.y(), n.z());
         m_row[x] = 255;
+      };
+      auto direction_at = [&](int x) -> Eigen::Vector3f {
+        return world_from_cam_rotation * (*pixel_rays)[static_cast<size_t>(y) * width + x].cast<float>();
+      };
+      const int first = box.x + ((step - (box.x + y) % step) % step), end = box.x + box.width;
+      if (first < end) cast += (end - 1 - first) / step + 1;
+      if (!packets) {
+        for (int x = first; x < end; x += step)
+          shade(x, embree::Intersect(impl_->scene.get(), center, direction_at(x)));
+        continue;
+      }
+      for (int x0 = first; x0 < end; x0 += step * embree::kPacketRays) {
+        int count = 0;
+        for (int x = x0; x < end && count < embree::kPacketRays; x += step) {
+          xs[count] = x;
+          directions[count++] = direction_at(x);
+        }
+        embree::IntersectPacket(impl_->scene.get(), center, directions, count, hits);
+        for (int i = 0; i < count; ++i) shade(xs[i], hits[i]);
       }
     }
+    rays += cast;
   });
+  return rays.load();
 }
 
 cv::Rect RayCaster::ImageBounds(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const {

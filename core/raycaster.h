@@ -63,8 +63,11 @@ class RayCaster {
   /// (CV_32FC3) and `mask` (CV_8U) are reallocated only when their size differs, so buffers are
   /// reused between calls. `step` > 1 casts only the pixels with (x + y) % step == 0 (a
   /// subsample of 1/step of them, spread evenly). Thread-safe for distinct buffers.
-  void RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world, const cv::Rect& roi,
-                     bool face_normals, cv::Mat* normals, cv::Mat* mask, int step = 1) const;
+  /// `packets` casts each row's rays 8 at a time (embree::IntersectPacket), else one at a time
+  /// (the same hits; the one-ray path is the reference of `bench align --reference`). Returns the
+  /// number of rays cast.
+  int64_t RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world, const cv::Rect& roi,
+                        bool face_normals, cv::Mat* normals, cv::Mat* mask, int step = 1, bool packets = true) const;
 
   /// The image rectangle that holds every pixel where the mesh can appear at `cam_from_world`:
   /// the projection of the camera-aligned cube around the bounding sphere, plus one pixel. The

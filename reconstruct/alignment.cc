@@ -18,10 +18,15 @@ Status AlignmentOptions::Check() const {
 }
 
 Json AlignmentResult::ToJson() const {
-  return {{"energy", energy},   {"initial_energy", initial_energy},
-          {"overlap", overlap}, {"evaluations", evaluations},
-          {"seconds", seconds}, {"usable", usable},
-          {"reason", reason},   {"cam_from_world", Rigid3dToJson(cam_from_world)}};
+  return {{"energy", energy},
+          {"initial_energy", initial_energy},
+          {"overlap", overlap},
+          {"evaluations", evaluations},
+          {"rays", rays},
+          {"seconds", seconds},
+          {"usable", usable},
+          {"reason", reason},
+          {"cam_from_world", Rigid3dToJson(cam_from_world)}};
 }
 
 NormalMap BlurNormalMap(const NormalMap& map, double sigma_px) {
@@ -71,14 +76,23 @@ NormalMap DownsampleNormalMap(const NormalMap& map) {
 }
 
 double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
-                       const Rigid3d& cam_from_world, double sigma_deg, double* overlap, bool face_normals,
-                       bool bounded, int pixel_step) {
-  pixel_step = std::max(pixel_step, 1);
+                       const Rigid3d& cam_from_world, double sigma_deg, const EnergyRender& render, double* overlap,
+                       int64_t* rays) {
+  const int pixel_step = render.lean ? std::max(render.pixel_step, 1) : 1;
   // Buffers reused between the many evaluations of an alignment.
   thread_local cv::Mat rendered, rendered_mask;
-  const cv::Rect roi =
-      bounded ? caster.ImageBounds(intrinsics, cam_from_world) : cv::Rect(0, 0, intrinsics.width, intrinsics.height);
-  caster.RenderNormals(intrinsics, cam_from_world, roi, face_normals, &rendered, &rendered_mask, pixel_step);
+  if (render.lean) {
+    const cv::Rect roi = render.bounded ? caster.ImageBounds(intrinsics, cam_from_world)
+                                        : cv::Rect(0, 0, intrinsics.width, intrinsics.height);
+    const int64_t cast = caster.RenderNormals(intrinsics, cam_from_world, roi, render.face_normals, &rendered,
+                                              &rendered_mask, pixel_step, render.packets);
+    if (rays) *rays += cast;
+  } else {
+    const RenderedView view = caster.Render(intrinsics, cam_from_world);
+    rendered = render.face_normals ? view.geometric_normals : view.normals;
+    rendered_mask = view.mask;
+    if (rays) *rays += static_cast<int64_t>(intrinsics.width) * intrinsics.height;
+  }
   const double s = 1 - std::cos(sigma_deg * M_PI / 180);
   double cost = 0;
   int64_t both = 0, either = 0, map_pixels = 0;
@@ -135,8 +149,7 @@ class MotionEnergy : public cv::MinProblemSolver::Function {
         sigma_deg_(options.sigma_deg),
         prior_weight_(options.depth_prior_weight),
         prior_sigma_(options.initial_trans_frac * size),
-        face_normals_(options.mesh_normals == "face"),
-        bounded_(options.bounded_render) {}
+        render_{options.mesh_normals == "face", options.bounded_render, 1, options.packet_rays, options.lean_render} {}
 
   int getDims() const override { return 6; }
   double calc(const double* x) const override {
@@ -146,22 +159,25 @@ class MotionEnergy : public cv::MinProblemSolver::Function {
     for (const LevelView& v : views_) {
       const Rigid3d pose = v.base * motion;
       const double dz = ((pose * center_).z() - v.z0) / prior_sigma_;
-      sum += AlignmentEnergy(caster_, *v.map, *v.camera, pose, sigma_deg_, nullptr, face_normals_, bounded_,
-                             v.pixel_step) +
+      EnergyRender render = render_;
+      render.pixel_step = v.pixel_step;
+      sum += AlignmentEnergy(caster_, *v.map, *v.camera, pose, sigma_deg_, render, nullptr, &rays_) +
              prior_weight_ * dz * dz;
     }
     return sum / static_cast<double>(views_.size());
   }
   Rigid3d Motion(const double* x) const { return ObjectMotion(x, center_, size_); }
   int evaluations() const { return evaluations_; }
+  int64_t rays() const { return rays_; }
 
  private:
   const RayCaster& caster_;
   std::vector<LevelView> views_;
   Eigen::Vector3d center_;
   double size_, sigma_deg_, prior_weight_, prior_sigma_;
-  bool face_normals_, bounded_;
+  EnergyRender render_;
   mutable int evaluations_ = 0;
+  mutable int64_t rays_ = 0;
 };
 
 // A view's image pyramid, finest first: the map low-passed to what the mesh can show (a Gaussian
@@ -206,7 +222,8 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
   const Sphere& sphere = caster.bounding_sphere();
   const double size = 2 * sphere.radius;
   const double mean_edge = MeanEdgeLength(caster.mesh());
-  const bool face = options.mesh_normals == "face";
+  const EnergyRender render{options.mesh_normals == "face", options.bounded_render, 1, options.packet_rays,
+                            options.lean_render};
 
   std::vector<Pyramid> pyramids;
   int levels = std::numeric_limits<int>::max();
@@ -227,7 +244,7 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
     for (size_t v = 0; v < views.size(); ++v) {
       double overlap = 0;
       const double e = AlignmentEnergy(caster, pyramids[v].maps[finest], pyramids[v].cameras[finest], poses[v],
-                                       options.sigma_deg, &overlap, face, options.bounded_render);
+                                       options.sigma_deg, render, &overlap, &result.rays);
       (initial ? (*out)[v].initial_energy : (*out)[v].energy) = e;
       (*out)[v].overlap = overlap;
       sum += e;
@@ -281,6 +298,7 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
     }
     motion = motion * energy->Motion(x.ptr<double>());
     result.evaluations += energy->evaluations();
+    result.rays += energy->rays();
     log->debug("align level {} ({} views, {}x{}): energy {:.5f}, {} evaluations", level, views.size(),
                pyramids[0].cameras[level].width, pyramids[0].cameras[level].height, value, energy->evaluations());
     rot_step = std::max(0.5 * rot_step, 0.02);
@@ -308,6 +326,7 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
     AlignmentResult& r = result.views[v];
     r.cam_from_world = poses[v];
     r.evaluations = result.evaluations;
+    r.rays = result.rays;
     r.seconds = result.seconds;
     r.usable = result.usable;
     r.reason = result.reason;

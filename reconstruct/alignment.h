@@ -67,6 +67,13 @@ struct AlignmentOptions {
   /// Cast rays only where the mesh can appear (RayCaster::ImageBounds): the same energy from
   /// fewer rays. False renders every pixel (the reference of `bench align --reference`).
   bool bounded_render = true;
+  /// Cast each row's rays 8 at a time (Embree's ray packets): the same hits, faster. False casts
+  /// them one at a time (the reference of `bench align --reference`).
+  bool packet_rays = true;
+  /// Render only the normals and the mask into reused buffers (RayCaster::RenderNormals). False
+  /// renders every output of RayCaster::Render for every pixel, one ray at a time, and ignores the
+  /// two settings above: the alignment as it was before issue 15 (`bench align --reference`).
+  bool lean_render = true;
   /// Pixel subsampling while Nelder-Mead runs: the finest level scores 1/fine_pixel_step of its
   /// pixels, each coarser level half as few steps (down to every pixel; the coarsest always all).
   /// The start's and the result's energies are always scored on every pixel. In [1, 16].
@@ -99,6 +106,10 @@ struct AlignmentOptions {
                                     "camera.json's \"tied\")"));
     visit("bounded_render", self.bounded_render,
           Opt().Untracked().Help("cast rays only where the mesh can appear (the same energy from fewer rays)"));
+    visit("packet_rays", self.packet_rays,
+          Opt().Untracked().Help("cast rays 8 at a time in Embree's packets (the same hits, faster)"));
+    visit("lean_render", self.lean_render,
+          Opt().Untracked().Help("render only normals and mask (false: every output of the full render)"));
     visit(
         "fine_pixel_step", self.fine_pixel_step,
         Opt().In(1, 16).Flag("--fine-pixel-step").Help("pixel subsampling of the finest level while Nelder-Mead runs"));
@@ -111,6 +122,7 @@ struct AlignmentResult {
   double initial_energy = 0;  ///< E at the initial pose, finest level.
   double overlap = 0;         ///< Fraction of the map's pixels the mesh covers.
   int evaluations = 0;        ///< Renders, all levels.
+  int64_t rays = 0;           ///< Rays cast, all levels (of every view, when tied).
   double seconds = 0;
   /// Energy went down and the overlap is sound; otherwise the pose is the initial one, kept.
   bool usable = false;
@@ -141,6 +153,7 @@ struct RigidAlignment {
   std::vector<AlignmentResult> views;
   double energy = 0, initial_energy = 0;  ///< Mean over the views, finest level.
   int evaluations = 0;                    ///< Of the joint energy (each renders every view).
+  int64_t rays = 0;                       ///< Rays cast, all levels and views.
   double seconds = 0;
   bool usable = false;
   std::string reason;  ///< Why the start was kept (empty when usable).
@@ -152,12 +165,20 @@ struct RigidAlignment {
 StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector<AlignmentView>& views,
                                       const AlignmentOptions& options);
 
-/// The alignment energy of one pose (for tests and diagnostics).
-/// `bounded` casts rays only inside RayCaster::ImageBounds (the same energy, fewer rays);
-/// `pixel_step` > 1 scores only the pixels with (x + y) % pixel_step == 0.
+/// How AlignmentEnergy renders the mesh and which pixels it scores.
+struct EnergyRender {
+  bool face_normals = false;  ///< Each face's own normal, else interpolated vertex normals.
+  bool bounded = true;        ///< Rays only inside RayCaster::ImageBounds (the same energy, fewer rays).
+  int pixel_step = 1;         ///< > 1: only the pixels with (x + y) % pixel_step == 0.
+  bool packets = true;        ///< Rays 8 at a time (the same hits, faster).
+  bool lean = true;           ///< False: RayCaster::Render, every pixel (the three above ignored).
+};
+
+/// The alignment energy of one pose. `overlap`: the fraction of the map's pixels the mesh covers;
+/// `rays`: incremented by the rays cast.
 double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
-                       const Rigid3d& cam_from_world, double sigma_deg, double* overlap = nullptr,
-                       bool face_normals = false, bool bounded = true, int pixel_step = 1);
+                       const Rigid3d& cam_from_world, double sigma_deg, const EnergyRender& render = {},
+                       double* overlap = nullptr, int64_t* rays = nullptr);
 
 /// Masked Gaussian blur of a normal map (normals renormalised; the mask unchanged).
 NormalMap BlurNormalMap(const NormalMap& map, double sigma_px);

@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "core/shapes.h"
 
@@ -63,9 +65,16 @@ TEST(RayCaster, LeanRenderMatchesRenderAndBoundsHoldEveryHit) {
     const cv::Rect bounds = (*caster)->ImageBounds(k, pose);
     EXPECT_LT(bounds.area(), k.width * k.height);
     for (bool face : {false, true}) {
+      // One ray at a time, and in packets of 8 (the default): the same rays, the same hits.
+      cv::Mat one_normals, one_mask;
+      const int64_t one_rays = (*caster)->RenderNormals(k, pose, bounds, face, &one_normals, &one_mask, 1, false);
+      EXPECT_EQ(cv::countNonZero(one_mask != full.mask), 0);
       cv::Mat normals, mask;
-      (*caster)->RenderNormals(k, pose, bounds, face, &normals, &mask);
+      const int64_t rays = (*caster)->RenderNormals(k, pose, bounds, face, &normals, &mask);
+      EXPECT_EQ(rays, static_cast<int64_t>(bounds.area()));
+      EXPECT_EQ(one_rays, rays);
       EXPECT_EQ(cv::countNonZero(mask != full.mask), 0);
+      EXPECT_EQ(cv::norm(normals, one_normals, cv::NORM_INF, mask), 0.0);
       const cv::Mat& reference = face ? full.geometric_normals : full.normals;
       double worst = 0;
       for (int y = 0; y < k.height; ++y)
@@ -76,12 +85,51 @@ TEST(RayCaster, LeanRenderMatchesRenderAndBoundsHoldEveryHit) {
         }
       EXPECT_LT(worst, 1e-6);
       cv::Mat sub_normals, sub_mask;
-      (*caster)->RenderNormals(k, pose, bounds, face, &sub_normals, &sub_mask, 3);
+      const int64_t sub_rays = (*caster)->RenderNormals(k, pose, bounds, face, &sub_normals, &sub_mask, 3);
+      EXPECT_NEAR(static_cast<double>(sub_rays), bounds.area() / 3.0, bounds.height);
       for (int y = 0; y < k.height; ++y)
         for (int x = 0; x < k.width; ++x)
           ASSERT_EQ(sub_mask.at<uint8_t>(y, x), (x + y) % 3 == 0 ? full.mask.at<uint8_t>(y, x) : 0) << x << "," << y;
     }
   }
+}
+
+// Packets of 8 against one ray at a time on a bumpy mesh of 82k small faces, where many rays
+// graze edges: Embree's packet and single-ray kernels may round differently there, so the hits
+// are compared, not assumed equal.
+TEST(RayCaster, PacketsGiveTheHitsOfOneRayAtATime) {
+  const Mesh bumpy = MakeBumpy(6);
+  auto caster = RayCaster::Create(bumpy);
+  ASSERT_TRUE(caster.ok());
+  const CameraIntrinsics k = CameraIntrinsics::FromFieldOfView(640, 480, 40);
+  const Sphere sphere = (*caster)->bounding_sphere();
+  int64_t hits = 0, mask_differs = 0;
+  double worst_deg = 0;
+  for (int i = 0; i < 4; ++i) {
+    const double a = 2 * M_PI * i / 4 + 0.3;
+    const Rigid3d pose =
+        LookAt(sphere.center + 3.2 * sphere.radius * Eigen::Vector3d(std::sin(a), 0.4, std::cos(a)).normalized(),
+               sphere.center, Eigen::Vector3d::UnitY());
+    const cv::Rect all(0, 0, k.width, k.height);
+    cv::Mat one_normals, one_mask, normals, mask;
+    (*caster)->RenderNormals(k, pose, all, false, &one_normals, &one_mask, 1, false);
+    (*caster)->RenderNormals(k, pose, all, false, &normals, &mask, 1, true);
+    hits += cv::countNonZero(one_mask);
+    mask_differs += cv::countNonZero(one_mask != mask);
+    for (int y = 0; y < k.height; ++y)
+      for (int x = 0; x < k.width; ++x) {
+        if (!one_mask.at<uint8_t>(y, x) || !mask.at<uint8_t>(y, x)) continue;
+        const cv::Vec3f p = normals.at<cv::Vec3f>(y, x), q = one_normals.at<cv::Vec3f>(y, x);
+        worst_deg = std::max(worst_deg, std::acos(std::clamp(static_cast<double>(p.dot(q)), -1.0, 1.0)) * 180 / M_PI);
+      }
+  }
+  std::printf("measured packets vs one ray: %lld of %lld hits differ in the mask; worst normal %.2g deg\n",
+              static_cast<long long>(mask_differs), static_cast<long long>(hits), worst_deg);
+  ASSERT_GT(hits, 100000);
+  EXPECT_LE(mask_differs, hits / 10000);  // at most 1 in 10,000 (silhouette grazes); measured 0
+  // A ray on a shared edge may report the neighbouring face, whose interpolated normal differs by
+  // about the faces' angle over a distance of rounding: measured 0.028 degree at most.
+  EXPECT_LT(worst_deg, 0.1);
 }
 
 TEST(RayCaster, IdsAndBarycentricsReconstructTheHitPoint) {

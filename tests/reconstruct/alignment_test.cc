@@ -61,6 +61,47 @@ TEST(Alignment, RecoversThePoseOfTheTruthMesh) {
   }
 }
 
+// The energy does not depend on how the mesh is rendered: the full render of every pixel one ray
+// at a time (issue 15's start, the reference of `bench align --reference`), the lean render of
+// every pixel, bounded, and in packets, at the initial and at the true pose; the rays counted are
+// the pixels cast, and the bounds cast fewer of them.
+TEST(Alignment, EveryRenderGivesTheSameEnergy) {
+  auto scene = Simulate(Scene());
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  auto caster = RayCaster::Create(scene->coarse);
+  ASSERT_TRUE(caster.ok());
+  const SyntheticView& view = scene->views[0];
+  const int64_t pixels = static_cast<int64_t>(view.intrinsics.width) * view.intrinsics.height;
+  for (const Rigid3d& pose : {view.cam_from_world_init, view.cam_from_world_true}) {
+    EnergyRender full;
+    full.lean = false;
+    int64_t full_rays = 0;
+    const double reference =
+        AlignmentEnergy(**caster, view.normal_map, view.intrinsics, pose, 10.0, full, nullptr, &full_rays);
+    EXPECT_EQ(full_rays, pixels);
+    ASSERT_GT(reference, 0.0);
+    ASSERT_LT(reference, 0.5);
+    for (bool bounded : {false, true}) {
+      for (bool packets : {false, true}) {
+        EnergyRender lean;
+        lean.bounded = bounded;
+        lean.packets = packets;
+        int64_t rays = 0;
+        double overlap = 0;
+        const double e = AlignmentEnergy(**caster, view.normal_map, view.intrinsics, pose, 10.0, lean, &overlap, &rays);
+        // Packets may report the other face of a shared edge: a rounding of the interpolated normal.
+        EXPECT_NEAR(e, reference, 1e-6) << bounded << packets;
+        EXPECT_GT(overlap, 0.9);
+        if (bounded) {
+          EXPECT_LT(rays, pixels);
+        } else {
+          EXPECT_EQ(rays, pixels);
+        }
+      }
+    }
+  }
+}
+
 // A long lens (8-degree field of view) nearly removes perspective, the only cue a normal map gives
 // to depth: from an initial pose with the right depth and 3 degrees of rotation error, the depth
 // drifts without the prior (measured 0.007 and 0.017 of the size) and stays with it (0.0001).
