@@ -31,9 +31,17 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
 
   Json seeds = Json::array();
   int converged_seeds = 0;
+  Mesh first_coarse;  // seed 1's, for the raw Embree figures
+  CameraIntrinsics first_camera;
+  std::vector<Rigid3d> first_poses;
   for (int seed = 1; seed <= options.seeds; ++seed) {
     simulate.seed = static_cast<uint64_t>(seed);
     M23_ASSIGN_OR_RETURN(const SyntheticScene scene, Simulate(simulate));
+    if (seed == 1) {
+      first_coarse = scene.coarse;
+      first_camera = scene.views.front().intrinsics;
+      for (const SyntheticView& v : scene.views) first_poses.push_back(v.cam_from_world_true);
+    }
     const auto start = std::chrono::steady_clock::now();
     std::vector<ViewInput> inputs;
     for (size_t i = 0; i < scene.views.size(); ++i) {
@@ -123,30 +131,26 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
                      {"views", views},
                      {"seconds", seconds},
                      {"seconds_per_view", seconds / static_cast<double>(inputs.size())},
-                     {"evaluations_per_second", evaluations / seconds},
+                     // With passes > 1 the time is the whole merge pipeline's and the counts the last pass's.
+                     {"evaluations_per_second", options.passes == 1 ? Json(evaluations / seconds) : Json()},
                      {"rays", rays},
-                     {"rays_per_second", static_cast<double>(rays) / seconds},
+                     {"rays_per_second", options.passes == 1 ? Json(static_cast<double>(rays) / seconds) : Json()},
                      {"reference", reference}});
   }
   // Beside the alignment's rays per second: Embree alone on the same coarse mesh (seed 1's), at
   // the finest level's size, from the true poses, as `bench render` measures it.
   Json raw = nullptr;
   {
-    simulate.seed = 1;
-    M23_ASSIGN_OR_RETURN(const SyntheticScene scene, Simulate(simulate));
-    CameraIntrinsics k = scene.views.front().intrinsics;
+    CameraIntrinsics k = first_camera;
     for (int level = 0; level < alignment.finest_level && k.width / 2 >= alignment.coarsest_width; ++level) {
       k = k.Scaled(0.5);
     }
-    std::vector<Rigid3d> poses;
-    for (const SyntheticView& v : scene.views) poses.push_back(v.cam_from_world_true);
-    M23_ASSIGN_OR_RETURN(const double one, RawEmbreeRaysPerSecond(scene.coarse, k, poses, 20, false));
-    M23_ASSIGN_OR_RETURN(const double packets, RawEmbreeRaysPerSecond(scene.coarse, k, poses, 20, true));
+    M23_ASSIGN_OR_RETURN(const RawEmbreeRates rates, RawEmbreeRaysPerSecond(first_coarse, k, first_poses, 20));
     raw = {{"resolution", std::to_string(k.width) + "x" + std::to_string(k.height)},
-           {"rays_per_second_one_at_a_time", one},
-           {"rays_per_second_in_packets", packets}};
+           {"rays_per_second_one_at_a_time", rates.one_at_a_time},
+           {"rays_per_second_in_packets", rates.in_packets}};
     log->info("Embree alone on the coarse mesh at {}x{}: {:.3g} rays/s one at a time, {:.3g} in packets of 8", k.width,
-              k.height, one, packets);
+              k.height, rates.one_at_a_time, rates.in_packets);
   }
   return Json{
       {"benchmark", "align"},

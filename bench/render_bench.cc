@@ -69,8 +69,8 @@ StatusOr<Json> RunRenderBench(const RenderBenchOptions& options) {
 
   // The reference: the same rays straight into Embree on a scene of its own, no outputs
   // assembled: the floor our renderer is built on.
-  M23_ASSIGN_OR_RETURN(const double raw, RawEmbreeRaysPerSecond(mesh, k, poses, options.repeats, false));
-  M23_ASSIGN_OR_RETURN(const double raw_packets, RawEmbreeRaysPerSecond(mesh, k, poses, options.repeats, true));
+  M23_ASSIGN_OR_RETURN(const RawEmbreeRates rates, RawEmbreeRaysPerSecond(mesh, k, poses, options.repeats));
+  const double raw = rates.one_at_a_time, raw_packets = rates.in_packets;
 
   const Json result = {
       {"benchmark", "render"},
@@ -91,8 +91,8 @@ StatusOr<Json> RunRenderBench(const RenderBenchOptions& options) {
   return result;
 }
 
-StatusOr<double> RawEmbreeRaysPerSecond(const Mesh& mesh, const CameraIntrinsics& k, const std::vector<Rigid3d>& poses,
-                                        int repeats, bool packets) {
+StatusOr<RawEmbreeRates> RawEmbreeRaysPerSecond(const Mesh& mesh, const CameraIntrinsics& k,
+                                                const std::vector<Rigid3d>& poses, int repeats) {
   if (poses.empty() || repeats < 1) return InvalidInput("raw Embree rays: no pose or no repeat");
   Mesh cleaned = mesh;
   RemoveDegenerateFaces(&cleaned);
@@ -106,7 +106,7 @@ StatusOr<double> RawEmbreeRaysPerSecond(const Mesh& mesh, const CameraIntrinsics
       embree::MakeTriangleScene(positions.data(), cleaned.vertices.size(), indices.data(), cleaned.faces.size());
   if (!scene) return Failed("raw Embree rays: Embree could not build the scene");
   const auto pixel_rays = k.PixelRays();
-  auto cast_all = [&](const Rigid3d& pose) {
+  auto cast_all = [&](const Rigid3d& pose, bool packets) {
     const Rigid3d world_from_cam = pose.Inverse();
     const Eigen::Matrix3f rotation = world_from_cam.RotationMatrix().cast<float>();
     const Eigen::Vector3f origin = world_from_cam.translation.cast<float>();
@@ -132,10 +132,15 @@ StatusOr<double> RawEmbreeRaysPerSecond(const Mesh& mesh, const CameraIntrinsics
     });
     return count.load();
   };
-  cast_all(poses[0]);  // warm-up
-  const auto start = std::chrono::steady_clock::now();
-  for (int r = 0; r < repeats; ++r) cast_all(poses[r % poses.size()]);
-  return static_cast<double>(k.width) * k.height * repeats / Seconds(start);
+  RawEmbreeRates rates;
+  for (bool packets : {false, true}) {
+    cast_all(poses[0], packets);  // warm-up
+    const auto start = std::chrono::steady_clock::now();
+    for (int r = 0; r < repeats; ++r) cast_all(poses[r % poses.size()], packets);
+    (packets ? rates.in_packets : rates.one_at_a_time) =
+        static_cast<double>(k.width) * k.height * repeats / Seconds(start);
+  }
+  return rates;
 }
 
 }  // namespace m23::bench

@@ -30,10 +30,13 @@ struct RenderBenchOptions {
 /// neighbouring pixels) and `ratio_to_raw`.
 StatusOr<Json> RunRenderBench(const RenderBenchOptions& options);
 
-/// Embree alone on `mesh`: every pixel's primary ray of `k` from each pose in turn, `repeats`
-/// renders in all on every core, nothing assembled but a hit count; one ray at a time or in
-/// packets of 8. Rays per second.
-StatusOr<double> RawEmbreeRaysPerSecond(const Mesh& mesh, const CameraIntrinsics& k, const std::vector<Rigid3d>& poses,
-                                        int repeats, bool packets);
+/// Embree alone on `mesh` (one scene built for both): every pixel's primary ray of `k` from each
+/// pose in turn, `repeats` renders in all on every core, nothing assembled but a hit count.
+struct RawEmbreeRates {
+  double one_at_a_time = 0;  ///< Rays per second, rtcIntersect1.
+  double in_packets = 0;     ///< Rays per second, rtcIntersect8 on 8 neighbouring pixels.
+};
+StatusOr<RawEmbreeRates> RawEmbreeRaysPerSecond(const Mesh& mesh, const CameraIntrinsics& k,
+                                                const std::vector<Rigid3d>& poses, int repeats);
 
 }  // namespace m23::bench

@@ -11,7 +11,8 @@ namespace m23 {
 /// An allocator for cv::Mat: buffers of at least 1 MB are mapped whole in 2 MB-aligned pieces
 /// (the size rounded up to 2 MB, so at most 2 MB is unused) and marked MADV_HUGEPAGE, which the
 /// kernel honours where transparent huge pages are "madvise" or "always"; smaller ones go to
-/// OpenCV's own allocator. Failing to map throws cv::Exception (StsNoMem), as OpenCV's allocator does.
+/// OpenCV's own allocator. A failed mapping throws cv::Exception (StsNoMem), which cv::Mat::create
+/// catches to allocate the buffer through OpenCV's allocator instead (in 4 KB pages, the same data).
 cv::MatAllocator* LargeMatAllocator();
 
 /// A new, uninitialised rows x cols matrix of `type` from LargeMatAllocator().

@@ -64,8 +64,8 @@ class RayCaster {
   /// reused between calls. `step` > 1 casts only the pixels with (x + y) % step == 0 (a
   /// subsample of 1/step of them, spread evenly). Thread-safe for distinct buffers.
   /// `packets` casts each row's rays 8 at a time (embree::IntersectPacket), else one at a time
-  /// (the same hits; the one-ray path is the reference of `bench align --reference`). Returns the
-  /// number of rays cast.
+  /// (the same hits up to rounding on shared edges, where a ray may report the other face).
+  /// Returns the number of rays cast.
   int64_t RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world, const cv::Rect& roi,
                         bool face_normals, cv::Mat* normals, cv::Mat* mask, int step = 1, bool packets = true) const;
 

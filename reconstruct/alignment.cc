@@ -91,7 +91,8 @@ double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const Came
     const RenderedView view = caster.Render(intrinsics, cam_from_world);
     rendered = render.face_normals ? view.geometric_normals : view.normals;
     rendered_mask = view.mask;
-    if (rays) *rays += static_cast<int64_t>(intrinsics.width) * intrinsics.height;
+    if (rays && caster.CameraInRange(cam_from_world))
+      *rays += static_cast<int64_t>(intrinsics.width) * intrinsics.height;
   }
   const double s = 1 - std::cos(sigma_deg * M_PI / 180);
   double cost = 0;

@@ -67,8 +67,8 @@ struct AlignmentOptions {
   /// Cast rays only where the mesh can appear (RayCaster::ImageBounds): the same energy from
   /// fewer rays. False renders every pixel (the reference of `bench align --reference`).
   bool bounded_render = true;
-  /// Cast each row's rays 8 at a time (Embree's ray packets): the same hits, faster. False casts
-  /// them one at a time (the reference of `bench align --reference`).
+  /// Cast each row's rays 8 at a time (Embree's ray packets): the same hits up to rounding on
+  /// shared edges, faster. False casts them one at a time.
   bool packet_rays = true;
   /// Render only the normals and the mask into reused buffers (RayCaster::RenderNormals). False
   /// renders every output of RayCaster::Render for every pixel, one ray at a time, and ignores the
@@ -170,7 +170,7 @@ struct EnergyRender {
   bool face_normals = false;  ///< Each face's own normal, else interpolated vertex normals.
   bool bounded = true;        ///< Rays only inside RayCaster::ImageBounds (the same energy, fewer rays).
   int pixel_step = 1;         ///< > 1: only the pixels with (x + y) % pixel_step == 0.
-  bool packets = true;        ///< Rays 8 at a time (the same hits, faster).
+  bool packets = true;        ///< Rays 8 at a time (the same hits up to edge rounding, faster).
   bool lean = true;           ///< False: RayCaster::Render, every pixel (the three above ignored).
 };
 

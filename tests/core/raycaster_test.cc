@@ -65,16 +65,17 @@ TEST(RayCaster, LeanRenderMatchesRenderAndBoundsHoldEveryHit) {
     const cv::Rect bounds = (*caster)->ImageBounds(k, pose);
     EXPECT_LT(bounds.area(), k.width * k.height);
     for (bool face : {false, true}) {
-      // One ray at a time, and in packets of 8 (the default): the same rays, the same hits.
+      // One ray at a time, and in packets of 8 (the default): the same rays, the same hits (up to
+      // rounding on shared edges, which this sphere's pixels do not meet).
       cv::Mat one_normals, one_mask;
       const int64_t one_rays = (*caster)->RenderNormals(k, pose, bounds, face, &one_normals, &one_mask, 1, false);
+      EXPECT_EQ(one_rays, static_cast<int64_t>(bounds.area()));
       EXPECT_EQ(cv::countNonZero(one_mask != full.mask), 0);
       cv::Mat normals, mask;
       const int64_t rays = (*caster)->RenderNormals(k, pose, bounds, face, &normals, &mask);
       EXPECT_EQ(rays, static_cast<int64_t>(bounds.area()));
-      EXPECT_EQ(one_rays, rays);
       EXPECT_EQ(cv::countNonZero(mask != full.mask), 0);
-      EXPECT_EQ(cv::norm(normals, one_normals, cv::NORM_INF, mask), 0.0);
+      EXPECT_LT(cv::norm(normals, one_normals, cv::NORM_INF, mask), 1e-5);
       const cv::Mat& reference = face ? full.geometric_normals : full.normals;
       double worst = 0;
       for (int y = 0; y < k.height; ++y)
@@ -86,7 +87,10 @@ TEST(RayCaster, LeanRenderMatchesRenderAndBoundsHoldEveryHit) {
       EXPECT_LT(worst, 1e-6);
       cv::Mat sub_normals, sub_mask;
       const int64_t sub_rays = (*caster)->RenderNormals(k, pose, bounds, face, &sub_normals, &sub_mask, 3);
-      EXPECT_NEAR(static_cast<double>(sub_rays), bounds.area() / 3.0, bounds.height);
+      int64_t sub_pixels = 0;
+      for (int y = bounds.y; y < bounds.y + bounds.height; ++y)
+        for (int x = bounds.x; x < bounds.x + bounds.width; ++x) sub_pixels += (x + y) % 3 == 0;
+      EXPECT_EQ(sub_rays, sub_pixels);
       for (int y = 0; y < k.height; ++y)
         for (int x = 0; x < k.width; ++x)
           ASSERT_EQ(sub_mask.at<uint8_t>(y, x), (x + y) % 3 == 0 ? full.mask.at<uint8_t>(y, x) : 0) << x << "," << y;
@@ -101,7 +105,8 @@ TEST(RayCaster, PacketsGiveTheHitsOfOneRayAtATime) {
   const Mesh bumpy = MakeBumpy(6);
   auto caster = RayCaster::Create(bumpy);
   ASSERT_TRUE(caster.ok());
-  const CameraIntrinsics k = CameraIntrinsics::FromFieldOfView(640, 480, 40);
+  // A width that is no multiple of 8, an odd box and every other pixel: packets left part-full.
+  const CameraIntrinsics k = CameraIntrinsics::FromFieldOfView(637, 480, 40);
   const Sphere sphere = (*caster)->bounding_sphere();
   int64_t hits = 0, mask_differs = 0;
   double worst_deg = 0;
@@ -110,10 +115,16 @@ TEST(RayCaster, PacketsGiveTheHitsOfOneRayAtATime) {
     const Rigid3d pose =
         LookAt(sphere.center + 3.2 * sphere.radius * Eigen::Vector3d(std::sin(a), 0.4, std::cos(a)).normalized(),
                sphere.center, Eigen::Vector3d::UnitY());
-    const cv::Rect all(0, 0, k.width, k.height);
+    const cv::Rect box = i % 2 ? cv::Rect(0, 0, k.width, k.height) : cv::Rect(3, 5, 621, 467);
+    const int step = i < 2 ? 1 : 2;
     cv::Mat one_normals, one_mask, normals, mask;
-    (*caster)->RenderNormals(k, pose, all, false, &one_normals, &one_mask, 1, false);
-    (*caster)->RenderNormals(k, pose, all, false, &normals, &mask, 1, true);
+    const int64_t one_rays = (*caster)->RenderNormals(k, pose, box, false, &one_normals, &one_mask, step, false);
+    const int64_t rays = (*caster)->RenderNormals(k, pose, box, false, &normals, &mask, step, true);
+    int64_t pixels = 0;
+    for (int y = box.y; y < box.y + box.height; ++y)
+      for (int x = box.x; x < box.x + box.width; ++x) pixels += (x + y) % step == 0;
+    EXPECT_EQ(one_rays, pixels);
+    EXPECT_EQ(rays, pixels);
     hits += cv::countNonZero(one_mask);
     mask_differs += cv::countNonZero(one_mask != mask);
     for (int y = 0; y < k.height; ++y)
@@ -125,7 +136,7 @@ TEST(RayCaster, PacketsGiveTheHitsOfOneRayAtATime) {
   }
   std::printf("measured packets vs one ray: %lld of %lld hits differ in the mask; worst normal %.2g deg\n",
               static_cast<long long>(mask_differs), static_cast<long long>(hits), worst_deg);
-  ASSERT_GT(hits, 100000);
+  ASSERT_GT(hits, 50000);
   EXPECT_LE(mask_differs, hits / 10000);  // at most 1 in 10,000 (silhouette grazes); measured 0
   // A ray on a shared edge may report the neighbouring face, whose interpolated normal differs by
   // about the faces' angle over a distance of rounding: measured 0.028 degree at most.

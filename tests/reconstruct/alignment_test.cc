@@ -63,8 +63,8 @@ TEST(Alignment, RecoversThePoseOfTheTruthMesh) {
 
 // The energy does not depend on how the mesh is rendered: the full render of every pixel one ray
 // at a time (issue 15's start, the reference of `bench align --reference`), the lean render of
-// every pixel, bounded, and in packets, at the initial and at the true pose; the rays counted are
-// the pixels cast, and the bounds cast fewer of them.
+// every pixel, bounded, and in packets, at the initial and at the true pose; the lean render counts
+// every pixel as a ray without bounds, and fewer with them.
 TEST(Alignment, EveryRenderGivesTheSameEnergy) {
   auto scene = Simulate(Scene());
   ASSERT_TRUE(scene.ok()) << scene.status().ToString();
@@ -75,10 +75,7 @@ TEST(Alignment, EveryRenderGivesTheSameEnergy) {
   for (const Rigid3d& pose : {view.cam_from_world_init, view.cam_from_world_true}) {
     EnergyRender full;
     full.lean = false;
-    int64_t full_rays = 0;
-    const double reference =
-        AlignmentEnergy(**caster, view.normal_map, view.intrinsics, pose, 10.0, full, nullptr, &full_rays);
-    EXPECT_EQ(full_rays, pixels);
+    const double reference = AlignmentEnergy(**caster, view.normal_map, view.intrinsics, pose, 10.0, full);
     ASSERT_GT(reference, 0.0);
     ASSERT_LT(reference, 0.5);
     for (bool bounded : {false, true}) {
