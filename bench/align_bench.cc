@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <utility>
 
 #include "bench/render_bench.h"
 #include "core/logging.h"
@@ -15,6 +16,22 @@ Status AlignBenchOptions::Check() const {
   M23_RETURN_IF_ERROR(CheckOptionFields(*this));
   return alignment.Check();
 }
+
+namespace {
+
+// An alignment's evaluations and rays: tied views share one count (each view carries it), others
+// add up.
+std::pair<int, int64_t> Totals(const ViewsAlignment& aligned) {
+  if (aligned.tied) return {aligned.alignments.front().evaluations, aligned.alignments.front().rays};
+  std::pair<int, int64_t> sum{0, 0};
+  for (const AlignmentResult& a : aligned.alignments) {
+    sum.first += a.evaluations;
+    sum.second += a.rays;
+  }
+  return sum;
+}
+
+}  // namespace
 
 StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
   M23_RETURN_IF_ERROR(options.Check());
@@ -61,16 +78,7 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
       aligned = merged.alignment;
     }
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    int evaluations = 0;
-    int64_t rays = 0;
-    for (const AlignmentResult& a : aligned.alignments) {
-      evaluations += a.evaluations;
-      rays += a.rays;
-    }
-    if (aligned.tied) {
-      evaluations = aligned.alignments.front().evaluations;
-      rays = aligned.alignments.front().rays;
-    }
+    const auto [evaluations, rays] = Totals(aligned);
     Json reference = nullptr;
     if (options.reference && options.passes == 1) {
       // The reference: the alignment as issue 15 found it (every output of the full render, every
@@ -90,11 +98,7 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
         ref_against_truth.pose_errors[i] =
             ComparePoses(ref.alignments[i].cam_from_world, scene.views[i].cam_from_world_true, scene.bounding_sphere);
       const PoseError ref_worst = ref_against_truth.Worst();
-      const int64_t ref_rays = ref.tied ? ref.alignments.front().rays : [&] {
-        int64_t sum = 0;
-        for (const AlignmentResult& a : ref.alignments) sum += a.rays;
-        return sum;
-      }();
+      const int64_t ref_rays = Totals(ref).second;
       reference = {{"seconds", ref_seconds},
                    {"seconds_per_view", ref_seconds / static_cast<double>(inputs.size())},
                    {"rays_per_second", static_cast<double>(ref_rays) / ref_seconds},

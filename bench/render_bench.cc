@@ -116,15 +116,11 @@ StatusOr<RawEmbreeRates> RawEmbreeRaysPerSecond(const Mesh& mesh, const CameraIn
       Eigen::Vector3f directions[embree::kPacketRays];
       embree::Hit hits[embree::kPacketRays];
       for (int y = rows.start; y < rows.end; ++y) {
-        for (int x0 = 0; x0 < k.width; x0 += packets ? embree::kPacketRays : 1) {
-          const int n = packets ? std::min(embree::kPacketRays, k.width - x0) : 1;
+        for (int x0 = 0; x0 < k.width; x0 += embree::kPacketRays) {
+          const int n = std::min(embree::kPacketRays, k.width - x0);
           for (int i = 0; i < n; ++i)
             directions[i] = rotation * pixel_rays[static_cast<size_t>(y) * k.width + x0 + i].cast<float>();
-          if (packets) {
-            embree::IntersectPacket(scene.get(), origin, directions, n, hits);
-          } else {
-            hits[0] = embree::Intersect(scene.get(), origin, directions[0]);
-          }
+          embree::IntersectRays(scene.get(), origin, directions, n, hits, packets);
           for (int i = 0; i < n; ++i) local += std::isfinite(hits[i].t);
         }
       }

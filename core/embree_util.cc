@@ -79,6 +79,15 @@ void IntersectPacket(RTCScene scene, const Eigen::Vector3f& origin, const Eigen:
   }
 }
 
+void IntersectRays(RTCScene scene, const Eigen::Vector3f& origin, const Eigen::Vector3f* directions, int count,
+                   Hit* hits, bool packets) {
+  if (packets) {
+    IntersectPacket(scene, origin, directions, count, hits);
+    return;
+  }
+  for (int i = 0; i < count; ++i) hits[i] = Intersect(scene, origin, directions[i]);
+}
+
 ScenePtr MakeTriangleScene(const float* positions, size_t vertex_count, const uint32_t* indices, size_t face_count) {
   RTCDevice device = SharedDevice();
   if (!device) return nullptr;

@@ -35,6 +35,10 @@ constexpr int kPacketRays = 8;
 void IntersectPacket(RTCScene scene, const Eigen::Vector3f& origin, const Eigen::Vector3f* directions, int count,
                      Hit* hits);
 
+/// The same rays cast in one packet (`packets`) or one at a time (Intersect each): hits[0..count).
+void IntersectRays(RTCScene scene, const Eigen::Vector3f& origin, const Eigen::Vector3f* directions, int count,
+                   Hit* hits, bool packets);
+
 /// A committed scene of one triangle geometry (float32 xyz per vertex, three indices per face);
 /// null on failure.
 ScenePtr MakeTriangleScene(const float* positions, size_t vertex_count, const uint32_t* indices, size_t face_count);

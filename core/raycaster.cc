@@ -169,23 +169,16 @@ int64_t RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid
         n_row[x] = cv::Vec3f(n.x(), n.y(), n.z());
         m_row[x] = 255;
       };
-      auto direction_at = [&](int x) -> Eigen::Vector3f {
-        return world_from_cam_rotation * (*pixel_rays)[static_cast<size_t>(y) * width + x].cast<float>();
-      };
       const int first = box.x + ((step - (box.x + y) % step) % step), end = box.x + box.width;
       if (first < end) cast += (end - 1 - first) / step + 1;
-      if (!packets) {
-        for (int x = first; x < end; x += step)
-          shade(x, embree::Intersect(impl_->scene.get(), center, direction_at(x)));
-        continue;
-      }
       for (int x0 = first; x0 < end; x0 += step * embree::kPacketRays) {
         int count = 0;
         for (int x = x0; x < end && count < embree::kPacketRays; x += step) {
           xs[count] = x;
-          directions[count++] = direction_at(x);
+          directions[count++] =
+              world_from_cam_rotation * (*pixel_rays)[static_cast<size_t>(y) * width + x].cast<float>();
         }
-        embree::IntersectPacket(impl_->scene.get(), center, directions, count, hits);
+        embree::IntersectRays(impl_->scene.get(), center, directions, count, hits, packets);
         for (int i = 0; i < count; ++i) shade(xs[i], hits[i]);
       }
     }

@@ -142,7 +142,7 @@ struct LevelView {
 class MotionEnergy : public cv::MinProblemSolver::Function {
  public:
   MotionEnergy(const RayCaster& caster, std::vector<LevelView> views, const Eigen::Vector3d& center, double size,
-               const AlignmentOptions& options)
+               const AlignmentOptions& options, const EnergyRender& render)
       : caster_(caster),
         views_(std::move(views)),
         center_(center),
@@ -150,7 +150,7 @@ class MotionEnergy : public cv::MinProblemSolver::Function {
         sigma_deg_(options.sigma_deg),
         prior_weight_(options.depth_prior_weight),
         prior_sigma_(options.initial_trans_frac * size),
-        render_{options.mesh_normals == "face", options.bounded_render, 1, options.packet_rays, options.lean_render} {}
+        render_(render) {}
 
   int getDims() const override { return 6; }
   double calc(const double* x) const override {
@@ -277,7 +277,7 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
                              views[v].cam_from_world_init * motion, (init_poses[v] * sphere.center).z(), step});
     }
     cv::Ptr<MotionEnergy> energy =
-        cv::makePtr<MotionEnergy>(caster, std::move(level_views), sphere.center, size, options);
+        cv::makePtr<MotionEnergy>(caster, std::move(level_views), sphere.center, size, options, render);
     cv::Ptr<cv::DownhillSolver> solver = cv::DownhillSolver::create();
     solver->setFunction(energy);
     solver->setTermCriteria(
