@@ -82,9 +82,10 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
     Json reference = nullptr;
     if (options.reference && options.passes == 1) {
       // The reference: the alignment as issue 15 found it (every output of the full render, every
-      // pixel, one ray at a time, every pixel scored).
+      // pixel, one ray at a time, every pixel scored, Nelder-Mead to its fixed 1e-7).
       AlignmentOptions full = alignment;
       full.lean_render = false;
+      full.pose_tolerance_deg = 0;
       full.bounded_render = false;
       full.fine_pixel_step = 1;
       full.packet_rays = false;

@@ -1,12 +1,14 @@
 #include "core/raycaster.h"
 
 #include <open3d/core/Tensor.h>
+#include <open3d/geometry/PointCloud.h>
 #include <open3d/t/geometry/RaycastingScene.h>
 
 #include <atomic>
 #include <cmath>
 #include <limits>
 #include <opencv2/core/utility.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "core/embree_util.h"
 #include "core/logging.h"
@@ -15,6 +17,55 @@
 namespace m23 {
 
 namespace o3c = open3d::core;
+
+PixelSpans::PixelSpans(const cv::Rect& box)
+    : y0(box.y), rows(std::max(box.height, 0), cv::Range(box.x, box.x + box.width)) {}
+
+bool PixelSpans::Contains(int x, int y) const {
+  const int i = y - y0;
+  return i >= 0 && i < static_cast<int>(rows.size()) && x >= rows[i].start && x < rows[i].end;
+}
+
+int64_t PixelSpans::Count(int step) const {
+  step = std::max(step, 1);
+  int64_t n = 0;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const int y = y0 + static_cast<int>(i), begin = rows[i].start, end = rows[i].end;
+    const int first = begin + ((step - (begin + y) % step) % step + step) % step;
+    if (first < end) n += (end - 1 - first) / step + 1;
+  }
+  return n;
+}
+
+namespace {
+
+// The vertices of the convex hull of `vertices` (qhull through Open3D); the corners of their
+// bounding box when qhull finds the hull degenerate (a flat mesh).
+std::vector<Eigen::Vector3d> HullVertices(const std::vector<Eigen::Vector3d>& vertices) {
+  try {
+    InitOpen3dLogging();
+    open3d::geometry::PointCloud cloud(vertices);
+    const auto [hull, indices] = cloud.ComputeConvexHull();
+    if (indices.size() >= 4) {
+      std::vector<Eigen::Vector3d> out;
+      out.reserve(indices.size());
+      for (size_t i : indices) out.push_back(vertices[i]);
+      return out;
+    }
+  } catch (const std::exception&) {  // qhull on a degenerate (e.g. planar) point set
+  }
+  Eigen::Vector3d lo = vertices[0], hi = vertices[0];
+  for (const auto& v : vertices) {
+    lo = lo.cwiseMin(v);
+    hi = hi.cwiseMax(v);
+  }
+  std::vector<Eigen::Vector3d> corners;
+  for (int c = 0; c < 8; ++c)
+    corners.emplace_back(c & 1 ? hi.x() : lo.x(), c & 2 ? hi.y() : lo.y(), c & 4 ? hi.z() : lo.z());
+  return corners;
+}
+
+}  // namespace
 
 struct RayCaster::Impl {
   embree::ScenePtr scene;
@@ -33,6 +84,7 @@ StatusOr<std::unique_ptr<RayCaster>> RayCaster::Create(const Mesh& mesh) {
   if (!caster->mesh_.has_normals()) ComputeVertexNormals(&caster->mesh_);
   caster->face_normals_ = FaceNormals(caster->mesh_);
   caster->bounding_sphere_ = BoundingSphere(caster->mesh_.vertices);
+  caster->hull_vertices_ = HullVertices(caster->mesh_.vertices);
   caster->impl_ = std::make_unique<Impl>();
   Impl& impl = *caster->impl_;
 
@@ -53,7 +105,8 @@ StatusOr<std::unique_ptr<RayCaster>> RayCaster::Create(const Mesh& mesh) {
   const size_t nv = mesh.vertices.size(), nf = caster->face_of_primitive_.size();
   impl.scene = embree::MakeTriangleScene(impl.positions.data(), nv, impl.indices.data(), nf);
   if (!impl.scene) return Failed("ray caster: Embree could not build a scene of " + std::to_string(nf) + " triangles");
-  GetLogger("core")->debug("ray caster: {} triangles ({} degenerate left out)", nf, mesh.faces.size() - nf);
+  GetLogger("core")->debug("ray caster: {} triangles ({} degenerate left out), {} hull vertices", nf,
+                           mesh.faces.size() - nf, caster->hull_vertices_.size());
   return caster;
 }
 
@@ -136,8 +189,24 @@ RenderedView RayCaster::Render(const CameraIntrinsics& intrinsics, const Rigid3d
   return view;
 }
 
-int64_t RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world, const cv::Rect& roi,
-                                 bool face_normals, cv::Mat* normals, cv::Mat* mask, int step, bool packets) const {
+const RayCaster::LeanShading& RayCaster::lean_shading() const {
+  std::call_once(lean_once_, [this] {
+    const size_t n = face_of_primitive_.size();
+    lean_shading_.corner_normals.resize(n);
+    lean_shading_.face_normals.resize(n);
+    for (size_t p = 0; p < n; ++p) {
+      const int f = face_of_primitive_[p];
+      for (int k = 0; k < 3; ++k)
+        lean_shading_.corner_normals[p].col(k) = mesh_.normals[mesh_.faces[f][k]].cast<float>();
+      lean_shading_.face_normals[p] = face_normals_[f].cast<float>();
+    }
+  });
+  return lean_shading_;
+}
+
+int64_t RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world,
+                                 const PixelSpans& spans, bool face_normals, cv::Mat* normals, cv::Mat* mask, int step,
+                                 bool packets) const {
   step = std::max(step, 1);
   const auto pixel_rays = PixelRaysFor(intrinsics);
   const int width = intrinsics.width, height = intrinsics.height;
@@ -145,14 +214,16 @@ int64_t RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid
     normals->create(height, width, CV_32FC3);
   if (mask->rows != height || mask->cols != width || mask->type() != CV_8U) mask->create(height, width, CV_8U);
   mask->setTo(0);
-  const cv::Rect box = roi & cv::Rect(0, 0, width, height);
-  if (box.empty() || !CameraInRange(cam_from_world)) return 0;
+  const int row_begin = std::max(spans.y0, 0);
+  const int row_end = std::min(spans.y0 + static_cast<int>(spans.rows.size()), height);
+  if (row_begin >= row_end || !CameraInRange(cam_from_world)) return 0;
+  const LeanShading& shading = lean_shading();
   const Rigid3d world_from_cam = cam_from_world.Inverse();
   const Eigen::Matrix3f world_from_cam_rotation = world_from_cam.RotationMatrix().cast<float>();
   const Eigen::Vector3f center = world_from_cam.translation.cast<float>();
-  const Eigen::Matrix3d cam_from_world_rotation = cam_from_world.RotationMatrix();
+  const Eigen::Matrix3f cam_from_world_rotation = cam_from_world.RotationMatrix().cast<float>();
   std::atomic<int64_t> rays{0};
-  cv::parallel_for_(cv::Range(box.y, box.y + box.height), [&](const cv::Range& rows) {
+  cv::parallel_for_(cv::Range(row_begin, row_end), [&](const cv::Range& rows) {
     int64_t cast = 0;
     Eigen::Vector3f directions[embree::kPacketRays];
     embree::Hit hits[embree::kPacketRays];
@@ -162,14 +233,21 @@ int64_t RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid
       uint8_t* m_row = mask->ptr<uint8_t>(y);
       auto shade = [&](int x, const embree::Hit& hit) {
         if (!std::isfinite(hit.t)) return;
-        const int face_index = face_of_primitive_[hit.primitive];
-        const Eigen::Vector3d n = cam_from_world_rotation *
-                                  (face_normals ? face_normals_[face_index]
-                                                : SurfaceNormalAt(mesh_, face_index, Eigen::Vector2d(hit.u, hit.v)));
+        Eigen::Vector3f n = shading.face_normals[hit.primitive];
+        if (!face_normals) {
+          // SurfaceNormalAt in single precision: the corners' normals interpolated, renormalised.
+          const Eigen::Vector3f interpolated =
+              shading.corner_normals[hit.primitive] * Eigen::Vector3f(1 - hit.u - hit.v, hit.u, hit.v);
+          const float norm = interpolated.norm();
+          if (norm > 0) n = interpolated / norm;
+        }
+        n = cam_from_world_rotation * n;
         n_row[x] = cv::Vec3f(n.x(), n.y(), n.z());
         m_row[x] = 255;
       };
-      const int first = box.x + ((step - (box.x + y) % step) % step), end = box.x + box.width;
+      const cv::Range span = spans.rows[y - spans.y0];
+      const int begin = std::max(span.start, 0), end = std::min(span.end, width);
+      const int first = begin + ((step - (begin + y) % step) % step);
       if (first < end) cast += (end - 1 - first) / step + 1;
       for (int x0 = first; x0 < end; x0 += step * embree::kPacketRays) {
         int count = 0;
@@ -187,30 +265,74 @@ int64_t RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid
   return rays.load();
 }
 
-cv::Rect RayCaster::ImageBounds(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const {
-  const cv::Rect all(0, 0, intrinsics.width, intrinsics.height);
+PixelSpans RayCaster::ImageSpans(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const {
+  const int width = intrinsics.width, height = intrinsics.height;
+  const PixelSpans all(cv::Rect(0, 0, width, height));
+  if (!CameraInRange(cam_from_world)) return PixelSpans();
   if (intrinsics.HasDistortion()) return all;
-  const Eigen::Vector3d c = cam_from_world * bounding_sphere_.center;
-  const double r = bounding_sphere_.radius;
-  if (!(c.z() - r > 1e-9 * std::max(1.0, r))) return all;
-  double u0 = std::numeric_limits<double>::infinity(), v0 = u0, u1 = -u0, v1 = -u0;
-  for (int corner = 0; corner < 8; ++corner) {
-    const Eigen::Vector3d p = c + r * Eigen::Vector3d(corner & 1 ? 1 : -1, corner & 2 ? 1 : -1, corner & 4 ? 1 : -1);
-    const double u = intrinsics.fx * p.x() / p.z() + intrinsics.cx, v = intrinsics.fy * p.y() / p.z() + intrinsics.cy;
-    u0 = std::min(u0, u);
-    u1 = std::max(u1, u);
-    v0 = std::min(v0, v);
-    v1 = std::max(v1, v);
+  std::vector<cv::Point2f> projected;
+  projected.reserve(hull_vertices_.size());
+  for (const Eigen::Vector3d& v : hull_vertices_) {
+    const Eigen::Vector3d p = cam_from_world * v;
+    if (!(p.z() > 1e-9 * std::max(1.0, bounding_sphere_.radius))) return all;
+    const double u = intrinsics.fx * p.x() / p.z() + intrinsics.cx, w = intrinsics.fy * p.y() / p.z() + intrinsics.cy;
+    // A vertex nearly in the camera's plane projects so far out that single precision would move
+    // the polygon's edges by more than the margin: cast everything instead.
+    if (!(std::abs(u) < 1e5 && std::abs(w) < 1e5)) return all;
+    projected.emplace_back(static_cast<float>(u), static_cast<float>(w));
   }
-  // Pixel (x, y) covers [x - 0.5, x + 0.5] under OpenCV's convention (centre at integer x); one
-  // pixel more each side.
-  const double lo_x = std::max(-1.0, std::floor(u0) - 1), lo_y = std::max(-1.0, std::floor(v0) - 1);
-  const double hi_x = std::min<double>(intrinsics.width, std::ceil(u1) + 2);
-  const double hi_y = std::min<double>(intrinsics.height, std::ceil(v1) + 2);
-  if (hi_x <= lo_x || hi_y <= lo_y) return cv::Rect();
-  return cv::Rect(static_cast<int>(lo_x), static_cast<int>(lo_y), static_cast<int>(hi_x - lo_x),
-                  static_cast<int>(hi_y - lo_y)) &
-         all;
+  std::vector<cv::Point2f> polygon;
+  cv::convexHull(projected, polygon);
+  float v_lo = std::numeric_limits<float>::infinity(), v_hi = -v_lo;
+  for (const cv::Point2f& p : polygon) {
+    v_lo = std::min(v_lo, p.y);
+    v_hi = std::max(v_hi, p.y);
+  }
+  // Rows whose band [y - 1, y + 1] meets the polygon, clipped to the image.
+  const int y0 = std::max(0, static_cast<int>(std::ceil(v_lo - 1))),
+            y1 = std::min(height - 1, static_cast<int>(std::floor(v_hi + 1)));
+  if (y0 > y1) return PixelSpans();
+  // The polygon's extent along each line v = k for k in [y0 - 1, y1 + 1], from its edges'
+  // crossings, then over each row's band from the lines at its ends and the vertices inside it
+  // (a convex polygon is widest over a band at one of those).
+  const int lines = y1 - y0 + 3;
+  std::vector<float> lo(lines, std::numeric_limits<float>::infinity()),
+      hi(lines, -std::numeric_limits<float>::infinity());
+  auto extend = [&](int line, float u) {
+    if (line < 0 || line >= lines) return;
+    lo[line] = std::min(lo[line], u);
+    hi[line] = std::max(hi[line], u);
+  };
+  for (size_t i = 0; i < polygon.size(); ++i) {
+    const cv::Point2f a = polygon[i], b = polygon[(i + 1) % polygon.size()];
+    if (a.y == b.y) continue;
+    const int k0 = std::max(y0 - 1, static_cast<int>(std::ceil(std::min(a.y, b.y))));
+    const int k1 = std::min(y1 + 1, static_cast<int>(std::floor(std::max(a.y, b.y))));
+    for (int k = k0; k <= k1; ++k)
+      extend(k - (y0 - 1), a.x + (static_cast<float>(k) - a.y) / (b.y - a.y) * (b.x - a.x));
+  }
+  std::vector<float> band_lo(y1 - y0 + 1), band_hi(y1 - y0 + 1);
+  for (int y = y0; y <= y1; ++y) {
+    band_lo[y - y0] = std::min(lo[y - y0], lo[y - y0 + 2]);
+    band_hi[y - y0] = std::max(hi[y - y0], hi[y - y0 + 2]);
+  }
+  for (const cv::Point2f& p : polygon) {
+    for (int y = std::max(y0, static_cast<int>(std::ceil(p.y - 1)));
+         y <= std::min(y1, static_cast<int>(std::floor(p.y + 1))); ++y) {
+      band_lo[y - y0] = std::min(band_lo[y - y0], p.x);
+      band_hi[y - y0] = std::max(band_hi[y - y0], p.x);
+    }
+  }
+  PixelSpans spans;
+  spans.y0 = y0;
+  spans.rows.resize(y1 - y0 + 1, cv::Range(0, 0));
+  for (int i = 0; i <= y1 - y0; ++i) {
+    if (!(band_lo[i] <= band_hi[i])) continue;
+    const double begin = std::max(0.0, std::floor(static_cast<double>(band_lo[i])) - 1),
+                 end = std::min<double>(width, std::ceil(static_cast<double>(band_hi[i])) + 2);
+    if (begin < end) spans.rows[i] = cv::Range(static_cast<int>(begin), static_cast<int>(end));
+  }
+  return spans;
 }
 
 std::vector<ClosestPoint> RayCaster::ClosestPoints(const std::vector<Eigen::Vector3d>& queries) const {

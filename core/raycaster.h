@@ -32,6 +32,20 @@ struct RenderedView {
   cv::Mat mask;               ///< CV_8U: 255 where a ray hit the mesh.
 };
 
+/// Pixels to cast, row by row: row `y0 + i` from `rows[i].start` to `rows[i].end` (exclusive; no
+/// pixel when start >= end). Rows outside [y0, y0 + rows.size()) hold none.
+struct PixelSpans {
+  int y0 = 0;
+  std::vector<cv::Range> rows;
+
+  PixelSpans() = default;
+  /// Every pixel of `box` (implicit: a rectangle is a set of spans).
+  PixelSpans(const cv::Rect& box);  // NOLINT(google-explicit-constructor)
+  bool Contains(int x, int y) const;
+  /// The pixels with (x + y) % step == 0 (every pixel for step 1).
+  int64_t Count(int step = 1) const;
+};
+
 /// The closest point of the mesh to a query point.
 struct ClosestPoint {
   Eigen::Vector3d point;
@@ -58,21 +72,26 @@ class RayCaster {
   RenderedView Render(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const;
 
   /// The lean render of the alignment's many evaluations: only the normals (camera frame; each
-  /// face's own with `face_normals`, else interpolated) and the mask, cast only inside `roi`
-  /// (clipped to the image; outside it the mask is 0 and the normals are not written). `normals`
-  /// (CV_32FC3) and `mask` (CV_8U) are reallocated only when their size differs, so buffers are
-  /// reused between calls. `step` > 1 casts only the pixels with (x + y) % step == 0 (a
-  /// subsample of 1/step of them, spread evenly). Thread-safe for distinct buffers.
+  /// face's own with `face_normals`, else interpolated) and the mask, cast only at the pixels of
+  /// `spans` (clipped to the image; elsewhere the mask is 0 and the normals are not written).
+  /// `normals` (CV_32FC3) and `mask` (CV_8U) are reallocated only when their size differs, so
+  /// buffers are reused between calls. `step` > 1 casts only the pixels with (x + y) % step == 0
+  /// (a subsample of 1/step of them, spread evenly). Thread-safe for distinct buffers.
   /// `packets` casts each row's rays 8 at a time (embree::IntersectPacket), else one at a time
   /// (the same hits up to rounding on shared edges, where a ray may report the other face).
-  /// Returns the number of rays cast.
-  int64_t RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world, const cv::Rect& roi,
+  /// Normals are interpolated in single precision (the outputs' own). Returns the rays cast.
+  int64_t RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world, const PixelSpans& spans,
                         bool face_normals, cv::Mat* normals, cv::Mat* mask, int step = 1, bool packets = true) const;
 
-  /// The image rectangle that holds every pixel where the mesh can appear at `cam_from_world`:
-  /// the projection of the camera-aligned cube around the bounding sphere, plus one pixel. The
-  /// whole image when the cube reaches behind the camera or the camera has distortion.
-  cv::Rect ImageBounds(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const;
+  /// Every pixel where the mesh can appear at `cam_from_world`: per row, the span of the
+  /// projection of the mesh's convex hull over that row and its two neighbours, plus one pixel
+  /// each side. The whole image when a hull vertex is not in front of the camera or the camera
+  /// has distortion; no pixel when the camera is out of range.
+  PixelSpans ImageSpans(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const;
+
+  /// The vertices of the mesh's convex hull (qhull through Open3D; the corners of the mesh's
+  /// bounding box when the hull is degenerate, as for a flat mesh), computed once in Create().
+  const std::vector<Eigen::Vector3d>& hull_vertices() const { return hull_vertices_; }
 
   /// Closest surface points, one per query (parallel).
   std::vector<ClosestPoint> ClosestPoints(const std::vector<Eigen::Vector3d>& queries) const;
@@ -96,6 +115,16 @@ class RayCaster {
   Sphere bounding_sphere_;
   std::vector<Eigen::Vector3d> face_normals_;
   std::vector<int> face_of_primitive_;  // scene primitive -> mesh face
+  std::vector<Eigen::Vector3d> hull_vertices_;
+  // Per scene primitive, single precision, for RenderNormals: the mesh's normals at its three
+  // corners and its face normal (built on first use).
+  struct LeanShading {
+    std::vector<Eigen::Matrix3f> corner_normals;  // columns: the normals of corners 0, 1, 2
+    std::vector<Eigen::Vector3f> face_normals;
+  };
+  const LeanShading& lean_shading() const;
+  mutable std::once_flag lean_once_;
+  mutable LeanShading lean_shading_;
   mutable std::mutex rays_mutex_;
   mutable CameraIntrinsics rays_intrinsics_;
   mutable std::shared_ptr<const std::vector<Eigen::Vector3d>> rays_;

@@ -76,34 +76,48 @@ NormalMap DownsampleNormalMap(const NormalMap& map) {
 }
 
 double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
-                       const Rigid3d& cam_from_world, double sigma_deg, const EnergyRender& render, double* overlap,
-                       int64_t* rays) {
+                       const Rigid3d& cam_from_world, double sigma_deg, const EnergyRender& render,
+                       EnergyStats* stats) {
+  EnergyStats seen;
   const int pixel_step = render.lean ? std::max(render.pixel_step, 1) : 1;
   // Buffers reused between the many evaluations of an alignment.
   thread_local cv::Mat rendered, rendered_mask;
+  // The pixels the mesh may cover; outside them only the map's pixels count (each costs 1).
+  PixelSpans spans = cv::Rect(0, 0, intrinsics.width, intrinsics.height);
   if (render.lean) {
-    const cv::Rect roi = render.bounded ? caster.ImageBounds(intrinsics, cam_from_world)
-                                        : cv::Rect(0, 0, intrinsics.width, intrinsics.height);
-    const int64_t cast = caster.RenderNormals(intrinsics, cam_from_world, roi, render.face_normals, &rendered,
+    if (render.bounded) spans = caster.ImageSpans(intrinsics, cam_from_world);
+    const int64_t cast = caster.RenderNormals(intrinsics, cam_from_world, spans, render.face_normals, &rendered,
                                               &rendered_mask, pixel_step, render.packets);
-    if (rays) *rays += cast;
+    seen.rays = cast;
   } else {
     const RenderedView view = caster.Render(intrinsics, cam_from_world);
     rendered = render.face_normals ? view.geometric_normals : view.normals;
     rendered_mask = view.mask;
-    if (rays && caster.CameraInRange(cam_from_world))
-      *rays += static_cast<int64_t>(intrinsics.width) * intrinsics.height;
+    if (caster.CameraInRange(cam_from_world)) seen.rays = static_cast<int64_t>(intrinsics.width) * intrinsics.height;
+  }
+  int64_t map_pixels = 0;  // of the subsample, in the whole image
+  if (pixel_step == 1) {
+    map_pixels = cv::countNonZero(map.mask);
+  } else {
+    for (int y = 0; y < map.mask.rows; ++y) {
+      const uint8_t* m = map.mask.ptr<uint8_t>(y);
+      for (int x = (pixel_step - y % pixel_step) % pixel_step; x < map.mask.cols; x += pixel_step)
+        map_pixels += m[x] != 0;
+    }
   }
   const double s = 1 - std::cos(sigma_deg * M_PI / 180);
   double cost = 0;
-  int64_t both = 0, either = 0, map_pixels = 0;
-  for (int y = 0; y < map.normals.rows; ++y) {
+  int64_t both = 0, either = 0, map_in_spans = 0;
+  const int row_end = std::min(spans.y0 + static_cast<int>(spans.rows.size()), map.normals.rows);
+  for (int y = std::max(spans.y0, 0); y < row_end; ++y) {
     const uint8_t* m = map.mask.ptr<uint8_t>(y);
     const uint8_t* r = rendered_mask.ptr<uint8_t>(y);
     const cv::Vec3f* a = map.normals.ptr<cv::Vec3f>(y);
     const cv::Vec3f* b = rendered.ptr<cv::Vec3f>(y);
-    for (int x = (pixel_step - y % pixel_step) % pixel_step; x < map.normals.cols; x += pixel_step) {
-      map_pixels += m[x] != 0;
+    const cv::Range span = spans.rows[y - spans.y0];
+    const int begin = std::max(span.start, 0), end = std::min(span.end, map.normals.cols);
+    for (int x = begin + (pixel_step - (begin + y) % pixel_step) % pixel_step; x < end; x += pixel_step) {
+      map_in_spans += m[x] != 0;
       if (!m[x] && !r[x]) continue;
       ++either;
       if (m[x] && r[x]) {
@@ -113,18 +127,22 @@ double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const Came
       }
     }
   }
-  if (overlap) *overlap = map_pixels ? static_cast<double>(both) / static_cast<double>(map_pixels) : 0;
+  either += map_pixels - map_in_spans;
+  seen.overlap = map_pixels ? static_cast<double>(both) / static_cast<double>(map_pixels) : 0;
+  if (stats) *stats = seen;
   if (either == 0) return 1.0;
   return (cost + static_cast<double>(either - both)) / static_cast<double>(either);
 }
 
 namespace {
 
-// The object motion of a parameter vector x = (omega_deg[3], t_frac[3]) about the centre c,
-// x -> R(omega)(x - c) + c + t size: units that make a unit step comparable in every coordinate.
-Rigid3d ObjectMotion(const double* x, const Eigen::Vector3d& center, double size) {
+// The object motion of a parameter vector x = (omega_deg[3], t[3]) about the centre c,
+// x -> R(omega)(x - c) + c + t trans_unit: units that make a unit step comparable in every
+// coordinate (trans_unit is the translation expected per degree of rotation error), so that one
+// tolerance on the simplex's extent serves both.
+Rigid3d ObjectMotion(const double* x, const Eigen::Vector3d& center, double trans_unit) {
   const Eigen::Quaterniond rotation = QuaternionFromAxisAngle(Eigen::Vector3d(x[0], x[1], x[2]) * (M_PI / 180));
-  const Eigen::Vector3d t = Eigen::Vector3d(x[3], x[4], x[5]) * size;
+  const Eigen::Vector3d t = Eigen::Vector3d(x[3], x[4], x[5]) * trans_unit;
   return Rigid3d(rotation, center - rotation * center + t);
 }
 
@@ -138,15 +156,17 @@ struct LevelView {
 };
 
 // The mean of the views' energies at poses base_v * motion(x), plus the depth prior
-// weight ((z_v - z0_v) / sigma)^2 averaged over the views.
+// weight ((z_v - z0_v) / sigma)^2 averaged over the views, times `scale` (which sets the spread of
+// energies at which Nelder-Mead stops against its tolerance on the simplex's extent).
 class MotionEnergy : public cv::MinProblemSolver::Function {
  public:
   MotionEnergy(const RayCaster& caster, std::vector<LevelView> views, const Eigen::Vector3d& center, double size,
-               const AlignmentOptions& options, const EnergyRender& render)
+               double trans_unit, double scale, const AlignmentOptions& options, const EnergyRender& render)
       : caster_(caster),
         views_(std::move(views)),
         center_(center),
-        size_(size),
+        trans_unit_(trans_unit),
+        scale_(scale),
         sigma_deg_(options.sigma_deg),
         prior_weight_(options.depth_prior_weight),
         prior_sigma_(options.initial_trans_frac * size),
@@ -162,12 +182,13 @@ class MotionEnergy : public cv::MinProblemSolver::Function {
       const double dz = ((pose * center_).z() - v.z0) / prior_sigma_;
       EnergyRender render = render_;
       render.pixel_step = v.pixel_step;
-      sum += AlignmentEnergy(caster_, *v.map, *v.camera, pose, sigma_deg_, render, nullptr, &rays_) +
-             prior_weight_ * dz * dz;
+      EnergyStats stats;
+      sum += AlignmentEnergy(caster_, *v.map, *v.camera, pose, sigma_deg_, render, &stats) + prior_weight_ * dz * dz;
+      rays_ += stats.rays;
     }
-    return sum / static_cast<double>(views_.size());
+    return scale_ * sum / static_cast<double>(views_.size());
   }
-  Rigid3d Motion(const double* x) const { return ObjectMotion(x, center_, size_); }
+  Rigid3d Motion(const double* x) const { return ObjectMotion(x, center_, trans_unit_); }
   int evaluations() const { return evaluations_; }
   int64_t rays() const { return rays_; }
 
@@ -175,7 +196,7 @@ class MotionEnergy : public cv::MinProblemSolver::Function {
   const RayCaster& caster_;
   std::vector<LevelView> views_;
   Eigen::Vector3d center_;
-  double size_, sigma_deg_, prior_weight_, prior_sigma_;
+  double trans_unit_, scale_, sigma_deg_, prior_weight_, prior_sigma_;
   EnergyRender render_;
   mutable int evaluations_ = 0;
   mutable int64_t rays_ = 0;
@@ -243,11 +264,12 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
   auto finest_energies = [&](const std::vector<Rigid3d>& poses, std::vector<AlignmentResult>* out, bool initial) {
     double sum = 0;
     for (size_t v = 0; v < views.size(); ++v) {
-      double overlap = 0;
+      EnergyStats stats;
       const double e = AlignmentEnergy(caster, pyramids[v].maps[finest], pyramids[v].cameras[finest], poses[v],
-                                       options.sigma_deg, render, &overlap, &result.rays);
+                                       options.sigma_deg, render, &stats);
+      result.rays += stats.rays;
       (initial ? (*out)[v].initial_energy : (*out)[v].energy) = e;
-      (*out)[v].overlap = overlap;
+      (*out)[v].overlap = stats.overlap;
       sum += e;
     }
     return sum / static_cast<double>(views.size());
@@ -264,6 +286,13 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
     }
   }
 
+  // Nelder-Mead's coordinates: degrees, and translation in units of the error expected per degree.
+  const double trans_unit_frac = options.initial_trans_frac / options.initial_rot_deg;
+  // OpenCV stops a run when the simplex's extent or its energies' spread falls below one epsilon;
+  // scaling the energy keeps the latter at 1e-7 whatever the tolerance on the former.
+  constexpr double kEnergyTolerance = 1e-7;
+  const double tolerance = options.pose_tolerance_deg > 0 ? options.pose_tolerance_deg : kEnergyTolerance;
+  const double energy_scale = tolerance / kEnergyTolerance;
   Rigid3d motion;  // identity
   // Step sizes: the expected error at the coarsest level, shrinking by half per level.
   double rot_step = options.initial_rot_deg, trans_step = options.initial_trans_frac;
@@ -276,19 +305,19 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
       level_views.push_back({&pyramids[v].maps[level], &pyramids[v].cameras[level],
                              views[v].cam_from_world_init * motion, (init_poses[v] * sphere.center).z(), step});
     }
-    cv::Ptr<MotionEnergy> energy =
-        cv::makePtr<MotionEnergy>(caster, std::move(level_views), sphere.center, size, options, render);
+    cv::Ptr<MotionEnergy> energy = cv::makePtr<MotionEnergy>(caster, std::move(level_views), sphere.center, size,
+                                                             trans_unit_frac * size, energy_scale, options, render);
     cv::Ptr<cv::DownhillSolver> solver = cv::DownhillSolver::create();
     solver->setFunction(energy);
     solver->setTermCriteria(
-        cv::TermCriteria(cv::TermCriteria::MAX_ITER + cv::TermCriteria::EPS, options.max_evaluations, 1e-7));
+        cv::TermCriteria(cv::TermCriteria::MAX_ITER + cv::TermCriteria::EPS, options.max_evaluations, tolerance));
     cv::Mat x = cv::Mat::zeros(1, 6, CV_64F);
     double value = energy->calc(x.ptr<double>());
     for (int run = 0; run <= options.restarts; ++run) {
       // Each restart: a simplex around the best point, half the size of the previous one.
       const double shrink = std::pow(0.5, run);
-      const cv::Mat step = (cv::Mat_<double>(1, 6) << rot_step * shrink, rot_step * shrink, rot_step * shrink,
-                            trans_step * shrink, trans_step * shrink, trans_step * shrink);
+      const double t = trans_step / trans_unit_frac * shrink;
+      const cv::Mat step = (cv::Mat_<double>(1, 6) << rot_step * shrink, rot_step * shrink, rot_step * shrink, t, t, t);
       solver->setInitStep(step);
       cv::Mat candidate = x.clone();
       const double v = solver->minimize(candidate);
@@ -301,7 +330,8 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
     result.evaluations += energy->evaluations();
     result.rays += energy->rays();
     log->debug("align level {} ({} views, {}x{}): energy {:.5f}, {} evaluations", level, views.size(),
-               pyramids[0].cameras[level].width, pyramids[0].cameras[level].height, value, energy->evaluations());
+               pyramids[0].cameras[level].width, pyramids[0].cameras[level].height, value / energy_scale,
+               energy->evaluations());
     rot_step = std::max(0.5 * rot_step, 0.02);
     trans_step = std::max(0.5 * trans_step, 2e-4);
   }

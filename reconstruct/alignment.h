@@ -44,6 +44,14 @@ struct AlignmentOptions {
   int restarts = 1;
   /// Function evaluations per Nelder-Mead run (>= 50).
   int max_evaluations = 300;
+  /// A Nelder-Mead run also stops once its simplex fits within this many degrees of rotation and
+  /// as many units of translation, a unit being initial_trans_frac / initial_rot_deg of the size
+  /// (with the defaults 0.002 deg and 2e-5 of the size, a tenth of the accuracy asked of an
+  /// alignment: measured, the last half of a run to the fixed tolerance moved the pose by less).
+  /// Either way a run stops when its energies agree to 1e-7, or after max_evaluations. 0: the
+  /// simplex too must shrink to 1e-7, as before issue 15 (the reference of `bench align
+  /// --reference`). In [0, 1].
+  double pose_tolerance_deg = 0.002;
   /// The map is low-passed before comparing (masked Gaussian of this many mean edge lengths of the
   /// mesh, projected at the object's distance): a coarse mesh cannot show detail finer than a few
   /// of its edges, and comparing it with detail it lacks only adds noise to the energy (>= 0).
@@ -94,6 +102,12 @@ struct AlignmentOptions {
           Opt().In(0, 16).Flag("--finest-level").Help("finest pyramid level aligned (0: full size)"));
     visit("restarts", self.restarts, Opt().In(0, 100).Help("Nelder-Mead restarts per level"));
     visit("max_evaluations", self.max_evaluations, Opt().In(50, 1000000).Help("evaluations per Nelder-Mead run"));
+    visit("pose_tolerance_deg", self.pose_tolerance_deg,
+          Opt()
+              .In(0, 1)
+              .Flag("--pose-tolerance-deg")
+              .Help("Nelder-Mead stops once its simplex is this small, degrees "
+                    "(0: the fixed 1e-7 used before)"));
     visit("map_blur_edges", self.map_blur_edges,
           Opt().In(0, 100).Flag("--blur-edges").Help("map low-pass, mean edge lengths of the mesh"));
     visit("depth_prior_weight", self.depth_prior_weight,
@@ -174,11 +188,16 @@ struct EnergyRender {
   bool lean = true;           ///< False: RayCaster::Render, every pixel (the three above ignored).
 };
 
-/// The alignment energy of one pose. `overlap`: the fraction of the map's pixels the mesh covers;
-/// `rays`: incremented by the rays cast.
+/// What one evaluation of the alignment energy saw.
+struct EnergyStats {
+  double overlap = 0;  ///< Fraction of the map's pixels (of those scored) the mesh covers.
+  int64_t rays = 0;    ///< Rays cast.
+};
+
+/// The alignment energy of one pose; `stats` (optional) receives what it saw.
 double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
                        const Rigid3d& cam_from_world, double sigma_deg, const EnergyRender& render = {},
-                       double* overlap = nullptr, int64_t* rays = nullptr);
+                       EnergyStats* stats = nullptr);
 
 /// Masked Gaussian blur of a normal map (normals renormalised; the mask unchanged).
 NormalMap BlurNormalMap(const NormalMap& map, double sigma_px);

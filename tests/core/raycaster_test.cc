@@ -51,9 +51,9 @@ TEST(RayCaster, SphereNormalsAndDepthMatchAnalytic) {
   EXPECT_LT(max_normal_deg, 0.05);   // interpolated normals of an 82k-face sphere
 }
 
-// The lean render: inside its image bounds the same mask and normals as Render, and Render finds
+// The lean render: inside its image spans the same mask and normals as Render, and Render finds
 // no hit outside them; a subsample casts exactly its pixels.
-TEST(RayCaster, LeanRenderMatchesRenderAndBoundsHoldEveryHit) {
+TEST(RayCaster, LeanRenderMatchesRenderAndSpansHoldEveryHit) {
   const Mesh sphere = MakeSphere(4);
   auto caster = RayCaster::Create(sphere);
   ASSERT_TRUE(caster.ok());
@@ -62,18 +62,26 @@ TEST(RayCaster, LeanRenderMatchesRenderAndBoundsHoldEveryHit) {
   for (const Eigen::Vector3d& eye : {Eigen::Vector3d(0.7, -0.4, 3.0), Eigen::Vector3d(2.0, 1.0, 9.0)}) {
     const Rigid3d pose = LookAt(eye, Eigen::Vector3d(0.3, 0.2, 0), Eigen::Vector3d::UnitY());
     const RenderedView full = (*caster)->Render(k, pose);
-    const cv::Rect bounds = (*caster)->ImageBounds(k, pose);
-    EXPECT_LT(bounds.area(), k.width * k.height);
+    const PixelSpans spans = (*caster)->ImageSpans(k, pose);
+    int64_t in_spans = 0, in_spans_sub = 0;
+    for (int y = 0; y < k.height; ++y)
+      for (int x = 0; x < k.width; ++x) {
+        in_spans += spans.Contains(x, y);
+        in_spans_sub += spans.Contains(x, y) && (x + y) % 3 == 0;
+      }
+    EXPECT_LT(in_spans, k.width * k.height);
+    EXPECT_EQ(spans.Count(), in_spans);
+    EXPECT_EQ(spans.Count(3), in_spans_sub);
     for (bool face : {false, true}) {
       // One ray at a time, and in packets of 8 (the default): the same rays, the same hits (up to
       // rounding on shared edges, which this sphere's pixels do not meet).
       cv::Mat one_normals, one_mask;
-      const int64_t one_rays = (*caster)->RenderNormals(k, pose, bounds, face, &one_normals, &one_mask, 1, false);
-      EXPECT_EQ(one_rays, static_cast<int64_t>(bounds.area()));
+      const int64_t one_rays = (*caster)->RenderNormals(k, pose, spans, face, &one_normals, &one_mask, 1, false);
+      EXPECT_EQ(one_rays, in_spans);
       EXPECT_EQ(cv::countNonZero(one_mask != full.mask), 0);
       cv::Mat normals, mask;
-      const int64_t rays = (*caster)->RenderNormals(k, pose, bounds, face, &normals, &mask);
-      EXPECT_EQ(rays, static_cast<int64_t>(bounds.area()));
+      const int64_t rays = (*caster)->RenderNormals(k, pose, spans, face, &normals, &mask);
+      EXPECT_EQ(rays, in_spans);
       EXPECT_EQ(cv::countNonZero(mask != full.mask), 0);
       EXPECT_LT(cv::norm(normals, one_normals, cv::NORM_INF, mask), 1e-5);
       const cv::Mat& reference = face ? full.geometric_normals : full.normals;
@@ -81,20 +89,58 @@ TEST(RayCaster, LeanRenderMatchesRenderAndBoundsHoldEveryHit) {
       for (int y = 0; y < k.height; ++y)
         for (int x = 0; x < k.width; ++x) {
           if (!full.mask.at<uint8_t>(y, x)) continue;
-          EXPECT_TRUE(bounds.contains(cv::Point(x, y)));
+          EXPECT_TRUE(spans.Contains(x, y));
           worst = std::max(worst, cv::norm(normals.at<cv::Vec3f>(y, x) - reference.at<cv::Vec3f>(y, x)));
         }
-      EXPECT_LT(worst, 1e-6);
+      EXPECT_LT(worst, 1e-6);  // single-precision shading against Render's double
       cv::Mat sub_normals, sub_mask;
-      const int64_t sub_rays = (*caster)->RenderNormals(k, pose, bounds, face, &sub_normals, &sub_mask, 3);
-      int64_t sub_pixels = 0;
-      for (int y = bounds.y; y < bounds.y + bounds.height; ++y)
-        for (int x = bounds.x; x < bounds.x + bounds.width; ++x) sub_pixels += (x + y) % 3 == 0;
-      EXPECT_EQ(sub_rays, sub_pixels);
+      const int64_t sub_rays = (*caster)->RenderNormals(k, pose, spans, face, &sub_normals, &sub_mask, 3);
+      EXPECT_EQ(sub_rays, in_spans_sub);
       for (int y = 0; y < k.height; ++y)
         for (int x = 0; x < k.width; ++x)
           ASSERT_EQ(sub_mask.at<uint8_t>(y, x), (x + y) % 3 == 0 ? full.mask.at<uint8_t>(y, x) : 0) << x << "," << y;
     }
+  }
+}
+
+// The spans of a non-convex mesh (its convex hull's projection) hold every pixel Render hits, from
+// near and far, off-centre and with the mesh partly out of the image, with few pixels to spare;
+// a flat mesh (no 3D hull: its bounding box's corners) too.
+TEST(RayCaster, ImageSpansHoldEveryHitOfANonConvexOrFlatMesh) {
+  Mesh flat;
+  flat.vertices = {{-1, -1, 0}, {1, -1, 0}, {1, 1, 0}, {-1, 1, 0}};
+  flat.faces = {{0, 1, 2}, {0, 2, 3}};
+  const CameraIntrinsics k = CameraIntrinsics::FromFieldOfView(320, 240, 50);
+  for (const Mesh& mesh : {MakeBumpy(4), flat}) {
+    auto caster = RayCaster::Create(mesh);
+    ASSERT_TRUE(caster.ok());
+    const Sphere sphere = (*caster)->bounding_sphere();
+    EXPECT_GE((*caster)->hull_vertices().size(), 4u);
+    int64_t hits = 0, spans_pixels = 0, missed = 0;
+    for (int i = 0; i < 12; ++i) {
+      const double a = 2 * M_PI * i / 12, distance = (1.3 + 0.6 * (i % 4)) * sphere.radius / std::tan(25 * M_PI / 180);
+      const Eigen::Vector3d eye = sphere.center + distance * Eigen::Vector3d(std::sin(a), 0.5 - 0.1 * i, std::cos(a));
+      // Every third view looks past the mesh, so that part of it leaves the image.
+      const Eigen::Vector3d target = sphere.center + Eigen::Vector3d(i % 3 == 0 ? 0.9 * sphere.radius : 0.0, 0.0, 0.0);
+      const Rigid3d pose = LookAt(eye, target, Eigen::Vector3d::UnitY());
+      const RenderedView full = (*caster)->Render(k, pose);
+      const PixelSpans spans = (*caster)->ImageSpans(k, pose);
+      spans_pixels += spans.Count();
+      for (int y = 0; y < k.height; ++y)
+        for (int x = 0; x < k.width; ++x) {
+          if (!full.mask.at<uint8_t>(y, x)) continue;
+          ++hits;
+          missed += !spans.Contains(x, y);
+        }
+    }
+    std::printf("measured image spans: %lld hits, %lld pixels in the spans (%.2f of them), %lld hits outside\n",
+                static_cast<long long>(hits), static_cast<long long>(spans_pixels),
+                static_cast<double>(hits) / static_cast<double>(spans_pixels), static_cast<long long>(missed));
+    ASSERT_GT(hits, 10000);
+    EXPECT_EQ(missed, 0);
+    // Nearly every pixel cast is a hit (measured 0.94 and 0.93; the bounding sphere's box gave
+    // about a fifth on the coarse armadillo in `bench align`).
+    EXPECT_GT(static_cast<double>(hits), 0.85 * static_cast<double>(spans_pixels));
   }
 }
 

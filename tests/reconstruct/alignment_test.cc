@@ -83,9 +83,10 @@ TEST(Alignment, EveryRenderGivesTheSameEnergy) {
         EnergyRender lean;
         lean.bounded = bounded;
         lean.packets = packets;
-        int64_t rays = 0;
-        double overlap = 0;
-        const double e = AlignmentEnergy(**caster, view.normal_map, view.intrinsics, pose, 10.0, lean, &overlap, &rays);
+        EnergyStats stats;
+        const double e = AlignmentEnergy(**caster, view.normal_map, view.intrinsics, pose, 10.0, lean, &stats);
+        const int64_t rays = stats.rays;
+        const double overlap = stats.overlap;
         // Packets may report the other face of a shared edge: a rounding of the interpolated normal.
         EXPECT_NEAR(e, reference, 1e-6) << bounded << packets;
         EXPECT_GT(overlap, 0.9);
@@ -96,6 +97,36 @@ TEST(Alignment, EveryRenderGivesTheSameEnergy) {
         }
       }
     }
+  }
+}
+
+// Nelder-Mead stopped once its simplex is 0.002 degree wide (the default) spends fewer evaluations
+// than one run until the simplex is 1e-7 wide (0, before issue 15), and loses no accuracy.
+TEST(Alignment, StoppingAtASmallSimplexSavesEvaluationsNotAccuracy) {
+  auto scene = Simulate(Scene());
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  auto caster = RayCaster::Create(scene->truth);
+  ASSERT_TRUE(caster.ok());
+  AlignmentOptions options = FromSmallErrors();
+  options.map_blur_edges = 0;
+  for (const SyntheticView& view : scene->views) {
+    PoseError error[2];
+    int evaluations[2];
+    for (int tight : {0, 1}) {
+      options.pose_tolerance_deg = tight ? AlignmentOptions().pose_tolerance_deg : 0;
+      const auto result = AlignView(**caster, view.normal_map, view.intrinsics, view.cam_from_world_init, options);
+      ASSERT_TRUE(result.ok()) << result.status().ToString();
+      error[tight] = ComparePoses(result->cam_from_world, view.cam_from_world_true, scene->bounding_sphere);
+      evaluations[tight] = result->evaluations;
+    }
+    std::cout << "measured pose tolerance 0 -> 0.002 deg: " << evaluations[0] << " -> " << evaluations[1]
+              << " evaluations, rotation error " << error[0].rotation_deg << " -> " << error[1].rotation_deg
+              << " deg, translation " << error[0].translation_frac << " -> " << error[1].translation_frac << "\n";
+    EXPECT_LT(evaluations[1], 0.9 * evaluations[0]);  // measured 0.82 and 0.80
+    // Within the tolerance of the run to 1e-7 (measured 0.0047 against 0.0046 deg).
+    EXPECT_LT(error[1].rotation_deg, error[0].rotation_deg + AlignmentOptions().pose_tolerance_deg);
+    EXPECT_LT(error[1].translation_frac, error[0].translation_frac + 2e-5);
+    EXPECT_LT(error[1].rotation_deg, 0.02);
   }
 }
 
