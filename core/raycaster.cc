@@ -84,7 +84,6 @@ StatusOr<std::unique_ptr<RayCaster>> RayCaster::Create(const Mesh& mesh) {
   if (!caster->mesh_.has_normals()) ComputeVertexNormals(&caster->mesh_);
   caster->face_normals_ = FaceNormals(caster->mesh_);
   caster->bounding_sphere_ = BoundingSphere(caster->mesh_.vertices);
-  caster->hull_vertices_ = HullVertices(caster->mesh_.vertices);
   caster->impl_ = std::make_unique<Impl>();
   Impl& impl = *caster->impl_;
 
@@ -105,8 +104,7 @@ StatusOr<std::unique_ptr<RayCaster>> RayCaster::Create(const Mesh& mesh) {
   const size_t nv = mesh.vertices.size(), nf = caster->face_of_primitive_.size();
   impl.scene = embree::MakeTriangleScene(impl.positions.data(), nv, impl.indices.data(), nf);
   if (!impl.scene) return Failed("ray caster: Embree could not build a scene of " + std::to_string(nf) + " triangles");
-  GetLogger("core")->debug("ray caster: {} triangles ({} degenerate left out), {} hull vertices", nf,
-                           mesh.faces.size() - nf, caster->hull_vertices_.size());
+  GetLogger("core")->debug("ray caster: {} triangles ({} degenerate left out)", nf, mesh.faces.size() - nf);
   return caster;
 }
 
@@ -187,6 +185,11 @@ RenderedView RayCaster::Render(const CameraIntrinsics& intrinsics, const Rigid3d
     }
   });
   return view;
+}
+
+const std::vector<Eigen::Vector3d>& RayCaster::hull_vertices() const {
+  std::call_once(hull_once_, [this] { hull_vertices_ = HullVertices(mesh_.vertices); });
+  return hull_vertices_;
 }
 
 const RayCaster::LeanShading& RayCaster::lean_shading() const {
@@ -270,9 +273,10 @@ PixelSpans RayCaster::ImageSpans(const CameraIntrinsics& intrinsics, const Rigid
   const PixelSpans all(cv::Rect(0, 0, width, height));
   if (!CameraInRange(cam_from_world)) return PixelSpans();
   if (intrinsics.HasDistortion()) return all;
+  const std::vector<Eigen::Vector3d>& hull = hull_vertices();
   std::vector<cv::Point2f> projected;
-  projected.reserve(hull_vertices_.size());
-  for (const Eigen::Vector3d& v : hull_vertices_) {
+  projected.reserve(hull.size());
+  for (const Eigen::Vector3d& v : hull) {
     const Eigen::Vector3d p = cam_from_world * v;
     if (!(p.z() > 1e-9 * std::max(1.0, bounding_sphere_.radius))) return all;
     const double u = intrinsics.fx * p.x() / p.z() + intrinsics.cx, w = intrinsics.fy * p.y() / p.z() + intrinsics.cy;

@@ -42,7 +42,8 @@ struct PixelSpans {
   /// Every pixel of `box` (implicit: a rectangle is a set of spans).
   PixelSpans(const cv::Rect& box);  // NOLINT(google-explicit-constructor)
   bool Contains(int x, int y) const;
-  /// The pixels with (x + y) % step == 0 (every pixel for step 1).
+  /// The pixels with (x + y) % step == 0 (every pixel for step 1), of the spans as they are (a
+  /// render clips them to its image first).
   int64_t Count(int step = 1) const;
 };
 
@@ -85,13 +86,14 @@ class RayCaster {
 
   /// Every pixel where the mesh can appear at `cam_from_world`: per row, the span of the
   /// projection of the mesh's convex hull over that row and its two neighbours, plus one pixel
-  /// each side. The whole image when a hull vertex is not in front of the camera or the camera
+  /// each side, clipped to the image. The whole image when a hull vertex is not in front of the
+  /// camera (as when the camera is inside the hull) or projects beyond 1e5 pixels, or the camera
   /// has distortion; no pixel when the camera is out of range.
   PixelSpans ImageSpans(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const;
 
-  /// The vertices of the mesh's convex hull (qhull through Open3D; the corners of the mesh's
-  /// bounding box when the hull is degenerate, as for a flat mesh), computed once in Create().
-  const std::vector<Eigen::Vector3d>& hull_vertices() const { return hull_vertices_; }
+  /// The vertices of the mesh's convex hull (qhull through Open3D; the 8 corners of the mesh's
+  /// bounding box when the hull is degenerate, as for a flat mesh), computed on first use.
+  const std::vector<Eigen::Vector3d>& hull_vertices() const;
 
   /// Closest surface points, one per query (parallel).
   std::vector<ClosestPoint> ClosestPoints(const std::vector<Eigen::Vector3d>& queries) const;
@@ -115,7 +117,8 @@ class RayCaster {
   Sphere bounding_sphere_;
   std::vector<Eigen::Vector3d> face_normals_;
   std::vector<int> face_of_primitive_;  // scene primitive -> mesh face
-  std::vector<Eigen::Vector3d> hull_vertices_;
+  mutable std::once_flag hull_once_;
+  mutable std::vector<Eigen::Vector3d> hull_vertices_;
   // Per scene primitive, single precision, for RenderNormals: the mesh's normals at its three
   // corners and its face normal (built on first use).
   struct LeanShading {

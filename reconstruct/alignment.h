@@ -49,8 +49,8 @@ struct AlignmentOptions {
   /// (with the defaults 0.002 deg and 2e-5 of the size, a tenth of the accuracy asked of an
   /// alignment: measured, the last half of a run to the fixed tolerance moved the pose by less).
   /// Either way a run stops when its energies agree to 1e-7, or after max_evaluations. 0: the
-  /// simplex too must shrink to 1e-7, as before issue 15 (the reference of `bench align
-  /// --reference`). In [0, 1].
+  /// simplex too must shrink to 1e-7, which in practice never stops a run: as before issue 15 up
+  /// to rounding (the reference of `bench align --reference`). In [0, 1].
   double pose_tolerance_deg = 0.002;
   /// The map is low-passed before comparing (masked Gaussian of this many mean edge lengths of the
   /// mesh, projected at the object's distance): a coarse mesh cannot show detail finer than a few
@@ -72,7 +72,7 @@ struct AlignmentOptions {
   /// a turntable session whose view angles and camera are known. Views whose camera.json says
   /// `tied` are aligned so without it.
   bool tied = false;
-  /// Cast rays only where the mesh can appear (RayCaster::ImageBounds): the same energy from
+  /// Cast rays only where the mesh can appear (RayCaster::ImageSpans): the same energy from
   /// fewer rays. False renders every pixel (the reference of `bench align --reference`).
   bool bounded_render = true;
   /// Cast each row's rays 8 at a time (Embree's ray packets): the same hits up to rounding on
@@ -182,7 +182,7 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
 /// How AlignmentEnergy renders the mesh and which pixels it scores.
 struct EnergyRender {
   bool face_normals = false;  ///< Each face's own normal, else interpolated vertex normals.
-  bool bounded = true;        ///< Rays only inside RayCaster::ImageBounds (the same energy, fewer rays).
+  bool bounded = true;        ///< Rays only inside RayCaster::ImageSpans (the same energy, fewer rays).
   int pixel_step = 1;         ///< > 1: only the pixels with (x + y) % pixel_step == 0.
   bool packets = true;        ///< Rays 8 at a time (the same hits up to edge rounding, faster).
   bool lean = true;           ///< False: RayCaster::Render, every pixel (the three above ignored).

@@ -115,13 +115,21 @@ TEST(RayCaster, ImageSpansHoldEveryHitOfANonConvexOrFlatMesh) {
     auto caster = RayCaster::Create(mesh);
     ASSERT_TRUE(caster.ok());
     const Sphere sphere = (*caster)->bounding_sphere();
-    EXPECT_GE((*caster)->hull_vertices().size(), 4u);
+    const size_t hull = (*caster)->hull_vertices().size();
+    if (mesh.vertices.size() == 4) {
+      EXPECT_EQ(hull, 8u);  // qhull refuses a flat set: the bounding box's corners
+    } else {
+      EXPECT_GT(hull, 20u);  // a real hull: its extreme vertices, a fraction of the bumpy mesh's
+      EXPECT_LT(hull, mesh.vertices.size() / 2);
+    }
     int64_t hits = 0, spans_pixels = 0, missed = 0;
     for (int i = 0; i < 12; ++i) {
       const double a = 2 * M_PI * i / 12, distance = (1.3 + 0.6 * (i % 4)) * sphere.radius / std::tan(25 * M_PI / 180);
       const Eigen::Vector3d eye = sphere.center + distance * Eigen::Vector3d(std::sin(a), 0.5 - 0.1 * i, std::cos(a));
-      // Every third view looks past the mesh, so that part of it leaves the image.
-      const Eigen::Vector3d target = sphere.center + Eigen::Vector3d(i % 3 == 0 ? 0.9 * sphere.radius : 0.0, 0.0, 0.0);
+      // Every third view looks past the mesh sideways and every fourth up, so that part of it
+      // leaves the image at a side or at the top.
+      const Eigen::Vector3d target = sphere.center + Eigen::Vector3d(i % 3 == 0 ? 0.9 * sphere.radius : 0.0,
+                                                                     i % 4 == 1 ? 0.8 * sphere.radius : 0.0, 0.0);
       const Rigid3d pose = LookAt(eye, target, Eigen::Vector3d::UnitY());
       const RenderedView full = (*caster)->Render(k, pose);
       const PixelSpans spans = (*caster)->ImageSpans(k, pose);
@@ -138,6 +146,11 @@ TEST(RayCaster, ImageSpansHoldEveryHitOfANonConvexOrFlatMesh) {
                 static_cast<double>(hits) / static_cast<double>(spans_pixels), static_cast<long long>(missed));
     ASSERT_GT(hits, 10000);
     EXPECT_EQ(missed, 0);
+    // From inside the hull (at the centre of the bumpy mesh, or just above the flat one looking
+    // along it) a hull vertex is behind the camera: every pixel.
+    const Rigid3d inside = LookAt(sphere.center + Eigen::Vector3d(0, 0, 1e-3 * sphere.radius),
+                                  sphere.center + Eigen::Vector3d(1, 0, 0), Eigen::Vector3d::UnitZ());
+    EXPECT_EQ((*caster)->ImageSpans(k, inside).Count(), static_cast<int64_t>(k.width) * k.height);
     // Nearly every pixel cast is a hit (measured 0.94 and 0.93; the bounding sphere's box gave
     // about a fifth on the coarse armadillo in `bench align`).
     EXPECT_GT(static_cast<double>(hits), 0.85 * static_cast<double>(spans_pixels));
@@ -185,7 +198,8 @@ TEST(RayCaster, PacketsGiveTheHitsOfOneRayAtATime) {
   ASSERT_GT(hits, 50000);
   EXPECT_LE(mask_differs, hits / 10000);  // at most 1 in 10,000 (silhouette grazes); measured 0
   // A ray on a shared edge may report the neighbouring face, whose interpolated normal differs by
-  // about the faces' angle over a distance of rounding: measured 0.028 degree at most.
+  // about the faces' angle over a distance of rounding, and the angle of two single-precision unit
+  // vectors is itself rounded to about 0.02 degree: measured 0.048 degree at most.
   EXPECT_LT(worst_deg, 0.1);
 }
 

@@ -89,6 +89,19 @@ TEST(Alignment, EveryRenderGivesTheSameEnergy) {
         const double overlap = stats.overlap;
         // Packets may report the other face of a shared edge: a rounding of the interpolated normal.
         EXPECT_NEAR(e, reference, 1e-6) << bounded << packets;
+        if (!packets) {
+          // One ray at a time the spans cast the same rays where the mesh can be: the same
+          // energy to the bit, whatever the subsample.
+          for (int step : {1, 3}) {
+            EnergyRender all = lean, spans = lean;
+            all.bounded = false;
+            spans.bounded = true;
+            all.pixel_step = spans.pixel_step = step;
+            EXPECT_EQ(AlignmentEnergy(**caster, view.normal_map, view.intrinsics, pose, 10.0, spans),
+                      AlignmentEnergy(**caster, view.normal_map, view.intrinsics, pose, 10.0, all))
+                << step;
+          }
+        }
         EXPECT_GT(overlap, 0.9);
         if (bounded) {
           EXPECT_LT(rays, pixels);
@@ -123,9 +136,10 @@ TEST(Alignment, StoppingAtASmallSimplexSavesEvaluationsNotAccuracy) {
               << " evaluations, rotation error " << error[0].rotation_deg << " -> " << error[1].rotation_deg
               << " deg, translation " << error[0].translation_frac << " -> " << error[1].translation_frac << "\n";
     EXPECT_LT(evaluations[1], 0.9 * evaluations[0]);  // measured 0.82 and 0.80
-    // Within the tolerance of the run to 1e-7 (measured 0.0047 against 0.0046 deg).
+    // The two runs take different paths, so nothing bounds their difference but the measurement:
+    // 0.0047 against 0.0046 deg, and 5.95e-5 against 5.95e-5 of the size.
     EXPECT_LT(error[1].rotation_deg, error[0].rotation_deg + AlignmentOptions().pose_tolerance_deg);
-    EXPECT_LT(error[1].translation_frac, error[0].translation_frac + 2e-5);
+    EXPECT_LT(error[1].translation_frac, error[0].translation_frac + 1e-5);
     EXPECT_LT(error[1].rotation_deg, 0.02);
   }
 }
