@@ -31,7 +31,7 @@ int64_t PixelSpans::Count(int step) const {
   int64_t n = 0;
   for (size_t i = 0; i < rows.size(); ++i) {
     const int y = y0 + static_cast<int>(i), begin = rows[i].start, end = rows[i].end;
-    const int first = begin + ((step - (begin + y) % step) % step + step) % step;
+    const int first = SubsampleStart(begin, y, step);
     if (first < end) n += (end - 1 - first) / step + 1;
   }
   return n;
@@ -250,7 +250,7 @@ int64_t RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid
       };
       const cv::Range span = spans.rows[y - spans.y0];
       const int begin = std::max(span.start, 0), end = std::min(span.end, width);
-      const int first = begin + ((step - (begin + y) % step) % step);
+      const int first = SubsampleStart(begin, y, step);
       if (first < end) cast += (end - 1 - first) / step + 1;
       for (int x0 = first; x0 < end; x0 += step * embree::kPacketRays) {
         int count = 0;

@@ -32,6 +32,12 @@ struct RenderedView {
   cv::Mat mask;               ///< CV_8U: 255 where a ray hit the mesh.
 };
 
+/// The subsample of 1/step of the pixels that the lean render and the alignment score: those with
+/// (x + y) % step == 0. Returns its first column x >= begin in row y (any sign).
+inline int SubsampleStart(int begin, int y, int step) {
+  return begin + ((-(begin + y)) % step + step) % step;
+}
+
 /// Pixels to cast, row by row: row `y0 + i` from `rows[i].start` to `rows[i].end` (exclusive; no
 /// pixel when start >= end). Rows outside [y0, y0 + rows.size()) hold none.
 struct PixelSpans {

@@ -101,8 +101,7 @@ double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const Came
   } else {
     for (int y = 0; y < map.mask.rows; ++y) {
       const uint8_t* m = map.mask.ptr<uint8_t>(y);
-      for (int x = (pixel_step - y % pixel_step) % pixel_step; x < map.mask.cols; x += pixel_step)
-        map_pixels += m[x] != 0;
+      for (int x = SubsampleStart(0, y, pixel_step); x < map.mask.cols; x += pixel_step) map_pixels += m[x] != 0;
     }
   }
   const double s = 1 - std::cos(sigma_deg * M_PI / 180);
@@ -116,7 +115,7 @@ double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const Came
     const cv::Vec3f* b = rendered.ptr<cv::Vec3f>(y);
     const cv::Range span = spans.rows[y - spans.y0];
     const int begin = std::max(span.start, 0), end = std::min(span.end, map.normals.cols);
-    for (int x = begin + (pixel_step - (begin + y) % pixel_step) % pixel_step; x < end; x += pixel_step) {
+    for (int x = SubsampleStart(begin, y, pixel_step); x < end; x += pixel_step) {
       map_in_spans += m[x] != 0;
       if (!m[x] && !r[x]) continue;
       ++either;
