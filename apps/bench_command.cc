@@ -84,7 +84,10 @@ void RegisterBench(CLI::App& app, Runner* run) {
       ->capture_default_str();
   paper_cmd->add_option("--width", paper->width, "map width, pixels")->capture_default_str();
   paper_cmd->add_option("--height", paper->height, "map height, pixels")->capture_default_str();
-  paper_cmd->add_option("--methods", paper->methods, "methods, in order: ours, poisson, nehab")->capture_default_str();
+  paper_cmd
+      ->add_option("--methods", paper->methods,
+                   "methods, in order: ours, ours_true_poses (ours from the true poses, not aligned), poisson, nehab")
+      ->capture_default_str();
   paper_cmd->add_flag("--json", *paper_json, "print the JSON on one line (default: indented)");
   paper_cmd->callback([run, paper, paper_json, paper_config] {
     *run = [paper, paper_json, paper_config]() -> Status {

@@ -30,10 +30,13 @@ Status PaperBenchOptions::Check() const {
   if (!(noise_deg >= 0)) return InvalidInput("noise_deg: must be >= 0");
   if (!(init_rot_deg >= 0)) return InvalidInput("init_rot_deg: must be >= 0");
   if (!(init_trans_frac >= 0)) return InvalidInput("init_trans_frac: must be >= 0");
-  if (methods.empty()) return InvalidInput("methods: at least one of ours, poisson, nehab");
+  if (methods.empty()) return InvalidInput("methods: at least one of ours, ours_true_poses, poisson, nehab");
   for (const auto& m : methods) {
-    if (m != "ours" && m != "poisson" && m != "nehab") {
-      return InvalidInput("methods: unknown method '" + m + "' (expected ours, poisson or nehab)");
+    if (m != "ours" && m != "ours_true_poses" && m != "poisson" && m != "nehab") {
+      return InvalidInput("methods: unknown method '" + m + "' (expected ours, ours_true_poses, poisson or nehab)");
+    }
+    if (m == "ours_true_poses" && (scene == "cube" || exact_normals)) {
+      return InvalidInput("methods: ours_true_poses needs maps and poses (not the cube, not exact_normals)");
     }
   }
   if (map_normals != "face" && map_normals != "smooth") {
@@ -247,10 +250,11 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
   FaceTargets face_targets;                     // ours, calibration mode
   FaceTargets face_targets_from_vertices;       // ours, calibration mode, from the vertex normals
   std::optional<MergeResult> merged;            // ours, maps
+  std::optional<MergeResult> merged_true;       // ours at the true poses (ours_true_poses)
   std::vector<ViewInput> view_inputs;
   Json input_json;
-  double ours_seconds = 0, ours_peak_mb = 0;
-  bool ours_reset = true;
+  double ours_seconds = 0, ours_peak_mb = 0, true_seconds = 0, true_peak_mb = 0;
+  bool ours_reset = true, true_reset = true;
   if (cube) {
     M23_ASSIGN_OR_RETURN(truth, MakeSceneMesh(sim));
     // The cube's vertex normals: angle-weighted means of the faces around (along an edge, the
@@ -312,6 +316,18 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
                     {"first_blend", r.first_blend.ToJson()},
                     {"align_seconds", r.align_seconds}};
       merged = std::move(r);
+      if (std::count(options.methods.begin(), options.methods.end(), "ours_true_poses")) {
+        // The same pipeline from the true poses, not aligned: what the alignment costs the result.
+        std::vector<ViewInput> at_truth = view_inputs;
+        for (ViewInput& view : at_truth) view.camera.cam_from_world_init = *view.camera.cam_from_world_true;
+        MergeOptions fixed = ours;
+        fixed.skip_alignment = true;
+        true_reset = ResetPeakRss();
+        const auto t1 = std::chrono::steady_clock::now();
+        M23_ASSIGN_OR_RETURN(merged_true, RunMergePipeline(input, at_truth, fixed));
+        true_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+        true_peak_mb = PeakRssMb();
+      }
     }
   }
   if (exact) face_targets_from_vertices = FaceTargetsFromVertexNormals(input, vertex_targets);
@@ -322,14 +338,17 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
 
   std::vector<MethodRun> runs;
   for (const std::string& name : options.methods) {
-    if (name == "ours" && merged) {
+    if ((name == "ours" && merged) || name == "ours_true_poses") {
+      const bool truth_poses = name == "ours_true_poses";
+      const MergeResult& result = truth_poses ? *merged_true : *merged;
       MethodRun run;
       run.name = name;
-      run.mesh = merged->mesh;
-      run.seconds = ours_seconds;
-      run.peak_rss_mb = ours_peak_mb;
-      run.details = merged->ToJson(view_inputs);
-      if (!ours_reset) run.details["peak_rss_note"] = "could not reset the peak: process peak so far";
+      run.mesh = result.mesh;
+      run.seconds = truth_poses ? true_seconds : ours_seconds;
+      run.peak_rss_mb = truth_poses ? true_peak_mb : ours_peak_mb;
+      run.details = result.ToJson(view_inputs);
+      if (!(truth_poses ? true_reset : ours_reset))
+        run.details["peak_rss_note"] = "could not reset the peak: process peak so far";
       runs.push_back(std::move(run));
       continue;
     }
@@ -395,18 +414,28 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
   };
   M23_ASSIGN_OR_RETURN(Json coarse_json, evaluate("input", input));
   Json methods = Json::array();
-  std::map<std::string, double> rms;
+  std::map<std::string, double> rms, normal_mean;
   for (const MethodRun& run : runs) {
     M23_ASSIGN_OR_RETURN(Json j, evaluate(run.name, run.mesh));
     j["seconds"] = run.seconds;
     j["peak_rss_mb"] = run.peak_rss_mb;
     j["details"] = run.details;
     rms[run.name] = j["rms_over_radius"].get<double>();
+    normal_mean[run.name] = j["normal_mean_deg"].get<double>();
     methods.push_back(j);
   }
   Json ratios = Json::object();
   if (rms.count("ours") && rms.count("poisson")) ratios["ours_over_poisson_rms"] = Round(rms["ours"] / rms["poisson"]);
   if (rms.count("ours") && rms.count("nehab")) ratios["ours_over_nehab_rms"] = Round(rms["ours"] / rms["nehab"]);
+  if (rms.count("ours") && rms.count("ours_true_poses")) {
+    // Issue 15's measure of what the alignment costs: both results as fractions of the coarse
+    // mesh's rms, and the first minus the second.
+    const double coarse_rms = coarse_json["rms_over_radius"].get<double>();
+    ratios["ours_over_coarse_rms"] = Round(rms["ours"] / coarse_rms);
+    ratios["ours_true_poses_over_coarse_rms"] = Round(rms["ours_true_poses"] / coarse_rms);
+    ratios["alignment_cost_of_coarse_rms"] = Round((rms["ours"] - rms["ours_true_poses"]) / coarse_rms);
+    ratios["alignment_cost_normal_mean_deg"] = Round(normal_mean["ours"] - normal_mean["ours_true_poses"]);
+  }
 
   Json out = {{"scene", options.scene},
               {"scene_source", sim.scene},

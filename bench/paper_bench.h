@@ -63,7 +63,8 @@ struct PaperBenchOptions {
   /// edges) to at least this many vertices, so the same surfaces carry more vertices. The maps
   /// are rendered before, from the same surface. Not with the cube or `exact_normals`.
   int subdivide_to_vertices = 0;
-  /// Methods to run, in this order; each one of `ours`, `poisson`, `nehab`.
+  /// Methods to run, in this order; each one of `ours`, `ours_true_poses` (ours from the true
+  /// poses, not aligned: needs maps), `poisson`, `nehab`.
   std::vector<std::string> methods = {"ours", "poisson", "nehab"};
   /// When not empty: writes index.html, heatmaps and shaded renders there.
   std::string report_dir;
@@ -83,7 +84,11 @@ struct PaperBenchOptions {
 /// and blend statistics), `coarse` (the input mesh's errors), `methods` (per method `name`,
 /// `rms_over_radius`, `mean_over_radius`, `p95_over_radius`, `normal_mean_deg`, `seconds`,
 /// `peak_rss_mb`, `details`, and for the cube `edge_dihedral_error_deg`) and `ratios`
-/// (`ours_over_poisson_rms`, `ours_over_nehab_rms`, when those methods ran).
+/// (`ours_over_poisson_rms`, `ours_over_nehab_rms`, when those methods ran). `ours_true_poses`
+/// runs the same pipeline from the views' true poses without aligning them; with `ours` the
+/// ratios then hold what the alignment costs: `ours_over_coarse_rms`,
+/// `ours_true_poses_over_coarse_rms`, their difference `alignment_cost_of_coarse_rms`, and
+/// `alignment_cost_normal_mean_deg`.
 StatusOr<Json> RunPaperBench(const PaperBenchOptions& options);
 
 /// Mean error, degrees, of the dihedral angle along the truth's sharp edges (faces meeting at

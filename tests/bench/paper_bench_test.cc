@@ -114,11 +114,56 @@ TEST(PaperBench, SubdivideAlikeKeepsBothSurfaces) {
   EXPECT_EQ(SubdivideAlike(2000, &truth, &other).code(), StatusCode::kInvalidInput);  // different faces
 }
 
+// Issue 15's measure of what the alignment costs the result: ours from initial poses off by 3
+// degrees and 0.02 of the size (tied views), against the same pipeline from the true poses.
+TEST(PaperBench, OursAtTheTruePosesMeasuresWhatTheAlignmentCosts) {
+  PaperBenchOptions options = Tiny("bumpy");
+  options.width = 320;
+  options.height = 240;
+  options.tied = true;
+  options.init_rot_deg = 3;
+  options.init_trans_frac = 0.02;
+  options.methods = {"ours", "ours_true_poses"};
+  const auto out = RunPaperBench(options);
+  ASSERT_TRUE(out.ok()) << out.status().ToString();
+  ASSERT_EQ((*out)["methods"].size(), 2u);
+  const Json& aligned = (*out)["methods"][0];
+  const Json& truth = (*out)["methods"][1];
+  EXPECT_EQ(truth["name"], "ours_true_poses");
+  // Where each started: the true poses exactly, and poses the alignment had to find.
+  EXPECT_EQ(truth["details"]["passes"][0]["worst_rotation_error_deg"].get<double>(), 0.0);
+  EXPECT_EQ(truth["details"]["passes"][0]["worst_translation_error_frac"].get<double>(), 0.0);
+  const double aligned_rot = aligned["details"]["passes"][0]["worst_rotation_error_deg"].get<double>();
+  // The bumpy sphere's rotation is weakly determined (measured 2.36 degrees left), but aligning
+  // must reduce it, and the surface barely depends on it.
+  EXPECT_GT(aligned_rot, 0.0);
+  EXPECT_LT(aligned_rot, options.init_rot_deg);
+  const Json& ratios = (*out)["ratios"];
+  const double coarse = (*out)["coarse"]["rms_over_radius"].get<double>();
+  const double ours_ratio = ratios["ours_over_coarse_rms"].get<double>();
+  const double true_ratio = ratios["ours_true_poses_over_coarse_rms"].get<double>();
+  std::printf("measured: ours %.4f of the coarse rms, at the true poses %.4f; worst view %.3f deg\n", ours_ratio,
+              true_ratio, aligned_rot);
+  EXPECT_NEAR(ours_ratio, aligned["rms_over_radius"].get<double>() / coarse, 1e-12);
+  EXPECT_NEAR(true_ratio, truth["rms_over_radius"].get<double>() / coarse, 1e-12);
+  EXPECT_NEAR(ratios["alignment_cost_of_coarse_rms"].get<double>(), ours_ratio - true_ratio, 1e-12);
+  EXPECT_NEAR(ratios["alignment_cost_normal_mean_deg"].get<double>(),
+              aligned["normal_mean_deg"].get<double>() - truth["normal_mean_deg"].get<double>(), 1e-12);
+  // Both improve on the coarse mesh, and aligning costs the result little (issue 15 asks at most
+  // 0.02 of the coarse rms on the armadillo).
+  EXPECT_LT(true_ratio, 0.95);
+  EXPECT_LT(std::abs(ours_ratio - true_ratio), 0.02);
+}
+
 TEST(PaperBench, RejectsUnknownMethod) {
   PaperBenchOptions options;
   options.methods = {"ours", "marching"};
   EXPECT_EQ(RunPaperBench(options).status().message(),
-            "methods: unknown method 'marching' (expected ours, poisson or nehab)");
+            "methods: unknown method 'marching' (expected ours, ours_true_poses, poisson or nehab)");
+  options = Tiny("cube");
+  options.methods = {"ours_true_poses"};
+  EXPECT_EQ(RunPaperBench(options).status().message(),
+            "methods: ours_true_poses needs maps and poses (not the cube, not exact_normals)");
 }
 
 }  // namespace
