@@ -29,11 +29,31 @@ Json AlignmentResult::ToJson() const {
           {"cam_from_world", Rigid3dToJson(cam_from_world)}};
 }
 
-NormalMap BlurNormalMap(const NormalMap& map, double sigma_px) {
+NormalMap BlurNormalMap(const NormalMap& map, double sigma_px, const CameraIntrinsics* surface_weights) {
   if (sigma_px <= 0) return map;
   cv::Mat weight, normals;
   map.mask.convertTo(weight, CV_32F, 1.0 / 255);
-  cv::GaussianBlur(map.normals, normals, cv::Size(), sigma_px);  // invalid pixels hold zeros
+  if (surface_weights != nullptr) {
+    // Each pixel by the surface area it shows: 1 / cos of the angle between its normal and the
+    // direction to the camera, at most 1 / kMinCosine.
+    constexpr double kMinCosine = 0.1;
+    const std::vector<Eigen::Vector3d> rays = surface_weights->PixelRays();
+    normals = map.normals.clone();
+    for (int y = 0; y < normals.rows; ++y) {
+      float* w = weight.ptr<float>(y);
+      cv::Vec3f* n = normals.ptr<cv::Vec3f>(y);
+      for (int x = 0; x < normals.cols; ++x) {
+        if (w[x] == 0) continue;
+        const Eigen::Vector3d& ray = rays[static_cast<size_t>(y) * normals.cols + x];
+        const double cosine = -(n[x][0] * ray.x() + n[x][1] * ray.y() + n[x][2] * ray.z()) / ray.norm();
+        w[x] = static_cast<float>(1.0 / std::max(cosine, kMinCosine));
+        n[x] *= w[x];
+      }
+    }
+    cv::GaussianBlur(normals, normals, cv::Size(), sigma_px);  // invalid pixels hold zeros
+  } else {
+    cv::GaussianBlur(map.normals, normals, cv::Size(), sigma_px);  // invalid pixels hold zeros
+  }
   cv::GaussianBlur(weight, weight, cv::Size(), sigma_px);
   NormalMap out;
   out.mask = map.mask.clone();
@@ -223,7 +243,7 @@ StatusOr<Pyramid> MakePyramid(const AlignmentView& view, const Sphere& sphere, d
   const double depth = (view.cam_from_world_init * sphere.center).z();
   const double sigma_px = depth > 0 ? options.map_blur_edges * mean_edge * view.intrinsics.fx / depth : 0.0;
   Pyramid pyramid;
-  pyramid.maps = {BlurNormalMap(map, sigma_px)};
+  pyramid.maps = {BlurNormalMap(map, sigma_px, options.map_blur_weights == "surface" ? &view.intrinsics : nullptr)};
   pyramid.cameras = {view.intrinsics};
   while (pyramid.maps.back().normals.cols / 2 >= options.coarsest_width) {
     pyramid.maps.push_back(DownsampleNormalMap(pyramid.maps.back()));

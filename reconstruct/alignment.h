@@ -56,6 +56,11 @@ struct AlignmentOptions {
   /// mesh, projected at the object's distance): a coarse mesh cannot show detail finer than a few
   /// of its edges, and comparing it with detail it lacks only adds noise to the energy (>= 0).
   double map_blur_edges = 4.0;
+  /// How that low-pass weighs the map's pixels: `image` (every pixel alike) or `surface` (each by
+  /// the surface area it shows, 1 / max(n . v, 0.1)). A surface seen obliquely covers few pixels
+  /// for its area, so the image-weighted low-pass of a rough surface leans toward the viewer, away
+  /// from the coarse mesh's normals, and pulls the pose toward the camera (docs/algorithms.md).
+  std::string map_blur_weights = "image";
   /// Weight of a prior on the object's depth (>= 0; 0: none): w ((z - z0) / (initial_trans_frac
   /// size))^2 is added to E, z the camera-frame depth of the object's centre, z0 at the initial
   /// pose. A normal map constrains depth only through perspective (the object's apparent size);
@@ -110,6 +115,11 @@ struct AlignmentOptions {
                     "(0: the fixed 1e-7 used before)"));
     visit("map_blur_edges", self.map_blur_edges,
           Opt().In(0, 100).Flag("--blur-edges").Help("map low-pass, mean edge lengths of the mesh"));
+    visit("map_blur_weights", self.map_blur_weights,
+          Opt()
+              .OneOf({"image", "surface"})
+              .Flag("--blur-weights")
+              .Help("map low-pass weights: every pixel alike, or by the surface area it shows"));
     visit("depth_prior_weight", self.depth_prior_weight,
           Opt().AtLeast(0).Flag("--depth-prior").Help("weight of the prior on the initial pose's depth"));
     visit("min_initial_overlap", self.min_initial_overlap,
@@ -199,8 +209,11 @@ double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const Came
                        const Rigid3d& cam_from_world, double sigma_deg, const EnergyRender& render = {},
                        EnergyStats* stats = nullptr);
 
-/// Masked Gaussian blur of a normal map (normals renormalised; the mask unchanged).
-NormalMap BlurNormalMap(const NormalMap& map, double sigma_px);
+/// Masked Gaussian blur of a normal map (normals renormalised; the mask unchanged). With
+/// `surface_weights` (the map's camera) each pixel counts by the surface area it shows,
+/// 1 / max(n . v, 0.1) for its normal n and the unit vector v toward the camera; otherwise every
+/// pixel alike.
+NormalMap BlurNormalMap(const NormalMap& map, double sigma_px, const CameraIntrinsics* surface_weights = nullptr);
 
 /// Downsamples a normal map by 2 (normals averaged over valid pixels and renormalised, a pixel
 /// valid when all four were).

@@ -40,6 +40,38 @@ void KeepWorst(const PoseError& error, PoseError* worst) {
   worst->translation_frac = std::max(worst->translation_frac, error.translation_frac);
 }
 
+// A rough surface seen head-on: a sawtooth whose facets tilt 60 and 20 degrees the two ways, of
+// equal length, so 8 and 15 pixels wide. Its mean plane (the normal of the facets' summed areas)
+// tilts 20.06 degrees; averaged pixel by pixel its normals tilt only 5.67 degrees, leaning toward
+// the viewer because the steep facet covers few pixels for its area. The low-pass weighted by
+// surface area gives the mean plane; weighted by image area, the lean.
+TEST(Alignment, SurfaceWeightedLowPassGivesTheMeanPlaneOfARoughSurface) {
+  const CameraIntrinsics camera = CameraIntrinsics::FromFieldOfView(400, 60, 1.0);  // rays within 0.5 deg of z
+  const double a1 = 60 * M_PI / 180, a2 = 20 * M_PI / 180;
+  const cv::Vec3f n1(static_cast<float>(-std::sin(a1)), 0, static_cast<float>(-std::cos(a1)));  // toward the camera
+  const cv::Vec3f n2(static_cast<float>(std::sin(a2)), 0, static_cast<float>(-std::cos(a2)));
+  NormalMap map;
+  map.mask = cv::Mat(camera.height, camera.width, CV_8U, cv::Scalar(255));
+  map.normals = cv::Mat(camera.height, camera.width, CV_32FC3);
+  for (int y = 0; y < camera.height; ++y)
+    for (int x = 0; x < camera.width; ++x) map.normals.at<cv::Vec3f>(y, x) = x % 23 < 8 ? n1 : n2;
+  auto tilt_deg = [](const cv::Vec3f& n) { return std::acos(-n[2] / cv::norm(n)) * 180 / M_PI; };
+  const double mean_plane =
+      tilt_deg(n1 * static_cast<float>(8 / std::cos(a1)) + n2 * static_cast<float>(15 / std::cos(a2)));
+  const double pixel_mean = tilt_deg(n1 * 8.0f + n2 * 15.0f);
+  ASSERT_NEAR(mean_plane, 20.06, 0.01);
+  ASSERT_NEAR(pixel_mean, 5.67, 0.01);
+  const NormalMap surface = BlurNormalMap(map, 40, &camera);
+  const NormalMap image = BlurNormalMap(map, 40);
+  const cv::Vec3f s = surface.normals.at<cv::Vec3f>(30, 200), i = image.normals.at<cv::Vec3f>(30, 200);
+  std::printf("measured: surface-weighted tilt %.3f deg (mean plane %.3f), image-weighted %.3f (pixel mean %.3f)\n",
+              tilt_deg(s), mean_plane, tilt_deg(i), pixel_mean);
+  EXPECT_NEAR(tilt_deg(s), mean_plane, 0.05);
+  EXPECT_NEAR(tilt_deg(i), pixel_mean, 0.05);
+  EXPECT_NEAR(s[1], 0.0f, 1e-6);                                            // the facets tilt about y only
+  EXPECT_EQ(cv::countNonZero(surface.mask), camera.width * camera.height);  // the mask is kept
+}
+
 // The truth mesh aligned to its own (noisy) maps: what the optimiser itself can do.
 TEST(Alignment, RecoversThePoseOfTheTruthMesh) {
   auto scene = Simulate(Scene());
