@@ -14,6 +14,7 @@
 #include <optional>
 #include <sstream>
 
+#include "core/check.h"
 #include "core/file_util.h"
 #include "core/image_io.h"
 #include "core/logging.h"
@@ -37,6 +38,9 @@ Status PaperBenchOptions::Check() const {
     }
     if (m == "ours_true_poses" && (scene == "cube" || exact_normals)) {
       return InvalidInput("methods: ours_true_poses needs maps and poses (not the cube, not exact_normals)");
+    }
+    if (m == "ours_true_poses" && ours.skip_alignment) {
+      return InvalidInput("methods: ours_true_poses repeats ours when ours starts at the true poses (--true-poses)");
     }
   }
   if (map_normals != "face" && map_normals != "smooth") {
@@ -308,16 +312,9 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
       M23_ASSIGN_OR_RETURN(MergeResult r, RunMergePipeline(input, view_inputs, ours));
       ours_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       ours_peak_mb = PeakRssMb();
-      vertex_targets = r.first_blend.normals;
-      if (r.first_mesh.vertices.size() != input.vertices.size()) input = r.first_mesh;  // subdivided
-      input_json = {{"targets", "aligned and blended normal maps"},
-                    {"map_normals", options.map_normals},
-                    {"views", r.alignment.ToJson(view_inputs)},
-                    {"first_blend", r.first_blend.ToJson()},
-                    {"align_seconds", r.align_seconds}};
-      merged = std::move(r);
-      if (std::count(options.methods.begin(), options.methods.end(), "ours_true_poses")) {
-        // The same pipeline from the true poses, not aligned: what the alignment costs the result.
+      if (std::find(options.methods.begin(), options.methods.end(), "ours_true_poses") != options.methods.end()) {
+        // The same pipeline on the same coarse mesh from the true poses, not aligned: what the
+        // alignment costs the result.
         std::vector<ViewInput> at_truth = view_inputs;
         for (ViewInput& view : at_truth) view.camera.cam_from_world_init = *view.camera.cam_from_world_true;
         MergeOptions fixed = ours;
@@ -328,6 +325,14 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
         true_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
         true_peak_mb = PeakRssMb();
       }
+      vertex_targets = r.first_blend.normals;
+      if (r.first_mesh.vertices.size() != input.vertices.size()) input = r.first_mesh;  // subdivided
+      input_json = {{"targets", "aligned and blended normal maps"},
+                    {"map_normals", options.map_normals},
+                    {"views", r.alignment.ToJson(view_inputs)},
+                    {"first_blend", r.first_blend.ToJson()},
+                    {"align_seconds", r.align_seconds}};
+      merged = std::move(r);
     }
   }
   if (exact) face_targets_from_vertices = FaceTargetsFromVertexNormals(input, vertex_targets);
@@ -340,6 +345,7 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
   for (const std::string& name : options.methods) {
     if ((name == "ours" && merged) || name == "ours_true_poses") {
       const bool truth_poses = name == "ours_true_poses";
+      M23_CHECK(!truth_poses || merged_true);  // Check() leaves only inputs with maps, where it ran
       const MergeResult& result = truth_poses ? *merged_true : *merged;
       MethodRun run;
       run.name = name;
@@ -349,6 +355,8 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
       run.details = result.ToJson(view_inputs);
       if (!(truth_poses ? true_reset : ours_reset))
         run.details["peak_rss_note"] = "could not reset the peak: process peak so far";
+      else if (truth_poses)
+        run.details["peak_rss_note"] = "measured while ours' result was held: not comparable with ours' peak";
       runs.push_back(std::move(run));
       continue;
     }

@@ -2,12 +2,14 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <limits>
 #include <opencv2/core/optim.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "core/check.h"
 #include "core/logging.h"
 #include "core/mesh.h"
 
@@ -34,9 +36,11 @@ NormalMap BlurNormalMap(const NormalMap& map, double sigma_px, const CameraIntri
   cv::Mat weight, normals;
   map.mask.convertTo(weight, CV_32F, 1.0 / 255);
   if (surface_weights != nullptr) {
-    // Each pixel by the surface area it shows: 1 / cos of the angle between its normal and the
-    // direction to the camera, at most 1 / kMinCosine.
+    // Each pixel by the surface area it shows (up to the depth's square, nearly constant within
+    // the kernel): 1 / cos of the angle between its normal and the direction to the camera. A
+    // cosine below kMinCosine (a grazing pixel, or one that noise turned away) counts as that.
     constexpr double kMinCosine = 0.1;
+    M23_CHECK(surface_weights->width == map.normals.cols && surface_weights->height == map.normals.rows);
     const std::vector<Eigen::Vector3d> rays = surface_weights->PixelRays();
     normals = map.normals.clone();
     for (int y = 0; y < normals.rows; ++y) {

@@ -210,8 +210,9 @@ double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const Came
                        EnergyStats* stats = nullptr);
 
 /// Masked Gaussian blur of a normal map (normals renormalised; the mask unchanged). With
-/// `surface_weights` (the map's camera) each pixel counts by the surface area it shows,
-/// 1 / max(n . v, 0.1) for its normal n and the unit vector v toward the camera; otherwise every
+/// `surface_weights` (the map's camera, of the map's size) each pixel counts by the surface area
+/// it shows up to the depth's square, 1 / max(n . v, 0.1) for its normal n and the unit vector v
+/// toward the camera (grazing pixels, and any noise turned away, count as 0.1); otherwise every
 /// pixel alike.
 NormalMap BlurNormalMap(const NormalMap& map, double sigma_px, const CameraIntrinsics* surface_weights = nullptr);
 

@@ -134,10 +134,10 @@ TEST(PaperBench, OursAtTheTruePosesMeasuresWhatTheAlignmentCosts) {
   EXPECT_EQ(truth["details"]["passes"][0]["worst_rotation_error_deg"].get<double>(), 0.0);
   EXPECT_EQ(truth["details"]["passes"][0]["worst_translation_error_frac"].get<double>(), 0.0);
   const double aligned_rot = aligned["details"]["passes"][0]["worst_rotation_error_deg"].get<double>();
-  // The bumpy sphere's rotation is weakly determined (measured 2.36 degrees left), but aligning
-  // must reduce it, and the surface barely depends on it.
+  // The bumpy sphere's rotation is weakly determined (measured 2.36 degrees left of 3), but
+  // aligning must reduce it; the surface barely depends on it.
   EXPECT_GT(aligned_rot, 0.0);
-  EXPECT_LT(aligned_rot, options.init_rot_deg);
+  EXPECT_LT(aligned_rot, 2.8);
   const Json& ratios = (*out)["ratios"];
   const double coarse = (*out)["coarse"]["rms_over_radius"].get<double>();
   const double ours_ratio = ratios["ours_over_coarse_rms"].get<double>();
@@ -149,8 +149,8 @@ TEST(PaperBench, OursAtTheTruePosesMeasuresWhatTheAlignmentCosts) {
   EXPECT_NEAR(ratios["alignment_cost_of_coarse_rms"].get<double>(), ours_ratio - true_ratio, 1e-12);
   EXPECT_NEAR(ratios["alignment_cost_normal_mean_deg"].get<double>(),
               aligned["normal_mean_deg"].get<double>() - truth["normal_mean_deg"].get<double>(), 1e-12);
-  // Both improve on the coarse mesh, and aligning costs the result little (issue 15 asks at most
-  // 0.02 of the coarse rms on the armadillo).
+  // Both improve on the coarse mesh (measured 0.882 at the true poses), and aligning costs the
+  // result little: measured 0.0077 of the coarse rms, against the 0.02 issue 15 allows.
   EXPECT_LT(true_ratio, 0.95);
   EXPECT_LT(std::abs(ours_ratio - true_ratio), 0.02);
 }
@@ -164,6 +164,11 @@ TEST(PaperBench, RejectsUnknownMethod) {
   options.methods = {"ours_true_poses"};
   EXPECT_EQ(RunPaperBench(options).status().message(),
             "methods: ours_true_poses needs maps and poses (not the cube, not exact_normals)");
+  options = Tiny("bumpy");
+  options.methods = {"ours", "ours_true_poses"};
+  options.ours.skip_alignment = true;
+  EXPECT_EQ(RunPaperBench(options).status().message(),
+            "methods: ours_true_poses repeats ours when ours starts at the true poses (--true-poses)");
 }
 
 }  // namespace

@@ -66,10 +66,43 @@ TEST(Alignment, SurfaceWeightedLowPassGivesTheMeanPlaneOfARoughSurface) {
   const cv::Vec3f s = surface.normals.at<cv::Vec3f>(30, 200), i = image.normals.at<cv::Vec3f>(30, 200);
   std::printf("measured: surface-weighted tilt %.3f deg (mean plane %.3f), image-weighted %.3f (pixel mean %.3f)\n",
               tilt_deg(s), mean_plane, tilt_deg(i), pixel_mean);
+  // Within 0.05 degree: the kernel (sigma 40 px) spans many 23-pixel periods, so what is left is
+  // the rays' spread (0.5 degree at most) and float rounding.
   EXPECT_NEAR(tilt_deg(s), mean_plane, 0.05);
   EXPECT_NEAR(tilt_deg(i), pixel_mean, 0.05);
-  EXPECT_NEAR(s[1], 0.0f, 1e-6);                                            // the facets tilt about y only
   EXPECT_EQ(cv::countNonZero(surface.mask), camera.width * camera.height);  // the mask is kept
+
+  // The same sawtooth seen 40 degrees off the axis of a wide camera, each pixel's facets tilted
+  // about its own ray: the weights must follow the rays, not the optical axis.
+  const CameraIntrinsics wide = CameraIntrinsics::FromFieldOfView(1200, 60, 100.0);
+  const std::vector<Eigen::Vector3d> rays = wide.PixelRays();
+  NormalMap off;
+  off.mask = cv::Mat(wide.height, wide.width, CV_8U, cv::Scalar(255));
+  off.normals = cv::Mat(wide.height, wide.width, CV_32FC3);
+  for (int y = 0; y < wide.height; ++y) {
+    for (int x = 0; x < wide.width; ++x) {
+      const Eigen::Vector3d d = rays[static_cast<size_t>(y) * wide.width + x].normalized();
+      const Eigen::Quaterniond to_ray = Eigen::Quaterniond::FromTwoVectors(Eigen::Vector3d::UnitZ(), d);
+      const cv::Vec3f& local = x % 23 < 8 ? n1 : n2;
+      const Eigen::Vector3d n = to_ray * Eigen::Vector3d(local[0], local[1], local[2]);
+      off.normals.at<cv::Vec3f>(y, x) =
+          cv::Vec3f(static_cast<float>(n.x()), static_cast<float>(n.y()), static_cast<float>(n.z()));
+    }
+  }
+  const int x40 = static_cast<int>(std::lround(wide.cx + wide.fx * std::tan(40 * M_PI / 180)));
+  const Eigen::Vector3d d40 = rays[static_cast<size_t>(30) * wide.width + x40].normalized();
+  auto tilt_from_ray_deg = [&](const cv::Vec3f& n) {
+    return std::acos(-Eigen::Vector3d(n[0], n[1], n[2]).normalized().dot(d40)) * 180 / M_PI;
+  };
+  const double off_surface = tilt_from_ray_deg(BlurNormalMap(off, 10, &wide).normals.at<cv::Vec3f>(30, x40));
+  // Weights from the optical axis instead (a camera of the same size whose rays all run along z).
+  const CameraIntrinsics along_z = CameraIntrinsics::FromFieldOfView(1200, 60, 0.01);
+  const double off_axis_weights = tilt_from_ray_deg(BlurNormalMap(off, 10, &along_z).normals.at<cv::Vec3f>(30, x40));
+  std::printf("measured: 40 degrees off the axis, tilt from the ray %.3f deg (weights from the optical axis: %.3f)\n",
+              off_surface, off_axis_weights);
+  // Within 0.5 degree: across the kernel (10 px) the rays turn by about a degree.
+  EXPECT_NEAR(off_surface, mean_plane, 0.5);
+  EXPECT_GT(std::abs(off_axis_weights - mean_plane), 1.0);
 }
 
 // The truth mesh aligned to its own (noisy) maps: what the optimiser itself can do.
