@@ -250,15 +250,12 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
   sim.map_normals = options.map_normals;
   sim.tied = options.tied;
   Mesh truth, input;
-  std::vector<Eigen::Vector3d> vertex_targets;  // the baselines'
-  FaceTargets face_targets;                     // ours, calibration mode
-  FaceTargets face_targets_from_vertices;       // ours, calibration mode, from the vertex normals
-  std::optional<MergeResult> merged;            // ours, maps
-  std::optional<MergeResult> merged_true;       // ours at the true poses (ours_true_poses)
+  std::vector<Eigen::Vector3d> vertex_targets;     // the baselines'
+  FaceTargets face_targets;                        // ours, calibration mode
+  FaceTargets face_targets_from_vertices;          // ours, calibration mode, from the vertex normals
+  std::map<std::string, MethodRun> pipeline_runs;  // ours and ours_true_poses, with maps
   std::vector<ViewInput> view_inputs;
   Json input_json;
-  double ours_seconds = 0, ours_peak_mb = 0, true_seconds = 0, true_peak_mb = 0;
-  bool ours_reset = true, true_reset = true;
   if (cube) {
     M23_ASSIGN_OR_RETURN(truth, MakeSceneMesh(sim));
     // The cube's vertex normals: angle-weighted means of the faces around (along an edge, the
@@ -304,14 +301,26 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
         view.camera.cam_from_world_true = scene.views[v].cam_from_world_true;
         view_inputs.push_back(std::move(view));
       }
+      // The pipeline on the coarse mesh as method `name`: timed, with its own peak memory.
+      auto run_pipeline = [&](const std::string& name, const std::vector<ViewInput>& views,
+                              const MergeOptions& merge) -> StatusOr<MergeResult> {
+        const bool reset = ResetPeakRss();
+        const auto start = std::chrono::steady_clock::now();
+        M23_ASSIGN_OR_RETURN(MergeResult r, RunMergePipeline(input, views, merge));
+        MethodRun run;
+        run.name = name;
+        run.mesh = r.mesh;
+        run.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+        run.peak_rss_mb = PeakRssMb();
+        run.details = r.ToJson(view_inputs);
+        if (!reset) run.details["peak_rss_note"] = "could not reset the peak: process peak so far";
+        pipeline_runs[name] = std::move(run);
+        return r;
+      };
       // Ours first: its first blend is the baselines' input.
-      ours_reset = ResetPeakRss();
-      const auto t0 = std::chrono::steady_clock::now();
       MergeOptions ours = options.ours;
       ours.alignment.tied = ours.alignment.tied || options.tied;
-      M23_ASSIGN_OR_RETURN(MergeResult r, RunMergePipeline(input, view_inputs, ours));
-      ours_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      ours_peak_mb = PeakRssMb();
+      M23_ASSIGN_OR_RETURN(MergeResult r, run_pipeline("ours", view_inputs, ours));
       if (std::find(options.methods.begin(), options.methods.end(), "ours_true_poses") != options.methods.end()) {
         // The same pipeline on the same coarse mesh from the true poses, not aligned: what the
         // alignment costs the result.
@@ -319,11 +328,10 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
         for (ViewInput& view : at_truth) view.camera.cam_from_world_init = *view.camera.cam_from_world_true;
         MergeOptions fixed = ours;
         fixed.skip_alignment = true;
-        true_reset = ResetPeakRss();
-        const auto t1 = std::chrono::steady_clock::now();
-        M23_ASSIGN_OR_RETURN(merged_true, RunMergePipeline(input, at_truth, fixed));
-        true_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
-        true_peak_mb = PeakRssMb();
+        M23_RETURN_IF_ERROR(run_pipeline("ours_true_poses", at_truth, fixed).status());
+        Json& details = pipeline_runs["ours_true_poses"].details;
+        if (!details.contains("peak_rss_note"))
+          details["peak_rss_note"] = "measured while ours' result was held: not comparable with ours' peak";
       }
       vertex_targets = r.first_blend.normals;
       if (r.first_mesh.vertices.size() != input.vertices.size()) input = r.first_mesh;  // subdivided
@@ -332,7 +340,6 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
                     {"views", r.alignment.ToJson(view_inputs)},
                     {"first_blend", r.first_blend.ToJson()},
                     {"align_seconds", r.align_seconds}};
-      merged = std::move(r);
     }
   }
   if (exact) face_targets_from_vertices = FaceTargetsFromVertexNormals(input, vertex_targets);
@@ -343,23 +350,11 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
 
   std::vector<MethodRun> runs;
   for (const std::string& name : options.methods) {
-    if ((name == "ours" && merged) || name == "ours_true_poses") {
-      const bool truth_poses = name == "ours_true_poses";
-      M23_CHECK(!truth_poses || merged_true);  // Check() leaves only inputs with maps, where it ran
-      const MergeResult& result = truth_poses ? *merged_true : *merged;
-      MethodRun run;
-      run.name = name;
-      run.mesh = result.mesh;
-      run.seconds = truth_poses ? true_seconds : ours_seconds;
-      run.peak_rss_mb = truth_poses ? true_peak_mb : ours_peak_mb;
-      run.details = result.ToJson(view_inputs);
-      if (!(truth_poses ? true_reset : ours_reset))
-        run.details["peak_rss_note"] = "could not reset the peak: process peak so far";
-      else if (truth_poses)
-        run.details["peak_rss_note"] = "measured while ours' result was held: not comparable with ours' peak";
-      runs.push_back(std::move(run));
+    if (auto it = pipeline_runs.find(name); it != pipeline_runs.end()) {
+      runs.push_back(std::move(it->second));
       continue;
     }
+    M23_CHECK(name != "ours_true_poses");  // Check() leaves it only with maps, where it ran above
     // Calibration mode runs ours twice: exact face normals, and targets from exact vertex normals.
     const std::vector<std::string> variants =
         name == "ours" ? std::vector<std::string>{"ours", "ours_vertex_targets"} : std::vector<std::string>{name};

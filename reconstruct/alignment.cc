@@ -33,7 +33,7 @@ Json AlignmentResult::ToJson() const {
 
 NormalMap BlurNormalMap(const NormalMap& map, double sigma_px, const CameraIntrinsics* surface_weights) {
   if (sigma_px <= 0) return map;
-  cv::Mat weight, normals;
+  cv::Mat weight, weighted = map.normals;  // invalid pixels hold zeros (and keep them)
   map.mask.convertTo(weight, CV_32F, 1.0 / 255);
   if (surface_weights != nullptr) {
     // Each pixel by the surface area it shows (up to the depth's square, nearly constant within
@@ -42,22 +42,18 @@ NormalMap BlurNormalMap(const NormalMap& map, double sigma_px, const CameraIntri
     constexpr double kMinCosine = 0.1;
     M23_CHECK(surface_weights->width == map.normals.cols && surface_weights->height == map.normals.rows);
     const std::vector<Eigen::Vector3d> rays = surface_weights->PixelRays();
-    normals = map.normals.clone();
-    for (int y = 0; y < normals.rows; ++y) {
-      float* w = weight.ptr<float>(y);
-      cv::Vec3f* n = normals.ptr<cv::Vec3f>(y);
-      for (int x = 0; x < normals.cols; ++x) {
-        if (w[x] == 0) continue;
-        const Eigen::Vector3d& ray = rays[static_cast<size_t>(y) * normals.cols + x];
+    weighted = map.normals.clone();
+    for (int y = 0; y < weighted.rows; ++y) {
+      cv::Vec3f* n = weighted.ptr<cv::Vec3f>(y);
+      for (int x = 0; x < weighted.cols; ++x) {
+        const Eigen::Vector3d& ray = rays[static_cast<size_t>(y) * weighted.cols + x];
         const double cosine = -(n[x][0] * ray.x() + n[x][1] * ray.y() + n[x][2] * ray.z()) / ray.norm();
-        w[x] = static_cast<float>(1.0 / std::max(cosine, kMinCosine));
-        n[x] *= w[x];
+        n[x] *= static_cast<float>(1.0 / std::max(cosine, kMinCosine));
       }
     }
-    cv::GaussianBlur(normals, normals, cv::Size(), sigma_px);  // invalid pixels hold zeros
-  } else {
-    cv::GaussianBlur(map.normals, normals, cv::Size(), sigma_px);  // invalid pixels hold zeros
   }
+  cv::Mat normals;
+  cv::GaussianBlur(weighted, normals, cv::Size(), sigma_px);
   cv::GaussianBlur(weight, weight, cv::Size(), sigma_px);
   NormalMap out;
   out.mask = map.mask.clone();
