@@ -9,6 +9,8 @@
 #include <map>
 #include <random>
 
+#include "core/check.h"
+
 namespace m23 {
 
 Status ValidateMesh(const Mesh& mesh, const std::string& context) {
@@ -139,18 +141,39 @@ void ComputeVertexNormals(Mesh* mesh) {
   mesh->normals = VertexNormalsFromFaceNormals(*mesh, FaceNormals(*mesh));
 }
 
-std::vector<std::pair<int, int>> AdjacentFacePairs(const Mesh& mesh) {
-  // (smaller vertex, larger vertex, face) per face edge, sorted: the faces of an edge are adjacent.
-  std::vector<std::array<int, 3>> half_edges;
-  half_edges.reserve(mesh.faces.size() * 3);
+namespace {
+
+// (smaller vertex, larger vertex, face) of every face edge, in lexicographic order. A counting
+// sort by the smaller vertex and a small sort per vertex: at a million vertices a global sort of
+// the six million half-edges cost about a second, and MeanEdgeLength runs several times a step.
+std::vector<std::array<int, 3>> SortedHalfEdges(const Mesh& mesh) {
+  int largest = -1;  // the faces' own range, so that an invalid mesh cannot write out of bounds
+  for (const auto& face : mesh.faces) {
+    M23_CHECK(face.minCoeff() >= 0) << "a face refers to a negative vertex index";
+    largest = std::max(largest, face.maxCoeff());
+  }
+  const auto nv = static_cast<size_t>(largest + 1);
+  std::vector<size_t> start(nv + 2, 0);
+  for (const auto& face : mesh.faces)
+    for (int k = 0; k < 3; ++k) ++start[std::min(face[k], face[(k + 1) % 3]) + 2];
+  for (size_t i = 2; i < start.size(); ++i) start[i] += start[i - 1];
+  std::vector<std::array<int, 3>> half_edges(mesh.faces.size() * 3);
   for (size_t f = 0; f < mesh.faces.size(); ++f) {
     const auto& face = mesh.faces[f];
     for (int k = 0; k < 3; ++k) {
       const int a = face[k], b = face[(k + 1) % 3];
-      half_edges.push_back({std::min(a, b), std::max(a, b), static_cast<int>(f)});
+      half_edges[start[std::min(a, b) + 1]++] = {std::min(a, b), std::max(a, b), static_cast<int>(f)};
     }
   }
-  std::sort(half_edges.begin(), half_edges.end());
+  for (size_t i = 0; i < nv; ++i) std::sort(half_edges.begin() + start[i], half_edges.begin() + start[i + 1]);
+  return half_edges;
+}
+
+}  // namespace
+
+std::vector<std::pair<int, int>> AdjacentFacePairs(const Mesh& mesh) {
+  // The faces of an edge are adjacent.
+  const std::vector<std::array<int, 3>> half_edges = SortedHalfEdges(mesh);
   std::vector<std::pair<int, int>> pairs;
   pairs.reserve(half_edges.size() / 2);
   for (size_t i = 0; i < half_edges.size();) {
@@ -165,15 +188,10 @@ std::vector<std::pair<int, int>> AdjacentFacePairs(const Mesh& mesh) {
 
 std::vector<std::pair<int, int>> UniqueEdges(const Mesh& mesh) {
   std::vector<std::pair<int, int>> edges;
-  edges.reserve(mesh.faces.size() * 3);
-  for (const auto& face : mesh.faces) {
-    for (int k = 0; k < 3; ++k) {
-      const int a = face[k], b = face[(k + 1) % 3];
-      edges.emplace_back(std::min(a, b), std::max(a, b));
-    }
+  edges.reserve(mesh.faces.size() * 3 / 2 + 1);
+  for (const auto& e : SortedHalfEdges(mesh)) {
+    if (edges.empty() || edges.back() != std::pair<int, int>(e[0], e[1])) edges.emplace_back(e[0], e[1]);
   }
-  std::sort(edges.begin(), edges.end());
-  edges.erase(std::unique(edges.begin(), edges.end()), edges.end());
   return edges;
 }
 

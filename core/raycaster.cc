@@ -147,7 +147,7 @@ bool RayCaster::CameraInRange(const Rigid3d& cam_from_world) const {
          (center - bounding_sphere_.center).norm() <= kMaxMeshScale * std::max(bounding_sphere_.radius, 1e-300);
 }
 
-RenderedView RayCaster::Render(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const {
+RenderedView RayCaster::Render(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world, bool shading) const {
   const auto pixel_rays = PixelRaysFor(intrinsics);
   const int width = intrinsics.width, height = intrinsics.height;
   const Rigid3d world_from_cam = cam_from_world.Inverse();
@@ -157,6 +157,36 @@ RenderedView RayCaster::Render(const CameraIntrinsics& intrinsics, const Rigid3d
 
   RenderedView view;
   view.depth = cv::Mat(height, width, CV_32F, cv::Scalar(std::numeric_limits<float>::quiet_NaN()));
+  if (!shading) {
+    view.triangle_id = cv::Mat(height, width, CV_32S, cv::Scalar(-1));
+    view.mask = cv::Mat(height, width, CV_8U, cv::Scalar(0));
+    const PixelSpans spans = ImageSpans(intrinsics, cam_from_world);
+    const int row_begin = std::max(spans.y0, 0);
+    const int row_end = std::min(spans.y0 + static_cast<int>(spans.rows.size()), height);
+    if (row_begin >= row_end) return view;
+    cv::parallel_for_(cv::Range(row_begin, row_end), [&](const cv::Range& rows) {
+      Eigen::Vector3f directions[embree::kPacketRays];
+      embree::Hit hits[embree::kPacketRays];
+      for (int y = rows.start; y < rows.end; ++y) {
+        const cv::Range span = spans.rows[y - spans.y0];
+        const int begin = std::max(span.start, 0), end = std::min(span.end, width);
+        for (int x0 = begin; x0 < end; x0 += embree::kPacketRays) {
+          const int count = std::min(embree::kPacketRays, end - x0);
+          for (int i = 0; i < count; ++i)
+            directions[i] =
+                world_from_cam_rotation * (*pixel_rays)[static_cast<size_t>(y) * width + x0 + i].cast<float>();
+          embree::IntersectRays(impl_->scene.get(), center, directions, count, hits, true);
+          for (int i = 0; i < count; ++i) {
+            if (!std::isfinite(hits[i].t)) continue;
+            view.depth.at<float>(y, x0 + i) = hits[i].t;
+            view.triangle_id.at<int>(y, x0 + i) = face_of_primitive_[hits[i].primitive];
+            view.mask.at<uint8_t>(y, x0 + i) = 255;
+          }
+        }
+      }
+    });
+    return view;
+  }
   view.normals = cv::Mat(height, width, CV_32FC3, cv::Scalar::all(0));
   view.geometric_normals = cv::Mat(height, width, CV_32FC3, cv::Scalar::all(0));
   view.triangle_id = cv::Mat(height, width, CV_32S, cv::Scalar(-1));
@@ -185,6 +215,11 @@ RenderedView RayCaster::Render(const CameraIntrinsics& intrinsics, const Rigid3d
     }
   });
   return view;
+}
+
+double RayCaster::mean_edge_length() const {
+  std::call_once(edge_once_, [this] { mean_edge_length_ = MeanEdgeLength(mesh_); });
+  return mean_edge_length_;
 }
 
 const std::vector<Eigen::Vector3d>& RayCaster::hull_vertices() const {

@@ -70,13 +70,19 @@ class RayCaster {
   const Mesh& mesh() const { return mesh_; }
   /// The mesh's bounding sphere (BoundingSphere of its vertices), computed once.
   const Sphere& bounding_sphere() const { return bounding_sphere_; }
+  /// MeanEdgeLength of the mesh, computed on first use (a third of a second at a million
+  /// vertices, and the blend and the snapping ask for it once per view).
+  double mean_edge_length() const;
 
   /// Whether a camera at `cam_from_world` is finite and within kMaxMeshScale bounding radii of
   /// the mesh; the renders below show nothing (an empty mask) from a camera that is not.
   bool CameraInRange(const Rigid3d& cam_from_world) const;
 
-  /// Renders the mesh seen by `intrinsics` at `cam_from_world`. Thread-safe.
-  RenderedView Render(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world) const;
+  /// Renders the mesh seen by `intrinsics` at `cam_from_world`. Thread-safe. With `shading`
+  /// false only `depth`, `triangle_id` and `mask` are made (the others stay empty), cast in
+  /// packets over ImageSpans' pixels only: what the blend and the snapping read, at about half
+  /// the time and a third of the memory.
+  RenderedView Render(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world, bool shading = true) const;
 
   /// The lean render of the alignment's many evaluations: only the normals (camera frame; each
   /// face's own with `face_normals`, else interpolated) and the mask, cast only at the pixels of
@@ -124,6 +130,8 @@ class RayCaster {
   std::vector<Eigen::Vector3d> face_normals_;
   std::vector<int> face_of_primitive_;  // scene primitive -> mesh face
   mutable std::once_flag hull_once_;
+  mutable std::once_flag edge_once_;
+  mutable double mean_edge_length_ = 0;
   mutable std::vector<Eigen::Vector3d> hull_vertices_;
   // Per scene primitive, single precision, for RenderNormals: the mesh's normals at its three
   // corners and its face normal (built on first use).

@@ -10,6 +10,7 @@ m23_add_library(NAME reconstruct
     merge.cc
     pose_init.cc
     snapping.cc
+    sparse_cholesky.cc
     subdivision.cc
     synthetic.cc
   PUBLIC_LINK_LIBS

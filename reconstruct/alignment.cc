@@ -262,7 +262,7 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
   auto log = GetLogger("reconstruct");
   const Sphere& sphere = caster.bounding_sphere();
   const double size = 2 * sphere.radius;
-  const double mean_edge = MeanEdgeLength(caster.mesh());
+  const double mean_edge = caster.mean_edge_length();
   const EnergyRender render{options.mesh_normals == "face", options.bounded_render, 1, options.packet_rays,
                             options.lean_render};
 

@@ -1,6 +1,5 @@
 #include "reconstruct/blending.h"
 
-#include <Eigen/CholmodSupport>
 #include <Eigen/SparseCore>
 #include <chrono>
 #include <cmath>
@@ -8,6 +7,7 @@
 #include <utility>
 
 #include "core/logging.h"
+#include "reconstruct/sparse_cholesky.h"
 
 namespace m23 {
 
@@ -45,11 +45,11 @@ StatusOr<std::vector<std::vector<VertexSample>>> MapNormalsToVertices(const RayC
   M23_RETURN_IF_ERROR(options.Check());
   const Mesh& mesh = caster.mesh();
   M23_RETURN_IF_ERROR(CheckAlignedViews(views));
-  const double tolerance = options.visibility_tolerance * MeanEdgeLength(mesh);
+  const double tolerance = options.visibility_tolerance * caster.mean_edge_length();
   std::vector<std::vector<VertexSample>> samples(mesh.vertices.size());
   for (size_t v = 0; v < views.size(); ++v) {
     const AlignedView& view = views[v];
-    const RenderedView render = caster.Render(view.intrinsics, view.cam_from_world);
+    const RenderedView render = caster.Render(view.intrinsics, view.cam_from_world, /*shading=*/false);
     cv::Mat border;
     cv::distanceTransform(view.map.mask, border, cv::DIST_L2, 3);
     const Eigen::Matrix3d rotation = view.cam_from_world.RotationMatrix();
@@ -98,21 +98,23 @@ namespace {
 // or whose 8-neighbour lies more than `step` deeper or shallower, or has no hit); 0 there.
 cv::Mat DistanceToDiscontinuity(const cv::Mat& depth, double step) {
   cv::Mat smooth(depth.size(), CV_8U, cv::Scalar(255));
-  for (int y = 0; y < depth.rows; ++y) {
-    for (int x = 0; x < depth.cols; ++x) {
-      const float d = depth.at<float>(y, x);
-      bool edge = !std::isfinite(d);
-      for (int dy = -1; dy <= 1 && !edge; ++dy) {
-        for (int dx = -1; dx <= 1 && !edge; ++dx) {
-          const int yy = y + dy, xx = x + dx;
-          if (yy < 0 || xx < 0 || yy >= depth.rows || xx >= depth.cols) continue;
-          const float e = depth.at<float>(yy, xx);
-          edge = !std::isfinite(e) || std::abs(e - d) > step;
+  cv::parallel_for_(cv::Range(0, depth.rows), [&](const cv::Range& rows) {
+    for (int y = rows.start; y < rows.end; ++y) {
+      for (int x = 0; x < depth.cols; ++x) {
+        const float d = depth.at<float>(y, x);
+        bool edge = !std::isfinite(d);
+        for (int dy = -1; dy <= 1 && !edge; ++dy) {
+          for (int dx = -1; dx <= 1 && !edge; ++dx) {
+            const int yy = y + dy, xx = x + dx;
+            if (yy < 0 || xx < 0 || yy >= depth.rows || xx >= depth.cols) continue;
+            const float e = depth.at<float>(yy, xx);
+            edge = !std::isfinite(e) || std::abs(e - d) > step;
+          }
         }
+        if (edge) smooth.at<uint8_t>(y, x) = 0;
       }
-      if (edge) smooth.at<uint8_t>(y, x) = 0;
     }
-  }
+  });
   cv::Mat distance;
   cv::distanceTransform(smooth, distance, cv::DIST_L2, 3);
   return distance;
@@ -139,11 +141,11 @@ StatusOr<FacePixels> CollectFacePixels(const RayCaster& caster, const AlignedVie
   M23_RETURN_IF_ERROR(CheckAlignedViews({view}));
   const Mesh& mesh = caster.mesh();
   const size_t nf = mesh.faces.size();
-  const RenderedView render = caster.Render(view.intrinsics, view.cam_from_world);
+  const RenderedView render = caster.Render(view.intrinsics, view.cam_from_world, /*shading=*/false);
   cv::Mat border, occlusion;
   if (options.border_px > 0) cv::distanceTransform(view.map.mask, border, cv::DIST_L2, 3);
   if (options.occlusion_margin_px > 0) {
-    occlusion = DistanceToDiscontinuity(render.depth, options.visibility_tolerance * MeanEdgeLength(mesh));
+    occlusion = DistanceToDiscontinuity(render.depth, options.visibility_tolerance * caster.mean_edge_length());
   }
   const int width = render.triangle_id.cols, height = render.triangle_id.rows;
   // The weight of each pixel (0: not used), then the faces' rows.
@@ -243,7 +245,7 @@ StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::
 }
 
 StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<AlignedView>& views,
-                                   const BlendingOptions& options) {
+                                   const BlendingOptions& options, SparseCholesky* factor) {
   const auto start = std::chrono::steady_clock::now();
   M23_ASSIGN_OR_RETURN(const FaceSampleTable table, MapNormalsToFaces(caster, views, options));
   const Mesh& mesh = caster.mesh();
@@ -298,11 +300,12 @@ StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<Al
   }
   Eigen::SparseMatrix<double> a(n, n);
   a.setFromTriplets(triplets.begin(), triplets.end());
-  Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>> solver;
-  solver.compute(a);
-  if (solver.info() != Eigen::Success) return Failed("blending: the sparse Cholesky factorisation failed");
-  const Eigen::MatrixXd x = solver.solve(rhs);
-  if (solver.info() != Eigen::Success) return Failed("blending: the sparse solve failed");
+  triplets = {};
+  SparseCholesky local;
+  SparseCholesky& solver = factor ? *factor : local;
+  M23_RETURN_IF_ERROR(solver.Factorize(a, "blending"));
+  M23_ASSIGN_OR_RETURN(const Eigen::MatrixXd x, solver.Solve(rhs));
+  solver.ReleaseFactor();
   result.face_normals.resize(n);
   for (int f = 0; f < n; ++f) {
     const Eigen::Vector3d v = x.row(f).transpose();

@@ -37,6 +37,7 @@
 #include "core/options.h"
 #include "core/raycaster.h"
 #include "core/status.h"
+#include "reconstruct/sparse_cholesky.h"
 
 namespace m23 {
 
@@ -142,8 +143,10 @@ StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::
                                             const BlendingOptions& options);
 
 /// Blends the views' normals on the caster's mesh. Errors name the view that does not match.
+/// `factor` (may be null) keeps the face graph's symbolic analysis for the next blend on the same
+/// faces (the merge pipeline's steps).
 StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<AlignedView>& views,
-                                   const BlendingOptions& options);
+                                   const BlendingOptions& options, SparseCholesky* factor = nullptr);
 
 /// The views' masks and confidences checked against their maps and cameras.
 Status CheckAlignedViews(const std::vector<AlignedView>& views);

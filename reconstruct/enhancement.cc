@@ -1,13 +1,15 @@
 #include "reconstruct/enhancement.h"
 
-#include <Eigen/CholmodSupport>
 #include <Eigen/SparseCore>
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <thread>
 
 #include "core/logging.h"
 #include "reconstruct/internal/enhancement_costs.h"
+#include "reconstruct/sparse_cholesky.h"
 
 namespace m23 {
 
@@ -45,7 +47,7 @@ Json EnhancementResult::ToJson() const {
 struct DisplacementHighPass::Impl {
   bool active = false;
   size_t vertices = 0;
-  Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>> solver;
+  SparseCholesky solver;
 };
 
 DisplacementHighPass::DisplacementHighPass() : impl_(std::make_unique<Impl>()) {}
@@ -74,10 +76,7 @@ StatusOr<DisplacementHighPass> DisplacementHighPass::Create(const Mesh& mesh, do
   const auto n = static_cast<Eigen::Index>(mesh.vertices.size());
   Eigen::SparseMatrix<double> a(n, n);
   a.setFromTriplets(triplets.begin(), triplets.end());
-  filter.impl_->solver.compute(a);
-  if (filter.impl_->solver.info() != Eigen::Success) {
-    return Failed("enhancement: the factorisation of the low-band filter failed");
-  }
+  M23_RETURN_IF_ERROR(filter.impl_->solver.Factorize(a, "enhancement: the low-band filter"));
   filter.impl_->active = true;
   return filter;
 }
@@ -91,18 +90,179 @@ Status DisplacementHighPass::Apply(const std::vector<Eigen::Vector3d>& anchor,
   }
   Eigen::MatrixXd d(static_cast<Eigen::Index>(n), 3);
   for (size_t i = 0; i < n; ++i) d.row(static_cast<Eigen::Index>(i)) = ((*vertices)[i] - anchor[i]).transpose();
-  const Eigen::MatrixXd low = impl_->solver.solve(d);
-  if (impl_->solver.info() != Eigen::Success) return Failed("enhancement: the low-band solve failed");
+  M23_ASSIGN_OR_RETURN(const Eigen::MatrixXd low, impl_->solver.Solve(d));
   for (size_t i = 0; i < n; ++i) (*vertices)[i] -= low.row(static_cast<Eigen::Index>(i)).transpose();
   return Status::Ok();
 }
+
+// ---- the direct solver ------------------------------------------------------------------------
+
+// The normal equations H delta = -g of one step, in the unknowns delta (d per vertex: 3 for free
+// motion, 1 along the vertex normal), stored as H's lower triangle in compressed columns. Column
+// d j + c holds, in order, the rows d j + c .. d j + d - 1 of vertex j's own block, then the d
+// rows of each neighbour i > j (UniqueEdges' order).
+struct EnhancementFactorCache::Impl {
+  std::vector<Eigen::Vector3i> faces;  // the connectivity the pattern was made for
+  size_t vertices = 0;
+  int dof = 0;
+  std::vector<int> edge_start;  // per vertex j, its first edge (j, i > j) in `edges`
+  std::vector<int> edge_to;     // the i of each edge, ascending per j
+  Eigen::SparseMatrix<double> matrix;
+  SparseCholesky factor;
+  bool built = false;
+
+  bool Fits(const Mesh& mesh, int d) const {
+    return built && d == dof && vertices == mesh.vertices.size() && faces == mesh.faces;
+  }
+
+  void Build(const Mesh& mesh, int d) {
+    faces = mesh.faces;
+    vertices = mesh.vertices.size();
+    dof = d;
+    built = true;
+    std::vector<std::pair<int, int>> edges = UniqueEdges(mesh);
+    // A face that repeats a vertex gives an edge (a, a): its rows are the diagonal block's.
+    edges.erase(std::remove_if(edges.begin(), edges.end(), [](const auto& e) { return e.first == e.second; }),
+                edges.end());
+    edge_start.assign(vertices + 1, 0);
+    edge_to.resize(edges.size());
+    for (const auto& e : edges) ++edge_start[e.first + 1];
+    for (size_t j = 0; j < vertices; ++j) edge_start[j + 1] += edge_start[j];
+    for (size_t k = 0; k < edges.size(); ++k) edge_to[k] = edges[k].second;  // sorted by (j, i)
+    const auto n = static_cast<Eigen::Index>(d * vertices);
+    matrix = Eigen::SparseMatrix<double>(n, n);
+    const size_t nnz = vertices * static_cast<size_t>(d * (d + 1) / 2) + edges.size() * static_cast<size_t>(d * d);
+    matrix.resizeNonZeros(static_cast<Eigen::Index>(nnz));
+    auto* outer = matrix.outerIndexPtr();
+    auto* inner = matrix.innerIndexPtr();
+    Eigen::Index at = 0;
+    for (size_t j = 0; j < vertices; ++j) {
+      for (int c = 0; c < d; ++c) {
+        outer[d * j + c] = static_cast<int>(at);
+        for (int r = c; r < d; ++r) inner[at++] = static_cast<int>(d * j + r);
+        for (int k = edge_start[j]; k < edge_start[j + 1]; ++k)
+          for (int r = 0; r < d; ++r) inner[at++] = d * edge_to[k] + r;
+      }
+    }
+    outer[n] = static_cast<int>(at);
+  }
+
+  // The index in the value array of H's entry (d i + r, d j + c), i >= j (r >= c when i == j),
+  // or -1 where the pattern has none (i and j not neighbours).
+  Eigen::Index Entry(int i, int j, int r, int c) const {
+    const Eigen::Index column = matrix.outerIndexPtr()[dof * j + c];
+    if (i == j) return column + (r - c);
+    const auto begin = edge_to.begin() + edge_start[j], end = edge_to.begin() + edge_start[j + 1];
+    const auto it = std::lower_bound(begin, end, i);
+    if (it == end || *it != i) return -1;
+    return column + (dof - c) + (it - begin) * dof + r;
+  }
+};
+
+EnhancementFactorCache::EnhancementFactorCache() : impl_(std::make_unique<Impl>()) {}
+EnhancementFactorCache::EnhancementFactorCache(EnhancementFactorCache&&) noexcept = default;
+EnhancementFactorCache& EnhancementFactorCache::operator=(EnhancementFactorCache&&) noexcept = default;
+EnhancementFactorCache::~EnhancementFactorCache() = default;
+
+namespace {
+
+// One step by the normal equations, assembled from the residual blocks' own (automatic)
+// Jacobians at the current positions. The energy is quadratic in the positions, so the Newton
+// step is exact, as Ceres' one damped step is; what this saves at a million vertices is Ceres'
+// problem, its preprocessing and a new symbolic analysis at every step (the pattern and CHOLMOD's
+// ordering and supernodes are kept in `cache` while the connectivity stays).
+template <typename ForEachBlock>
+Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_block, EnhancementFactorCache* cache,
+                   EnhancementStep* step) {
+  auto& sys = cache->impl();
+  const int d = along_normals ? 1 : 3;
+  const size_t nv = mesh.vertices.size();
+  if (!sys.Fits(mesh, d)) sys.Build(mesh, d);
+  double* values = sys.matrix.valuePtr();
+  std::fill(values, values + sys.matrix.nonZeros(), 0.0);
+  Eigen::VectorXd gradient = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(d * nv));
+  // The columns of a block's Jacobian that move vertex v: J_v (3 columns) times its basis B_v
+  // (the identity, or the normal).
+  const auto basis = [&](int v) -> Eigen::MatrixXd {
+    if (along_normals) return mesh.normals[v];
+    return Eigen::Matrix3d::Identity();
+  };
+  double cost = 0;
+  Status status = Status::Ok();
+  std::vector<double> residuals, jacobian_storage;
+  for_each_block([&](ceres::CostFunction* raw, const std::array<int, 3>& vertices, int count) {
+    const std::unique_ptr<ceres::CostFunction> owned(raw);
+    if (!status.ok()) return;
+    const int rows = raw->num_residuals();
+    residuals.resize(rows);
+    jacobian_storage.resize(static_cast<size_t>(rows) * 3 * count);
+    const double* parameters[3];
+    double* jacobians[3];
+    for (int k = 0; k < count; ++k) {
+      parameters[k] = mesh.vertices[vertices[k]].data();
+      jacobians[k] = jacobian_storage.data() + static_cast<size_t>(rows) * 3 * k;
+    }
+    if (!raw->Evaluate(parameters, residuals.data(), jacobians)) {
+      status = Failed("enhancement: a residual block could not be evaluated");
+      return;
+    }
+    const Eigen::Map<const Eigen::VectorXd> r(residuals.data(), rows);
+    cost += 0.5 * r.squaredNorm();
+    Eigen::MatrixXd k_blocks[3];
+    for (int k = 0; k < count; ++k) {
+      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> j(jacobians[k], rows, 3);
+      k_blocks[k] = j * basis(vertices[k]);
+      gradient.segment(d * vertices[k], d) += k_blocks[k].transpose() * r;
+    }
+    for (int a = 0; a < count; ++a) {
+      for (int b = 0; b < count; ++b) {
+        const int i = vertices[a], j = vertices[b];
+        if (i < j) continue;                                                  // the lower triangle only
+        const Eigen::MatrixXd block = k_blocks[a].transpose() * k_blocks[b];  // rows of i, columns of j
+        for (int c = 0; c < d; ++c) {
+          for (int rr = (i == j ? c : 0); rr < d; ++rr) {
+            const Eigen::Index at = sys.Entry(i, j, rr, c);
+            if (at < 0) {
+              status = Failed("enhancement: a residual block joins vertices " + std::to_string(i) + " and " +
+                              std::to_string(j) + ", which share no edge");
+              return;
+            }
+            values[at] += block(rr, c);
+          }
+        }
+      }
+    }
+  });
+  M23_RETURN_IF_ERROR(status);
+  // An unknown no block moves (a vertex no face uses, or a zero normal along which to move) has a
+  // zero column (H = J^T J): it stays where it is.
+  for (size_t v = 0; v < nv; ++v) {
+    for (int c = 0; c < d; ++c) {
+      double& diagonal = values[sys.Entry(static_cast<int>(v), static_cast<int>(v), c, c)];
+      if (diagonal == 0) diagonal = 1;
+    }
+  }
+  M23_RETURN_IF_ERROR(sys.factor.Factorize(sys.matrix, "enhancement"));
+  M23_ASSIGN_OR_RETURN(const Eigen::MatrixXd solved, sys.factor.Solve(-gradient));
+  sys.factor.ReleaseFactor();
+  const Eigen::VectorXd delta = solved.col(0);
+  for (size_t v = 0; v < nv; ++v) mesh.vertices[v] += basis(static_cast<int>(v)) * delta.segment(d * v, d);
+  step->initial_cost = cost;
+  // E(delta) = E(0) + g . delta + delta^T H delta / 2 with H delta = -g: E(0) + g . delta / 2.
+  step->final_cost = cost + 0.5 * gradient.dot(delta);
+  step->usable = step->final_cost <= step->initial_cost * (1 + 1e-12) && std::isfinite(step->final_cost);
+  if (!step->usable) return Failed("enhancement: the direct solve raised the energy");
+  return Status::Ok();
+}
+
+}  // namespace
 
 // ---- one step ---------------------------------------------------------------------------------
 
 StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eigen::Vector3d>& anchor,
                                       const FaceTargets& targets, double position_weight,
                                       const EnhancementOptions& options, const DisplacementHighPass* high_pass,
-                                      Mesh* out) {
+                                      EnhancementFactorCache* cache, Mesh* out) {
   M23_RETURN_IF_ERROR(options.Check());
   M23_RETURN_IF_ERROR(ValidateMesh(current, "enhancement"));
   const size_t nv = current.vertices.size(), nf = current.faces.size();
@@ -142,53 +302,69 @@ StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eig
   for (size_t f = 0; f < nf; ++f)
     for (int k = 0; k < 3; ++k) vertex_areas[mesh.faces[f][k]] += face_areas[f] / 3;
 
-  std::vector<double> x(3 * nv);
-  for (size_t i = 0; i < nv; ++i)
-    for (int k = 0; k < 3; ++k) x[3 * i + k] = mesh.vertices[i][k];
-
-  ceres::Problem problem;
-  for (size_t f = 0; f < nf; ++f) {
-    const double w = (targets.weights.empty() ? 1.0 : targets.weights[f]) * face_areas[f] / mean_face_area;
-    if (!(w > 0)) continue;
-    const auto& face = mesh.faces[f];
-    problem.AddResidualBlock(costs::FaceEdgesCost::Create(targets.normals[f], w, scale), nullptr, &x[3 * face[0]],
-                             &x[3 * face[1]], &x[3 * face[2]]);
-  }
-  for (size_t i = 0; i < nv; ++i) {
-    if (!(vertex_areas[i] > 0)) continue;
-    const double a = 2 * vertex_areas[i] / mean_face_area;
-    problem.AddResidualBlock(costs::AnchorCost::Create(anchor[i], mesh.vertices[i], mesh.normals[i],
-                                                       position_weight * a, options.tangential_weight * a, scale),
-                             nullptr, &x[3 * i]);
-    if (options.motion == "normal") problem.SetManifold(&x[3 * i], new costs::LineManifold(mesh.normals[i]));
-  }
-
-  ceres::Solver::Options solver;
-  if (options.linear_solver == "cholesky") {
-    solver.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-    solver.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  } else {
-    solver.linear_solver_type = ceres::CGNR;
-    solver.preconditioner_type = ceres::JACOBI;
-    solver.eta = 1e-4;
-    solver.max_linear_solver_iterations = 5000;
-  }
-  // The problem is linear: with a negligible damping the first step is the exact solution (a
-  // second one, only confirming it, would cost another factorisation).
-  solver.initial_trust_region_radius = 1e10;
-  solver.max_num_iterations = 1;
-  solver.num_threads = options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
-  solver.logging_type = ceres::SILENT;
-  ceres::Solver::Summary summary;
-  ceres::Solve(solver, &problem, &summary);
+  // The step's residual blocks, the one definition of the energy both solvers read.
+  const auto for_each_block = [&](const auto& visit) {
+    for (size_t f = 0; f < nf; ++f) {
+      const double w = (targets.weights.empty() ? 1.0 : targets.weights[f]) * face_areas[f] / mean_face_area;
+      if (!(w > 0)) continue;
+      const auto& face = mesh.faces[f];
+      visit(costs::FaceEdgesCost::Create(targets.normals[f], w, scale), std::array<int, 3>{face[0], face[1], face[2]},
+            3);
+    }
+    for (size_t i = 0; i < nv; ++i) {
+      if (!(vertex_areas[i] > 0)) continue;
+      const double a = 2 * vertex_areas[i] / mean_face_area;
+      visit(costs::AnchorCost::Create(anchor[i], mesh.vertices[i], mesh.normals[i], position_weight * a,
+                                      options.tangential_weight * a, scale),
+            std::array<int, 3>{static_cast<int>(i), 0, 0}, 1);
+    }
+  };
 
   EnhancementStep step;
   step.position_weight = position_weight;
-  step.initial_cost = summary.initial_cost;
-  step.final_cost = summary.final_cost;
-  step.usable = summary.IsSolutionUsable() && summary.final_cost <= summary.initial_cost;
-  if (!step.usable) return Failed("enhancement: the solve failed: " + summary.BriefReport());
-  for (size_t i = 0; i < nv; ++i) mesh.vertices[i] = {x[3 * i], x[3 * i + 1], x[3 * i + 2]};
+  if (options.linear_solver == "direct") {
+    EnhancementFactorCache local;
+    M23_RETURN_IF_ERROR(SolveDirect(mesh, options.motion == "normal", for_each_block, cache ? cache : &local, &step));
+  } else {
+    std::vector<double> x(3 * nv);
+    for (size_t i = 0; i < nv; ++i)
+      for (int k = 0; k < 3; ++k) x[3 * i + k] = mesh.vertices[i][k];
+    ceres::Problem problem;
+    for_each_block([&](ceres::CostFunction* cost, const std::array<int, 3>& vertices, int count) {
+      std::vector<double*> blocks;
+      for (int k = 0; k < count; ++k) blocks.push_back(&x[3 * vertices[k]]);
+      problem.AddResidualBlock(cost, nullptr, blocks);
+    });
+    if (options.motion == "normal") {
+      for (size_t i = 0; i < nv; ++i) {
+        if (problem.HasParameterBlock(&x[3 * i]))
+          problem.SetManifold(&x[3 * i], new costs::LineManifold(mesh.normals[i]));
+      }
+    }
+    ceres::Solver::Options solver;
+    if (options.linear_solver == "cholesky") {
+      solver.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+      solver.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+    } else {
+      solver.linear_solver_type = ceres::CGNR;
+      solver.preconditioner_type = ceres::JACOBI;
+      solver.eta = 1e-4;
+      solver.max_linear_solver_iterations = 5000;
+    }
+    // The problem is linear: with a negligible damping the first step is the exact solution (a
+    // second one, only confirming it, would cost another factorisation).
+    solver.initial_trust_region_radius = 1e10;
+    solver.max_num_iterations = 1;
+    solver.num_threads = options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
+    solver.logging_type = ceres::SILENT;
+    ceres::Solver::Summary summary;
+    ceres::Solve(solver, &problem, &summary);
+    step.initial_cost = summary.initial_cost;
+    step.final_cost = summary.final_cost;
+    step.usable = summary.IsSolutionUsable() && summary.final_cost <= summary.initial_cost;
+    if (!step.usable) return Failed("enhancement: the solve failed: " + summary.BriefReport());
+    for (size_t i = 0; i < nv; ++i) mesh.vertices[i] = {x[3 * i], x[3 * i + 1], x[3 * i + 2]};
+  }
   if (high_pass) M23_RETURN_IF_ERROR(high_pass->Apply(anchor, &mesh.vertices));
   mesh.normals.clear();
   mesh.face_normals.clear();
@@ -208,14 +384,16 @@ StatusOr<EnhancementResult> EnhanceGeometry(const Mesh& input, const FaceTargets
   const auto start = std::chrono::steady_clock::now();
   M23_ASSIGN_OR_RETURN(const DisplacementHighPass high_pass,
                        DisplacementHighPass::Create(input, options.anchor_wavelength_frac));
+  EnhancementFactorCache cache;
   EnhancementResult result;
   result.mesh = input;
   result.mesh.face_normals.clear();
   if (!result.mesh.has_normals()) ComputeVertexNormals(&result.mesh);
   for (int k = 0; k < options.iterations; ++k) {
     Mesh next;
-    M23_ASSIGN_OR_RETURN(EnhancementStep step, EnhanceStep(result.mesh, input.vertices, targets,
-                                                           options.PositionWeightAt(k), options, &high_pass, &next));
+    M23_ASSIGN_OR_RETURN(EnhancementStep step,
+                         EnhanceStep(result.mesh, input.vertices, targets, options.PositionWeightAt(k), options,
+                                     &high_pass, &cache, &next));
     result.mesh = std::move(next);
     result.steps.push_back(step);
   }

@@ -24,6 +24,7 @@
 // low-band projection.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -53,9 +54,11 @@ struct EnhancementOptions {
   /// `free`: three coordinates per vertex; `normal`: each vertex moves along its current normal
   /// only (a third of the unknowns and a much sparser factor, for very large meshes).
   std::string motion = "free";
-  /// `cholesky` (sparse normal Cholesky, SuiteSparse) or `cgnr` (Jacobi-preconditioned conjugate
-  /// gradients on the normal equations, no factor in memory).
-  std::string linear_solver = "cholesky";
+  /// `direct`: the normal equations assembled from the cost functors' own Jacobians and factored
+  /// by CHOLMOD, the symbolic analysis kept between steps on the same faces; `cholesky`: Ceres'
+  /// sparse normal Cholesky (SuiteSparse) on the same residual blocks, a problem built per step;
+  /// `cgnr`: Ceres' Jacobi-preconditioned conjugate gradients, no factor in memory.
+  std::string linear_solver = "direct";
   int threads = 0;  ///< Solver threads; 0: all cores.
 
   Status Check() const;
@@ -82,7 +85,11 @@ struct EnhancementOptions {
               .OneOf({"free", "normal"})
               .Flag("--motion")
               .Help("free (3 DoF per vertex) or normal (along the vertex normal)"));
-    visit("linear_solver", self.linear_solver, Opt().OneOf({"cholesky", "cgnr"}).Help("Ceres' linear solver"));
+    visit("linear_solver", self.linear_solver,
+          Opt()
+              .OneOf({"direct", "cholesky", "cgnr"})
+              .Flag("--linear-solver")
+              .Help("direct (assembled normal equations, analysis reused), cholesky or cgnr (Ceres)"));
     visit("threads", self.threads, Opt().In(0, 1024).Untracked().Help("solver threads (0: all cores)"));
   }
 };
@@ -130,13 +137,30 @@ class DisplacementHighPass {
   std::unique_ptr<Impl> impl_;
 };
 
+/// What the `direct` solver's steps on one connectivity share: the sparsity of the normal
+/// equations and CHOLMOD's symbolic analysis of it (ordering, supernodes). A step on other faces,
+/// or in the other motion, makes them anew.
+class EnhancementFactorCache {
+ public:
+  EnhancementFactorCache();
+  EnhancementFactorCache(EnhancementFactorCache&&) noexcept;
+  EnhancementFactorCache& operator=(EnhancementFactorCache&&) noexcept;
+  ~EnhancementFactorCache();
+  struct Impl;
+  Impl& impl() { return *impl_; }
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
 /// One step from `current` (its vertex normals give the tangent planes), anchored to `anchor`
 /// (the coarse positions, one per vertex), toward `targets`, with position weight
-/// `position_weight`; then `high_pass` (may be null). Errors name what does not match.
+/// `position_weight`; then `high_pass` (may be null). `cache` (may be null) keeps the direct
+/// solver's analysis for the next step on the same faces. Errors name what does not match.
 StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eigen::Vector3d>& anchor,
                                       const FaceTargets& targets, double position_weight,
                                       const EnhancementOptions& options, const DisplacementHighPass* high_pass,
-                                      Mesh* out);
+                                      EnhancementFactorCache* cache, Mesh* out);
 
 /// `options.iterations` steps from `mesh` toward fixed `targets`, anchored to `mesh` itself.
 StatusOr<EnhancementResult> EnhanceGeometry(const Mesh& mesh, const FaceTargets& targets,

@@ -5,6 +5,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <random>
 
 #include "core/shapes.h"
@@ -91,6 +92,33 @@ TEST(Mesh, AdjacentFacePairsOfAClosedMeshAndAnOpenOne) {
   Mesh open = sphere;
   open.faces.pop_back();  // three edges lose a face
   EXPECT_EQ(AdjacentFacePairs(open).size(), pairs.size() - 3);
+}
+
+// UniqueEdges and AdjacentFacePairs against a plain std::map of every face edge, on a sphere
+// with its faces shuffled, one face repeated (a non-manifold edge: three faces), one face that
+// repeats a vertex and an unused vertex: the same edges in the same (sorted) order, and the same
+// pairs.
+TEST(Mesh, EdgesAndFacePairsMatchAPlainMap) {
+  Mesh mesh = MakeSphere(3);
+  std::mt19937 rng(5);
+  std::shuffle(mesh.faces.begin(), mesh.faces.end(), rng);
+  mesh.faces.push_back(mesh.faces[10]);
+  mesh.faces.emplace_back(3, 3, 7);
+  mesh.vertices.emplace_back(9, 9, 9);
+  std::map<std::pair<int, int>, std::vector<int>> faces_of_edge;
+  for (size_t f = 0; f < mesh.faces.size(); ++f)
+    for (int k = 0; k < 3; ++k) {
+      const int a = mesh.faces[f][k], b = mesh.faces[f][(k + 1) % 3];
+      faces_of_edge[{std::min(a, b), std::max(a, b)}].push_back(static_cast<int>(f));
+    }
+  std::vector<std::pair<int, int>> edges, pairs;
+  for (const auto& [edge, faces] : faces_of_edge) {
+    edges.push_back(edge);
+    if (faces.size() == 2 && faces[0] != faces[1]) pairs.emplace_back(faces[0], faces[1]);
+  }
+  EXPECT_EQ(UniqueEdges(mesh), edges);
+  EXPECT_EQ(AdjacentFacePairs(mesh), pairs);
+  EXPECT_EQ(faces_of_edge.count({3, 3}), 1u);
 }
 
 TEST(Mesh, VertexNormalsFromFaceNormalsIsComputeVertexNormalsDefinition) {

@@ -52,7 +52,8 @@ TEST(RayCaster, SphereNormalsAndDepthMatchAnalytic) {
 }
 
 // The lean render: inside its image spans the same mask and normals as Render, and Render finds
-// no hit outside them; a subsample casts exactly its pixels.
+// no hit outside them; a subsample casts exactly its pixels. Render without shading gives the
+// same depths and faces.
 TEST(RayCaster, LeanRenderMatchesRenderAndSpansHoldEveryHit) {
   const Mesh sphere = MakeSphere(4);
   auto caster = RayCaster::Create(sphere);
@@ -72,6 +73,13 @@ TEST(RayCaster, LeanRenderMatchesRenderAndSpansHoldEveryHit) {
     EXPECT_LT(in_spans, k.width * k.height);
     EXPECT_EQ(spans.Count(), in_spans);
     EXPECT_EQ(spans.Count(3), in_spans_sub);
+    // Render without shading (packets over the spans): the same mask, faces and depths.
+    const RenderedView unshaded = (*caster)->Render(k, pose, /*shading=*/false);
+    EXPECT_TRUE(unshaded.normals.empty() && unshaded.geometric_normals.empty() && unshaded.barycentric.empty());
+    EXPECT_EQ(cv::countNonZero(unshaded.mask != full.mask), 0);
+    EXPECT_EQ(cv::countNonZero(unshaded.triangle_id != full.triangle_id), 0);
+    EXPECT_LT(cv::norm(unshaded.depth, full.depth, cv::NORM_INF, full.mask), 1e-5);
+    EXPECT_EQ(cv::countNonZero(unshaded.depth == unshaded.depth), cv::countNonZero(full.mask));  // NaN elsewhere
     for (bool face : {false, true}) {
       // One ray at a time, and in packets of 8 (the default): the same rays, the same hits (up to
       // rounding on shared edges, which this sphere's pixels do not meet).

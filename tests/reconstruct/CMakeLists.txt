@@ -7,6 +7,7 @@ m23_add_test(NAME reconstruct/merge SRCS merge_test.cc LINK_LIBS m23::reconstruc
 m23_add_test(NAME reconstruct/pose_init SRCS pose_init_test.cc LINK_LIBS m23::reconstruct)
 m23_add_test(NAME reconstruct/subdivision SRCS subdivision_test.cc LINK_LIBS m23::reconstruct)
 m23_add_test(NAME reconstruct/snapping SRCS snapping_test.cc LINK_LIBS m23::reconstruct)
+m23_add_test(NAME reconstruct/sparse_cholesky SRCS sparse_cholesky_test.cc LINK_LIBS m23::reconstruct)
 foreach(part photometric baselines)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${part}/CMakeLists.txt)
     add_subdirectory(${part})

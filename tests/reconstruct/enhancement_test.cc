@@ -190,6 +190,71 @@ TEST(Enhancement, NormalMotionStaysOnTheNormals) {
   EXPECT_LT(across, 1e-9);
 }
 
+// The direct solver (normal equations assembled from the cost functors' Jacobians, the analysis
+// reused between steps) and Ceres' sparse normal Cholesky minimise the same energy: five steps of
+// each, free and along the normals, with weighted targets and the low band removed, end at the
+// same mesh within 1e-6 of an edge and the same energies within 1e-6 relative.
+TEST(Enhancement, DirectSolverMatchesCeres) {
+  const Mesh truth = MakeBumpy(4);
+  Mesh coarse = truth;
+  ASSERT_TRUE(SmoothMesh({.sigma = 4 * MeanEdgeLength(truth)}, &coarse).ok());
+  FaceTargets targets{FaceNormals(truth), std::vector<double>(truth.faces.size())};
+  for (size_t f = 0; f < targets.weights.size(); ++f) targets.weights[f] = f % 7 == 0 ? 0.0 : 0.5 + (f % 3);
+  const double edge = MeanEdgeLength(coarse);
+  for (const std::string motion : {"free", "normal"}) {
+    EnhancementOptions ceres_options;
+    ceres_options.motion = motion;
+    ceres_options.linear_solver = "cholesky";
+    EnhancementOptions direct = ceres_options;
+    direct.linear_solver = "direct";
+    const auto a = EnhanceGeometry(coarse, targets, ceres_options);
+    const auto b = EnhanceGeometry(coarse, targets, direct);
+    ASSERT_TRUE(a.ok()) << a.status().ToString();
+    ASSERT_TRUE(b.ok()) << b.status().ToString();
+    ASSERT_EQ(a->steps.size(), b->steps.size());
+    for (size_t k = 0; k < a->steps.size(); ++k) {
+      EXPECT_NEAR(b->steps[k].initial_cost, a->steps[k].initial_cost, 1e-6 * a->steps[k].initial_cost) << motion;
+      EXPECT_NEAR(b->steps[k].final_cost, a->steps[k].final_cost, 1e-6 * a->steps[k].initial_cost) << motion;
+      EXPECT_LT(b->steps[k].final_cost, 0.999 * b->steps[k].initial_cost) << motion;
+    }
+    double largest = 0, moved = 0;
+    for (size_t i = 0; i < coarse.vertices.size(); ++i) {
+      largest = std::max(largest, (a->mesh.vertices[i] - b->mesh.vertices[i]).norm());
+      moved = std::max(moved, (a->mesh.vertices[i] - coarse.vertices[i]).norm());
+    }
+    std::cout << motion << ": direct against Ceres " << largest / edge << " edges apart, moved up to " << moved / edge
+              << " edges\n";
+    EXPECT_LT(largest, 1e-6 * edge) << motion;
+    EXPECT_GT(moved, 0.05 * edge) << motion;
+  }
+}
+
+// One EnhancementFactorCache over meshes of different connectivity (and an unused vertex, which
+// stays put): each direct step matches Ceres' on its own mesh, so a stale pattern is never used.
+TEST(Enhancement, DirectSolverCacheFollowsTheConnectivity) {
+  EnhancementFactorCache cache;
+  EnhancementOptions direct, ceres_options;
+  ceres_options.linear_solver = "cholesky";
+  for (const int level : {3, 4, 3}) {
+    const Mesh truth = MakeBumpy(level);
+    Mesh coarse = truth;
+    ASSERT_TRUE(SmoothMesh({.sigma = 4 * MeanEdgeLength(truth)}, &coarse).ok());
+    coarse.vertices.emplace_back(5, 5, 5);  // used by no face
+    coarse.normals.clear();
+    ComputeVertexNormals(&coarse);
+    const FaceTargets targets{FaceNormals(truth), {}};
+    Mesh a, b;
+    ASSERT_TRUE(EnhanceStep(coarse, coarse.vertices, targets, 0.01, ceres_options, nullptr, nullptr, &a).ok());
+    const auto step = EnhanceStep(coarse, coarse.vertices, targets, 0.01, direct, nullptr, &cache, &b);
+    ASSERT_TRUE(step.ok()) << step.status().ToString();
+    double largest = 0;
+    for (size_t i = 0; i < coarse.vertices.size(); ++i)
+      largest = std::max(largest, (a.vertices[i] - b.vertices[i]).norm());
+    EXPECT_LT(largest, 1e-6 * MeanEdgeLength(truth)) << "level " << level;
+    EXPECT_EQ(b.vertices.back(), Eigen::Vector3d(5, 5, 5));
+  }
+}
+
 TEST(Enhancement, BadInputs) {
   const Mesh sphere = MakeSphere(2);
   const FaceTargets own{FaceNormals(sphere), {}};
