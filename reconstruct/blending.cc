@@ -1,5 +1,6 @@
 #include "reconstruct/blending.h"
 
+#include <Eigen/IterativeLinearSolvers>
 #include <Eigen/SparseCore>
 #include <chrono>
 #include <cmath>
@@ -10,17 +11,22 @@
 #include "reconstruct/sparse_cholesky.h"
 
 namespace m23 {
+namespace {
+
+// The blend's conjugate gradients: relative residual and iteration cap (about 45 iterations
+// reach it on the 2,000,000-face armadillo).
+constexpr double kBlendTolerance = 1e-10;
+constexpr int kBlendMaxIterations = 2000;
+
+}  // namespace
 
 Status BlendingOptions::Check() const {
   return CheckOptionFields(*this);
 }
 
 Json BlendResult::ToJson() const {
-  return {{"faces", face_normals.size()},
-          {"seen_faces", seen_faces},
-          {"vertices", normals.size()},
-          {"seen_vertices", seen_vertices},
-          {"seconds", seconds}};
+  return {{"faces", face_normals.size()}, {"solver_iterations", solver_iterations}, {"seen_faces", seen_faces},
+          {"vertices", normals.size()},   {"seen_vertices", seen_vertices},         {"seconds", seconds}};
 }
 
 Status CheckAlignedViews(const std::vector<AlignedView>& views) {
@@ -301,11 +307,29 @@ StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<Al
   Eigen::SparseMatrix<double> a(n, n);
   a.setFromTriplets(triplets.begin(), triplets.end());
   triplets = {};
-  SparseCholesky local;
-  SparseCholesky& solver = factor ? *factor : local;
-  M23_RETURN_IF_ERROR(solver.Factorize(a, "blending"));
-  M23_ASSIGN_OR_RETURN(const Eigen::MatrixXd x, solver.Solve(rhs));
-  solver.ReleaseFactor();
+  // Conjugate gradients (diagonal preconditioner) from the mesh's own normals: the system is
+  // strongly diagonal (each seen face's sample weights), so 30 to 45 iterations meet 1e-10 where a
+  // factorisation of 2,000,000 faces takes 9 s (docs/algorithms.md, Blending). A solve that does
+  // not converge falls back to the sparse Cholesky.
+  Eigen::MatrixXd x(n, 3);
+  for (int f = 0; f < n; ++f) x.row(f) = own[f].transpose();
+  Eigen::ConjugateGradient<Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper> cg;
+  cg.setTolerance(kBlendTolerance);
+  cg.setMaxIterations(kBlendMaxIterations);
+  cg.compute(a);
+  x = cg.solveWithGuess(rhs, x);
+  result.solver_iterations = static_cast<int>(cg.iterations());
+  if (cg.info() != Eigen::Success || !x.allFinite()) {
+    GetLogger("reconstruct")
+        ->warn("blend: conjugate gradients did not converge in {} iterations (error {:.2g}); factorising instead",
+               cg.iterations(), cg.error());
+    SparseCholesky local;
+    SparseCholesky& solver = factor ? *factor : local;
+    M23_RETURN_IF_ERROR(solver.Factorize(a, "blending"));
+    M23_ASSIGN_OR_RETURN(x, solver.Solve(rhs));
+    solver.ReleaseFactor();
+    result.solver_iterations = -1;
+  }
   result.face_normals.resize(n);
   for (int f = 0; f < n; ++f) {
     const Eigen::Vector3d v = x.row(f).transpose();

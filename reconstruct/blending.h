@@ -112,6 +112,9 @@ struct BlendResult {
   std::vector<int> views_per_vertex;          ///< How many maps saw some face of each vertex.
   int seen_faces = 0;
   int seen_vertices = 0;
+  /// Conjugate-gradient iterations of the solve (its last right-hand side); -1 where they did not
+  /// converge and the system was factorised instead.
+  int solver_iterations = 0;
   double seconds = 0;
   Json ToJson() const;
 };
@@ -143,8 +146,9 @@ StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::
                                             const BlendingOptions& options);
 
 /// Blends the views' normals on the caster's mesh. Errors name the view that does not match.
-/// `factor` (may be null) keeps the face graph's symbolic analysis for the next blend on the same
-/// faces (the merge pipeline's steps).
+/// The system is solved by conjugate gradients to a relative residual of 1e-10; should they not
+/// converge, by a sparse Cholesky factorisation, and then `factor` (may be null) keeps the face
+/// graph's symbolic analysis for the next blend on the same faces (the merge pipeline's steps).
 StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<AlignedView>& views,
                                    const BlendingOptions& options, SparseCholesky* factor = nullptr);
 

@@ -160,6 +160,9 @@ TEST(Blending, FlatMapsOfTheMeshGiveItsFaceNormals) {
     if (blend->views_per_face[f] > 0) worst = std::max(worst, AngleBetweenDeg(blend->face_normals[f], truth[f]));
   EXPECT_LT(worst, 0.01);
   EXPECT_GT(blend->seen_faces, static_cast<int>(truth.size()) / 2);
+  // Solved by conjugate gradients (no fallback to the factorisation).
+  EXPECT_GT(blend->solver_iterations, 0);
+  EXPECT_LT(blend->solver_iterations, 200);
   // Unseen faces keep the mesh's own normal; vertex normals are the angle-weighted mean.
   const std::vector<Eigen::Vector3d> vertex = VertexNormalsFromFaceNormals(scene->truth, blend->face_normals);
   for (size_t i = 0; i < vertex.size(); i += 97) EXPECT_LT(AngleBetweenDeg(vertex[i], blend->normals[i]), 1e-9);
