@@ -251,7 +251,7 @@ StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::
 }
 
 StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<AlignedView>& views,
-                                   const BlendingOptions& options, SparseCholesky* factor) {
+                                   const BlendingOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   M23_ASSIGN_OR_RETURN(const FaceSampleTable table, MapNormalsToFaces(caster, views, options));
   const Mesh& mesh = caster.mesh();
@@ -323,11 +323,9 @@ StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<Al
     GetLogger("reconstruct")
         ->warn("blend: conjugate gradients did not converge in {} iterations (error {:.2g}); factorising instead",
                cg.iterations(), cg.error());
-    SparseCholesky local;
-    SparseCholesky& solver = factor ? *factor : local;
+    SparseCholesky solver;
     M23_RETURN_IF_ERROR(solver.Factorize(a, "blending"));
     M23_ASSIGN_OR_RETURN(x, solver.Solve(rhs));
-    solver.ReleaseFactor();
     result.solver_iterations = -1;
   }
   result.face_normals.resize(n);

@@ -37,7 +37,6 @@
 #include "core/options.h"
 #include "core/raycaster.h"
 #include "core/status.h"
-#include "reconstruct/sparse_cholesky.h"
 
 namespace m23 {
 
@@ -146,11 +145,10 @@ StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::
                                             const BlendingOptions& options);
 
 /// Blends the views' normals on the caster's mesh. Errors name the view that does not match.
-/// The system is solved by conjugate gradients to a relative residual of 1e-10; should they not
-/// converge, by a sparse Cholesky factorisation, and then `factor` (may be null) keeps the face
-/// graph's symbolic analysis for the next blend on the same faces (the merge pipeline's steps).
+/// The system is solved by conjugate gradients to a relative residual of 1e-10, or, should they
+/// not converge, by a sparse Cholesky factorisation.
 StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<AlignedView>& views,
-                                   const BlendingOptions& options, SparseCholesky* factor = nullptr);
+                                   const BlendingOptions& options);
 
 /// The views' masks and confidences checked against their maps and cameras.
 Status CheckAlignedViews(const std::vector<AlignedView>& views);

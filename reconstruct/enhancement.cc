@@ -183,7 +183,12 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
   Eigen::VectorXd gradient = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(d * nv));
   // The columns of a block's Jacobian that move vertex v: J_v (3 columns) times its basis B_v
   // (the identity, or the normal).
-  const auto basis = [&](int v) -> Eigen::MatrixXd {
+  // Sizes are bounded (6 residuals, 3 unknowns per vertex), so none of these small matrices
+  // allocates on the heap in the loop over millions of blocks.
+  using Basis = Eigen::Matrix<double, 3, Eigen::Dynamic, 0, 3, 3>;
+  using Columns = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 3>;
+  using Block = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 3, 3>;
+  const auto basis = [&](int v) -> Basis {
     if (along_normals) return mesh.normals[v];
     return Eigen::Matrix3d::Identity();
   };
@@ -194,6 +199,11 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
     const std::unique_ptr<ceres::CostFunction> owned(raw);
     if (!status.ok()) return;
     const int rows = raw->num_residuals();
+    if (rows > Columns::MaxRowsAtCompileTime) {
+      status =
+          Failed("enhancement: a residual block of " + std::to_string(rows) + " residuals (the direct solver takes 6)");
+      return;
+    }
     residuals.resize(rows);
     jacobian_storage.resize(static_cast<size_t>(rows) * 3 * count);
     const double* parameters[3];
@@ -208,7 +218,7 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
     }
     const Eigen::Map<const Eigen::VectorXd> r(residuals.data(), rows);
     cost += 0.5 * r.squaredNorm();
-    Eigen::MatrixXd k_blocks[3];
+    Columns k_blocks[3];
     for (int k = 0; k < count; ++k) {
       const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> j(jacobians[k], rows, 3);
       k_blocks[k] = j * basis(vertices[k]);
@@ -217,8 +227,8 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
     for (int a = 0; a < count; ++a) {
       for (int b = 0; b < count; ++b) {
         const int i = vertices[a], j = vertices[b];
-        if (i < j) continue;                                                  // the lower triangle only
-        const Eigen::MatrixXd block = k_blocks[a].transpose() * k_blocks[b];  // rows of i, columns of j
+        if (i < j) continue;                                        // the lower triangle only
+        const Block block = k_blocks[a].transpose() * k_blocks[b];  // rows of i, columns of j
         for (int c = 0; c < d; ++c) {
           for (int rr = (i == j ? c : 0); rr < d; ++rr) {
             const Eigen::Index at = sys.Entry(i, j, rr, c);

@@ -262,7 +262,6 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
   std::vector<Eigen::Vector3d> anchor = mesh.vertices;
   std::optional<DisplacementHighPass> high_pass;
   EnhancementFactorCache factor_cache;
-  SparseCholesky blend_factor;  // the face graph's analysis, kept across the steps
   MergeResult result;
   int step_index = 0;  // the position-weight schedule runs on across passes
   for (int pass = 0; pass < options.passes; ++pass) {
@@ -308,7 +307,7 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
     for (int step = 0; step < iterations; ++step) {
       auto t1 = std::chrono::steady_clock::now();
       M23_ASSIGN_OR_RETURN(caster, RayCaster::Create(mesh));
-      M23_ASSIGN_OR_RETURN(BlendResult blend, BlendNormals(*caster, aligned, options.blending, &blend_factor));
+      M23_ASSIGN_OR_RETURN(BlendResult blend, BlendNormals(*caster, aligned, options.blending));
       stats.blend_seconds += SecondsSince(t1);
       if (pass == 0 && step == 0) {
         result.first_mesh = mesh;
