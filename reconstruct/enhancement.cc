@@ -48,6 +48,7 @@ struct DisplacementHighPass::Impl {
   bool active = false;
   size_t vertices = 0;
   SparseCholesky solver;
+  std::vector<Eigen::Vector3d> normals;  // the anchor's, for the `normal` field; empty for `vector`
 };
 
 DisplacementHighPass::DisplacementHighPass() : impl_(std::make_unique<Impl>()) {}
@@ -55,7 +56,11 @@ DisplacementHighPass::DisplacementHighPass(DisplacementHighPass&&) noexcept = de
 DisplacementHighPass& DisplacementHighPass::operator=(DisplacementHighPass&&) noexcept = default;
 DisplacementHighPass::~DisplacementHighPass() = default;
 
-StatusOr<DisplacementHighPass> DisplacementHighPass::Create(const Mesh& mesh, double wavelength_frac) {
+StatusOr<DisplacementHighPass> DisplacementHighPass::Create(const Mesh& mesh, double wavelength_frac,
+                                                            const std::string& field) {
+  if (field != "normal" && field != "vector") {
+    return InvalidInput("anchor_field: expected normal or vector, got '" + field + "'");
+  }
   DisplacementHighPass filter;
   filter.impl_->vertices = mesh.vertices.size();
   if (!(wavelength_frac > 0)) return filter;
@@ -77,6 +82,13 @@ StatusOr<DisplacementHighPass> DisplacementHighPass::Create(const Mesh& mesh, do
   Eigen::SparseMatrix<double> a(n, n);
   a.setFromTriplets(triplets.begin(), triplets.end());
   M23_RETURN_IF_ERROR(filter.impl_->solver.Factorize(a, "enhancement: the low-band filter"));
+  if (field == "normal") {
+    Mesh with_normals;
+    with_normals.vertices = mesh.vertices;
+    with_normals.faces = mesh.faces;
+    ComputeVertexNormals(&with_normals);
+    filter.impl_->normals = std::move(with_normals.normals);
+  }
   filter.impl_->active = true;
   return filter;
 }
@@ -88,10 +100,23 @@ Status DisplacementHighPass::Apply(const std::vector<Eigen::Vector3d>& anchor,
   if (anchor.size() != n || vertices->size() != n) {
     return InvalidInput("enhancement: the low-band filter was made for " + std::to_string(n) + " vertices");
   }
-  Eigen::MatrixXd d(static_cast<Eigen::Index>(n), 3);
-  for (size_t i = 0; i < n; ++i) d.row(static_cast<Eigen::Index>(i)) = ((*vertices)[i] - anchor[i]).transpose();
+  const std::vector<Eigen::Vector3d>& normals = impl_->normals;
+  const bool along_normals = !normals.empty();
+  Eigen::MatrixXd d(static_cast<Eigen::Index>(n), along_normals ? 1 : 3);
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3d offset = (*vertices)[i] - anchor[i];
+    if (along_normals) {
+      d(static_cast<Eigen::Index>(i), 0) = normals[i].dot(offset);
+    } else {
+      d.row(static_cast<Eigen::Index>(i)) = offset.transpose();
+    }
+  }
   M23_ASSIGN_OR_RETURN(const Eigen::MatrixXd low, impl_->solver.Solve(d));
-  for (size_t i = 0; i < n; ++i) (*vertices)[i] -= low.row(static_cast<Eigen::Index>(i)).transpose();
+  for (size_t i = 0; i < n; ++i) {
+    const auto row = static_cast<Eigen::Index>(i);
+    (*vertices)[i] -=
+        along_normals ? Eigen::Vector3d(low(row, 0) * normals[i]) : Eigen::Vector3d(low.row(row).transpose());
+  }
   return Status::Ok();
 }
 
@@ -393,7 +418,7 @@ StatusOr<EnhancementResult> EnhanceGeometry(const Mesh& input, const FaceTargets
   M23_RETURN_IF_ERROR(ValidateMesh(input, "enhancement"));
   const auto start = std::chrono::steady_clock::now();
   M23_ASSIGN_OR_RETURN(const DisplacementHighPass high_pass,
-                       DisplacementHighPass::Create(input, options.anchor_wavelength_frac));
+                       DisplacementHighPass::Create(input, options.anchor_wavelength_frac, options.anchor_field));
   EnhancementFactorCache cache;
   EnhancementResult result;
   result.mesh = input;

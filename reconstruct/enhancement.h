@@ -9,10 +9,12 @@
 //   + w_p,k sum_i 2 a_i |x_i - x0_i|^2 / l^2                                        position term
 //   + w_t sum_i 2 a_i |(I - n_i n_i^T)(x_i - xk_i)|^2 / l^2                         tangential term
 // N_f is the target normal of face f (the maps' normal integrated over the pixels the face
-// covers, BlendNormals), w_f its confidence. Then the low band of the displacement is replaced
-// by the coarse mesh's: x <- x0 + (I - S)(x - x0), S = (I + t L)^-1 with L the umbrella
-// Laplacian, t set by `anchor_wavelength_frac`. The position weight halves at each step, from
-// `position_weight_start` down to `position_weight`.
+// covers, BlendNormals), w_f its confidence. Then the low band of the displacement along the
+// coarse mesh's vertex normals n0 is replaced by the coarse mesh's:
+//   x_i <- x_i - (S s)_i n0_i,   s_i = n0_i . (x_i - x0_i),   S = (I + t L)^-1
+// with L the graph Laplacian, t set by `anchor_wavelength_frac` (`anchor_field = vector` filters
+// the 3D displacement instead: x <- x0 + (I - S)(x - x0)). The position weight halves at each
+// step, from `position_weight_start` down to `position_weight`.
 //
 // Why each term: the normal term is linear (one factorisation per step) and exact for the
 // integrated normal of a flat face (the mean normal over a surface patch is its vector area, the
@@ -21,7 +23,11 @@
 // without it the mesh drifts sideways and its faces straddle the maps' creases (docs/algorithms.md
 // measures each term). The coarse scan is metrically right at large scales and the maps are
 // not (integrating their small biases drifts the surface), hence the position term and the
-// low-band projection.
+// low-band projection. The projection acts on the offset along the normals because that is what
+// the maps cannot fix: a limb's thickness (its whole cross-section moved in or out) changes no
+// normal, and the normal term, which rewards shorter edges where targets disagree, shrinks it. As
+// a 3D field that offset turns around the limb and so passes a 3D filter as short-wavelength; as
+// a scalar along the normals it is constant there, the lowest band.
 #pragma once
 
 #include <memory>
@@ -51,6 +57,10 @@ struct EnhancementOptions {
   /// sphere's diameter), come from the coarse mesh (>= 0; 0 keeps the whole displacement). 0.33
   /// is 60 mean edge lengths on the armadillo.
   double anchor_wavelength_frac = 0.33;
+  /// What the low band is taken of: `normal`, the displacement's component along the coarse
+  /// mesh's vertex normals (a scalar field; tangential motion is left to the tangential term), or
+  /// `vector`, the 3D displacement (before 2026-12-24).
+  std::string anchor_field = "normal";
   /// `free`: three coordinates per vertex; `normal`: each vertex moves along its current normal
   /// only (a third of the unknowns and a much sparser factor, for very large meshes).
   std::string motion = "free";
@@ -80,6 +90,11 @@ struct EnhancementOptions {
               .In(0, 10)
               .Flag("--anchor-wavelength")
               .Help("displacements longer than this (of the object size) come from the coarse mesh (0: none)"));
+    visit("anchor_field", self.anchor_field,
+          Opt()
+              .OneOf({"normal", "vector"})
+              .Flag("--anchor-field")
+              .Help("low band of the offset along the coarse normals (normal) or of the 3D displacement (vector)"));
     visit("motion", self.motion,
           Opt()
               .OneOf({"free", "normal"})
@@ -119,12 +134,15 @@ struct EnhancementResult {
   Json ToJson() const;
 };
 
-/// The low-band projection x <- x0 + (I - S)(x - x0) of the header, for one mesh connectivity.
-/// The factorisation of I + t L is made once and reused for every step.
+/// The low-band projection of the header, for one mesh (the anchor: its connectivity, and for
+/// `field = "normal"` its vertex normals). The factorisation of I + t L is made once and reused
+/// for every step.
 class DisplacementHighPass {
  public:
-  /// `wavelength_frac` (of the mesh's bounding-sphere diameter) <= 0 makes Apply a no-op.
-  static StatusOr<DisplacementHighPass> Create(const Mesh& mesh, double wavelength_frac);
+  /// `wavelength_frac` (of the mesh's bounding-sphere diameter) <= 0 makes Apply a no-op. `field`
+  /// as EnhancementOptions::anchor_field.
+  static StatusOr<DisplacementHighPass> Create(const Mesh& mesh, double wavelength_frac,
+                                               const std::string& field = "normal");
   DisplacementHighPass(DisplacementHighPass&&) noexcept;
   DisplacementHighPass& operator=(DisplacementHighPass&&) noexcept;
   ~DisplacementHighPass();

@@ -301,7 +301,8 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
       }
     }
     if (pass == 0) {
-      M23_ASSIGN_OR_RETURN(high_pass, DisplacementHighPass::Create(mesh, options.enhancement.anchor_wavelength_frac));
+      M23_ASSIGN_OR_RETURN(high_pass, DisplacementHighPass::Create(mesh, options.enhancement.anchor_wavelength_frac,
+                                                                   options.enhancement.anchor_field));
     }
     stats.vertices = static_cast<int>(mesh.vertices.size());
     for (int step = 0; step < iterations; ++step) {

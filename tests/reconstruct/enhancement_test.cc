@@ -82,11 +82,11 @@ TEST(EnhancementCosts, LineManifoldMovesAlongItsDirection) {
   for (int k = 0; k < 3; ++k) EXPECT_EQ(jacobian[k], d[k]);
 }
 
-// The low band of a displacement goes, the high band stays.
+// The low band of a displacement goes, the high band stays (the 3D field: `anchor_field = vector`).
 TEST(Enhancement, HighPassRemovesTheLowBandOfTheDisplacement) {
   const Mesh sphere = MakeSphere(4);
   // A wavelength of 20 mean edge lengths (the unit sphere's diameter is 2).
-  auto filter = DisplacementHighPass::Create(sphere, 20 * MeanEdgeLength(sphere) / 2);
+  auto filter = DisplacementHighPass::Create(sphere, 20 * MeanEdgeLength(sphere) / 2, "vector");
   ASSERT_TRUE(filter.ok()) << filter.status().ToString();
   // A translation is the lowest band there is: it goes entirely.
   std::vector<Eigen::Vector3d> moved = sphere.vertices;
@@ -114,6 +114,55 @@ TEST(Enhancement, HighPassRemovesTheLowBandOfTheDisplacement) {
   std::vector<Eigen::Vector3d> same = moved;
   ASSERT_TRUE(off->Apply(sphere.vertices, &same).ok());
   EXPECT_EQ(same, moved);
+}
+
+// Along the normals (the default field): an offset of the whole surface in or out (a limb's
+// thickness, which no normal sees) is the lowest band and goes entirely; a short bump along the
+// normals mostly stays; motion within the tangent planes is not touched.
+TEST(Enhancement, HighPassAlongTheNormalsRemovesAUniformOffset) {
+  const Mesh sphere = MakeSphere(4);
+  auto filter = DisplacementHighPass::Create(sphere, 20 * MeanEdgeLength(sphere) / 2, "normal");
+  ASSERT_TRUE(filter.ok()) << filter.status().ToString();
+  Mesh anchor = sphere;
+  anchor.normals.clear();
+  ComputeVertexNormals(&anchor);
+  const std::vector<Eigen::Vector3d>& n = anchor.normals;
+
+  std::vector<Eigen::Vector3d> shrunk = sphere.vertices;
+  for (size_t i = 0; i < shrunk.size(); ++i) shrunk[i] -= 0.05 * n[i];
+  ASSERT_TRUE(filter->Apply(sphere.vertices, &shrunk).ok());
+  double residual = 0;
+  for (size_t i = 0; i < shrunk.size(); ++i) residual = std::max(residual, (shrunk[i] - sphere.vertices[i]).norm());
+  EXPECT_LT(residual, 1e-9) << "a uniform offset along the normals is the lowest band";
+
+  // White noise along the normals (vertex to vertex: the highest band) mostly stays.
+  std::mt19937 rng(5);
+  std::normal_distribution<double> g(0, 0.001);
+  std::vector<Eigen::Vector3d> bumps = sphere.vertices;
+  for (size_t i = 0; i < bumps.size(); ++i) bumps[i] += g(rng) * n[i];
+  std::vector<Eigen::Vector3d> kept = bumps;
+  ASSERT_TRUE(filter->Apply(sphere.vertices, &kept).ok());
+  double before = 0, after = 0;
+  for (size_t i = 0; i < bumps.size(); ++i) {
+    before += (bumps[i] - sphere.vertices[i]).squaredNorm();
+    after += (kept[i] - sphere.vertices[i]).squaredNorm();
+  }
+  EXPECT_GT(after, 0.8 * before);
+  EXPECT_LT(after, before);
+
+  // A rotation about z moves the vertices within their tangent planes (to rounding of the vertex
+  // normals against the radial direction): nothing of it goes.
+  std::vector<Eigen::Vector3d> turned = sphere.vertices;
+  for (auto& v : turned) v += 0.01 * Eigen::Vector3d(-v.y(), v.x(), 0);
+  std::vector<Eigen::Vector3d> after_turn = turned;
+  ASSERT_TRUE(filter->Apply(sphere.vertices, &after_turn).ok());
+  double moved = 0;
+  for (size_t i = 0; i < turned.size(); ++i) moved = std::max(moved, (after_turn[i] - turned[i]).norm());
+  EXPECT_LT(moved, 1e-3 * 0.01);
+
+  auto wrong = DisplacementHighPass::Create(sphere, 0.1, "radial");
+  ASSERT_FALSE(wrong.ok());
+  EXPECT_NE(wrong.status().message().find("anchor_field"), std::string::npos) << wrong.status().ToString();
 }
 
 // With the truth's exact face normals as fixed targets (the coarse bumpy shell shares the truth's
