@@ -202,6 +202,16 @@ StatusOr<Header> ReadHeader(const std::filesystem::path& path) {
     if (!std::getline(in, line)) return error("file ends before 'end_header'");
     ++line_number;
     if (!line.empty() && line.back() == '\r') line.pop_back();
+    // The header is text: a control character (a NUL in "element face\0 2") ends a word for
+    // Open3D's rply but not for this parser, which then checked no 'face' element while rply
+    // read one and crashed in its ear clipping (found by fuzz/mesh_ply). Tabs separate words.
+    for (size_t i = 0; i < line.size(); ++i) {
+      const auto c = static_cast<unsigned char>(line[i]);
+      if ((c < 0x20 && c != '\t') || c == 0x7f) {
+        return error("byte " + std::to_string(i) + " of the line is a control character (" + std::to_string(c) +
+                     "): a header is text");
+      }
+    }
     if (line_number == 1) {
       if (line != "ply") return InvalidInput(path.string() + ": not a PLY file (it does not start with 'ply')");
       continue;

@@ -119,8 +119,19 @@ TEST(MeshIo, BadInputsNameTheFileAndTheProblem) {
        StatusCode::kInvalidInput, "PLY header line 9: 'end_header' must stand alone on its line"},
       // Found by tests/fuzz: a NUL inside an ASCII token ("4\0" "0") made Open3D's reader shift every
       // value after it, and its ear clipping crash on the resulting face.
-      {"nul_token.ply", header + std::string("0 0 4\0" "0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n3 1 3 2\n", 42),
+      {"nul_token.ply",
+       header + std::string("0 0 4\0"
+                            "0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n3 1 3 2\n",
+                            42),
        StatusCode::kInvalidInput, "element 'vertex' entry 0 of 4, property 'z': file truncated or value malformed"},
+      // Found by tests/fuzz: a NUL in a header line ("element face\0 2") hid the face element
+      // from the checks while Open3D's reader took it, and crashed in its ear clipping.
+      {"nul_header.ply",
+       std::string("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+                   "property float z\nelement face\0 2\nproperty list uchar int vertex_indices\nend_header\n"
+                   "0 0 0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n4 1 3 2 0\n",
+                   197),
+       StatusCode::kInvalidInput, "PLY header line 7: byte 12 of the line is a control character (0)"},
       {"short_faces.ply", header + "0 0 0\n1 0 0\n0 1 0\n1 1 0\n3 0 1 2\n", StatusCode::kInvalidInput,
        "element 'face' entry 1 of 2, property 'vertex_indices': file truncated"},
       {"short_vertices.ply", header + "0 0 0\n1 0 0\n", StatusCode::kInvalidInput,
