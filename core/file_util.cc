@@ -35,6 +35,14 @@ StatusOr<std::string> ReadTextFile(const fs::path& path) {
   return buffer.str();
 }
 
+size_t FindControlCharacter(std::string_view text, std::string_view allowed) {
+  for (size_t i = 0; i < text.size(); ++i) {
+    const auto c = static_cast<unsigned char>(text[i]);
+    if (c < 0x20 && allowed.find(text[i]) == std::string_view::npos) return i;
+  }
+  return std::string_view::npos;
+}
+
 fs::path SharedDataDir() {
   const char* env = std::getenv("M23_SHARED_DATA_DIR");
   return env ? fs::path(env) : fs::path("../shared/data");

@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <functional>
 #include <string>
+#include <string_view>
 
 #include "core/status.h"
 
@@ -15,6 +16,11 @@ Status CheckExists(const std::filesystem::path& path);
 
 /// Reads a whole file. NotFound when it does not exist; IoError when it cannot be read.
 StatusOr<std::string> ReadTextFile(const std::filesystem::path& path);
+
+/// The offset of the first control character (a byte below 0x20) of `text` that is not in
+/// `allowed`, or npos. Text formats read by two parsers (ours checks, a library reads) refuse
+/// them: one parser may end a word or line at such a byte where the other does not.
+size_t FindControlCharacter(std::string_view text, std::string_view allowed);
 
 /// Where the shared real data is: $M23_SHARED_DATA_DIR, else ../shared/data (beside a checkout,
 /// relative to the working directory). The folder may be absent; callers check.

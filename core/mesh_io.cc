@@ -116,14 +116,11 @@ Status CheckObjFaces(const fs::path& path) {
   M23_ASSIGN_OR_RETURN(std::string text, ReadTextFile(path));
   // OBJ is text: a control character could make Assimp split lines where this does not (a NUL
   // hid a face line from the check; found by tests/fuzz). A lone CR ends a line for both.
-  for (size_t i = 0; i < text.size(); ++i) {
-    const unsigned char c = static_cast<unsigned char>(text[i]);
-    if (c < 0x20 && c != '\t' && c != '\n' && c != '\r') {
-      return InvalidInput(path.string() + ": byte " + std::to_string(i) + " is a control character (" +
-                          std::to_string(c) + "): not an OBJ text file");
-    }
-    if (c == '\r') text[i] = '\n';
+  if (const size_t at = FindControlCharacter(text, "\t\n\r"); at != std::string::npos) {
+    return InvalidInput(path.string() + ": byte " + std::to_string(at) + " is a control character (" +
+                        std::to_string(static_cast<unsigned char>(text[at])) + "): not an OBJ text file");
   }
+  std::replace(text.begin(), text.end(), '\r', '\n');
   std::istringstream in(text);
   int64_t counts[3] = {0, 0, 0};  // v, vt, vn so far
   std::string line;

@@ -82,13 +82,8 @@ StatusOr<DisplacementHighPass> DisplacementHighPass::Create(const Mesh& mesh, do
   Eigen::SparseMatrix<double> a(n, n);
   a.setFromTriplets(triplets.begin(), triplets.end());
   M23_RETURN_IF_ERROR(filter.impl_->solver.Factorize(a, "enhancement: the low-band filter"));
-  if (field == "normal") {
-    Mesh with_normals;
-    with_normals.vertices = mesh.vertices;
-    with_normals.faces = mesh.faces;
-    ComputeVertexNormals(&with_normals);
-    filter.impl_->normals = std::move(with_normals.normals);
-  }
+  // The anchor's own geometric normals (ComputeVertexNormals' definition), not any it carries.
+  if (field == "normal") filter.impl_->normals = VertexNormalsFromFaceNormals(mesh, FaceNormals(mesh));
   filter.impl_->active = true;
   return filter;
 }

@@ -7,6 +7,8 @@
 #include <functional>
 #include <sstream>
 
+#include "core/file_util.h"
+
 namespace m23::ply {
 namespace {
 
@@ -205,12 +207,9 @@ StatusOr<Header> ReadHeader(const std::filesystem::path& path) {
     // The header is text: a control character (a NUL in "element face\0 2") ends a word for
     // Open3D's rply but not for this parser, which then checked no 'face' element while rply
     // read one and crashed in its ear clipping (found by fuzz/mesh_ply). Tabs separate words.
-    for (size_t i = 0; i < line.size(); ++i) {
-      const auto c = static_cast<unsigned char>(line[i]);
-      if ((c < 0x20 && c != '\t') || c == 0x7f) {
-        return error("byte " + std::to_string(i) + " of the line is a control character (" + std::to_string(c) +
-                     "): a header is text");
-      }
+    if (const size_t at = FindControlCharacter(line, "\t"); at != std::string::npos) {
+      return error("byte " + std::to_string(at) + " of the line is a control character (" +
+                   std::to_string(static_cast<unsigned char>(line[at])) + "): a header is text");
     }
     if (line_number == 1) {
       if (line != "ply") return InvalidInput(path.string() + ": not a PLY file (it does not start with 'ply')");
