@@ -74,24 +74,44 @@ class VertexSnapper {
     if (fan.empty()) return false;
     // The pixels of the fan, per view.
     struct Obs {
-      int view;
       Eigen::Vector2d pixel;
       Eigen::Vector3d normal;
       double weight;
     };
     std::vector<Obs> obs;
-    std::vector<int> view_list;
+    // What each view that sees the fan keeps over every position tried: its rotation, its pixels
+    // (a range of obs), and the fan's corners other than vertex i in its camera frame and image.
+    struct FanView {
+      const AlignedView* view;
+      Eigen::Matrix3d rotation;
+      size_t begin, end;
+      std::vector<std::array<Eigen::Vector3d, 3>> camera;
+      std::vector<std::array<Eigen::Vector2d, 3>> projected;
+    };
+    std::vector<FanView> fan_views;
     for (size_t v = 0; v < views_.size(); ++v) {
       const FacePixels& p = views_[v].pixels;
-      bool any = false;
+      const size_t begin = obs.size();
       for (int f : fan) {
         if (!(p.face_cosine[f] >= min_cosine_)) continue;
         for (size_t k = p.offsets[f]; k < p.offsets[f + 1]; ++k) {
-          obs.push_back({static_cast<int>(v), p.pixel[k].cast<double>(), p.normal[k].cast<double>(), p.weight[k]});
-          any = true;
+          obs.push_back({p.pixel[k].cast<double>(), p.normal[k].cast<double>(), p.weight[k]});
         }
       }
-      if (any) view_list.push_back(static_cast<int>(v));
+      if (obs.size() == begin) continue;
+      const AlignedView& view = *views_[v].view;
+      FanView fan_view{&view, view.cam_from_world.RotationMatrix(), begin, obs.size(), {}, {}};
+      fan_view.camera.resize(fan.size());
+      fan_view.projected.resize(fan.size());
+      for (size_t k = 0; k < fan.size(); ++k) {
+        const auto& face = mesh_.faces[fan[k]];
+        for (int c = 0; c < 3; ++c) {
+          if (face[c] == i) continue;
+          fan_view.camera[k][c] = view.cam_from_world * mesh_.vertices[face[c]];
+          fan_view.projected[k][c] = view.intrinsics.Project(fan_view.camera[k][c]);
+        }
+      }
+      fan_views.push_back(std::move(fan_view));
     }
     if (static_cast<int>(obs.size()) < options_.min_pixels) return false;
     const Eigen::Vector3d x0 = mesh_.vertices[i];
@@ -104,7 +124,8 @@ class VertexSnapper {
     }
     std::vector<Eigen::Vector3d> normals(fan.size());
     std::vector<std::array<Eigen::Vector2d, 3>> projected(fan.size());
-    std::vector<char> facing(fan.size());
+    std::vector<char> facing(fan.size());  // turned toward the view, with an area in its image
+    std::vector<double> image_areas(fan.size());
     // E_i(y), or a negative value where y is refused.
     auto energy = [&](const Eigen::Vector3d& y) -> double {
       for (size_t k = 0; k < fan.size(); ++k) {
@@ -115,30 +136,32 @@ class VertexSnapper {
         if (normals[k].dot(old_normals[k]) < 0.5) return -1;
       }
       double e = 0;
-      for (int v : view_list) {
-        const AlignedView& view = *views_[v].view;
-        const Eigen::Matrix3d rotation = view.cam_from_world.RotationMatrix();
+      for (const FanView& fan_view : fan_views) {
+        const Eigen::Vector3d moved = fan_view.view->cam_from_world * y;
+        const Eigen::Vector2d moved_projected = fan_view.view->intrinsics.Project(moved);
         for (size_t k = 0; k < fan.size(); ++k) {
           const auto& face = mesh_.faces[fan[k]];
           Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
           for (int c = 0; c < 3; ++c) {
-            const Eigen::Vector3d x = view.cam_from_world * (face[c] == i ? y : mesh_.vertices[face[c]]);
-            projected[k][c] = view.intrinsics.Project(x);
-            centroid += x / 3;
+            const bool at_i = face[c] == i;
+            projected[k][c] = at_i ? moved_projected : fan_view.projected[k][c];
+            centroid += (at_i ? moved : fan_view.camera[k][c]) / 3;
           }
           // A face turned away from this view projects over the faces it hides: it takes no pixel.
-          facing[k] = (rotation * normals[k]).dot(centroid) < 0;
+          facing[k] = (fan_view.rotation * normals[k]).dot(centroid) < 0;
+          const auto& t = projected[k];
+          image_areas[k] = Cross2(t[1] - t[0], t[2] - t[0]);
+          if (std::abs(image_areas[k]) < 1e-12) facing[k] = 0;
         }
-        for (const Obs& o : obs) {
-          if (o.view != v) continue;
+        for (size_t j = fan_view.begin; j < fan_view.end; ++j) {
+          const Obs& o = obs[j];
           // The fan face whose projection contains the pixel (or comes closest to it).
           int best = -1;
           double best_inside = -1e300;
           for (size_t k = 0; k < fan.size(); ++k) {
             if (!facing[k]) continue;
             const auto& t = projected[k];
-            const double area = Cross2(t[1] - t[0], t[2] - t[0]);
-            if (std::abs(area) < 1e-12) continue;
+            const double area = image_areas[k];
             const double l0 = Cross2(t[1] - o.pixel, t[2] - o.pixel) / area;
             const double l1 = Cross2(t[2] - o.pixel, t[0] - o.pixel) / area;
             const double inside = std::min({l0, l1, 1 - l0 - l1});
