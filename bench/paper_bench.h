@@ -48,13 +48,15 @@ struct PaperBenchOptions {
   /// vertex normals. The cube always runs this way on the truth itself (the paper's
   /// Figure 4).
   bool exact_normals = false;
-  /// Ours in calibration mode: fixed targets tied to the faces, so no tangential term, no low
-  /// band from the coarse mesh, and a position weight falling to 1e-5 over 12 steps.
+  /// Ours in calibration mode: fixed targets tied to the faces, so no tangential term, no
+  /// orientation term (no fold to undo, and it would slow the faces' change of area), no low band
+  /// from the coarse mesh, and a position weight falling to 1e-5 over 12 steps.
   EnhancementOptions exact_ours = [] {
     EnhancementOptions o;
     o.iterations = 12;
     o.position_weight = 1e-5;
     o.tangential_weight = 0;
+    o.orientation_weight = 0;
     o.anchor_wavelength_frac = 0;
     return o;
   }();

@@ -251,12 +251,23 @@ StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::
 }
 
 StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<AlignedView>& views,
-                                   const BlendingOptions& options) {
+                                   const BlendingOptions& options, const std::vector<Eigen::Vector3d>* fold_prior) {
   const auto start = std::chrono::steady_clock::now();
   M23_ASSIGN_OR_RETURN(const FaceSampleTable table, MapNormalsToFaces(caster, views, options));
   const Mesh& mesh = caster.mesh();
   const int n = static_cast<int>(mesh.faces.size());
-  const std::vector<Eigen::Vector3d> own = OwnFaceNormals(mesh);
+  std::vector<Eigen::Vector3d> own = OwnFaceNormals(mesh);
+  if (fold_prior) {
+    if (fold_prior->size() != own.size()) {
+      return InvalidInput("blending: " + std::to_string(fold_prior->size()) + " prior normals for " +
+                          std::to_string(own.size()) + " faces");
+    }
+    // A face turned more than 90 degrees from its prior is folded over: what it falls back on
+    // where no map sees it is the prior's normal, not its own, which would keep the fold.
+    for (size_t f = 0; f < own.size(); ++f) {
+      if (own[f].dot((*fold_prior)[f]) < 0) own[f] = (*fold_prior)[f];
+    }
+  }
   std::vector<Eigen::Triplet<double>> triplets;
   triplets.reserve(static_cast<size_t>(n) * 7);
   Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, 3);

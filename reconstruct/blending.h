@@ -63,7 +63,7 @@ struct BlendingOptions {
   double full_weight_pixels = 3.0;
 
   Status Check() const;
-  /// The fields, once (core/options.h): the a `[blend]` table, its CLI flags, bounds and help.
+  /// The fields, once (core/options.h): the `[blend]` table, its CLI flags, bounds and help.
   template <typename Self, typename Visit>
   static void Fields(Self& self, Visit&& visit) {
     visit("edge_weight", self.edge_weight, Opt().AtLeast(0).Flag("--edge-weight").Help("gradient (edge) term weight"));
@@ -146,9 +146,13 @@ StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::
 
 /// Blends the views' normals on the caster's mesh. Errors name the view that does not match.
 /// The system is solved by conjugate gradients to a relative residual of 1e-10, or, should they
-/// not converge, by a sparse Cholesky factorisation.
+/// not converge, by a sparse Cholesky factorisation. `fold_prior` (optional, one normal per face;
+/// the merge pipeline passes the coarse mesh's): a face whose own normal has turned more than 90
+/// degrees from it is folded over, and where no view sees it, it falls back on the prior's normal
+/// instead of its own (which would keep the fold).
 StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<AlignedView>& views,
-                                   const BlendingOptions& options);
+                                   const BlendingOptions& options,
+                                   const std::vector<Eigen::Vector3d>* fold_prior = nullptr);
 
 /// The views' masks and confidences checked against their maps and cameras.
 Status CheckAlignedViews(const std::vector<AlignedView>& views);

@@ -187,10 +187,13 @@ EnhancementFactorCache::~EnhancementFactorCache() = default;
 namespace {
 
 // One step by the normal equations, assembled from the residual blocks' own (automatic)
-// Jacobians at the current positions. The energy is quadratic in the positions, so the Newton
-// step is exact, as Ceres' one damped step is; what this saves at a million vertices is Ceres'
-// problem, its preprocessing and a new symbolic analysis at every step (the pattern and CHOLMOD's
-// ordering and supernodes are kept in `cache` while the connectivity stays).
+// Jacobians at the current positions. The energy is quadratic in the positions but for the
+// orientation term, so the Gauss-Newton step is exact for the rest, as Ceres' one damped step is; what this saves at a
+// million vertices is Ceres' problem, its preprocessing and a new symbolic analysis at every step (the pattern and
+// CHOLMOD's ordering and supernodes are kept in `cache` while the connectivity stays). Halvings of a direct step whose
+// end raises the energy before it is given up.
+constexpr int kMaxStepHalvings = 8;
+
 template <typename ForEachBlock>
 Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_block, EnhancementFactorCache* cache,
                    EnhancementStep* step) {
@@ -276,12 +279,44 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
   M23_ASSIGN_OR_RETURN(const Eigen::MatrixXd solved, sys.factor.Solve(-gradient));
   sys.factor.ReleaseFactor();
   const Eigen::VectorXd delta = solved.col(0);
-  for (size_t v = 0; v < nv; ++v) mesh.vertices[v] += basis(static_cast<int>(v)) * delta.segment(d * v, d);
   step->initial_cost = cost;
-  // E(delta) = E(0) + g . delta + delta^T H delta / 2 with H delta = -g: E(0) + g . delta / 2.
-  step->final_cost = cost + 0.5 * gradient.dot(delta);
-  step->usable = step->final_cost <= step->initial_cost * (1 + 1e-12) && std::isfinite(step->final_cost);
-  if (!step->usable) return Failed("enhancement: the direct solve raised the energy");
+  // The energy is quadratic but for the orientation term's bilinear part, so the Gauss-Newton
+  // step is taken whole when it lowers the energy evaluated at its end (as Ceres' one step is),
+  // and halved until it does otherwise; a step that lowers nothing leaves the mesh as it was.
+  // The blocks are made at the current positions and evaluated at the candidate's.
+  std::vector<Eigen::Vector3d> candidate(nv);
+  const auto energy_at = [&](double fraction) -> StatusOr<double> {
+    for (size_t v = 0; v < nv; ++v)
+      candidate[v] = mesh.vertices[v] + fraction * (basis(static_cast<int>(v)) * delta.segment(d * v, d));
+    double total = 0;
+    Status evaluated = Status::Ok();
+    for_each_block([&](ceres::CostFunction* raw, const std::array<int, 3>& vertices, int count) {
+      const std::unique_ptr<ceres::CostFunction> owned(raw);
+      if (!evaluated.ok()) return;
+      residuals.resize(raw->num_residuals());
+      const double* parameters[3];
+      for (int k = 0; k < count; ++k) parameters[k] = candidate[vertices[k]].data();
+      if (!raw->Evaluate(parameters, residuals.data(), nullptr)) {
+        evaluated = Failed("enhancement: a residual block could not be evaluated");
+        return;
+      }
+      for (double r : residuals) total += 0.5 * r * r;
+    });
+    M23_RETURN_IF_ERROR(evaluated);
+    return total;
+  };
+  double fraction = 1;
+  for (int halving = 0; halving <= kMaxStepHalvings; ++halving, fraction *= 0.5) {
+    M23_ASSIGN_OR_RETURN(const double end_cost, energy_at(fraction));
+    if (std::isfinite(end_cost) && end_cost <= cost) {
+      step->final_cost = end_cost;
+      mesh.vertices = candidate;
+      break;
+    }
+    step->final_cost = cost;  // nothing lowered the energy: the mesh stays
+  }
+  step->usable = std::isfinite(step->final_cost);
+  if (!step->usable) return Failed("enhancement: the direct solve gave a non-finite energy");
   return Status::Ok();
 }
 
@@ -340,6 +375,10 @@ StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eig
       const auto& face = mesh.faces[f];
       visit(costs::FaceEdgesCost::Create(targets.normals[f], w, scale), std::array<int, 3>{face[0], face[1], face[2]},
             3);
+      if (options.orientation_weight > 0 && face_areas[f] > 0) {
+        visit(costs::OrientationCost::Create(targets.normals[f], face_areas[f], options.orientation_weight * w),
+              std::array<int, 3>{face[0], face[1], face[2]}, 3);
+      }
     }
     for (size_t i = 0; i < nv; ++i) {
       if (!(vertex_areas[i] > 0)) continue;

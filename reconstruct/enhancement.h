@@ -8,9 +8,11 @@
 //   sum_f w_f A_f sum_(edges (a, b) of f) (N_f . (x_b - x_a))^2 / l^2            normal term
 //   + w_p,k sum_i 2 a_i |x_i - x0_i|^2 / l^2                                        position term
 //   + w_t sum_i 2 a_i |(I - n_i n_i^T)(x_i - xk_i)|^2 / l^2                         tangential term
-// N_f is the target normal of face f (the maps' normal integrated over the pixels the face
-// covers, BlendNormals), w_f its confidence. Then the low band of the displacement along the
-// coarse mesh's vertex normals n0 is replaced by the coarse mesh's:
+//   + w_o sum_f w_f A_f |(x_b - x_a) x (x_c - x_a) / (2 Ak_f) - N_f|^2                orientation term
+// Ak_f is face f's area at the previous step (the orientation term is bilinear in x, and each
+// step takes one Gauss-Newton step of it). N_f is the target normal of face f (the maps' normal integrated over the
+// pixels the face covers, BlendNormals), w_f its confidence. Then the low band of the displacement along the coarse
+// mesh's vertex normals n0 is replaced by the coarse mesh's:
 //   x_i <- x_i - (S s)_i n0_i,   s_i = n0_i . (x_i - x0_i),   S = (I + t L)^-1
 // with L the graph Laplacian, t set by `anchor_wavelength_frac` (`anchor_field = vector` filters
 // the 3D displacement instead: x <- x0 + (I - S)(x - x0)). The position weight halves at each
@@ -53,6 +55,11 @@ struct EnhancementOptions {
   /// Weight of the tangential term (>= 0; 0 lets vertices slide freely, as fixed per-face targets
   /// tied to the faces, e.g. a truth's exact face normals, want).
   double tangential_weight = 0.1;
+  /// Weight of the orientation term (>= 0; 0: none): each face's vector area over its area at the
+  /// previous step against its target normal. The normal term cannot tell a face from its mirror
+  /// image, so a face folded over where no map sees it stays folded; this term unfolds it, and
+  /// resists the shrinking of faces where the targets disagree (docs/algorithms.md).
+  double orientation_weight = 0.1;
   /// Displacements longer than this wavelength, as a fraction of the object's size (the bounding
   /// sphere's diameter), come from the coarse mesh (>= 0; 0 keeps the whole displacement). 0.33
   /// is 60 mean edge lengths on the armadillo.
@@ -74,7 +81,7 @@ struct EnhancementOptions {
   Status Check() const;
   /// The position weight of step `step` (0-based).
   double PositionWeightAt(int step) const;
-  /// The fields, once (core/options.h): the an `[enhance]` table, its CLI flags, bounds and help.
+  /// The fields, once (core/options.h): the `[enhance]` table, its CLI flags, bounds and help.
   template <typename Self, typename Visit>
   static void Fields(Self& self, Visit&& visit) {
     visit("iterations", self.iterations,
@@ -85,6 +92,9 @@ struct EnhancementOptions {
           Opt().Above(0).Flag("--position-weight").Help("final position weight of the schedule"));
     visit("tangential_weight", self.tangential_weight,
           Opt().AtLeast(0).Flag("--tangential-weight").Help("weight keeping vertices from sliding"));
+    visit(
+        "orientation_weight", self.orientation_weight,
+        Opt().AtLeast(0).Flag("--orientation-weight").Help("weight keeping faces oriented and their areas (0: none)"));
     visit("anchor_wavelength_frac", self.anchor_wavelength_frac,
           Opt()
               .In(0, 10)
@@ -119,6 +129,7 @@ struct FaceTargets {
 /// One linearised step.
 struct EnhancementStep {
   double position_weight = 0;
+  /// The step's energy at its start and its end (evaluated, not the linear model's prediction).
   double initial_cost = 0, final_cost = 0;
   double seconds = 0;
   bool usable = false;  ///< Ceres says the solution is usable.

@@ -261,6 +261,7 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
   std::vector<ViewInput> views = views_in;
   std::vector<Eigen::Vector3d> anchor = mesh.vertices;
   std::optional<DisplacementHighPass> high_pass;
+  std::vector<Eigen::Vector3d> anchor_normals;
   EnhancementFactorCache factor_cache;
   MergeResult result;
   int step_index = 0;  // the position-weight schedule runs on across passes
@@ -305,10 +306,17 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
                                                                    options.enhancement.anchor_field));
     }
     stats.vertices = static_cast<int>(mesh.vertices.size());
+    // The coarse mesh's face normals: what a face folded over where no map sees it falls back on.
+    if (anchor_normals.size() != mesh.faces.size()) {
+      Mesh anchor_mesh;
+      anchor_mesh.vertices = anchor;
+      anchor_mesh.faces = mesh.faces;
+      anchor_normals = FaceNormals(anchor_mesh);
+    }
     for (int step = 0; step < iterations; ++step) {
       auto t1 = std::chrono::steady_clock::now();
       M23_ASSIGN_OR_RETURN(caster, RayCaster::Create(mesh));
-      M23_ASSIGN_OR_RETURN(BlendResult blend, BlendNormals(*caster, aligned, options.blending));
+      M23_ASSIGN_OR_RETURN(BlendResult blend, BlendNormals(*caster, aligned, options.blending, &anchor_normals));
       stats.blend_seconds += SecondsSince(t1);
       if (pass == 0 && step == 0) {
         result.first_mesh = mesh;

@@ -42,7 +42,7 @@ struct SnappingOptions {
   int max_pixels_per_face = 16;
 
   Status Check() const;
-  /// The fields, once (core/options.h): the a `[snap]` table, its CLI flags, bounds and help.
+  /// The fields, once (core/options.h): the `[snap]` table, its CLI flags, bounds and help.
   template <typename Self, typename Visit>
   static void Fields(Self& self, Visit&& visit) {
     visit("enabled", self.enabled, Opt().Flag("!--no-snap").Help("snap vertices onto the maps' creases"));

@@ -34,6 +34,31 @@ struct FaceEdgesCost {
   double factor_;
 };
 
+/// The three residuals factor ((x_1 - x_0) x (x_2 - x_0) / (2 area) - N) of a triangle: its
+/// vector area over a reference area (the face's at the previous step) against its target normal
+/// N, factor = sqrt(weight). Unlike FaceEdgesCost, which a face and its mirror image satisfy
+/// alike, it tells a folded face from an unfolded one, and it resists a face's shrinking. Bilinear
+/// in the corners: each enhancement step takes one Gauss-Newton step of it.
+struct OrientationCost {
+  OrientationCost(const Eigen::Vector3d& normal, double area, double weight)
+      : normal_(normal), inv_(1.0 / (2 * area)), factor_(std::sqrt(weight)) {}
+  template <typename T>
+  bool operator()(const T* a, const T* b, const T* c, T* residual) const {
+    const T u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]};
+    const T v[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+    const T n[3] = {u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]};
+    for (int k = 0; k < 3; ++k) residual[k] = T(factor_) * (n[k] * T(inv_) - T(normal_[k]));
+    return true;
+  }
+  static ceres::CostFunction* Create(const Eigen::Vector3d& normal, double area, double weight) {
+    return new ceres::AutoDiffCostFunction<OrientationCost, 3, 3, 3, 3>(new OrientationCost(normal, area, weight));
+  }
+
+ private:
+  Eigen::Vector3d normal_;
+  double inv_, factor_;
+};
+
 /// Six residuals of one vertex x: sqrt(position_weight) (x - x0) / scale, the pull to its coarse
 /// position, and sqrt(tangential_weight) (I - n n^T)(x - xk) / scale, the pull to its previous
 /// position xk within the tangent plane of its previous normal n.

@@ -136,6 +136,47 @@ TEST(Blending, UnbiasedMapsReproduceTheTrueNormals) {
   EXPECT_GT(blend->seen_vertices, 1000);
 }
 
+// A face turned more than 90 degrees from the fold prior, where no view sees it, falls back on the
+// prior's normal; where a view sees it, the maps decide. The prior here is the mesh's own normals
+// reversed on the faces no view sees, so every one of those counts as folded.
+TEST(Blending, UnseenFoldedFacesFallBackOnTheFoldPrior) {
+  TwoViews t = MakeTwoViews();
+  t.views.resize(1);
+  const Mesh& mesh = t.caster->mesh();
+  const std::vector<Eigen::Vector3d> own = FaceNormals(mesh);
+  const auto plain = BlendNormals(*t.caster, t.views, {});
+  ASSERT_TRUE(plain.ok());
+  std::vector<Eigen::Vector3d> prior = own;
+  int unseen = 0;
+  for (size_t f = 0; f < own.size(); ++f) {
+    if (plain->views_per_face[f] > 0) continue;
+    prior[f] = -own[f];
+    ++unseen;
+  }
+  ASSERT_GT(unseen, 1000);
+  const auto blend = BlendNormals(*t.caster, t.views, {}, &prior);
+  ASSERT_TRUE(blend.ok()) << blend.status().ToString();
+  double unseen_deg = 0, seen_deg = 0, plain_unseen_deg = 0;
+  int seen = 0;
+  for (size_t f = 0; f < own.size(); ++f) {
+    if (plain->views_per_face[f] > 0) {
+      seen_deg += AngleBetweenDeg(blend->face_normals[f], plain->face_normals[f]);
+      ++seen;
+    } else {
+      unseen_deg += AngleBetweenDeg(blend->face_normals[f], prior[f]);
+      plain_unseen_deg += AngleBetweenDeg(plain->face_normals[f], prior[f]);
+    }
+  }
+  std::cout << "unseen faces: " << unseen_deg / unseen << " deg from the prior (" << plain_unseen_deg / unseen
+            << " without it); seen faces moved " << seen_deg / seen << " deg\n";
+  EXPECT_LT(unseen_deg / unseen, 5.0);
+  EXPECT_GT(plain_unseen_deg / unseen, 170.0);
+  EXPECT_LT(seen_deg / seen, 1.0);
+  const std::vector<Eigen::Vector3d> short_prior(own.size() - 1, Eigen::Vector3d::UnitZ());
+  const auto wrong = BlendNormals(*t.caster, t.views, {}, &short_prior);
+  EXPECT_EQ(wrong.status().code(), StatusCode::kInvalidInput);
+}
+
 // Maps drawn with the mesh's own face normals, at true poses, blend back to exactly those
 // normals: a face's target is the mean of the pixels it covers.
 TEST(Blending, FlatMapsOfTheMeshGiveItsFaceNormals) {

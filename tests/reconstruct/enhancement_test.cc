@@ -39,6 +39,20 @@ TEST(EnhancementCosts, AutomaticDerivativesMatchNumeric) {
   ExpectDerivativesMatch(costs::AnchorCost::Create({0.1, -0.2, 0.3}, {0.4, 0.1, -0.3},
                                                    Eigen::Vector3d(1, 2, -2).normalized(), 0.5, 2.0, 0.7),
                          1);
+  ExpectDerivativesMatch(costs::OrientationCost::Create(Eigen::Vector3d(0, 0.6, 0.8), 0.7, 1.5), 3);
+}
+
+TEST(EnhancementCosts, OrientationTellsAFaceFromItsMirrorImage) {
+  const costs::OrientationCost cost(Eigen::Vector3d(0, 0, 1), 0.5, 4.0);  // area 0.5, factor 2
+  const double a[3] = {0, 0, 0}, b[3] = {1, 0, 0}, c[3] = {0, 1, 0};
+  double r[3];
+  ASSERT_TRUE(cost(a, b, c, r));
+  EXPECT_NEAR(std::abs(r[0]) + std::abs(r[1]) + std::abs(r[2]), 0.0, 1e-15);
+  ASSERT_TRUE(cost(a, c, b, r));  // the mirror image: the same edges, the vector area reversed
+  EXPECT_NEAR(r[2], -4.0, 1e-15);
+  const costs::FaceEdgesCost edges(Eigen::Vector3d(0, 0, 1), 1.0, 1.0);
+  ASSERT_TRUE(edges(a, c, b, r));  // which the edges' residuals do not see
+  EXPECT_NEAR(std::abs(r[0]) + std::abs(r[1]) + std::abs(r[2]), 0.0, 1e-15);
 }
 
 TEST(EnhancementCosts, FaceEdgesVanishWhereTheFaceHasTheTargetNormal) {
@@ -190,6 +204,41 @@ TEST(Enhancement, ExactFaceNormalsRestoreRelief) {
             << " of the radius, normals " << before->normal_mean_deg << " -> " << after->normal_mean_deg << " deg\n";
   EXPECT_LT(after->rms_over_radius, 0.2 * before->rms_over_radius);
   EXPECT_LT(after->normal_mean_deg, 0.2 * before->normal_mean_deg);
+}
+
+// A vertex slid across its one-ring folds faces over within the surface: their edges still lie
+// in the tangent plane, so the normal term is content, and the position term holds the fold where
+// the input has it. The orientation term unfolds them.
+TEST(Enhancement, OrientationTermUnfoldsAFoldedFace) {
+  const Mesh sphere = MakeSphere(4);
+  const std::vector<Eigen::Vector3d> targets = FaceNormals(sphere);
+  const double edge = MeanEdgeLength(sphere);
+  Mesh folded = sphere;
+  const int v = 7;
+  const Eigen::Vector3d n = folded.vertices[v].normalized();
+  const Eigen::Vector3d slide = n.unitOrthogonal() * 1.5 * edge;
+  folded.vertices[v] = (folded.vertices[v] + slide).normalized() * folded.vertices[v].norm();
+  const auto count_folded = [&](const Mesh& mesh) {
+    const std::vector<Eigen::Vector3d> normals = FaceNormals(mesh);
+    int count = 0;
+    for (size_t f = 0; f < normals.size(); ++f) count += normals[f].dot(targets[f]) < 0;
+    return count;
+  };
+  const int before = count_folded(folded);
+  ASSERT_GE(before, 1);
+  const auto folded_after = [&](double weight) {
+    EnhancementOptions o;
+    o.orientation_weight = weight;
+    o.anchor_wavelength_frac = 0;
+    const auto r = EnhanceGeometry(folded, {targets, {}}, o);
+    EXPECT_TRUE(r.ok()) << r.status().ToString();
+    return r.ok() ? count_folded(r->mesh) : -1;
+  };
+  const int without = folded_after(0), with = folded_after(0.1);
+  std::cout << "folded faces: " << before << " before, " << without
+            << " after five steps without the orientation term, " << with << " with it\n";
+  EXPECT_GE(without, 1);  // a fold stays
+  EXPECT_EQ(with, 0);
 }
 
 // The tangential term holds vertices where they are along the surface; without it they slide.
