@@ -186,14 +186,15 @@ EnhancementFactorCache::~EnhancementFactorCache() = default;
 
 namespace {
 
-// One step by the normal equations, assembled from the residual blocks' own (automatic)
-// Jacobians at the current positions. The energy is quadratic in the positions but for the
-// orientation term, so the Gauss-Newton step is exact for the rest, as Ceres' one damped step is; what this saves at a
-// million vertices is Ceres' problem, its preprocessing and a new symbolic analysis at every step (the pattern and
-// CHOLMOD's ordering and supernodes are kept in `cache` while the connectivity stays). Halvings of a direct step whose
-// end raises the energy before it is given up.
+// Halvings of a direct step whose end raises the energy before the step is given up.
 constexpr int kMaxStepHalvings = 8;
 
+// One step by the normal equations, assembled from the residual blocks' own (automatic)
+// Jacobians at the current positions. The energy is quadratic in the positions but for the
+// orientation term, so the Gauss-Newton step is exact for the rest, as Ceres' one damped step is.
+// What this saves at a million vertices is Ceres' problem, its preprocessing and a new symbolic
+// analysis at every step (the pattern and CHOLMOD's ordering and supernodes are kept in `cache`
+// while the connectivity stays).
 template <typename ForEachBlock>
 Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_block, EnhancementFactorCache* cache,
                    EnhancementStep* step) {

@@ -10,9 +10,10 @@
 //   + w_t sum_i 2 a_i |(I - n_i n_i^T)(x_i - xk_i)|^2 / l^2                         tangential term
 //   + w_o sum_f w_f A_f |(x_b - x_a) x (x_c - x_a) / (2 Ak_f) - N_f|^2                orientation term
 // Ak_f is face f's area at the previous step (the orientation term is bilinear in x, and each
-// step takes one Gauss-Newton step of it). N_f is the target normal of face f (the maps' normal integrated over the
-// pixels the face covers, BlendNormals), w_f its confidence. Then the low band of the displacement along the coarse
-// mesh's vertex normals n0 is replaced by the coarse mesh's:
+// step takes one Gauss-Newton step of it). N_f is the target normal of face f (the maps' normal
+// integrated over the pixels the face covers, BlendNormals), w_f its confidence. Then the low
+// band of the displacement along the coarse mesh's vertex normals n0 is replaced by the coarse
+// mesh's:
 //   x_i <- x_i - (S s)_i n0_i,   s_i = n0_i . (x_i - x0_i),   S = (I + t L)^-1
 // with L the graph Laplacian, t set by `anchor_wavelength_frac` (`anchor_field = vector` filters
 // the 3D displacement instead: x <- x0 + (I - S)(x - x0)). The position weight halves at each
@@ -29,7 +30,9 @@
 // the maps cannot fix: a limb's thickness (its whole cross-section moved in or out) changes no
 // normal, and the normal term, which rewards shorter edges where targets disagree, shrinks it. As
 // a 3D field that offset turns around the limb and so passes a 3D filter as short-wavelength; as
-// a scalar along the normals it is constant there, the lowest band.
+// a scalar along the normals it is constant there, the lowest band. The normal term cannot tell a
+// face from its mirror image, so a face folded over where no map sees it stayed folded; the
+// orientation term unfolds it and resists faces' shrinking.
 #pragma once
 
 #include <memory>
