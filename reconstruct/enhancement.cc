@@ -306,6 +306,7 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
     M23_RETURN_IF_ERROR(evaluated);
     return total;
   };
+  step->final_cost = cost;  // unless a fraction of the step lowers the energy, the mesh stays
   double fraction = 1;
   for (int halving = 0; halving <= kMaxStepHalvings; ++halving, fraction *= 0.5) {
     M23_ASSIGN_OR_RETURN(const double end_cost, energy_at(fraction));
@@ -314,7 +315,6 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
       mesh.vertices = candidate;
       break;
     }
-    step->final_cost = cost;  // nothing lowered the energy: the mesh stays
   }
   step->usable = std::isfinite(step->final_cost);
   if (!step->usable) return Failed("enhancement: the direct solve gave a non-finite energy");

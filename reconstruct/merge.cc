@@ -301,18 +301,13 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
         anchor = mesh.vertices;
       }
     }
-    if (pass == 0) {
+    if (pass == 0) {  // the mesh is still the anchor
       M23_ASSIGN_OR_RETURN(high_pass, DisplacementHighPass::Create(mesh, options.enhancement.anchor_wavelength_frac,
                                                                    options.enhancement.anchor_field));
+      // What a face folded over where no map sees it falls back on in the blend.
+      anchor_normals = FaceNormals(mesh);
     }
     stats.vertices = static_cast<int>(mesh.vertices.size());
-    // The coarse mesh's face normals: what a face folded over where no map sees it falls back on.
-    if (anchor_normals.size() != mesh.faces.size()) {
-      Mesh anchor_mesh;
-      anchor_mesh.vertices = anchor;
-      anchor_mesh.faces = mesh.faces;
-      anchor_normals = FaceNormals(anchor_mesh);
-    }
     for (int step = 0; step < iterations; ++step) {
       auto t1 = std::chrono::steady_clock::now();
       M23_ASSIGN_OR_RETURN(caster, RayCaster::Create(mesh));
