@@ -1,14 +1,50 @@
 // merge23d: from a lab rig to a detailed 3D model. One binary, one subcommand per job.
+#include <unistd.h>
+
 #include <CLI/CLI.hpp>
 #include <cstdio>
+#include <cstdlib>
 #include <exception>
 #include <iostream>
 #include <new>
+#include <string>
 
 #include "apps/command.h"
 #include "core/logging.h"
 
+namespace {
+
+// Large allocations on transparent huge pages: glibc's malloc.hugetlb tunable (glibc 2.35 and
+// later; Debian 12 has 2.36) advises every buffer malloc maps to the kernel, which then faults a
+// 2 MB page where it faulted 512 small ones (what a small page's first touch costs on these
+// machines: core/large_mat.h, which does the same for the library's own large images wherever it
+// runs). The merge allocates and frees buffers of hundreds of megabytes at every step (the
+// blend's pixels and systems, the enhancement's factor): the 1,000,000-vertex merge spent a fifth
+// of its time faulting fresh pages in (docs/baselines.md, Scale). Tunables are read only when a
+// process starts, so the binary starts itself again, once, with the tunable added: the same
+// process (exec keeps the pid, the arguments, the environment and the open files).
+// GLIBC_TUNABLES that already names the tunable is left as it is; M23_HUGE_PAGES=0 keeps the
+// default allocator. Where exec fails the process goes on as it is.
+void RestartOnHugePages(char** argv) {
+  const char* off = std::getenv("M23_HUGE_PAGES");
+  if (off && std::string(off) == "0") return;
+  const char* given = std::getenv("GLIBC_TUNABLES");
+  const std::string before = given ? given : "";
+  if (before.find("glibc.malloc.hugetlb") != std::string::npos) return;
+  const std::string tunables = before + (before.empty() ? "" : ":") + "glibc.malloc.hugetlb=1";
+  if (setenv("GLIBC_TUNABLES", tunables.c_str(), 1) != 0) return;
+  execv("/proc/self/exe", argv);
+  if (given) {
+    setenv("GLIBC_TUNABLES", before.c_str(), 1);
+  } else {
+    unsetenv("GLIBC_TUNABLES");
+  }
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
+  RestartOnHugePages(argv);
   CLI::App app{"merge23d: capture, photometric stereo and Merge2-3D reconstruction"};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("merge23d ") + M23_VERSION);
@@ -38,6 +74,11 @@ int main(int argc, char** argv) {
   if (const m23::Status status = m23::SetLogLevel(log_level); !status.ok()) {
     std::cerr << "merge23d: " << status.message() << "\n";
     return 2;
+  }
+  if (const char* tunables = std::getenv("GLIBC_TUNABLES");
+      tunables && std::string(tunables).find("glibc.malloc.hugetlb") != std::string::npos) {
+    m23::GetLogger("merge23d")
+        ->debug("process {}: large allocations on transparent huge pages (GLIBC_TUNABLES={})", getpid(), tunables);
   }
   m23::Status status = m23::Status::Ok();
   try {

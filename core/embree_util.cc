@@ -92,7 +92,11 @@ ScenePtr MakeTriangleScene(const float* positions, size_t vertex_count, const ui
   RTCDevice device = SharedDevice();
   if (!device) return nullptr;
   ScenePtr scene(rtcNewScene(device));
-  rtcSetSceneBuildQuality(scene.get(), RTC_BUILD_QUALITY_HIGH);
+  // Medium (Embree's default, a binned SAH build) rather than high (spatial splits): on the
+  // armadillo the renders and the alignment's lean renders take the same time with either, at
+  // 50,000 and at 1,000,000 vertices, and the build of 2,000,000 triangles takes 0.6 s instead
+  // of 1.4 s; the merge builds two scenes per enhancement step.
+  rtcSetSceneBuildQuality(scene.get(), RTC_BUILD_QUALITY_MEDIUM);
   RTCGeometry geometry = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
   auto* vertex_buffer = static_cast<float*>(
       rtcSetNewGeometryBuffer(geometry, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), vertex_count));

@@ -1,7 +1,10 @@
 // Large image buffers that fault in 2 MB pages. A first touch of a 4 KB page costs about 9 us on
 // the virtual machines the project runs on (measured: 29 MB first touched in 64 ms with 4 KB pages,
 // 4 ms with 2 MB ones), and two threads faulting at once gain little (39 ms), so a solver that
-// first-touches fresh outputs spends a large part of its time, unscaled, in the kernel.
+// first-touches fresh outputs spends a large part of its time, unscaled, in the kernel. The
+// merge23d binary also runs with glibc's malloc.hugetlb tunable (apps/main.cc), which gives every
+// large malloc'd buffer the same pages; this allocator is what the library guarantees for its own
+// images wherever it runs (tests, other programs).
 #pragma once
 
 #include <opencv2/core.hpp>

@@ -2,8 +2,11 @@
 
 #include <Eigen/IterativeLinearSolvers>
 #include <Eigen/SparseCore>
+#include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 #include <utility>
 
@@ -324,16 +327,29 @@ StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<Al
   // not converge falls back to the sparse Cholesky.
   Eigen::MatrixXd x(n, 3);
   for (int f = 0; f < n; ++f) x.row(f) = own[f].transpose();
-  Eigen::ConjugateGradient<Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper> cg;
-  cg.setTolerance(kBlendTolerance);
-  cg.setMaxIterations(kBlendMaxIterations);
-  cg.compute(a);
-  x = cg.solveWithGuess(rhs, x);
-  result.solver_iterations = static_cast<int>(cg.iterations());
-  if (cg.info() != Eigen::Success || !x.allFinite()) {
+  // The three columns are independent solves of one matrix, run side by side (Eigen's own
+  // solve of a matrix right-hand side runs them one after another, the same iterations each).
+  std::array<int, 3> iterations{};
+  std::array<double, 3> errors{};
+  std::array<bool, 3> converged{};
+  cv::parallel_for_(cv::Range(0, 3), [&](const cv::Range& columns) {
+    for (int c = columns.start; c < columns.end; ++c) {
+      Eigen::ConjugateGradient<Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper> cg;
+      cg.setTolerance(kBlendTolerance);
+      cg.setMaxIterations(kBlendMaxIterations);
+      cg.compute(a);
+      const Eigen::VectorXd column = cg.solveWithGuess(rhs.col(c), x.col(c));
+      x.col(c) = column;
+      iterations[c] = static_cast<int>(cg.iterations());
+      errors[c] = cg.error();
+      converged[c] = cg.info() == Eigen::Success;
+    }
+  });
+  result.solver_iterations = *std::max_element(iterations.begin(), iterations.end());
+  if (!converged[0] || !converged[1] || !converged[2] || !x.allFinite()) {
     GetLogger("reconstruct")
         ->warn("blend: conjugate gradients did not converge in {} iterations (error {:.2g}); factorising instead",
-               cg.iterations(), cg.error());
+               result.solver_iterations, *std::max_element(errors.begin(), errors.end()));
     SparseCholesky solver;
     M23_RETURN_IF_ERROR(solver.Factorize(a, "blending"));
     M23_ASSIGN_OR_RETURN(x, solver.Solve(rhs));

@@ -111,8 +111,8 @@ struct BlendResult {
   std::vector<int> views_per_vertex;          ///< How many maps saw some face of each vertex.
   int seen_faces = 0;
   int seen_vertices = 0;
-  /// Conjugate-gradient iterations of the solve (its last right-hand side); -1 where they did not
-  /// converge and the system was factorised instead.
+  /// Conjugate-gradient iterations of the solve (the most any of the three columns took); -1 where
+  /// they did not converge and the system was factorised instead.
   int solver_iterations = 0;
   double seconds = 0;
   Json ToJson() const;

@@ -5,6 +5,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <opencv2/core/utility.hpp>
 #include <thread>
 
 #include "core/logging.h"
@@ -194,17 +195,17 @@ constexpr int kMaxStepHalvings = 8;
 // orientation term, so the Gauss-Newton step is exact for the rest, as Ceres' one damped step is.
 // What this saves at a million vertices is Ceres' problem, its preprocessing and a new symbolic
 // analysis at every step (the pattern and CHOLMOD's ordering and supernodes are kept in `cache`
-// while the connectivity stays).
+// while the connectivity stays). `for_each_block(visit, part, parts)` visits the blocks of part
+// `part` of `parts`; the parts are assembled (and the energy evaluated) side by side, each into
+// its own sums, added up in part order.
 template <typename ForEachBlock>
-Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_block, EnhancementFactorCache* cache,
-                   EnhancementStep* step) {
+Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_block, int parts,
+                   EnhancementFactorCache* cache, EnhancementStep* step) {
   auto& sys = cache->impl();
   const int d = along_normals ? 1 : 3;
   const size_t nv = mesh.vertices.size();
   if (!sys.Fits(mesh, d)) sys.Build(mesh, d);
-  double* values = sys.matrix.valuePtr();
-  std::fill(values, values + sys.matrix.nonZeros(), 0.0);
-  Eigen::VectorXd gradient = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(d * nv));
+  const auto nnz = static_cast<size_t>(sys.matrix.nonZeros());
   // The columns of a block's Jacobian that move vertex v: J_v (3 columns) times its basis B_v
   // (the identity, or the normal).
   // Sizes are bounded (6 residuals, 3 unknowns per vertex), so none of these small matrices
@@ -216,58 +217,90 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
     if (along_normals) return mesh.normals[v];
     return Eigen::Matrix3d::Identity();
   };
-  double cost = 0;
-  Status status = Status::Ok();
-  std::vector<double> residuals, jacobian_storage;
-  for_each_block([&](ceres::CostFunction* raw, const std::array<int, 3>& vertices, int count) {
-    const std::unique_ptr<ceres::CostFunction> owned(raw);
-    if (!status.ok()) return;
-    const int rows = raw->num_residuals();
-    if (rows > Columns::MaxRowsAtCompileTime) {
-      status =
-          Failed("enhancement: a residual block of " + std::to_string(rows) + " residuals (the direct solver takes 6)");
-      return;
-    }
-    residuals.resize(rows);
-    jacobian_storage.resize(static_cast<size_t>(rows) * 3 * count);
-    const double* parameters[3];
-    double* jacobians[3];
-    for (int k = 0; k < count; ++k) {
-      parameters[k] = mesh.vertices[vertices[k]].data();
-      jacobians[k] = jacobian_storage.data() + static_cast<size_t>(rows) * 3 * k;
-    }
-    if (!raw->Evaluate(parameters, residuals.data(), jacobians)) {
-      status = Failed("enhancement: a residual block could not be evaluated");
-      return;
-    }
-    const Eigen::Map<const Eigen::VectorXd> r(residuals.data(), rows);
-    cost += 0.5 * r.squaredNorm();
-    Columns k_blocks[3];
-    for (int k = 0; k < count; ++k) {
-      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> j(jacobians[k], rows, 3);
-      k_blocks[k] = j * basis(vertices[k]);
-      gradient.segment(d * vertices[k], d) += k_blocks[k].transpose() * r;
-    }
-    for (int a = 0; a < count; ++a) {
-      for (int b = 0; b < count; ++b) {
-        const int i = vertices[a], j = vertices[b];
-        if (i < j) continue;                                        // the lower triangle only
-        const Block block = k_blocks[a].transpose() * k_blocks[b];  // rows of i, columns of j
-        for (int c = 0; c < d; ++c) {
-          for (int rr = (i == j ? c : 0); rr < d; ++rr) {
-            const Eigen::Index at = sys.Entry(i, j, rr, c);
-            if (at < 0) {
-              status = Failed("enhancement: a residual block joins vertices " + std::to_string(i) + " and " +
-                              std::to_string(j) + ", which share no edge");
+  // What one part sums: H's values (part 0 writes the matrix's own), g, the energy.
+  struct Sums {
+    std::vector<double> values;
+    Eigen::VectorXd gradient;
+    double cost = 0;
+    Status status = Status::Ok();
+  };
+  std::vector<Sums> sums(static_cast<size_t>(parts));
+  cv::parallel_for_(cv::Range(0, parts), [&](const cv::Range& range) {
+    for (int part = range.start; part < range.end; ++part) {
+      Sums& sum = sums[part];
+      double* values = sys.matrix.valuePtr();
+      if (part > 0) {
+        sum.values.assign(nnz, 0.0);
+        values = sum.values.data();
+      } else {
+        std::fill(values, values + nnz, 0.0);
+      }
+      sum.gradient = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(d * nv));
+      std::vector<double> residuals, jacobian_storage;
+      for_each_block(
+          [&](ceres::CostFunction* raw, const std::array<int, 3>& vertices, int count) {
+            const std::unique_ptr<ceres::CostFunction> owned(raw);
+            if (!sum.status.ok()) return;
+            const int rows = raw->num_residuals();
+            if (rows > Columns::MaxRowsAtCompileTime) {
+              sum.status = Failed("enhancement: a residual block of " + std::to_string(rows) +
+                                  " residuals (the direct solver takes 6)");
               return;
             }
-            values[at] += block(rr, c);
-          }
-        }
-      }
+            residuals.resize(rows);
+            jacobian_storage.resize(static_cast<size_t>(rows) * 3 * count);
+            const double* parameters[3];
+            double* jacobians[3];
+            for (int k = 0; k < count; ++k) {
+              parameters[k] = mesh.vertices[vertices[k]].data();
+              jacobians[k] = jacobian_storage.data() + static_cast<size_t>(rows) * 3 * k;
+            }
+            if (!raw->Evaluate(parameters, residuals.data(), jacobians)) {
+              sum.status = Failed("enhancement: a residual block could not be evaluated");
+              return;
+            }
+            const Eigen::Map<const Eigen::VectorXd> r(residuals.data(), rows);
+            sum.cost += 0.5 * r.squaredNorm();
+            Columns k_blocks[3];
+            for (int k = 0; k < count; ++k) {
+              const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> j(jacobians[k], rows,
+                                                                                                  3);
+              k_blocks[k] = j * basis(vertices[k]);
+              sum.gradient.segment(d * vertices[k], d) += k_blocks[k].transpose() * r;
+            }
+            for (int a = 0; a < count; ++a) {
+              for (int b = 0; b < count; ++b) {
+                const int i = vertices[a], j = vertices[b];
+                if (i < j) continue;                                        // the lower triangle only
+                const Block block = k_blocks[a].transpose() * k_blocks[b];  // rows of i, columns of j
+                for (int c = 0; c < d; ++c) {
+                  for (int rr = (i == j ? c : 0); rr < d; ++rr) {
+                    const Eigen::Index at = sys.Entry(i, j, rr, c);
+                    if (at < 0) {
+                      sum.status = Failed("enhancement: a residual block joins vertices " + std::to_string(i) +
+                                          " and " + std::to_string(j) + ", which share no edge");
+                      return;
+                    }
+                    values[at] += block(rr, c);
+                  }
+                }
+              }
+            }
+          },
+          part, parts);
     }
   });
-  M23_RETURN_IF_ERROR(status);
+  double* values = sys.matrix.valuePtr();
+  Eigen::VectorXd gradient = std::move(sums[0].gradient);
+  double cost = sums[0].cost;
+  for (int part = 0; part < parts; ++part) {
+    M23_RETURN_IF_ERROR(sums[part].status);
+    if (part == 0) continue;
+    for (size_t k = 0; k < nnz; ++k) values[k] += sums[part].values[k];
+    gradient += sums[part].gradient;
+    cost += sums[part].cost;
+  }
+  sums.clear();
   // An unknown no block moves (a vertex no face uses, or a zero normal along which to move) has a
   // zero column (H = J^T J): it stays where it is.
   for (size_t v = 0; v < nv; ++v) {
@@ -289,21 +322,32 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
   const auto energy_at = [&](double fraction) -> StatusOr<double> {
     for (size_t v = 0; v < nv; ++v)
       candidate[v] = mesh.vertices[v] + fraction * (basis(static_cast<int>(v)) * delta.segment(d * v, d));
-    double total = 0;
-    Status evaluated = Status::Ok();
-    for_each_block([&](ceres::CostFunction* raw, const std::array<int, 3>& vertices, int count) {
-      const std::unique_ptr<ceres::CostFunction> owned(raw);
-      if (!evaluated.ok()) return;
-      residuals.resize(raw->num_residuals());
-      const double* parameters[3];
-      for (int k = 0; k < count; ++k) parameters[k] = candidate[vertices[k]].data();
-      if (!raw->Evaluate(parameters, residuals.data(), nullptr)) {
-        evaluated = Failed("enhancement: a residual block could not be evaluated");
-        return;
+    std::vector<double> totals(static_cast<size_t>(parts), 0.0);
+    std::vector<char> evaluated(static_cast<size_t>(parts), 1);
+    cv::parallel_for_(cv::Range(0, parts), [&](const cv::Range& range) {
+      for (int part = range.start; part < range.end; ++part) {
+        std::vector<double> residuals;
+        for_each_block(
+            [&](ceres::CostFunction* raw, const std::array<int, 3>& vertices, int count) {
+              const std::unique_ptr<ceres::CostFunction> owned(raw);
+              if (!evaluated[part]) return;
+              residuals.resize(raw->num_residuals());
+              const double* parameters[3];
+              for (int k = 0; k < count; ++k) parameters[k] = candidate[vertices[k]].data();
+              if (!raw->Evaluate(parameters, residuals.data(), nullptr)) {
+                evaluated[part] = 0;
+                return;
+              }
+              for (double r : residuals) totals[part] += 0.5 * r * r;
+            },
+            part, parts);
       }
-      for (double r : residuals) total += 0.5 * r * r;
     });
-    M23_RETURN_IF_ERROR(evaluated);
+    double total = 0;
+    for (int part = 0; part < parts; ++part) {
+      if (!evaluated[part]) return Failed("enhancement: a residual block could not be evaluated");
+      total += totals[part];
+    }
     return total;
   };
   step->final_cost = cost;  // unless a fraction of the step lowers the energy, the mesh stays
@@ -368,9 +412,11 @@ StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eig
   for (size_t f = 0; f < nf; ++f)
     for (int k = 0; k < 3; ++k) vertex_areas[mesh.faces[f][k]] += face_areas[f] / 3;
 
-  // The step's residual blocks, the one definition of the energy both solvers read.
-  const auto for_each_block = [&](const auto& visit) {
-    for (size_t f = 0; f < nf; ++f) {
+  // The step's residual blocks, the one definition of the energy both solvers read: those of part
+  // `part` of `parts` (a share of the faces and a share of the vertices).
+  const auto for_each_block = [&](const auto& visit, int part, int parts) {
+    const auto share = [&](size_t n, int k) { return n * static_cast<size_t>(k) / static_cast<size_t>(parts); };
+    for (size_t f = share(nf, part); f < share(nf, part + 1); ++f) {
       const double w = (targets.weights.empty() ? 1.0 : targets.weights[f]) * face_areas[f] / mean_face_area;
       if (!(w > 0)) continue;
       const auto& face = mesh.faces[f];
@@ -381,7 +427,7 @@ StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eig
               std::array<int, 3>{face[0], face[1], face[2]}, 3);
       }
     }
-    for (size_t i = 0; i < nv; ++i) {
+    for (size_t i = share(nv, part); i < share(nv, part + 1); ++i) {
       if (!(vertex_areas[i] > 0)) continue;
       const double a = 2 * vertex_areas[i] / mean_face_area;
       visit(costs::AnchorCost::Create(anchor[i], mesh.vertices[i], mesh.normals[i], position_weight * a,
@@ -390,21 +436,28 @@ StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eig
     }
   };
 
+  const int threads =
+      options.threads > 0 ? options.threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
   EnhancementStep step;
   step.position_weight = position_weight;
   if (options.linear_solver == "direct") {
     EnhancementFactorCache local;
-    M23_RETURN_IF_ERROR(SolveDirect(mesh, options.motion == "normal", for_each_block, cache ? cache : &local, &step));
+    // Each part beyond the first holds a copy of H's values: no more parts than cores.
+    const int parts = std::min(threads, std::max(1, static_cast<int>(std::thread::hardware_concurrency())));
+    M23_RETURN_IF_ERROR(
+        SolveDirect(mesh, options.motion == "normal", for_each_block, parts, cache ? cache : &local, &step));
   } else {
     std::vector<double> x(3 * nv);
     for (size_t i = 0; i < nv; ++i)
       for (int k = 0; k < 3; ++k) x[3 * i + k] = mesh.vertices[i][k];
     ceres::Problem problem;
-    for_each_block([&](ceres::CostFunction* cost, const std::array<int, 3>& vertices, int count) {
-      std::vector<double*> blocks;
-      for (int k = 0; k < count; ++k) blocks.push_back(&x[3 * vertices[k]]);
-      problem.AddResidualBlock(cost, nullptr, blocks);
-    });
+    for_each_block(
+        [&](ceres::CostFunction* cost, const std::array<int, 3>& vertices, int count) {
+          std::vector<double*> blocks;
+          for (int k = 0; k < count; ++k) blocks.push_back(&x[3 * vertices[k]]);
+          problem.AddResidualBlock(cost, nullptr, blocks);
+        },
+        0, 1);
     if (options.motion == "normal") {
       for (size_t i = 0; i < nv; ++i) {
         if (problem.HasParameterBlock(&x[3 * i]))
@@ -425,7 +478,7 @@ StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eig
     // second one, only confirming it, would cost another factorisation).
     solver.initial_trust_region_radius = 1e10;
     solver.max_num_iterations = 1;
-    solver.num_threads = options.threads > 0 ? options.threads : static_cast<int>(std::thread::hardware_concurrency());
+    solver.num_threads = threads;
     solver.logging_type = ceres::SILENT;
     ceres::Solver::Summary summary;
     ceres::Solve(solver, &problem, &summary);

@@ -79,7 +79,7 @@ struct EnhancementOptions {
   /// sparse normal Cholesky (SuiteSparse) on the same residual blocks, a problem built per step;
   /// `cgnr`: Ceres' Jacobi-preconditioned conjugate gradients, no factor in memory.
   std::string linear_solver = "direct";
-  int threads = 0;  ///< Solver threads; 0: all cores.
+  int threads = 0;  ///< Threads of the solve (the direct solver's assembly, Ceres'); 0: all cores.
 
   Status Check() const;
   /// The position weight of step `step` (0-based).

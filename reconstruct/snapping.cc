@@ -56,14 +56,15 @@ struct ViewPixels {
 
 class VertexSnapper {
  public:
-  VertexSnapper(Mesh* mesh, const std::vector<ViewPixels>& views, const std::vector<std::vector<int>>& vertex_faces,
-                const BlendingOptions& blending, const SnappingOptions& options)
+  VertexSnapper(Mesh* mesh, double mean_edge_length, const std::vector<ViewPixels>& views,
+                const std::vector<std::vector<int>>& vertex_faces, const BlendingOptions& blending,
+                const SnappingOptions& options)
       : mesh_(*mesh),
         views_(views),
         vertex_faces_(vertex_faces),
         min_cosine_(blending.min_cosine),
         options_(options),
-        edge_(MeanEdgeLength(*mesh)),
+        edge_(mean_edge_length),
         s_(1 - std::cos(options.sigma_deg * M_PI / 180)) {}
 
   // Moves vertex i if that lowers its energy; returns whether it was considered, and adds its
@@ -236,8 +237,10 @@ StatusOr<SnappingResult> SnapToMaps(Mesh* mesh, const std::vector<AlignedView>& 
   const auto start = std::chrono::steady_clock::now();
   if (!mesh->has_normals()) ComputeVertexNormals(mesh);
   std::vector<ViewPixels> pixels(views.size());
+  double mean_edge_length = 0;  // the caster's, of the same positions (computed once)
   {
     M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(*mesh));
+    mean_edge_length = caster->mean_edge_length();
     for (size_t v = 0; v < views.size(); ++v) {
       M23_ASSIGN_OR_RETURN(pixels[v].pixels,
                            CollectFacePixels(*caster, views[v], blending, options.max_pixels_per_face));
@@ -246,7 +249,7 @@ StatusOr<SnappingResult> SnapToMaps(Mesh* mesh, const std::vector<AlignedView>& 
   }
   const auto vertex_faces = VertexFaces(*mesh);
   const auto classes = ColourVertices(VertexNeighbors(*mesh));
-  VertexSnapper snapper(mesh, pixels, vertex_faces, blending, options);
+  VertexSnapper snapper(mesh, mean_edge_length, pixels, vertex_faces, blending, options);
   SnappingResult result;
   for (const std::vector<int>& members : classes) {
     // Vertices of one colour share no face, so they move independently.

@@ -148,6 +148,32 @@ TEST(Cli, MissingMeshExitsTwoNamingIt) {
   EXPECT_NE(run.out.find("/nonexistent/a.ply: no such file"), std::string::npos) << run.out;
 }
 
+// The binary starts itself again once with glibc's huge-page tunable (apps/main.cc): the same
+// process (the pid the shell exec'd), the user's own tunables kept, none with M23_HUGE_PAGES=0.
+TEST(Cli, RestartsOnceOnHugePagesAsTheSameProcess) {
+  const std::string args = " --log-level debug eval --mesh /nonexistent/a.ply --truth /nonexistent/b.ply";
+  const auto run_in_shell = [&](const std::string& env) {
+    return RunMerge23d_Env("sh -c 'echo shell $$; exec env " + env + " ", args + "' ");
+  };
+  CommandResult run = run_in_shell("");
+  EXPECT_EQ(run.exit_code, 2) << run.out;
+  const size_t shell = run.out.find("shell ");
+  ASSERT_NE(shell, std::string::npos) << run.out;
+  const std::string pid = run.out.substr(shell + 6, run.out.find('\n', shell) - shell - 6);
+  EXPECT_NE(run.out.find("process " + pid +
+                         ": large allocations on transparent huge pages (GLIBC_TUNABLES="
+                         "glibc.malloc.hugetlb=1)"),
+            std::string::npos)
+      << run.out;
+  EXPECT_NE(run.out.find("/nonexistent/a.ply: no such file"), std::string::npos) << run.out;
+  run = run_in_shell("GLIBC_TUNABLES=glibc.malloc.arena_max=2");
+  EXPECT_NE(run.out.find("(GLIBC_TUNABLES=glibc.malloc.arena_max=2:glibc.malloc.hugetlb=1)"), std::string::npos)
+      << run.out;
+  run = run_in_shell("M23_HUGE_PAGES=0");
+  EXPECT_EQ(run.exit_code, 2) << run.out;
+  EXPECT_EQ(run.out.find("huge pages"), std::string::npos) << run.out;
+}
+
 TEST(Cli, SimulateThenEvalJson) {
   const auto dir = testing::MakeTempDir("cli");
   const std::string out = (dir / "scene").string();

@@ -5,6 +5,7 @@
 
 #include <iostream>
 #include <random>
+#include <thread>
 
 #include "core/mesh_smoothing.h"
 #include "core/shapes.h"
@@ -288,11 +289,11 @@ TEST(Enhancement, NormalMotionStaysOnTheNormals) {
   EXPECT_LT(across, 1e-9);
 }
 
-// The direct solver (normal equations assembled from the cost functors' Jacobians, the analysis
-// reused between steps) and Ceres' sparse normal Cholesky minimise the same energy: five steps of
-// each, free and along the normals, with weighted targets and the low band removed, end at the
-// same mesh within 1e-6 of an edge and the same energies within 1e-6 relative.
-TEST(Enhancement, DirectSolverMatchesCeres) {
+// Two solver settings on the smoothed bumpy sphere toward the truth's face normals (weighted, a
+// seventh of the faces at weight 0), free and along the normals: the five steps' energies agree
+// within `relative` of each step's initial energy, the meshes within `edges` edge lengths, and
+// the vertices move (by more than 0.05 edge).
+void ExpectSameSteps(const EnhancementOptions& first, const EnhancementOptions& second, double relative, double edges) {
   const Mesh truth = MakeBumpy(4);
   Mesh coarse = truth;
   ASSERT_TRUE(SmoothMesh({.sigma = 4 * MeanEdgeLength(truth)}, &coarse).ok());
@@ -300,19 +301,16 @@ TEST(Enhancement, DirectSolverMatchesCeres) {
   for (size_t f = 0; f < targets.weights.size(); ++f) targets.weights[f] = f % 7 == 0 ? 0.0 : 0.5 + (f % 3);
   const double edge = MeanEdgeLength(coarse);
   for (const std::string motion : {"free", "normal"}) {
-    EnhancementOptions ceres_options;
-    ceres_options.motion = motion;
-    ceres_options.linear_solver = "cholesky";
-    EnhancementOptions direct = ceres_options;
-    direct.linear_solver = "direct";
-    const auto a = EnhanceGeometry(coarse, targets, ceres_options);
-    const auto b = EnhanceGeometry(coarse, targets, direct);
+    EnhancementOptions a_options = first, b_options = second;
+    a_options.motion = b_options.motion = motion;
+    const auto a = EnhanceGeometry(coarse, targets, a_options);
+    const auto b = EnhanceGeometry(coarse, targets, b_options);
     ASSERT_TRUE(a.ok()) << a.status().ToString();
     ASSERT_TRUE(b.ok()) << b.status().ToString();
     ASSERT_EQ(a->steps.size(), b->steps.size());
     for (size_t k = 0; k < a->steps.size(); ++k) {
-      EXPECT_NEAR(b->steps[k].initial_cost, a->steps[k].initial_cost, 1e-6 * a->steps[k].initial_cost) << motion;
-      EXPECT_NEAR(b->steps[k].final_cost, a->steps[k].final_cost, 1e-6 * a->steps[k].initial_cost) << motion;
+      EXPECT_NEAR(b->steps[k].initial_cost, a->steps[k].initial_cost, relative * a->steps[k].initial_cost) << motion;
+      EXPECT_NEAR(b->steps[k].final_cost, a->steps[k].final_cost, relative * a->steps[k].initial_cost) << motion;
       EXPECT_LT(b->steps[k].final_cost, 0.999 * b->steps[k].initial_cost) << motion;
     }
     double largest = 0, moved = 0;
@@ -320,11 +318,32 @@ TEST(Enhancement, DirectSolverMatchesCeres) {
       largest = std::max(largest, (a->mesh.vertices[i] - b->mesh.vertices[i]).norm());
       moved = std::max(moved, (a->mesh.vertices[i] - coarse.vertices[i]).norm());
     }
-    std::cout << motion << ": direct against Ceres " << largest / edge << " edges apart, moved up to " << moved / edge
-              << " edges\n";
-    EXPECT_LT(largest, 1e-6 * edge) << motion;
+    std::cout << motion << ": " << largest / edge << " edges apart, moved up to " << moved / edge << " edges\n";
+    EXPECT_LT(largest, edges * edge) << motion;
     EXPECT_GT(moved, 0.05 * edge) << motion;
   }
+}
+
+// The direct solver (normal equations assembled from the cost functors' Jacobians, the analysis
+// reused between steps) and Ceres' sparse normal Cholesky minimise the same energy: five steps of
+// each, free and along the normals, with weighted targets and the low band removed, end at the
+// same mesh within 1e-6 of an edge and the same energies within 1e-6 relative.
+TEST(Enhancement, DirectSolverMatchesCeres) {
+  EnhancementOptions ceres_options;
+  ceres_options.linear_solver = "cholesky";
+  EnhancementOptions direct;
+  direct.linear_solver = "direct";
+  ExpectSameSteps(ceres_options, direct, 1e-6, 1e-6);
+}
+
+// The direct solver's blocks summed in two parts side by side give the step of one part: the
+// same costs and positions up to the order of the sums.
+TEST(Enhancement, DirectSolverInPartsMatchesOnePart) {
+  if (std::thread::hardware_concurrency() < 2) GTEST_SKIP() << "one core: the direct solver runs in one part";
+  EnhancementOptions one, two;
+  one.threads = 1;
+  two.threads = 2;
+  ExpectSameSteps(one, two, 1e-10, 1e-9);
 }
 
 // One EnhancementFactorCache over meshes of different connectivity (and an unused vertex, which
