@@ -25,13 +25,15 @@ namespace {
 // process (exec keeps the pid, the arguments, the environment and the open files).
 // GLIBC_TUNABLES that already names the tunable is left as it is; M23_HUGE_PAGES=0 keeps the
 // default allocator. Where exec fails the process goes on as it is.
+constexpr char kHugePagesTunable[] = "glibc.malloc.hugetlb";
+
 void RestartOnHugePages(char** argv) {
   const char* off = std::getenv("M23_HUGE_PAGES");
   if (off && std::string(off) == "0") return;
   const char* given = std::getenv("GLIBC_TUNABLES");
   const std::string before = given ? given : "";
-  if (before.find("glibc.malloc.hugetlb") != std::string::npos) return;
-  const std::string tunables = before + (before.empty() ? "" : ":") + "glibc.malloc.hugetlb=1";
+  if (before.find(kHugePagesTunable) != std::string::npos) return;
+  const std::string tunables = before + (before.empty() ? "" : ":") + kHugePagesTunable + "=1";
   if (setenv("GLIBC_TUNABLES", tunables.c_str(), 1) != 0) return;
   execv("/proc/self/exe", argv);
   if (given) {
@@ -76,7 +78,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   if (const char* tunables = std::getenv("GLIBC_TUNABLES");
-      tunables && std::string(tunables).find("glibc.malloc.hugetlb") != std::string::npos) {
+      tunables && std::string(tunables).find(kHugePagesTunable) != std::string::npos) {
     m23::GetLogger("merge23d")
         ->debug("process {}: large allocations on transparent huge pages (GLIBC_TUNABLES={})", getpid(), tunables);
   }

@@ -217,78 +217,87 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
     if (along_normals) return mesh.normals[v];
     return Eigen::Matrix3d::Identity();
   };
-  // What one part sums: H's values (part 0 writes the matrix's own), g, the energy.
+  // What one part sums: the energy, and while assembling g and H's values (part 0 writes the
+  // matrix's own, the others their own copies).
   struct Sums {
-    std::vector<double> values;
-    Eigen::VectorXd gradient;
     double cost = 0;
     Status status = Status::Ok();
+    Eigen::VectorXd gradient;
+    std::vector<double> values;
   };
-  std::vector<Sums> sums(static_cast<size_t>(parts));
-  cv::parallel_for_(cv::Range(0, parts), [&](const cv::Range& range) {
-    for (int part = range.start; part < range.end; ++part) {
-      Sums& sum = sums[part];
-      double* values = sys.matrix.valuePtr();
-      if (part > 0) {
-        sum.values.assign(nnz, 0.0);
-        values = sum.values.data();
-      } else {
-        std::fill(values, values + nnz, 0.0);
-      }
-      sum.gradient = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(d * nv));
-      std::vector<double> residuals, jacobian_storage;
-      for_each_block(
-          [&](ceres::CostFunction* raw, const std::array<int, 3>& vertices, int count) {
-            const std::unique_ptr<ceres::CostFunction> owned(raw);
-            if (!sum.status.ok()) return;
-            const int rows = raw->num_residuals();
-            if (rows > Columns::MaxRowsAtCompileTime) {
-              sum.status = Failed("enhancement: a residual block of " + std::to_string(rows) +
-                                  " residuals (the direct solver takes 6)");
-              return;
-            }
-            residuals.resize(rows);
-            jacobian_storage.resize(static_cast<size_t>(rows) * 3 * count);
-            const double* parameters[3];
-            double* jacobians[3];
-            for (int k = 0; k < count; ++k) {
-              parameters[k] = mesh.vertices[vertices[k]].data();
-              jacobians[k] = jacobian_storage.data() + static_cast<size_t>(rows) * 3 * k;
-            }
-            if (!raw->Evaluate(parameters, residuals.data(), jacobians)) {
-              sum.status = Failed("enhancement: a residual block could not be evaluated");
-              return;
-            }
-            const Eigen::Map<const Eigen::VectorXd> r(residuals.data(), rows);
-            sum.cost += 0.5 * r.squaredNorm();
-            Columns k_blocks[3];
-            for (int k = 0; k < count; ++k) {
-              const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> j(jacobians[k], rows,
-                                                                                                  3);
-              k_blocks[k] = j * basis(vertices[k]);
-              sum.gradient.segment(d * vertices[k], d) += k_blocks[k].transpose() * r;
-            }
-            for (int a = 0; a < count; ++a) {
-              for (int b = 0; b < count; ++b) {
-                const int i = vertices[a], j = vertices[b];
-                if (i < j) continue;                                        // the lower triangle only
-                const Block block = k_blocks[a].transpose() * k_blocks[b];  // rows of i, columns of j
-                for (int c = 0; c < d; ++c) {
-                  for (int rr = (i == j ? c : 0); rr < d; ++rr) {
-                    const Eigen::Index at = sys.Entry(i, j, rr, c);
-                    if (at < 0) {
-                      sum.status = Failed("enhancement: a residual block joins vertices " + std::to_string(i) +
-                                          " and " + std::to_string(j) + ", which share no edge");
-                      return;
-                    }
-                    values[at] += block(rr, c);
-                  }
-                }
-              }
-            }
-          },
-          part, parts);
+  // Runs part(k, sums[k]) for every part side by side; the parts' sums in part order.
+  const auto in_parts = [&](const auto& part) {
+    std::vector<Sums> sums(static_cast<size_t>(parts));
+    cv::parallel_for_(cv::Range(0, parts), [&](const cv::Range& range) {
+      for (int k = range.start; k < range.end; ++k) part(k, sums[k]);
+    });
+    return sums;
+  };
+  // Adds one block's residuals, gradient and Gauss-Newton Hessian (its lower triangle) to `sum`.
+  const auto add_block = [&](Sums& sum, double* values, std::vector<double>& residuals,
+                             std::vector<double>& jacobian_storage, ceres::CostFunction* raw,
+                             const std::array<int, 3>& vertices, int count) {
+    const int rows = raw->num_residuals();
+    if (rows > Columns::MaxRowsAtCompileTime) {
+      sum.status =
+          Failed("enhancement: a residual block of " + std::to_string(rows) + " residuals (the direct solver takes 6)");
+      return;
     }
+    residuals.resize(rows);
+    jacobian_storage.resize(static_cast<size_t>(rows) * 3 * count);
+    const double* parameters[3];
+    double* jacobians[3];
+    for (int k = 0; k < count; ++k) {
+      parameters[k] = mesh.vertices[vertices[k]].data();
+      jacobians[k] = jacobian_storage.data() + static_cast<size_t>(rows) * 3 * k;
+    }
+    if (!raw->Evaluate(parameters, residuals.data(), jacobians)) {
+      sum.status = Failed("enhancement: a residual block could not be evaluated");
+      return;
+    }
+    const Eigen::Map<const Eigen::VectorXd> r(residuals.data(), rows);
+    sum.cost += 0.5 * r.squaredNorm();
+    Columns k_blocks[3];
+    for (int k = 0; k < count; ++k) {
+      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> j(jacobians[k], rows, 3);
+      k_blocks[k] = j * basis(vertices[k]);
+      sum.gradient.segment(d * vertices[k], d) += k_blocks[k].transpose() * r;
+    }
+    for (int a = 0; a < count; ++a) {
+      for (int b = 0; b < count; ++b) {
+        const int i = vertices[a], j = vertices[b];
+        if (i < j) continue;                                        // the lower triangle only
+        const Block block = k_blocks[a].transpose() * k_blocks[b];  // rows of i, columns of j
+        for (int c = 0; c < d; ++c) {
+          for (int rr = (i == j ? c : 0); rr < d; ++rr) {
+            const Eigen::Index at = sys.Entry(i, j, rr, c);
+            if (at < 0) {
+              sum.status = Failed("enhancement: a residual block joins vertices " + std::to_string(i) + " and " +
+                                  std::to_string(j) + ", which share no edge");
+              return;
+            }
+            values[at] += block(rr, c);
+          }
+        }
+      }
+    }
+  };
+  std::vector<Sums> sums = in_parts([&](int part, Sums& sum) {
+    double* values = sys.matrix.valuePtr();
+    if (part > 0) {
+      sum.values.assign(nnz, 0.0);
+      values = sum.values.data();
+    } else {
+      std::fill(values, values + nnz, 0.0);
+    }
+    sum.gradient = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(d * nv));
+    std::vector<double> residuals, jacobian_storage;
+    for_each_block(
+        [&](ceres::CostFunction* raw, const std::array<int, 3>& vertices, int count) {
+          const std::unique_ptr<ceres::CostFunction> owned(raw);
+          if (sum.status.ok()) add_block(sum, values, residuals, jacobian_storage, raw, vertices, count);
+        },
+        part, parts);
   });
   double* values = sys.matrix.valuePtr();
   Eigen::VectorXd gradient = std::move(sums[0].gradient);
@@ -322,31 +331,27 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
   const auto energy_at = [&](double fraction) -> StatusOr<double> {
     for (size_t v = 0; v < nv; ++v)
       candidate[v] = mesh.vertices[v] + fraction * (basis(static_cast<int>(v)) * delta.segment(d * v, d));
-    std::vector<double> totals(static_cast<size_t>(parts), 0.0);
-    std::vector<char> evaluated(static_cast<size_t>(parts), 1);
-    cv::parallel_for_(cv::Range(0, parts), [&](const cv::Range& range) {
-      for (int part = range.start; part < range.end; ++part) {
-        std::vector<double> residuals;
-        for_each_block(
-            [&](ceres::CostFunction* raw, const std::array<int, 3>& vertices, int count) {
-              const std::unique_ptr<ceres::CostFunction> owned(raw);
-              if (!evaluated[part]) return;
-              residuals.resize(raw->num_residuals());
-              const double* parameters[3];
-              for (int k = 0; k < count; ++k) parameters[k] = candidate[vertices[k]].data();
-              if (!raw->Evaluate(parameters, residuals.data(), nullptr)) {
-                evaluated[part] = 0;
-                return;
-              }
-              for (double r : residuals) totals[part] += 0.5 * r * r;
-            },
-            part, parts);
-      }
+    const std::vector<Sums> ends = in_parts([&](int part, Sums& sum) {
+      std::vector<double> residuals;
+      for_each_block(
+          [&](ceres::CostFunction* raw, const std::array<int, 3>& vertices, int count) {
+            const std::unique_ptr<ceres::CostFunction> owned(raw);
+            if (!sum.status.ok()) return;
+            residuals.resize(raw->num_residuals());
+            const double* parameters[3];
+            for (int k = 0; k < count; ++k) parameters[k] = candidate[vertices[k]].data();
+            if (!raw->Evaluate(parameters, residuals.data(), nullptr)) {
+              sum.status = Failed("enhancement: a residual block could not be evaluated");
+              return;
+            }
+            for (double r : residuals) sum.cost += 0.5 * r * r;
+          },
+          part, parts);
     });
     double total = 0;
-    for (int part = 0; part < parts; ++part) {
-      if (!evaluated[part]) return Failed("enhancement: a residual block could not be evaluated");
-      total += totals[part];
+    for (const Sums& end : ends) {
+      M23_RETURN_IF_ERROR(end.status);
+      total += end.cost;
     }
     return total;
   };
