@@ -60,12 +60,7 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
       for (const SyntheticView& v : scene.views) first_poses.push_back(v.cam_from_world_true);
     }
     const auto start = std::chrono::steady_clock::now();
-    std::vector<ViewInput> inputs;
-    for (size_t i = 0; i < scene.views.size(); ++i) {
-      const SyntheticView& v = scene.views[i];
-      inputs.push_back({ViewDirName(static_cast<int>(i)), v.normal_map,
-                        ViewCamera{v.intrinsics, v.cam_from_world_init, v.cam_from_world_true}});
-    }
+    const std::vector<ViewInput> inputs = ToViewInputs(scene);
     MergeOptions merge;
     merge.alignment = alignment;
     merge.passes = options.passes;

@@ -290,17 +290,10 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
                                              "shares the truth's faces (no maps, no alignment)"
                                            : "the truth's normal at each coarse vertex's closest point"}};
     } else {
-      for (size_t v = 0; v < scene.views.size(); ++v) {
-        ViewInput view;
-        view.name = ViewDirName(static_cast<int>(v));
-        view.map = scene.views[v].normal_map;
-        view.camera.intrinsics = scene.views[v].intrinsics;
-        // Without alignment (isolating the geometry step) every method gets the true poses.
-        view.camera.cam_from_world_init =
-            options.ours.skip_alignment ? scene.views[v].cam_from_world_true : scene.views[v].cam_from_world_init;
-        view.camera.cam_from_world_true = scene.views[v].cam_from_world_true;
-        view_inputs.push_back(std::move(view));
-      }
+      view_inputs = ToViewInputs(scene);
+      // Without alignment (isolating the geometry step) every method gets the true poses.
+      if (options.ours.skip_alignment)
+        for (ViewInput& view : view_inputs) view.camera.cam_from_world_init = *view.camera.cam_from_world_true;
       // The pipeline on the coarse mesh as method `name`: timed, with its own peak memory.
       auto run_pipeline = [&](const std::string& name, const std::vector<ViewInput>& views,
                               const MergeOptions& merge) -> StatusOr<MergeResult> {
@@ -328,6 +321,7 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
         for (ViewInput& view : at_truth) view.camera.cam_from_world_init = *view.camera.cam_from_world_true;
         MergeOptions fixed = ours;
         fixed.skip_alignment = true;
+        fixed.passes = static_cast<int>(r.passes.size());  // as many as ours ran, so only the poses differ
         M23_RETURN_IF_ERROR(run_pipeline("ours_true_poses", at_truth, fixed).status());
         Json& details = pipeline_runs["ours_true_poses"].details;
         if (!details.contains("peak_rss_note"))

@@ -230,7 +230,7 @@ struct Pyramid {
 };
 
 StatusOr<Pyramid> MakePyramid(const AlignmentView& view, const Sphere& sphere, double mean_edge,
-                              const AlignmentOptions& options) {
+                              const AlignmentOptions& options, bool surface_weights) {
   M23_RETURN_IF_ERROR(view.intrinsics.Check());
   if (view.map == nullptr) return InvalidInput("alignment: no normal map");
   const NormalMap& map = *view.map;
@@ -243,7 +243,7 @@ StatusOr<Pyramid> MakePyramid(const AlignmentView& view, const Sphere& sphere, d
   const double depth = (view.cam_from_world_init * sphere.center).z();
   const double sigma_px = depth > 0 ? options.map_blur_edges * mean_edge * view.intrinsics.fx / depth : 0.0;
   Pyramid pyramid;
-  pyramid.maps = {BlurNormalMap(map, sigma_px, options.map_blur_weights == "surface" ? &view.intrinsics : nullptr)};
+  pyramid.maps = {BlurNormalMap(map, sigma_px, surface_weights ? &view.intrinsics : nullptr)};
   pyramid.cameras = {view.intrinsics};
   while (pyramid.maps.back().normals.cols / 2 >= options.coarsest_width) {
     pyramid.maps.push_back(DownsampleNormalMap(pyramid.maps.back()));
@@ -269,7 +269,7 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
   std::vector<Pyramid> pyramids;
   int levels = std::numeric_limits<int>::max();
   for (size_t v = 0; v < views.size(); ++v) {
-    auto pyramid = MakePyramid(views[v], sphere, mean_edge, options);
+    auto pyramid = MakePyramid(views[v], sphere, mean_edge, options, options.SurfaceWeightedBlur(views.size()));
     if (!pyramid.ok())
       return views.size() == 1 ? pyramid.status() : pyramid.status().WithContext("view " + std::to_string(v));
     levels = std::min(levels, static_cast<int>(pyramid->maps.size()));

@@ -60,7 +60,14 @@ struct AlignmentOptions {
   /// the surface area it shows, 1 / max(n . v, 0.1)). A surface seen obliquely covers few pixels
   /// for its area, so the image-weighted low-pass of a rough surface leans toward the viewer, away
   /// from the coarse mesh's normals, and pulls the pose toward the camera (docs/algorithms.md).
-  std::string map_blur_weights = "image";
+  /// `auto` (the default): `surface` for a view aligned on its own, `image` for views aligned
+  /// jointly (AlignRigidly with several views), where that pull cancels between views around the
+  /// object and the surface weights measured worse (docs/algorithms.md, "The floor").
+  std::string map_blur_weights = "auto";
+  /// Whether the low-pass weighs by surface area when `views` views are aligned together.
+  bool SurfaceWeightedBlur(size_t views) const {
+    return map_blur_weights == "surface" || (map_blur_weights == "auto" && views == 1);
+  }
   /// Weight of a prior on the object's depth (>= 0; 0: none): w ((z - z0) / (initial_trans_frac
   /// size))^2 is added to E, z the camera-frame depth of the object's centre, z0 at the initial
   /// pose. A normal map constrains depth only through perspective (the object's apparent size);
@@ -117,9 +124,10 @@ struct AlignmentOptions {
           Opt().In(0, 100).Flag("--blur-edges").Help("map low-pass, mean edge lengths of the mesh"));
     visit("map_blur_weights", self.map_blur_weights,
           Opt()
-              .OneOf({"image", "surface"})
+              .OneOf({"auto", "image", "surface"})
               .Flag("--blur-weights")
-              .Help("map low-pass weights: every pixel alike, or by the surface area it shows"));
+              .Help("map low-pass weights: every pixel alike (image), by the surface area it shows (surface), "
+                    "or auto (surface for a view aligned alone, image for tied views)"));
     visit("depth_prior_weight", self.depth_prior_weight,
           Opt().AtLeast(0).Flag("--depth-prior").Help("weight of the prior on the initial pose's depth"));
     visit("min_initial_overlap", self.min_initial_overlap,

@@ -161,6 +161,16 @@ Status ReadInitialPoses(const fs::path& path, std::vector<ViewInput>* views) {
   return Status::Ok();
 }
 
+StatusOr<bool> ViewsAreTied(const std::vector<ViewInput>& views, const AlignmentOptions& options) {
+  size_t tied_cameras = 0;
+  for (const ViewInput& view : views) tied_cameras += view.camera.tied;
+  if (tied_cameras != 0 && tied_cameras != views.size()) {
+    return InvalidInput("alignment: " + std::to_string(tied_cameras) + " of " + std::to_string(views.size()) +
+                        " views' camera.json say tied: either all views are tied by the rig or none");
+  }
+  return options.tied || tied_cameras != 0;
+}
+
 StatusOr<ViewsAlignment> AlignViews(const RayCaster& caster, const std::vector<ViewInput>& views,
                                     const AlignmentOptions& options, bool skip_alignment) {
   M23_RETURN_IF_ERROR(options.Check());
@@ -168,14 +178,9 @@ StatusOr<ViewsAlignment> AlignViews(const RayCaster& caster, const std::vector<V
   auto log = GetLogger("reconstruct");
   const auto start = std::chrono::steady_clock::now();
   const Sphere& sphere = caster.bounding_sphere();
-  size_t tied_cameras = 0;
-  for (const ViewInput& view : views) tied_cameras += view.camera.tied;
-  if (tied_cameras != 0 && tied_cameras != views.size()) {
-    return InvalidInput("alignment: " + std::to_string(tied_cameras) + " of " + std::to_string(views.size()) +
-                        " views' camera.json say tied: either all views are tied by the rig or none");
-  }
+  M23_ASSIGN_OR_RETURN(const bool tied, ViewsAreTied(views, options));
   ViewsAlignment result;
-  result.tied = !skip_alignment && (options.tied || tied_cameras != 0);
+  result.tied = !skip_alignment && tied;
   if (skip_alignment) {
     for (const ViewInput& view : views) {
       AlignmentResult alignment;
@@ -237,6 +242,18 @@ std::vector<AlignedView> ToAlignedViews(const SyntheticScene& scene) {
   return aligned;
 }
 
+std::vector<ViewInput> ToViewInputs(const SyntheticScene& scene) {
+  std::vector<ViewInput> views;
+  for (size_t i = 0; i < scene.views.size(); ++i) {
+    const SyntheticView& v = scene.views[i];
+    views.push_back({ViewDirName(static_cast<int>(i)),
+                     v.normal_map,
+                     ViewCamera{v.intrinsics, v.cam_from_world_init, v.cam_from_world_true},
+                     {}});
+  }
+  return views;
+}
+
 StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<ViewInput>& views_in,
                                        const MergeOptions& options, const ViewsAlignment* first_alignment,
                                        const MergeProgress& progress) {
@@ -248,8 +265,15 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
                         " poses for " + std::to_string(views_in.size()) + " views");
   }
   auto log = GetLogger("reconstruct");
+  M23_ASSIGN_OR_RETURN(const bool tied, ViewsAreTied(views_in, options.alignment));
+  const int passes = options.PassesFor(tied);
+  log->info("merge: {} pass{} ({})", passes, passes == 1 ? "" : "es",
+            options.passes > 0       ? "as configured"
+            : options.skip_alignment ? "the poses given"
+            : tied                   ? "views tied by the rig"
+                                     : "views aligned one by one");
   const int iterations = options.enhancement.iterations;
-  const int total = options.passes * (1 + iterations);
+  const int total = passes * (1 + iterations);
   int done = 0;
   auto tick = [&](const std::string& what) {
     if (progress) progress(++done, total, what);
@@ -265,7 +289,7 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
   EnhancementFactorCache factor_cache;
   MergeResult result;
   int step_index = 0;  // the position-weight schedule runs on across passes
-  for (int pass = 0; pass < options.passes; ++pass) {
+  for (int pass = 0; pass < passes; ++pass) {
     MergePass stats;
     // Alignment.
     auto t0 = std::chrono::steady_clock::now();
@@ -326,7 +350,7 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
       mesh = std::move(next);
       stats.steps.push_back(enhanced);
       stats.enhance_seconds += SecondsSince(t2);
-      const bool last = pass + 1 == options.passes && step + 1 == iterations;
+      const bool last = pass + 1 == passes && step + 1 == iterations;
       if (options.snapping.enabled && !last) {
         auto t3 = std::chrono::steady_clock::now();
         M23_ASSIGN_OR_RETURN(const SnappingResult snap, SnapToMaps(&mesh, aligned, options.blending, options.snapping));

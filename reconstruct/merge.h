@@ -56,9 +56,22 @@ struct MergeOptions {
   SnappingOptions snapping;
   /// Skip alignment and use each view's initial pose as it is.
   bool skip_alignment = false;
-  /// Passes of align, then `enhancement.iterations` steps of blend and enhance (>= 1). From the
+  /// Passes of align, then `enhancement.iterations` steps of blend and enhance (>= 0). From the
   /// second on, each view is re-aligned on the previous pass's mesh, from its previous pose.
-  int passes = 1;
+  /// 0 (the default): kIndependentViewPasses when the views are aligned one by one, 1 when they
+  /// are tied by the rig or not aligned (`skip_alignment`). A view aligned alone on the coarse
+  /// mesh ends 0.4 to 1 degree off; each later pass re-aligns it on the enhanced mesh, which shows
+  /// detail the coarse one lacks (0.2 to 0.5 degree after three), and steps again. Tied views end
+  /// within 0.1 degree after one pass, and on the demo session a second pass made the normals
+  /// worse. Three passes measured better than two on every scene and seed tried, a fourth gained
+  /// under 0.012 of the coarse rms for another pass's time (docs/algorithms.md, The pipeline).
+  int passes = 0;
+  static constexpr int kIndependentViewPasses = 3;
+  /// The passes run for views that are `tied` (resolves 0 as above).
+  int PassesFor(bool tied) const {
+    if (passes > 0) return passes;
+    return tied || skip_alignment ? 1 : kIndependentViewPasses;
+  }
   /// Alignment of the later passes: the map's low-pass in mean edge lengths (>= 0), and the
   /// expected remaining error that sizes the simplex (> 0).
   double refine_blur_edges = 0.0;
@@ -79,9 +92,10 @@ struct MergeOptions {
   static void Fields(Self& self, Visit&& visit) {
     visit("passes", self.passes,
           Opt()
-              .In(1, 20)
+              .In(0, 20)
               .Flag("--passes")
-              .Help("passes of alignment then blend-enhance steps, each aligning on the previous pass's mesh"));
+              .Help("passes of alignment then blend-enhance steps, each aligning on the previous pass's mesh "
+                    "(0: 3 for views aligned one by one, 1 for tied views or given poses)"));
     visit("skip_alignment", self.skip_alignment,
           Opt().Flag("--skip-alignment").Help("use the initial poses as they are"));
     visit("refine_blur_edges", self.refine_blur_edges,
@@ -117,6 +131,10 @@ struct ViewsAlignment {
   PoseError Worst() const;
 };
 
+/// Whether `views` are aligned jointly: `options.tied`, or every view's camera says tied (some but
+/// not all is an error).
+StatusOr<bool> ViewsAreTied(const std::vector<ViewInput>& views, const AlignmentOptions& options);
+
 /// Aligns every view from its `camera.cam_from_world_init` (or takes that pose as it is with
 /// `skip_alignment`): jointly, by one object motion, when `options.tied` or every view's camera
 /// is tied (some but not all is an error), else each on its own. Errors name the view.
@@ -129,6 +147,9 @@ std::vector<AlignedView> ToAlignedViews(const std::vector<ViewInput>& views, con
 std::vector<AlignedView> ToAlignedViews(const std::vector<ViewInput>& views);
 /// A simulated scene's views at their true poses, with no confidence map.
 std::vector<AlignedView> ToAlignedViews(const SyntheticScene& scene);
+/// A simulated scene's views as ReadViews gives them (named as on disk): from their initial poses,
+/// the true poses recorded, not tied, with no confidence map.
+std::vector<ViewInput> ToViewInputs(const SyntheticScene& scene);
 
 /// Reads a {view name: cam_from_world} pose file; every view must have one (extra names are an
 /// error too, so a file for another session is not taken by mistake). Errors name the file and

@@ -187,7 +187,10 @@ TEST_F(SimSafetyTest, MaximumOnTimeFollowsItsSetting) {
 
 TEST_F(SimSafetyTest, ThermalBudgetCutsAndRefusesAHotChannel) {
   // Capacity 400 ms at 10 % duty: lit from cold, heat grows 1000 - 100 = 900 units/ms against
-  // 400000: the model cuts after 444.4 ms; the main loop checks on every tick (+1 ms).
+  // 400000: the model cuts after 444.4 ms; the main loop checks on every tick (+1 ms). The heat is
+  // counted in whole milliseconds of the tick clock, so a channel lit just before a tick is
+  // charged that whole millisecond: the cut may come up to 1 ms early (443.99 ms seen once,
+  // lit 0.01 ms before a tick, on a loaded machine).
   Ack(SettingsSet(PROTO_SETTING_THERMAL_CAPACITY_MS, 0, 400));
   Ack(SettingsSet(PROTO_SETTING_DUTY_PERMILLE, 0, 100));
   size_t mark = rig_.log.size();
@@ -197,7 +200,7 @@ TEST_F(SimSafetyTest, ThermalBudgetCutsAndRefusesAHotChannel) {
   const auto dark = rig_.log.WaitFor(IsLeds(-1), Millis(900), &mark);
   ASSERT_TRUE(dark);
   const double on_ms = SimMs(lit->sim_time_ns, dark->sim_time_ns);
-  EXPECT_GE(on_ms, 444.0);
+  EXPECT_GE(on_ms, 443.4);
   EXPECT_LE(on_ms, 446.5);
   std::printf("[measured] thermal cut after %.2f ms (model 444 ms)\n", on_ms);
   const auto event = client().WaitEvent(PROTO_EVENT_SAFETY_OFF, Millis(200));

@@ -262,12 +262,51 @@ TEST(Alignment, CoarseArmadilloReducesThePoseError) {
     const PoseError error = ComparePoses(result->cam_from_world, view.cam_from_world_true, scene->bounding_sphere);
     std::cout << "coarse armadillo: rotation error " << error.rotation_deg << " deg, translation error "
               << error.translation_frac << " of the size (from 3 deg, 0.02)\n";
-    // Measured 0.56 and 0.39 degrees, 0.010 and 0.015 of the size: the rotation is well
-    // determined; the translation, mostly its depth component, only weakly (issue 7 is open on
-    // this: its target is 0.1 degree and 0.001).
+    // Measured 0.22 and 0.71 degrees, 0.0018 and 0.0061 of the size with the default low-pass
+    // weights (by surface area, for a view aligned alone; by image area before 2026-12-24: 0.56
+    // and 0.39 degrees, 0.010 and 0.015): the rotation is well determined; the translation,
+    // mostly its depth component, only weakly (issue 15's target is 0.15 degree and 0.003).
     EXPECT_LT(error.rotation_deg, 0.3 * 3.0);
     EXPECT_LT(error.translation_frac, 0.02);
   }
+}
+
+// `auto` low-pass weights: by surface area for a view aligned alone (the lean toward its camera
+// that the image-weighted low-pass gives pulls it nearer), by image area for views aligned
+// jointly (the pull cancels between views around the object). The same poses as naming the
+// weights, which give different poses.
+TEST(Alignment, AutoWeightsAreSurfaceAloneAndImageJointly) {
+  SimulateOptions o = Scene();
+  o.map_normals = "face";  // a rough surface, where the two low-passes differ
+  o.tied = true;
+  auto scene = Simulate(o);
+  ASSERT_TRUE(scene.ok());
+  auto caster = RayCaster::Create(scene->coarse);
+  ASSERT_TRUE(caster.ok());
+  std::vector<AlignmentView> views;
+  for (const SyntheticView& view : scene->views)
+    views.push_back({&view.normal_map, view.intrinsics, view.cam_from_world_init});
+  auto align = [&](const std::vector<AlignmentView>& which, const std::string& weights) {
+    AlignmentOptions options = FromSmallErrors();
+    options.map_blur_weights = weights;
+    auto result = AlignRigidly(**caster, which, options);
+    EXPECT_TRUE(result.ok()) << result.status().ToString();
+    return result.ok() ? result->views[0].cam_from_world : Rigid3d();
+  };
+  auto apart = [&](const Rigid3d& a, const Rigid3d& b) { return ComparePoses(a, b, scene->bounding_sphere); };
+  const std::vector<AlignmentView> alone = {views[0]};
+  const PoseError alone_auto_surface = apart(align(alone, "auto"), align(alone, "surface"));
+  const PoseError alone_image_surface = apart(align(alone, "image"), align(alone, "surface"));
+  const PoseError joint_auto_image = apart(align(views, "auto"), align(views, "image"));
+  const PoseError joint_surface_image = apart(align(views, "surface"), align(views, "image"));
+  std::cout << "alone: image against surface " << alone_image_surface.rotation_deg
+            << " deg; jointly: surface against image " << joint_surface_image.rotation_deg << " deg\n";
+  EXPECT_LT(alone_auto_surface.rotation_deg, 1e-9);
+  EXPECT_LT(alone_auto_surface.translation_frac, 1e-12);
+  EXPECT_LT(joint_auto_image.rotation_deg, 1e-9);
+  EXPECT_LT(joint_auto_image.translation_frac, 1e-12);
+  EXPECT_GT(alone_image_surface.rotation_deg + 100 * alone_image_surface.translation_frac, 1e-3);
+  EXPECT_GT(joint_surface_image.rotation_deg + 100 * joint_surface_image.translation_frac, 1e-3);
 }
 
 // Views tied by a rig share one object-pose error: init_v = true_v * M with the same M.
@@ -290,7 +329,8 @@ TEST(Alignment, TiedScenesShareOneObjectMotion) {
 
 // The coarse armadillo from 3 degrees and 0.02 of the size, once view by view and once tied:
 // the depth one view can only guess is another view's lateral position. Measured (worst of 3
-// views, 320x240): independent 0.49 deg and 0.018 of the size, tied 0.039 deg and 0.00064.
+// views, 320x240): independent 0.29 deg and 0.0051 of the size (surface-weighted low-pass; 0.49
+// and 0.018 by image area), tied 0.066 deg and 0.00067.
 TEST(Alignment, TiedViewsFixTheDepthOneViewCannot) {
   M23_REQUIRE_SHARED_DATA(path, "meshes/armadillo.obj");
   SimulateOptions o = Scene();

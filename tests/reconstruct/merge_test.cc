@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "core/file_util.h"
+#include "reconstruct/synthetic.h"
 #include "tests/testing/testing.h"
 
 namespace m23 {
@@ -45,6 +46,42 @@ TEST(Merge, PoseErrorOfAKnownMotion) {
   const PoseError error = ComparePoses(truth * motion, truth, sphere);
   EXPECT_NEAR(error.rotation_deg, 0.5, 1e-9);
   EXPECT_NEAR(error.translation_frac, 0.004 / 4.0, 1e-12);
+}
+
+// The default number of passes follows the views: two when each view is aligned on its own (the
+// second re-aligns on the enhanced mesh), one when the rig ties them or the poses are given; a
+// number set is run as it is. Counted from what the pipeline ran.
+TEST(Merge, DefaultPassesFollowTheViews) {
+  SimulateOptions o;
+  o.scene = "bumpy";
+  o.level = 3;
+  o.views = 2;
+  o.width = 96;
+  o.height = 72;
+  o.init_rot_deg = 2.0;
+  o.init_trans_frac = 0.01;
+  auto scene = Simulate(o);
+  ASSERT_TRUE(scene.ok());
+  const std::vector<ViewInput> views = ToViewInputs(*scene);
+  MergeOptions options;
+  options.enhancement.iterations = 1;
+  options.snapping.enabled = false;
+  EXPECT_EQ(options.passes, 0);
+  auto passes_run = [&](const std::vector<ViewInput>& input, const MergeOptions& merge) -> int {
+    auto merged = RunMergePipeline(scene->coarse, input, merge);
+    EXPECT_TRUE(merged.ok()) << merged.status().ToString();
+    return merged.ok() ? static_cast<int>(merged->passes.size()) : -1;
+  };
+  EXPECT_EQ(passes_run(views, options), MergeOptions::kIndependentViewPasses);
+  std::vector<ViewInput> tied = views;
+  for (ViewInput& v : tied) v.camera.tied = true;
+  EXPECT_EQ(passes_run(tied, options), 1);
+  MergeOptions given = options;
+  given.skip_alignment = true;
+  EXPECT_EQ(passes_run(views, given), 1);
+  MergeOptions three = options;
+  three.passes = 3;
+  EXPECT_EQ(passes_run(tied, three), 3);
 }
 
 }  // namespace

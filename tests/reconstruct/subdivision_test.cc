@@ -75,14 +75,8 @@ TEST(Subdivision, GivesTheDetailVerticesToLiveOn) {
   Mesh coarse = MakeSphere(3);
   for (auto& v : coarse.vertices) v = v.cwiseProduct(Eigen::Vector3d(1.3, 0.9, 0.6));  // MakeBumpy's ellipsoid
   ComputeVertexNormals(&coarse);
-  std::vector<ViewInput> views;
-  for (size_t i = 0; i < scene->views.size(); ++i) {
-    const SyntheticView& v = scene->views[i];
-    views.push_back({ViewDirName(static_cast<int>(i)),
-                     v.normal_map,
-                     ViewCamera{v.intrinsics, v.cam_from_world_true, v.cam_from_world_true},
-                     {}});
-  }
+  std::vector<ViewInput> views = ToViewInputs(*scene);
+  for (ViewInput& v : views) v.camera.cam_from_world_init = *v.camera.cam_from_world_true;
   MergeOptions options;
   options.skip_alignment = true;
   options.passes = 1;
