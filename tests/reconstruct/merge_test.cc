@@ -48,9 +48,9 @@ TEST(Merge, PoseErrorOfAKnownMotion) {
   EXPECT_NEAR(error.translation_frac, 0.004 / 4.0, 1e-12);
 }
 
-// The default number of passes follows the views: two when each view is aligned on its own (the
-// second re-aligns on the enhanced mesh), one when the rig ties them or the poses are given; a
-// number set is run as it is. Counted from what the pipeline ran.
+// The default number of passes follows the views: kIndependentViewPasses (three) when each view
+// is aligned on its own (the later ones re-align on the enhanced mesh), one when the rig ties them
+// or the poses are given; a number set is run as it is. Counted from what the pipeline ran.
 TEST(Merge, DefaultPassesFollowTheViews) {
   SimulateOptions o;
   o.scene = "bumpy";
@@ -79,9 +79,9 @@ TEST(Merge, DefaultPassesFollowTheViews) {
   MergeOptions given = options;
   given.skip_alignment = true;
   EXPECT_EQ(passes_run(views, given), 1);
-  MergeOptions three = options;
-  three.passes = 3;
-  EXPECT_EQ(passes_run(tied, three), 3);
+  MergeOptions two = options;
+  two.passes = 2;
+  EXPECT_EQ(passes_run(tied, two), 2);
 }
 
 }  // namespace
