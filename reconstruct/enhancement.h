@@ -64,11 +64,9 @@ struct EnhancementOptions {
   /// resists the shrinking of faces where the targets disagree (docs/algorithms.md).
   double orientation_weight = 0.1;
   /// Displacements longer than this wavelength, as a fraction of the object's size (the bounding
-  /// sphere's diameter), come from the coarse mesh (>= 0; 0 keeps the whole displacement). 0.5
-  /// is 90 mean edge lengths on the armadillo. The filter acts on the whole offset at every step,
-  /// so its effect compounds with the steps: the more steps, the longer the best wavelength
-  /// (docs/algorithms.md; 0.33 until 2026-12-24, when views aligned one by one got 15 steps).
-  double anchor_wavelength_frac = 0.5;
+  /// sphere's diameter), come from the coarse mesh (>= 0; 0 keeps the whole displacement). 0.33
+  /// is 60 mean edge lengths on the armadillo.
+  double anchor_wavelength_frac = 0.33;
   /// What the low band is taken of: `normal`, the displacement's component along the coarse
   /// mesh's vertex normals (a scalar field; tangential motion is left to the tangential term), or
   /// `vector`, the 3D displacement (before 2026-12-24).
