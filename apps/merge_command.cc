@@ -62,13 +62,7 @@ StatusOr<Inputs> LoadInputs(const ViewArgs& args) {
       view.camera.cam_from_world_init = pose->cam_from_world;
     }
   }
-  if (args.true_poses) {
-    for (auto& view : in.views) {
-      if (!view.camera.cam_from_world_true)
-        return InvalidInput("--true-poses: view " + view.name + " has no true pose");
-      view.camera.cam_from_world_init = *view.camera.cam_from_world_true;
-    }
-  }
+  if (args.true_poses) M23_RETURN_IF_ERROR(StartFromTruePoses(&in.views).WithContext("--true-poses"));
   return in;
 }
 

@@ -292,8 +292,7 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
     } else {
       view_inputs = ToViewInputs(scene);
       // Without alignment (isolating the geometry step) every method gets the true poses.
-      if (options.ours.skip_alignment)
-        for (ViewInput& view : view_inputs) view.camera.cam_from_world_init = *view.camera.cam_from_world_true;
+      if (options.ours.skip_alignment) M23_RETURN_IF_ERROR(StartFromTruePoses(&view_inputs));
       // The pipeline on the coarse mesh as method `name`: timed, with its own peak memory.
       auto run_pipeline = [&](const std::string& name, const std::vector<ViewInput>& views,
                               const MergeOptions& merge) -> StatusOr<MergeResult> {
@@ -318,7 +317,7 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
         // The same pipeline on the same coarse mesh from the true poses, not aligned: what the
         // alignment costs the result.
         std::vector<ViewInput> at_truth = view_inputs;
-        for (ViewInput& view : at_truth) view.camera.cam_from_world_init = *view.camera.cam_from_world_true;
+        M23_RETURN_IF_ERROR(StartFromTruePoses(&at_truth));
         MergeOptions fixed = ours;
         fixed.skip_alignment = true;
         fixed.passes = static_cast<int>(r.passes.size());  // as many as ours ran, so only the poses differ

@@ -254,6 +254,14 @@ std::vector<ViewInput> ToViewInputs(const SyntheticScene& scene) {
   return views;
 }
 
+Status StartFromTruePoses(std::vector<ViewInput>* views) {
+  for (ViewInput& view : *views) {
+    if (!view.camera.cam_from_world_true) return InvalidInput("view " + view.name + " has no true pose");
+    view.camera.cam_from_world_init = *view.camera.cam_from_world_true;
+  }
+  return Status::Ok();
+}
+
 StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<ViewInput>& views_in,
                                        const MergeOptions& options, const ViewsAlignment* first_alignment,
                                        const MergeProgress& progress) {
@@ -266,12 +274,9 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
   }
   auto log = GetLogger("reconstruct");
   M23_ASSIGN_OR_RETURN(const bool tied, ViewsAreTied(views_in, options.alignment));
-  const int passes = options.PassesFor(tied);
-  log->info("merge: {} pass{} ({})", passes, passes == 1 ? "" : "es",
-            options.passes > 0       ? "as configured"
-            : options.skip_alignment ? "the poses given"
-            : tied                   ? "views tied by the rig"
-                                     : "views aligned one by one");
+  const MergeOptions::PassCount pass_count = options.PassesFor(tied);
+  const int passes = pass_count.passes;
+  log->info("merge: {} pass{} ({})", passes, passes == 1 ? "" : "es", pass_count.reason);
   const int iterations = options.enhancement.iterations;
   const int total = passes * (1 + iterations);
   int done = 0;

@@ -67,10 +67,16 @@ struct MergeOptions {
   /// under 0.012 of the coarse rms for another pass's time (docs/algorithms.md, The pipeline).
   int passes = 0;
   static constexpr int kIndependentViewPasses = 3;
-  /// The passes run for views that are `tied` (resolves 0 as above).
-  int PassesFor(bool tied) const {
-    if (passes > 0) return passes;
-    return tied || skip_alignment ? 1 : kIndependentViewPasses;
+  /// The passes run for views that are `tied` (resolves 0 as above), and which rule gave them.
+  struct PassCount {
+    int passes = 1;
+    const char* reason = "";
+  };
+  PassCount PassesFor(bool tied) const {
+    if (passes > 0) return {passes, "as configured"};
+    if (skip_alignment) return {1, "the poses given"};
+    if (tied) return {1, "views tied by the rig"};
+    return {kIndependentViewPasses, "views aligned one by one"};
   }
   /// Alignment of the later passes: the map's low-pass in mean edge lengths (>= 0), and the
   /// expected remaining error that sizes the simplex (> 0).
@@ -150,6 +156,8 @@ std::vector<AlignedView> ToAlignedViews(const SyntheticScene& scene);
 /// A simulated scene's views as ReadViews gives them (named as on disk): from their initial poses,
 /// the true poses recorded, not tied, with no confidence map.
 std::vector<ViewInput> ToViewInputs(const SyntheticScene& scene);
+/// Makes every view start from its recorded true pose; an error names a view that has none.
+Status StartFromTruePoses(std::vector<ViewInput>* views);
 
 /// Reads a {view name: cam_from_world} pose file; every view must have one (extra names are an
 /// error too, so a file for another session is not taken by mistake). Errors name the file and

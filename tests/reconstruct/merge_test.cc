@@ -48,6 +48,25 @@ TEST(Merge, PoseErrorOfAKnownMotion) {
   EXPECT_NEAR(error.translation_frac, 0.004 / 4.0, 1e-12);
 }
 
+// Every view starts from its true pose; the error names a view that has none.
+TEST(Merge, StartFromTruePosesNamesAViewWithoutOne) {
+  const Rigid3d truth = LookAt({0, 0, 10}, Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitY());
+  const Rigid3d init = LookAt({0, 1, 10}, Eigen::Vector3d::Zero(), Eigen::Vector3d::UnitY());
+  std::vector<ViewInput> views(2);
+  views[0].name = "000";
+  views[0].camera.cam_from_world_init = init;
+  views[0].camera.cam_from_world_true = truth;
+  views[1] = views[0];
+  views[1].name = "001";
+  ASSERT_TRUE(StartFromTruePoses(&views).ok());
+  for (const ViewInput& v : views)
+    EXPECT_LT((v.camera.cam_from_world_init.translation - truth.translation).norm(), 1e-12) << v.name;
+  views[1].camera.cam_from_world_true.reset();
+  const Status missing = StartFromTruePoses(&views);
+  EXPECT_EQ(missing.code(), StatusCode::kInvalidInput);
+  EXPECT_NE(missing.message().find("view 001 has no true pose"), std::string::npos) << missing.message();
+}
+
 // The default number of passes follows the views: kIndependentViewPasses (three) when each view
 // is aligned on its own (the later ones re-align on the enhanced mesh), one when the rig ties them
 // or the poses are given; a number set is run as it is. Counted from what the pipeline ran.

@@ -76,7 +76,7 @@ TEST(Subdivision, GivesTheDetailVerticesToLiveOn) {
   for (auto& v : coarse.vertices) v = v.cwiseProduct(Eigen::Vector3d(1.3, 0.9, 0.6));  // MakeBumpy's ellipsoid
   ComputeVertexNormals(&coarse);
   std::vector<ViewInput> views = ToViewInputs(*scene);
-  for (ViewInput& v : views) v.camera.cam_from_world_init = *v.camera.cam_from_world_true;
+  ASSERT_TRUE(StartFromTruePoses(&views).ok());
   MergeOptions options;
   options.skip_alignment = true;
   options.passes = 1;
