@@ -42,6 +42,11 @@ find_package(Open3D REQUIRED)
 find_package(embree 3 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(OpenSSL REQUIRED COMPONENTS Crypto)
+# The BLAS that SuiteSparse (CHOLMOD) and Ceres link: OpenBLAS. Left to itself, FindBLAS takes
+# the ATLAS that libceres-dev depends on, Debian's generic single-threaded build, and CHOLMOD's
+# supernodal factorisation spends most of its time in its dsyrk and dgemm: at a million vertices
+# OpenBLAS takes an enhancement step from 12.6 s to 6.7 s (docs/algorithms.md, Scale).
+set(BLA_VENDOR OpenBLAS)
 find_package(Ceres REQUIRED)
 # CHOLMOD (SuiteSparse) for Eigen's sparse Cholesky.
 find_path(CHOLMOD_INCLUDE_DIR cholmod.h PATH_SUFFIXES suitesparse REQUIRED)

@@ -145,14 +145,17 @@ StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::
                                             const BlendingOptions& options);
 
 /// Blends the views' normals on the caster's mesh. Errors name the view that does not match.
-/// The system is solved by conjugate gradients to a relative residual of 1e-10, or, should they
+/// The system is solved by conjugate gradients to a relative residual of 1e-8, or, should they
 /// not converge, by a sparse Cholesky factorisation. `fold_prior` (optional, one normal per face;
 /// the merge pipeline passes the coarse mesh's): a face whose own normal has turned more than 90
 /// degrees from it is folded over, and where no view sees it, it falls back on the prior's normal
-/// instead of its own (which would keep the fold).
+/// instead of its own (which would keep the fold). `initial` (optional, one vector per face) is
+/// where the conjugate gradients begin, the mesh's own normals otherwise: the merge pipeline
+/// passes the last step's blend, which the small step between two blends leaves nearly solved.
 StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<AlignedView>& views,
                                    const BlendingOptions& options,
-                                   const std::vector<Eigen::Vector3d>* fold_prior = nullptr);
+                                   const std::vector<Eigen::Vector3d>* fold_prior = nullptr,
+                                   const std::vector<Eigen::Vector3d>* initial = nullptr);
 
 /// The views' masks and confidences checked against their maps and cameras.
 Status CheckAlignedViews(const std::vector<AlignedView>& views);

@@ -291,7 +291,9 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
   std::vector<Eigen::Vector3d> anchor = mesh.vertices;
   std::optional<DisplacementHighPass> high_pass;
   std::vector<Eigen::Vector3d> anchor_normals;
+  std::vector<Eigen::Vector3d> last_blend;  // where the next blend's solve starts
   EnhancementFactorCache factor_cache;
+  SnappingTopology snapping_topology;
   MergeResult result;
   int step_index = 0;  // the position-weight schedule runs on across passes
   for (int pass = 0; pass < passes; ++pass) {
@@ -340,7 +342,9 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
     for (int step = 0; step < iterations; ++step) {
       auto t1 = std::chrono::steady_clock::now();
       M23_ASSIGN_OR_RETURN(caster, RayCaster::Create(mesh));
-      M23_ASSIGN_OR_RETURN(BlendResult blend, BlendNormals(*caster, aligned, options.blending, &anchor_normals));
+      M23_ASSIGN_OR_RETURN(BlendResult blend, BlendNormals(*caster, aligned, options.blending, &anchor_normals,
+                                                           last_blend.empty() ? nullptr : &last_blend));
+      last_blend = blend.face_normals;
       stats.blend_seconds += SecondsSince(t1);
       if (pass == 0 && step == 0) {
         result.first_mesh = mesh;
@@ -358,7 +362,8 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
       const bool last = pass + 1 == passes && step + 1 == iterations;
       if (options.snapping.enabled && !last) {
         auto t3 = std::chrono::steady_clock::now();
-        M23_ASSIGN_OR_RETURN(const SnappingResult snap, SnapToMaps(&mesh, aligned, options.blending, options.snapping));
+        M23_ASSIGN_OR_RETURN(const SnappingResult snap,
+                             SnapToMaps(&mesh, aligned, options.blending, options.snapping, &snapping_topology));
         stats.snaps.push_back(snap);
         stats.snap_seconds += SecondsSince(t3);
       }

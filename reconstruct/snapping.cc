@@ -230,7 +230,7 @@ class VertexSnapper {
 }  // namespace
 
 StatusOr<SnappingResult> SnapToMaps(Mesh* mesh, const std::vector<AlignedView>& views, const BlendingOptions& blending,
-                                    const SnappingOptions& options) {
+                                    const SnappingOptions& options, SnappingTopology* topology) {
   M23_RETURN_IF_ERROR(options.Check());
   M23_RETURN_IF_ERROR(blending.Check());
   M23_RETURN_IF_ERROR(ValidateMesh(*mesh, "snapping"));
@@ -241,14 +241,30 @@ StatusOr<SnappingResult> SnapToMaps(Mesh* mesh, const std::vector<AlignedView>& 
   {
     M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(*mesh));
     mean_edge_length = caster->mean_edge_length();
-    for (size_t v = 0; v < views.size(); ++v) {
-      M23_ASSIGN_OR_RETURN(pixels[v].pixels,
-                           CollectFacePixels(*caster, views[v], blending, options.max_pixels_per_face));
-      pixels[v].view = &views[v];
-    }
+    // The views side by side (each render then runs on its own thread).
+    std::vector<Status> statuses(views.size(), Status::Ok());
+    cv::parallel_for_(cv::Range(0, static_cast<int>(views.size())), [&](const cv::Range& range) {
+      for (int v = range.start; v < range.end; ++v) {
+        StatusOr<FacePixels> collected = CollectFacePixels(*caster, views[v], blending, options.max_pixels_per_face);
+        if (!collected.ok()) {
+          statuses[v] = collected.status();
+          continue;
+        }
+        pixels[v].pixels = std::move(*collected);
+        pixels[v].view = &views[v];
+      }
+    });
+    for (const Status& status : statuses) M23_RETURN_IF_ERROR(status);
   }
-  const auto vertex_faces = VertexFaces(*mesh);
-  const auto classes = ColourVertices(VertexNeighbors(*mesh));
+  SnappingTopology local;
+  SnappingTopology& kept = topology ? *topology : local;
+  if (kept.faces != mesh->faces || kept.vertex_faces.size() != mesh->vertices.size()) {
+    kept.faces = mesh->faces;
+    kept.vertex_faces = VertexFaces(*mesh);
+    kept.classes = ColourVertices(VertexNeighbors(*mesh));
+  }
+  const auto& vertex_faces = kept.vertex_faces;
+  const auto& classes = kept.classes;
   VertexSnapper snapper(mesh, mean_edge_length, pixels, vertex_faces, blending, options);
   SnappingResult result;
   for (const std::vector<int>& members : classes) {

@@ -63,9 +63,19 @@ struct SnappingResult {
   Json ToJson() const;
 };
 
+/// What snapping reads of a mesh's connectivity (each vertex's faces, and the colour classes of
+/// vertices that share no face), kept between calls while the faces stay the same: the merge
+/// pipeline snaps one connectivity at every step (about a second each at a million vertices).
+struct SnappingTopology {
+  std::vector<Eigen::Vector3i> faces;  ///< The faces it was made for.
+  std::vector<std::vector<int>> vertex_faces;
+  std::vector<std::vector<int>> classes;
+};
+
 /// Snaps `mesh` (in place; vertex normals recomputed) to the aligned views. The pixels' weights
-/// and the visibility follow `blending` (min_cosine, border_px, occlusion_margin_px).
+/// and the visibility follow `blending` (min_cosine, border_px, occlusion_margin_px). `topology`
+/// (may be null) is used when it was made for the mesh's faces, and made again otherwise.
 StatusOr<SnappingResult> SnapToMaps(Mesh* mesh, const std::vector<AlignedView>& views, const BlendingOptions& blending,
-                                    const SnappingOptions& options);
+                                    const SnappingOptions& options, SnappingTopology* topology = nullptr);
 
 }  // namespace m23

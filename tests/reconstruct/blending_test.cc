@@ -201,8 +201,9 @@ TEST(Blending, FlatMapsOfTheMeshGiveItsFaceNormals) {
     if (blend->views_per_face[f] > 0) worst = std::max(worst, AngleBetweenDeg(blend->face_normals[f], truth[f]));
   EXPECT_LT(worst, 0.01);
   EXPECT_GT(blend->seen_faces, static_cast<int>(truth.size()) / 2);
-  // Solved by conjugate gradients (no fallback to the factorisation).
-  EXPECT_GT(blend->solver_iterations, 0);
+  // Solved by conjugate gradients (no fallback to the factorisation, which reports -1). The maps
+  // are the mesh's own normals, where the solve starts, so it may stop at once (0 iterations at 1e-8).
+  EXPECT_GE(blend->solver_iterations, 0);
   EXPECT_LT(blend->solver_iterations, 200);
   // Unseen faces keep the mesh's own normal; vertex normals are the angle-weighted mean.
   const std::vector<Eigen::Vector3d> vertex = VertexNormalsFromFaceNormals(scene->truth, blend->face_normals);
@@ -234,6 +235,29 @@ TEST(Blending, OcclusionMarginLeavesOutPixelsAtTheSilhouette) {
   float nearest = 1e9;
   for (const auto& p : kept->pixel) nearest = std::min(nearest, distance.at<float>(cvRound(p.y()), cvRound(p.x())));
   EXPECT_GT(nearest, 6.0f);
+}
+
+// The merge pipeline starts each blend from the one before: from a solution, the conjugate
+// gradients meet the same normals in fewer iterations. A start of the wrong size is refused.
+TEST(Blending, AStartFromTheLastBlendMeetsTheSameNormalsSooner) {
+  TwoViews t = MakeTwoViews();
+  const auto plain = BlendNormals(*t.caster, t.views, {});
+  ASSERT_TRUE(plain.ok());
+  const auto again = BlendNormals(*t.caster, t.views, {}, nullptr, &plain->face_normals);
+  ASSERT_TRUE(again.ok()) << again.status().ToString();
+  double worst = 0;
+  for (size_t f = 0; f < plain->face_normals.size(); ++f)
+    worst = std::max(worst, AngleBetweenDeg(plain->face_normals[f], again->face_normals[f]));
+  std::cout << "from the own normals " << plain->solver_iterations << " iterations, from the last blend "
+            << again->solver_iterations << "; worst difference " << worst << " deg\n";
+  EXPECT_LT(worst, 0.01);
+  EXPECT_GT(plain->solver_iterations, 0);
+  EXPECT_GE(again->solver_iterations, 0);  // the solve, not the factorisation fallback (-1)
+  EXPECT_LT(again->solver_iterations, plain->solver_iterations);
+  const std::vector<Eigen::Vector3d> short_start(plain->face_normals.size() - 1, Eigen::Vector3d::UnitZ());
+  const auto wrong = BlendNormals(*t.caster, t.views, {}, nullptr, &short_start);
+  EXPECT_EQ(wrong.status().code(), StatusCode::kInvalidInput);
+  EXPECT_NE(wrong.status().message().find("initial normals"), std::string::npos) << wrong.status().message();
 }
 
 TEST(Blending, MismatchedSizesAreRefused) {

@@ -11,11 +11,11 @@
 namespace m23 {
 namespace {
 
-// Four flat-shaded views of a level-3 cube at 320x240.
-StatusOr<SyntheticScene> CubeScene(double noise_deg) {
+// Four flat-shaded views of a cube (level 3 unless told) at 320x240.
+StatusOr<SyntheticScene> CubeScene(double noise_deg, int level = 3) {
   SimulateOptions o;
   o.scene = "cube";
-  o.level = 3;
+  o.level = level;
   o.views = 4;
   o.width = 320;
   o.height = 240;
@@ -116,6 +116,45 @@ TEST(Snapping, LeavesFlatFacesAlone) {
   }
   EXPECT_LT(worst, 0.05 * MeanEdgeLength(scene->truth));
   EXPECT_LE(result->energy_after, result->energy_before);
+}
+
+// The connectivity kept between snaps gives the snap made without it; a topology made for other
+// faces is made again, not used.
+TEST(Snapping, AKeptTopologyGivesTheSameSnapAndFollowsTheFaces) {
+  auto scene = CubeScene(0.5);
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  const std::vector<AlignedView> views = ToAlignedViews(*scene);
+  Mesh start = scene->truth;
+  const double edge = MeanEdgeLength(start);
+  for (size_t i = 0; i < start.vertices.size(); ++i)  // a deterministic shuffle off the surface
+    start.vertices[i] += 0.1 * edge * Eigen::Vector3d(std::sin(3.0 * i), std::cos(5.0 * i), std::sin(7.0 * i));
+  Mesh fresh = start, kept = start;
+  SnappingTopology topology;
+  for (int round = 0; round < 2; ++round) {
+    const auto a = SnapToMaps(&fresh, views, BlendingOptions{}, SnappingOptions{});
+    const auto b = SnapToMaps(&kept, views, BlendingOptions{}, SnappingOptions{}, &topology);
+    ASSERT_TRUE(a.ok() && b.ok());
+    EXPECT_GT(a->moved_vertices, 10);
+    EXPECT_EQ(a->moved_vertices, b->moved_vertices);
+    EXPECT_DOUBLE_EQ(a->energy_after, b->energy_after);
+  }
+  EXPECT_EQ(topology.faces, start.faces);
+  double worst = 0;
+  for (size_t i = 0; i < fresh.vertices.size(); ++i)
+    worst = std::max(worst, (fresh.vertices[i] - kept.vertices[i]).norm());
+  EXPECT_EQ(worst, 0.0);
+  // Other faces (a coarser cube's): the kept topology is made again for them.
+  auto coarser = CubeScene(0.5, 2);
+  ASSERT_TRUE(coarser.ok());
+  const std::vector<AlignedView> coarse_views = ToAlignedViews(*coarser);
+  Mesh c_fresh = coarser->truth, c_kept = coarser->truth;
+  const auto a = SnapToMaps(&c_fresh, coarse_views, BlendingOptions{}, SnappingOptions{});
+  const auto b = SnapToMaps(&c_kept, coarse_views, BlendingOptions{}, SnappingOptions{}, &topology);
+  ASSERT_TRUE(a.ok() && b.ok()) << b.status().ToString();
+  EXPECT_EQ(topology.faces, coarser->truth.faces);
+  EXPECT_EQ(topology.vertex_faces.size(), coarser->truth.vertices.size());
+  EXPECT_EQ(a->considered_vertices, b->considered_vertices);
+  EXPECT_DOUBLE_EQ(a->energy_after, b->energy_after);
 }
 
 TEST(Snapping, BadOptions) {
