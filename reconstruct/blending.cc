@@ -143,32 +143,6 @@ std::vector<Eigen::Vector3d> OwnFaceNormals(const Mesh& mesh) {
   return own;
 }
 
-// One view's sample of every face it sees: the weighted mean of the face's pixels.
-std::vector<std::pair<int, FaceSample>> FaceSamplesOfView(const FacePixels& pixels, int view,
-                                                          const BlendingOptions& options) {
-  std::vector<std::pair<int, FaceSample>> found;
-  const size_t nf = pixels.face_cosine.size();
-  for (size_t f = 0; f < nf; ++f) {
-    const size_t begin = pixels.offsets[f], end = pixels.offsets[f + 1];
-    if (begin == end || !(pixels.face_cosine[f] >= options.min_cosine)) continue;
-    Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-    double weight_sum = 0;
-    for (size_t i = begin; i < end; ++i) {
-      sum += pixels.weight[i] * pixels.normal[i].cast<double>();
-      weight_sum += pixels.weight[i];
-    }
-    if (sum.norm() < 1e-12) continue;
-    const auto count = static_cast<int>(end - begin);
-    FaceSample sample;
-    sample.view = view;
-    sample.normal = sum.normalized();
-    sample.pixels = count;
-    sample.weight = pixels.face_cosine[f] * (weight_sum / count) * std::min(1.0, count / options.full_weight_pixels);
-    found.emplace_back(static_cast<int>(f), sample);
-  }
-  return found;
-}
-
 }  // namespace
 
 StatusOr<FacePixels> CollectFacePixels(const RayCaster& caster, const AlignedView& view, const BlendingOptions& options,
@@ -247,29 +221,27 @@ StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::
   M23_RETURN_IF_ERROR(options.Check());
   M23_RETURN_IF_ERROR(CheckAlignedViews(views));
   const size_t nf = caster.mesh().faces.size();
-  // The views side by side (each render then runs on its own thread), their samples in view order.
-  std::vector<std::vector<std::pair<int, FaceSample>>> per_view(views.size());
-  std::vector<Status> statuses(views.size(), Status::Ok());
-  cv::parallel_for_(cv::Range(0, static_cast<int>(views.size())), [&](const cv::Range& range) {
-    for (int v = range.start; v < range.end; ++v) {
-      StatusOr<FacePixels> pixels = CollectFacePixels(caster, views[v], options);
-      if (!pixels.ok()) {
-        statuses[v] = pixels.status();
-        continue;
-      }
-      per_view[v] = FaceSamplesOfView(*pixels, v, options);
-    }
-  });
-  size_t total = 0;
-  for (size_t v = 0; v < views.size(); ++v) {
-    M23_RETURN_IF_ERROR(statuses[v]);
-    total += per_view[v].size();
-  }
   std::vector<std::pair<int, FaceSample>> found;
-  found.reserve(total);
-  for (auto& samples : per_view) {
-    found.insert(found.end(), samples.begin(), samples.end());
-    samples = {};
+  for (size_t v = 0; v < views.size(); ++v) {
+    M23_ASSIGN_OR_RETURN(const FacePixels pixels, CollectFacePixels(caster, views[v], options));
+    for (size_t f = 0; f < nf; ++f) {
+      const size_t begin = pixels.offsets[f], end = pixels.offsets[f + 1];
+      if (begin == end || !(pixels.face_cosine[f] >= options.min_cosine)) continue;
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      double weight_sum = 0;
+      for (size_t i = begin; i < end; ++i) {
+        sum += pixels.weight[i] * pixels.normal[i].cast<double>();
+        weight_sum += pixels.weight[i];
+      }
+      if (sum.norm() < 1e-12) continue;
+      const auto count = static_cast<int>(end - begin);
+      FaceSample sample;
+      sample.view = static_cast<int>(v);
+      sample.normal = sum.normalized();
+      sample.pixels = count;
+      sample.weight = pixels.face_cosine[f] * (weight_sum / count) * std::min(1.0, count / options.full_weight_pixels);
+      found.emplace_back(static_cast<int>(f), sample);
+    }
   }
   // Counting sort by face; within a face the views stay in order.
   FaceSampleTable table;
@@ -305,7 +277,8 @@ StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<Al
       if (own[f].dot((*fold_prior)[f]) < 0) own[f] = (*fold_prior)[f];
     }
   }
-  std::vector<double> diagonal(n);
+  std::vector<Eigen::Triplet<double>> triplets;
+  triplets.reserve(static_cast<size_t>(n) * 7);
   Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, 3);
   BlendResult result;
   result.views_per_face.assign(n, 0);
@@ -323,14 +296,11 @@ StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<Al
     } else {
       ++result.seen_faces;
     }
-    diagonal[f] = w_total;
+    triplets.emplace_back(f, f, w_total);
     rhs.row(f) += b.transpose();
   }
   // Gradient terms: per view that sees both faces, its own difference; the mesh's where none does.
-  const std::vector<std::pair<int, int>> pairs = AdjacentFacePairs(mesh);
-  std::vector<double> pair_weights(pairs.size());
-  for (size_t k = 0; k < pairs.size(); ++k) {
-    const auto [f, g] = pairs[k];
+  for (const auto& [f, g] : AdjacentFacePairs(mesh)) {
     double w_sum = 0;
     Eigen::Vector3d d = Eigen::Vector3d::Zero();
     for (size_t i = table.Begin(f); i < table.End(f); ++i) {
@@ -347,57 +317,16 @@ StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<Al
       w_sum = options.unseen_weight;
       d = options.unseen_weight * (own[f] - own[g]);
     }
-    pair_weights[k] = w_sum;
-    diagonal[f] += w_sum;
-    diagonal[g] += w_sum;
+    triplets.emplace_back(f, f, w_sum);
+    triplets.emplace_back(g, g, w_sum);
+    triplets.emplace_back(f, g, -w_sum);
+    triplets.emplace_back(g, f, -w_sum);
     rhs.row(f) += d.transpose();
     rhs.row(g) -= d.transpose();
   }
-  // The matrix, column by column: the diagonal and -w for each neighbour, each column's rows
-  // sorted and repeated rows (two faces that share two edges) summed, as setFromTriplets would
-  // make it, without sorting some fourteen million triplets (2 s a blend at 2,000,000 faces).
   Eigen::SparseMatrix<double> a(n, n);
-  {
-    std::vector<int> count(n, 1);
-    for (const auto& [f, g] : pairs) ++count[f], ++count[g];
-    a.resizeNonZeros(static_cast<Eigen::Index>(n + 2 * pairs.size()));
-    int* outer = a.outerIndexPtr();
-    int* inner = a.innerIndexPtr();
-    double* values = a.valuePtr();
-    outer[0] = 0;
-    for (int f = 0; f < n; ++f) outer[f + 1] = outer[f] + count[f];
-    std::vector<int> next(outer, outer + n);
-    const auto put = [&](int column, int row, double value) {
-      inner[next[column]] = row;
-      values[next[column]++] = value;
-    };
-    for (int f = 0; f < n; ++f) put(f, f, diagonal[f]);
-    for (size_t k = 0; k < pairs.size(); ++k) {
-      put(pairs[k].first, pairs[k].second, -pair_weights[k]);
-      put(pairs[k].second, pairs[k].first, -pair_weights[k]);
-    }
-    int kept = 0;
-    for (int f = 0; f < n; ++f) {
-      const int begin = outer[f], end = outer[f + 1];
-      for (int i = begin + 1; i < end; ++i) {  // a few entries a column: insertion sort
-        for (int j = i; j > begin && inner[j - 1] > inner[j]; --j) {
-          std::swap(inner[j - 1], inner[j]);
-          std::swap(values[j - 1], values[j]);
-        }
-      }
-      outer[f] = kept;
-      for (int i = begin; i < end; ++i) {
-        if (i > begin && inner[i] == inner[i - 1]) {
-          values[kept - 1] += values[i];
-        } else {
-          inner[kept] = inner[i];
-          values[kept++] = values[i];
-        }
-      }
-    }
-    outer[n] = kept;
-    a.resizeNonZeros(kept);
-  }
+  a.setFromTriplets(triplets.begin(), triplets.end());
+  triplets = {};
   // Conjugate gradients (diagonal preconditioner) from `initial` or the mesh's own normals: the
   // system is strongly diagonal (each seen face's sample weights), so about 30 iterations meet
   // kBlendTolerance where a factorisation of 2,000,000 faces takes 9 s (docs/algorithms.md,

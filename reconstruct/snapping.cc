@@ -241,20 +241,11 @@ StatusOr<SnappingResult> SnapToMaps(Mesh* mesh, const std::vector<AlignedView>& 
   {
     M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(*mesh));
     mean_edge_length = caster->mean_edge_length();
-    // The views side by side (each render then runs on its own thread).
-    std::vector<Status> statuses(views.size(), Status::Ok());
-    cv::parallel_for_(cv::Range(0, static_cast<int>(views.size())), [&](const cv::Range& range) {
-      for (int v = range.start; v < range.end; ++v) {
-        StatusOr<FacePixels> collected = CollectFacePixels(*caster, views[v], blending, options.max_pixels_per_face);
-        if (!collected.ok()) {
-          statuses[v] = collected.status();
-          continue;
-        }
-        pixels[v].pixels = std::move(*collected);
-        pixels[v].view = &views[v];
-      }
-    });
-    for (const Status& status : statuses) M23_RETURN_IF_ERROR(status);
+    for (size_t v = 0; v < views.size(); ++v) {
+      M23_ASSIGN_OR_RETURN(pixels[v].pixels,
+                           CollectFacePixels(*caster, views[v], blending, options.max_pixels_per_face));
+      pixels[v].view = &views[v];
+    }
   }
   SnappingTopology local;
   SnappingTopology& kept = topology ? *topology : local;
