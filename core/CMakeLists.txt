@@ -8,6 +8,7 @@ m23_add_library(NAME core
     file_util.cc
     geometry.cc
     hash.cc
+    heap_retention.cc
     image_io.cc
     json.cc
     large_mat.cc

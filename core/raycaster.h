@@ -70,6 +70,9 @@ class RayCaster {
   const Mesh& mesh() const { return mesh_; }
   /// The mesh's bounding sphere (BoundingSphere of its vertices), computed once.
   const Sphere& bounding_sphere() const { return bounding_sphere_; }
+  /// FaceNormals of the mesh (zero for a face of zero area), computed once: the blend and the
+  /// snapping read them for every view.
+  const std::vector<Eigen::Vector3d>& face_normals() const { return face_normals_; }
   /// MeanEdgeLength of the mesh, computed on first use (a third of a second at a million
   /// vertices, and the blend and the snapping ask for it once per view).
   double mean_edge_length() const;

@@ -131,8 +131,9 @@ cv::Mat DistanceToDiscontinuity(const cv::Mat& depth, double step) {
 }
 
 // A usable stand-in for the normal of a face that has none (zero area): its corners' mean.
-std::vector<Eigen::Vector3d> OwnFaceNormals(const Mesh& mesh) {
-  std::vector<Eigen::Vector3d> own = FaceNormals(mesh);
+std::vector<Eigen::Vector3d> OwnFaceNormals(const RayCaster& caster) {
+  const Mesh& mesh = caster.mesh();
+  std::vector<Eigen::Vector3d> own = caster.face_normals();
   for (size_t f = 0; f < own.size(); ++f) {
     if (own[f].norm() > 0.5) continue;
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
@@ -204,7 +205,7 @@ StatusOr<FacePixels> CollectFacePixels(const RayCaster& caster, const AlignedVie
       out.weight[i] = w;
     }
   }
-  const std::vector<Eigen::Vector3d> face_normals = FaceNormals(mesh);
+  const std::vector<Eigen::Vector3d>& face_normals = caster.face_normals();
   const Eigen::Matrix3d rotation = view.cam_from_world.RotationMatrix();
   out.face_cosine.resize(nf);
   for (size_t f = 0; f < nf; ++f) {
@@ -261,7 +262,7 @@ StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<Al
   M23_ASSIGN_OR_RETURN(const FaceSampleTable table, MapNormalsToFaces(caster, views, options));
   const Mesh& mesh = caster.mesh();
   const int n = static_cast<int>(mesh.faces.size());
-  std::vector<Eigen::Vector3d> own = OwnFaceNormals(mesh);
+  std::vector<Eigen::Vector3d> own = OwnFaceNormals(caster);
   if (initial && initial->size() != own.size()) {
     return InvalidInput("blending: " + std::to_string(initial->size()) + " initial normals for " +
                         std::to_string(own.size()) + " faces");

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 
+#include "core/heap_retention.h"
 #include "core/logging.h"
 #include "core/progress.h"
 #include "core/time.h"
@@ -272,6 +273,8 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
     return InvalidInput("merge: the given alignment has " + std::to_string(first_alignment->alignments.size()) +
                         " poses for " + std::to_string(views_in.size()) + " views");
   }
+  // Every step allocates and frees the same large buffers again: keep them (core/heap_retention.h).
+  const ScopedHeapRetention keep_freed_memory;
   auto log = GetLogger("reconstruct");
   M23_ASSIGN_OR_RETURN(const bool tied, ViewsAreTied(views_in, options.alignment));
   const MergeOptions::PassCount pass_count = options.PassesFor(tied);

@@ -5,7 +5,7 @@ m23_add_test(NAME core/subprocess SRCS subprocess_test.cc LINK_LIBS m23::core)
 m23_add_test(NAME core/geometry SRCS geometry_test.cc camera_test.cc LINK_LIBS m23::core)
 m23_add_test(NAME core/mesh SRCS mesh_test.cc LINK_LIBS m23::core)
 m23_add_test(NAME core/mesh_io SRCS mesh_io_test.cc ply_test.cc LINK_LIBS m23::core)
-m23_add_test(NAME core/image_io SRCS image_io_test.cc large_mat_test.cc LINK_LIBS m23::core)
+m23_add_test(NAME core/image_io SRCS image_io_test.cc large_mat_test.cc heap_retention_test.cc LINK_LIBS m23::core)
 m23_add_test(NAME core/raycaster SRCS raycaster_test.cc LINK_LIBS m23::core)
 m23_add_test(NAME core/smoothing SRCS smoothing_test.cc LINK_LIBS m23::core)
 
