@@ -4,7 +4,7 @@
 // is faulted in afresh, page by page: on the virtual machines the project runs on a first touch
 // costs about 9 us per 4 KB page (core/large_mat.h). The merge allocates the blend's pixels and
 // systems and the enhancement's factor at every step; with freed memory kept, the
-// 1,000,000-vertex merge took 73-75 s instead of 83-99 s at 3.7 GB peak instead of 3.2 GB
+// 1,000,000-vertex merge took 73-75 s instead of 83-99 s, at 3.7 GB peak instead of 3.2 GB
 // (docs/development.md, Memory and page faults).
 #pragma once
 

@@ -348,6 +348,9 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
       M23_ASSIGN_OR_RETURN(BlendResult blend, BlendNormals(*caster, aligned, options.blending, &anchor_normals,
                                                            last_blend.empty() ? nullptr : &last_blend));
       last_blend = blend.face_normals;
+      // Its acceleration structure is not read again: freed before the step's factorisation and
+      // the snapping's own caster (the 1,000,000-vertex merge: 3480 MiB at peak against 3690).
+      caster.reset();
       stats.blend_seconds += SecondsSince(t1);
       if (pass == 0 && step == 0) {
         result.first_mesh = mesh;
