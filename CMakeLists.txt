@@ -45,7 +45,7 @@ find_package(OpenSSL REQUIRED COMPONENTS Crypto)
 # The BLAS that SuiteSparse (CHOLMOD) and Ceres link: OpenBLAS. Left to itself, FindBLAS takes
 # the ATLAS that libceres-dev depends on, Debian's generic single-threaded build, and CHOLMOD's
 # supernodal factorisation spends most of its time in its dsyrk and dgemm: at a million vertices
-# OpenBLAS takes an enhancement step from 12.6 s to 6.7 s (docs/algorithms.md, Scale).
+# OpenBLAS takes an enhancement step from 12.6 s to 6.7 s (docs/baselines.md, Scale).
 set(BLA_VENDOR OpenBLAS)
 find_package(Ceres REQUIRED)
 # CHOLMOD (SuiteSparse) for Eigen's sparse Cholesky.

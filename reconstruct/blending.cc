@@ -17,8 +17,8 @@ namespace m23 {
 namespace {
 
 // The blend's conjugate gradients: relative residual and iteration cap. 1e-8 is within 1e-5
-// degree of the exact solution on every face of the 2,000,000-face armadillo, in 29 to 38
-// iterations where 1e-10 took 37 to 47 (docs/algorithms.md, Blending).
+// degree of the exact solution on every face of the 2,000,000-face armadillo, in fewer
+// iterations than 1e-10 (the figures: docs/algorithms.md, Blending).
 constexpr double kBlendTolerance = 1e-8;
 constexpr int kBlendMaxIterations = 2000;
 
