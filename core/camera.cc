@@ -40,15 +40,16 @@ cv::Matx33d CameraMatrix(const CameraIntrinsics& k) {
   return {k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1};
 }
 
+Eigen::Vector2d ProjectPinhole(const CameraIntrinsics& k, const Eigen::Vector3d& x) {
+  return {k.fx * x.x() / x.z() + k.cx, k.fy * x.y() / x.z() + k.cy};
+}
+
 }  // namespace
 
 std::vector<Eigen::Vector2d> CameraIntrinsics::ProjectMany(const std::vector<Eigen::Vector3d>& x_in_cam) const {
   std::vector<Eigen::Vector2d> pixels(x_in_cam.size());
   if (!HasDistortion()) {
-    for (size_t i = 0; i < x_in_cam.size(); ++i) {
-      const Eigen::Vector3d& x = x_in_cam[i];
-      pixels[i] = {fx * x.x() / x.z() + cx, fy * x.y() / x.z() + cy};
-    }
+    for (size_t i = 0; i < x_in_cam.size(); ++i) pixels[i] = ProjectPinhole(*this, x_in_cam[i]);
     return pixels;
   }
   std::vector<cv::Point3d> points(x_in_cam.size());
@@ -63,6 +64,8 @@ std::vector<Eigen::Vector2d> CameraIntrinsics::ProjectMany(const std::vector<Eig
 }
 
 Eigen::Vector2d CameraIntrinsics::Project(const Eigen::Vector3d& x_in_cam) const {
+  // Without distortion, no vectors: the snapping's search projects a vertex for every position it tries.
+  if (!HasDistortion()) return ProjectPinhole(*this, x_in_cam);
   return ProjectMany({x_in_cam})[0];
 }
 

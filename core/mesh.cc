@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <list>
 #include <map>
+#include <opencv2/core/utility.hpp>
 #include <random>
 
 #include "core/check.h"
@@ -89,26 +90,44 @@ Status CheckMeshScale(const Mesh& mesh, const std::string& context) {
   return Status::Ok();
 }
 
+namespace {
+
+// Runs body(i) for i in [0, n), side by side when n is large enough to pay for the threads. Each
+// i must write only its own outputs: the result is the same either way.
+template <typename Body>
+void ForEachIndex(size_t n, const Body& body) {
+  constexpr size_t kSerialBelow = 1 << 16;
+  if (n < kSerialBelow) {
+    for (size_t i = 0; i < n; ++i) body(i);
+    return;
+  }
+  cv::parallel_for_(cv::Range(0, static_cast<int>(n)), [&](const cv::Range& range) {
+    for (int i = range.start; i < range.end; ++i) body(static_cast<size_t>(i));
+  });
+}
+
+}  // namespace
+
 std::vector<Eigen::Vector3d> FaceNormals(const Mesh& mesh) {
   std::vector<Eigen::Vector3d> normals(mesh.faces.size());
-  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+  ForEachIndex(mesh.faces.size(), [&](size_t f) {
     const auto& face = mesh.faces[f];
     const Eigen::Vector3d n =
         (mesh.vertices[face[1]] - mesh.vertices[face[0]]).cross(mesh.vertices[face[2]] - mesh.vertices[face[0]]);
     const double len = n.norm();
     normals[f] = len > 0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::Zero();
-  }
+  });
   return normals;
 }
 
 std::vector<double> FaceAreas(const Mesh& mesh) {
   std::vector<double> areas(mesh.faces.size());
-  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+  ForEachIndex(mesh.faces.size(), [&](size_t f) {
     const auto& face = mesh.faces[f];
     areas[f] =
         0.5 *
         (mesh.vertices[face[1]] - mesh.vertices[face[0]]).cross(mesh.vertices[face[2]] - mesh.vertices[face[0]]).norm();
-  }
+  });
   return areas;
 }
 
@@ -120,20 +139,28 @@ double SurfaceArea(const Mesh& mesh) {
 
 std::vector<Eigen::Vector3d> VertexNormalsFromFaceNormals(const Mesh& mesh,
                                                           const std::vector<Eigen::Vector3d>& face_normals) {
-  std::vector<Eigen::Vector3d> sum(mesh.vertices.size(), Eigen::Vector3d::Zero());
-  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+  // The corners' angles side by side (the atan2s are most of the time), then the sums in face
+  // order, as one loop would make them.
+  const size_t nf = mesh.faces.size();
+  std::vector<double> angles(3 * nf);
+  ForEachIndex(nf, [&](size_t f) {
     const auto& face = mesh.faces[f];
     for (int k = 0; k < 3; ++k) {
       const Eigen::Vector3d a = mesh.vertices[face[(k + 1) % 3]] - mesh.vertices[face[k]];
       const Eigen::Vector3d b = mesh.vertices[face[(k + 2) % 3]] - mesh.vertices[face[k]];
-      const double angle = std::atan2(a.cross(b).norm(), a.dot(b));
-      sum[face[k]] += angle * face_normals[f];
+      angles[3 * f + k] = std::atan2(a.cross(b).norm(), a.dot(b));
     }
+  });
+  std::vector<Eigen::Vector3d> sum(mesh.vertices.size(), Eigen::Vector3d::Zero());
+  for (size_t f = 0; f < nf; ++f) {
+    const auto& face = mesh.faces[f];
+    for (int k = 0; k < 3; ++k) sum[face[k]] += angles[3 * f + k] * face_normals[f];
   }
-  for (auto& n : sum) {
+  ForEachIndex(sum.size(), [&](size_t i) {
+    Eigen::Vector3d& n = sum[i];
     const double len = n.norm();
     n = len > 0 ? Eigen::Vector3d(n / len) : Eigen::Vector3d::UnitZ();
-  }
+  });
   return sum;
 }
 

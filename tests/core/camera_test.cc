@@ -45,6 +45,19 @@ TEST(Camera, PinholeProjectionMatchesFormula) {
   EXPECT_NEAR(rays[0].x(), -50 / 50.5, 1e-12);
 }
 
+// Project (one point, without vectors when there is no distortion) is ProjectMany's point.
+TEST(Camera, ProjectIsProjectManysPoint) {
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(-0.4, 0.4), z(0.5, 5);
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i < 100; ++i) points.push_back(Eigen::Vector3d(u(rng), u(rng), 1.0) * z(rng));
+  for (const CameraIntrinsics& k : {CameraIntrinsics::FromFieldOfView(640, 480, 50), DistortedCamera()}) {
+    const std::vector<Eigen::Vector2d> many = k.ProjectMany(points);
+    ASSERT_EQ(many.size(), points.size());
+    for (size_t i = 0; i < points.size(); ++i) EXPECT_EQ(k.Project(points[i]), many[i]) << i;
+  }
+}
+
 TEST(Camera, ScaledKeepsRaysThroughPixelCorners) {
   const CameraIntrinsics k = CameraIntrinsics::FromFieldOfView(640, 480, 50);
   const CameraIntrinsics half = k.Scaled(0.5);

@@ -134,6 +134,30 @@ TEST(Mesh, VertexNormalsFromFaceNormalsIsComputeVertexNormalsDefinition) {
   EXPECT_GT(changed[bumpy.faces[0][0]].dot(turned[0]), n0.dot(turned[0]) + 0.05);
 }
 
+// A mesh large enough for the per-face loops to run side by side gives what one loop gives.
+TEST(Mesh, NormalsAndAreasOfALargeMeshAreTheOneLoopsToTheBit) {
+  Mesh mesh = MakeBumpy(6);
+  ASSERT_GT(mesh.faces.size(), 65536u);
+  std::vector<Eigen::Vector3d> face_normals(mesh.faces.size()), sum(mesh.vertices.size(), Eigen::Vector3d::Zero());
+  std::vector<double> areas(mesh.faces.size());
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    const auto& face = mesh.faces[f];
+    const Eigen::Vector3d c =
+        (mesh.vertices[face[1]] - mesh.vertices[face[0]]).cross(mesh.vertices[face[2]] - mesh.vertices[face[0]]);
+    face_normals[f] = c.norm() > 0 ? Eigen::Vector3d(c / c.norm()) : Eigen::Vector3d::Zero();
+    areas[f] = 0.5 * c.norm();
+    for (int k = 0; k < 3; ++k) {
+      const Eigen::Vector3d a = mesh.vertices[face[(k + 1) % 3]] - mesh.vertices[face[k]];
+      const Eigen::Vector3d b = mesh.vertices[face[(k + 2) % 3]] - mesh.vertices[face[k]];
+      sum[face[k]] += std::atan2(a.cross(b).norm(), a.dot(b)) * face_normals[f];
+    }
+  }
+  for (auto& n : sum) n = n.norm() > 0 ? Eigen::Vector3d(n / n.norm()) : Eigen::Vector3d::UnitZ();
+  EXPECT_EQ(FaceNormals(mesh), face_normals);
+  EXPECT_EQ(FaceAreas(mesh), areas);
+  EXPECT_EQ(VertexNormalsFromFaceNormals(mesh, face_normals), sum);
+}
+
 TEST(Mesh, FaceNormalsFollowTheirFaces) {
   Mesh mesh = MakeSphere(1);
   mesh.face_normals = FaceNormals(mesh);
