@@ -6,6 +6,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 #include <utility>
@@ -207,8 +208,11 @@ StatusOr<FacePixels> CollectFacePixels(const RayCaster& caster, const AlignedVie
   }
   const std::vector<Eigen::Vector3d>& face_normals = caster.face_normals();
   const Eigen::Matrix3d rotation = view.cam_from_world.RotationMatrix();
-  out.face_cosine.resize(nf);
+  // Only where a face has pixels (what its readers look at): at 2,000,000 faces the others were
+  // 0.07 s of each view's 0.17 s.
+  out.face_cosine.assign(nf, std::numeric_limits<float>::quiet_NaN());
   for (size_t f = 0; f < nf; ++f) {
+    if (out.offsets[f + 1] == out.offsets[f]) continue;
     const auto& face = mesh.faces[f];
     const Eigen::Vector3d centroid =
         view.cam_from_world * ((mesh.vertices[face[0]] + mesh.vertices[face[1]] + mesh.vertices[face[2]]) / 3);

@@ -131,7 +131,8 @@ struct FacePixels {
   std::vector<Eigen::Vector2f> pixel;   ///< Image coordinates (pixel centres are integers).
   std::vector<Eigen::Vector3f> normal;  ///< The map's normal, mesh (world) frame.
   std::vector<float> weight;            ///< Border ramp times confidence, in (0, 1].
-  /// Cosine between the view ray to each face's centroid and its normal (< 0: facing away).
+  /// Cosine between the view ray to each face's centroid and its normal (< 0: facing away), for
+  /// the faces with pixels; NaN for the others (so that no `>=` test passes).
   std::vector<float> face_cosine;
 };
 

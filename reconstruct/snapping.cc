@@ -3,6 +3,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <opencv2/core.hpp>
 
 #include "core/logging.h"
@@ -54,6 +55,21 @@ struct ViewPixels {
   const AlignedView* view = nullptr;
 };
 
+// Bit v of a face's mask: view v (< kMaskedViews) sees the face turned toward it with pixels on it.
+// One word read per fan face instead of every view's arrays, which are far apart in memory.
+constexpr size_t kMaskedViews = 64;
+
+std::vector<uint64_t> FaceViewMasks(const std::vector<ViewPixels>& views, size_t faces, double min_cosine) {
+  std::vector<uint64_t> masks(faces, 0);
+  for (size_t v = 0; v < std::min(views.size(), kMaskedViews); ++v) {
+    const FacePixels& p = views[v].pixels;
+    for (size_t f = 0; f < faces; ++f) {
+      if (p.face_cosine[f] >= min_cosine && p.offsets[f + 1] > p.offsets[f]) masks[f] |= uint64_t{1} << v;
+    }
+  }
+  return masks;
+}
+
 class VertexSnapper {
  public:
   VertexSnapper(Mesh* mesh, double mean_edge_length, const std::vector<ViewPixels>& views,
@@ -62,6 +78,7 @@ class VertexSnapper {
       : mesh_(*mesh),
         views_(views),
         vertex_faces_(vertex_faces),
+        face_views_(FaceViewMasks(views, mesh->faces.size(), blending.min_cosine)),
         min_cosine_(blending.min_cosine),
         options_(options),
         edge_(mean_edge_length),
@@ -73,38 +90,37 @@ class VertexSnapper {
     const std::vector<int>& fan = vertex_faces_[i];
     *moved = false;
     if (fan.empty()) return false;
+    // What a vertex needs, kept per thread so that a million vertices allocate nothing.
+    thread_local Scratch scratch;
+    Scratch& sc = scratch;
+    const size_t nk = fan.size();
     // The pixels of the fan, per view.
-    struct Obs {
-      Eigen::Vector2d pixel;
-      Eigen::Vector3d normal;
-      double weight;
-    };
-    std::vector<Obs> obs;
-    // What each view that sees the fan keeps over every position tried: its rotation, its pixels
-    // (a range of obs), and the fan's corners other than vertex i in its camera frame and image.
-    struct FanView {
-      const AlignedView* view;
-      Eigen::Matrix3d rotation;
-      size_t begin, end;
-      std::vector<std::array<Eigen::Vector3d, 3>> camera;
-      std::vector<std::array<Eigen::Vector2d, 3>> projected;
-    };
-    std::vector<FanView> fan_views;
+    std::vector<Obs>& obs = sc.obs;
+    obs.clear();
+    size_t used_views = 0;
+    uint64_t fan_mask = 0;
+    for (int f : fan) fan_mask |= face_views_[f];
     for (size_t v = 0; v < views_.size(); ++v) {
+      if (v < kMaskedViews && !((fan_mask >> v) & 1)) continue;
       const FacePixels& p = views_[v].pixels;
       const size_t begin = obs.size();
       for (int f : fan) {
-        if (!(p.face_cosine[f] >= min_cosine_)) continue;
+        if (v < kMaskedViews ? !((face_views_[f] >> v) & 1) : !(p.face_cosine[f] >= min_cosine_)) continue;
         for (size_t k = p.offsets[f]; k < p.offsets[f + 1]; ++k) {
           obs.push_back({p.pixel[k].cast<double>(), p.normal[k].cast<double>(), p.weight[k]});
         }
       }
       if (obs.size() == begin) continue;
       const AlignedView& view = *views_[v].view;
-      FanView fan_view{&view, view.cam_from_world.RotationMatrix(), begin, obs.size(), {}, {}};
-      fan_view.camera.resize(fan.size());
-      fan_view.projected.resize(fan.size());
-      for (size_t k = 0; k < fan.size(); ++k) {
+      if (sc.fan_views.size() <= used_views) sc.fan_views.emplace_back();
+      FanView& fan_view = sc.fan_views[used_views++];
+      fan_view.view = &view;
+      fan_view.rotation = view.cam_from_world.RotationMatrix();
+      fan_view.begin = begin;
+      fan_view.end = obs.size();
+      fan_view.camera.resize(nk);
+      fan_view.projected.resize(nk);
+      for (size_t k = 0; k < nk; ++k) {
         const auto& face = mesh_.faces[fan[k]];
         for (int c = 0; c < 3; ++c) {
           if (face[c] == i) continue;
@@ -112,67 +128,68 @@ class VertexSnapper {
           fan_view.projected[k][c] = view.intrinsics.Project(fan_view.camera[k][c]);
         }
       }
-      fan_views.push_back(std::move(fan_view));
     }
     if (static_cast<int>(obs.size()) < options_.min_pixels) return false;
     const Eigen::Vector3d x0 = mesh_.vertices[i];
-    std::vector<Eigen::Vector3d> old_normals(fan.size());
-    std::vector<double> old_areas(fan.size());
-    for (size_t k = 0; k < fan.size(); ++k) {
+    sc.old_normals.resize(nk);
+    sc.old_areas.resize(nk);
+    for (size_t k = 0; k < nk; ++k) {
       const Eigen::Vector3d c = Corner(fan[k], i, x0, 1).cross(Corner(fan[k], i, x0, 2));
-      old_areas[k] = c.norm();
-      old_normals[k] = old_areas[k] > 0 ? Eigen::Vector3d(c / old_areas[k]) : Eigen::Vector3d::Zero();
+      sc.old_areas[k] = c.norm();
+      sc.old_normals[k] = sc.old_areas[k] > 0 ? Eigen::Vector3d(c / sc.old_areas[k]) : Eigen::Vector3d::Zero();
     }
-    std::vector<Eigen::Vector3d> normals(fan.size());
-    std::vector<std::array<Eigen::Vector2d, 3>> projected(fan.size());
-    std::vector<char> facing(fan.size());  // turned toward the view, with an area in its image
-    std::vector<double> image_areas(fan.size());
+    sc.normals.resize(nk);
+    sc.triangles.resize(nk);
     // E_i(y), or a negative value where y is refused.
     auto energy = [&](const Eigen::Vector3d& y) -> double {
-      for (size_t k = 0; k < fan.size(); ++k) {
+      for (size_t k = 0; k < nk; ++k) {
         const Eigen::Vector3d c = Corner(fan[k], i, y, 1).cross(Corner(fan[k], i, y, 2));
         const double area = c.norm();
-        if (!(area > 0.1 * old_areas[k])) return -1;
-        normals[k] = c / area;
-        if (normals[k].dot(old_normals[k]) < 0.5) return -1;
+        if (!(area > 0.1 * sc.old_areas[k])) return -1;
+        sc.normals[k] = c / area;
+        if (sc.normals[k].dot(sc.old_normals[k]) < 0.5) return -1;
       }
       double e = 0;
-      for (const FanView& fan_view : fan_views) {
+      for (size_t u = 0; u < used_views; ++u) {
+        const FanView& fan_view = sc.fan_views[u];
         const Eigen::Vector3d moved = fan_view.view->cam_from_world * y;
         const Eigen::Vector2d moved_projected = fan_view.view->intrinsics.Project(moved);
-        for (size_t k = 0; k < fan.size(); ++k) {
+        size_t facing = 0;  // the fan faces that can take a pixel, first in sc.triangles
+        for (size_t k = 0; k < nk; ++k) {
           const auto& face = mesh_.faces[fan[k]];
+          std::array<Eigen::Vector2d, 3> t;
           Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
           for (int c = 0; c < 3; ++c) {
             const bool at_i = face[c] == i;
-            projected[k][c] = at_i ? moved_projected : fan_view.projected[k][c];
+            t[c] = at_i ? moved_projected : fan_view.projected[k][c];
             centroid += (at_i ? moved : fan_view.camera[k][c]) / 3;
           }
           // A face turned away from this view projects over the faces it hides: it takes no pixel.
-          facing[k] = (fan_view.rotation * normals[k]).dot(centroid) < 0;
-          const auto& t = projected[k];
-          image_areas[k] = Cross2(t[1] - t[0], t[2] - t[0]);
-          if (std::abs(image_areas[k]) < 1e-12) facing[k] = 0;
+          if (!((fan_view.rotation * sc.normals[k]).dot(centroid) < 0)) continue;
+          const Eigen::Vector2d u1 = t[1] - t[0], u2 = t[2] - t[0];
+          const double image_area = Cross2(u1, u2);
+          if (std::abs(image_area) < 1e-12) continue;
+          sc.triangles[facing++] = {static_cast<int>(k), t[0], u1 / image_area, u2 / image_area};
         }
+        if (facing == 0) continue;
         for (size_t j = fan_view.begin; j < fan_view.end; ++j) {
           const Obs& o = obs[j];
-          // The fan face whose projection contains the pixel (or comes closest to it).
+          // The fan face whose projection contains the pixel (or comes closest to it): the
+          // largest smallest barycentric coordinate.
           int best = -1;
           double best_inside = -1e300;
-          for (size_t k = 0; k < fan.size(); ++k) {
-            if (!facing[k]) continue;
-            const auto& t = projected[k];
-            const double area = image_areas[k];
-            const double l0 = Cross2(t[1] - o.pixel, t[2] - o.pixel) / area;
-            const double l1 = Cross2(t[2] - o.pixel, t[0] - o.pixel) / area;
-            const double inside = std::min({l0, l1, 1 - l0 - l1});
+          for (size_t k = 0; k < facing; ++k) {
+            const ImageTriangle& tri = sc.triangles[k];
+            const Eigen::Vector2d q = o.pixel - tri.corner;
+            const double l1 = Cross2(q, tri.edge2), l2 = Cross2(tri.edge1, q);
+            const double inside = std::min({1 - l1 - l2, l1, l2});
             if (inside > best_inside) {
               best_inside = inside;
-              best = static_cast<int>(k);
+              best = tri.face;
             }
           }
           if (best < 0) continue;
-          const double d = 1 - normals[best].dot(o.normal);
+          const double d = 1 - sc.normals[best].dot(o.normal);
           e += o.weight * d / (d + s_);
         }
       }
@@ -186,16 +203,19 @@ class VertexSnapper {
     Eigen::Vector3d best = x0;
     double best_energy = e0;
     for (double step = options_.step_edges; step >= options_.min_step_edges * (1 - 1e-9); step *= 0.5) {
+      int came_by = -1;  // the direction of the last move: going back along it returns where it came from
       bool improved = true;
       while (improved) {
         improved = false;
-        for (const Eigen::Vector3d& d : directions) {
-          const Eigen::Vector3d y = best + step * edge_ * d;
+        for (int k = 0; k < 4; ++k) {
+          if (came_by >= 0 && k == (came_by ^ 1)) continue;
+          const Eigen::Vector3d y = best + step * edge_ * directions[k];
           const double e = energy(y);
           if (e >= 0 && e < best_energy - 1e-12) {
             best_energy = e;
             best = y;
             improved = true;
+            came_by = k;
           }
         }
       }
@@ -210,6 +230,35 @@ class VertexSnapper {
   }
 
  private:
+  struct Obs {
+    Eigen::Vector2d pixel;
+    Eigen::Vector3d normal;
+    double weight;
+  };
+  // What each view that sees the fan keeps over every position tried: its rotation, its pixels
+  // (a range of obs), and the fan's corners other than vertex i in its camera frame and image.
+  struct FanView {
+    const AlignedView* view = nullptr;
+    Eigen::Matrix3d rotation;
+    size_t begin = 0, end = 0;
+    std::vector<std::array<Eigen::Vector3d, 3>> camera;
+    std::vector<std::array<Eigen::Vector2d, 3>> projected;
+  };
+  // A fan face's projection at one trial position: pixel p has barycentric coordinates
+  // l1 = (p - corner) x edge2 and l2 = edge1 x (p - corner) (the edges divided by its signed
+  // area), l0 = 1 - l1 - l2.
+  struct ImageTriangle {
+    int face;
+    Eigen::Vector2d corner, edge1, edge2;
+  };
+  struct Scratch {
+    std::vector<Obs> obs;
+    std::vector<FanView> fan_views;
+    std::vector<Eigen::Vector3d> old_normals, normals;
+    std::vector<double> old_areas;
+    std::vector<ImageTriangle> triangles;
+  };
+
   // Corner c (1 or 2, following vertex i in the face's order) minus vertex i, with i at y.
   Eigen::Vector3d Corner(int f, int i, const Eigen::Vector3d& y, int c) const {
     const auto& face = mesh_.faces[f];
@@ -221,6 +270,7 @@ class VertexSnapper {
   Mesh& mesh_;
   const std::vector<ViewPixels>& views_;
   const std::vector<std::vector<int>>& vertex_faces_;
+  const std::vector<uint64_t> face_views_;
   double min_cosine_;
   const SnappingOptions& options_;
   double edge_;

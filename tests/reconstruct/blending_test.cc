@@ -237,6 +237,32 @@ TEST(Blending, OcclusionMarginLeavesOutPixelsAtTheSilhouette) {
   EXPECT_GT(nearest, 6.0f);
 }
 
+// A face's cosine is computed where the face has pixels, and is then the cosine between the view
+// ray to its centroid and its normal; a face without pixels has NaN, which no `>=` test passes.
+TEST(Blending, FaceCosinesWhereTheFacesHavePixels) {
+  TwoViews t = MakeTwoViews();
+  const auto pixels = CollectFacePixels(*t.caster, t.views[0], BlendingOptions{});
+  ASSERT_TRUE(pixels.ok());
+  const Mesh& mesh = t.caster->mesh();
+  const std::vector<Eigen::Vector3d> normals = FaceNormals(mesh);
+  size_t with = 0, without = 0;
+  for (size_t f = 0; f < mesh.faces.size(); ++f) {
+    if (pixels->offsets[f + 1] == pixels->offsets[f]) {
+      ++without;
+      EXPECT_TRUE(std::isnan(pixels->face_cosine[f])) << f;
+      continue;
+    }
+    ++with;
+    const auto& face = mesh.faces[f];
+    const Eigen::Vector3d centroid = (mesh.vertices[face[0]] + mesh.vertices[face[1]] + mesh.vertices[face[2]]) / 3;
+    const Eigen::Vector3d in_camera = t.views[0].cam_from_world * centroid;
+    const double expected = -in_camera.normalized().dot(t.views[0].cam_from_world.RotationMatrix() * normals[f]);
+    EXPECT_NEAR(pixels->face_cosine[f], expected, 1e-6) << f;
+  }
+  EXPECT_GT(with, mesh.faces.size() / 4);  // a sphere: about half its faces face the camera
+  EXPECT_GT(without, mesh.faces.size() / 4);
+}
+
 // The merge pipeline starts each blend from the one before: from a solution, the conjugate
 // gradients meet the same normals in fewer iterations. A start of the wrong size is refused.
 TEST(Blending, AStartFromTheLastBlendMeetsTheSameNormalsSooner) {

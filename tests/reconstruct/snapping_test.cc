@@ -157,6 +157,34 @@ TEST(Snapping, AKeptTopologyGivesTheSameSnapAndFollowsTheFaces) {
   EXPECT_DOUBLE_EQ(a->energy_after, b->energy_after);
 }
 
+// Views past the 64 that a face's view mask holds are read as the first ones are: 68 views, the
+// cube's four seventeen times over, make every vertex's energy seventeen times the four views'
+// (its pixels and its proximity term alike), so the same vertices move the same way.
+TEST(Snapping, ViewsPastTheMaskCountAsTheFirstOnes) {
+  auto scene = CubeScene(0.5);
+  ASSERT_TRUE(scene.ok());
+  const std::vector<AlignedView> four = ToAlignedViews(*scene);
+  std::vector<AlignedView> many;
+  for (int copy = 0; copy < 17; ++copy) many.insert(many.end(), four.begin(), four.end());
+  ASSERT_EQ(many.size(), 68u);
+  Mesh start = scene->truth;
+  const double edge = MeanEdgeLength(start);
+  for (size_t i = 0; i < start.vertices.size(); ++i)
+    start.vertices[i] += 0.1 * edge * Eigen::Vector3d(std::sin(3.0 * i), std::cos(5.0 * i), std::sin(7.0 * i));
+  Mesh a = start, b = start;
+  const auto by_four = SnapToMaps(&a, four, BlendingOptions{}, SnappingOptions{});
+  const auto by_many = SnapToMaps(&b, many, BlendingOptions{}, SnappingOptions{});
+  ASSERT_TRUE(by_four.ok() && by_many.ok());
+  EXPECT_GT(by_four->moved_vertices, 10);
+  EXPECT_EQ(by_four->considered_vertices, by_many->considered_vertices);
+  EXPECT_EQ(by_four->moved_vertices, by_many->moved_vertices);
+  EXPECT_NEAR(by_many->energy_before / by_four->energy_before, 17.0, 1e-9);
+  EXPECT_NEAR(by_many->energy_after / by_four->energy_after, 17.0, 1e-9);
+  double worst = 0;
+  for (size_t i = 0; i < a.vertices.size(); ++i) worst = std::max(worst, (a.vertices[i] - b.vertices[i]).norm());
+  EXPECT_LT(worst, 1e-9 * edge);
+}
+
 TEST(Snapping, BadOptions) {
   EXPECT_EQ(SnappingOptions{.step_edges = 0}.Check().message(), "step_edges: must be > 0, got 0.0");
   EXPECT_EQ(SnappingOptions{.min_step_edges = 1}.Check().message(), "min_step_edges: must be at most step_edges");
