@@ -7,6 +7,7 @@
 #include <cmath>
 #include <opencv2/core/utility.hpp>
 #include <thread>
+#include <utility>
 
 #include "core/logging.h"
 #include "reconstruct/internal/enhancement_costs.h"
@@ -43,12 +44,63 @@ Json EnhancementResult::ToJson() const {
           {"usable", usable}};
 }
 
+// ---- the vertex graph's lower triangle ----------------------------------------------------------
+
+namespace {
+
+// The lower triangle of a symmetric matrix with d unknowns per vertex that couples the vertices
+// of each edge, in compressed columns with zero values. Column d j + c holds, in order, the rows
+// d j + c .. d j + d - 1 of vertex j's own block, then the d rows of each neighbour i > j
+// (UniqueEdges' order). `edge_start[j]`.. are vertex j's edges (j, i > j) in `edge_to`.
+struct VertexGraphPattern {
+  std::vector<int> edge_start, edge_to;
+  size_t repeated = 0;  // edges (a, a) of faces that repeat a vertex, left out of edge_to
+  Eigen::SparseMatrix<double> matrix;
+};
+
+VertexGraphPattern BuildVertexGraphPattern(const Mesh& mesh, int d) {
+  const size_t vertices = mesh.vertices.size();
+  VertexGraphPattern out;
+  std::vector<std::pair<int, int>> edges = UniqueEdges(mesh);
+  // A face that repeats a vertex gives an edge (a, a): its rows are the diagonal block's.
+  const size_t all_edges = edges.size();
+  edges.erase(std::remove_if(edges.begin(), edges.end(), [](const auto& e) { return e.first == e.second; }),
+              edges.end());
+  out.repeated = all_edges - edges.size();
+  out.edge_start.assign(vertices + 1, 0);
+  out.edge_to.resize(edges.size());
+  for (const auto& e : edges) ++out.edge_start[e.first + 1];
+  for (size_t j = 0; j < vertices; ++j) out.edge_start[j + 1] += out.edge_start[j];
+  for (size_t k = 0; k < edges.size(); ++k) out.edge_to[k] = edges[k].second;  // sorted by (j, i)
+  const auto n = static_cast<Eigen::Index>(d * vertices);
+  out.matrix = Eigen::SparseMatrix<double>(n, n);
+  const size_t nnz = vertices * static_cast<size_t>(d * (d + 1) / 2) + edges.size() * static_cast<size_t>(d * d);
+  out.matrix.resizeNonZeros(static_cast<Eigen::Index>(nnz));
+  auto* outer = out.matrix.outerIndexPtr();
+  auto* inner = out.matrix.innerIndexPtr();
+  Eigen::Index at = 0;
+  for (size_t j = 0; j < vertices; ++j) {
+    for (int c = 0; c < d; ++c) {
+      outer[d * j + c] = static_cast<int>(at);
+      for (int r = c; r < d; ++r) inner[at++] = static_cast<int>(d * j + r);
+      for (int k = out.edge_start[j]; k < out.edge_start[j + 1]; ++k)
+        for (int r = 0; r < d; ++r) inner[at++] = d * out.edge_to[k] + r;
+    }
+  }
+  outer[n] = static_cast<int>(at);
+  std::fill(out.matrix.valuePtr(), out.matrix.valuePtr() + nnz, 0.0);
+  return out;
+}
+
+}  // namespace
+
 // ---- the low-band projection ------------------------------------------------------------------
 
 struct DisplacementHighPass::Impl {
   bool active = false;
   size_t vertices = 0;
   SparseCholesky solver;
+  SparseCholesky analysis;               // a copy of the solver's analysis, for TakeAnalysis
   std::vector<Eigen::Vector3d> normals;  // the anchor's, for the `normal` field; empty for `vector`
 };
 
@@ -72,21 +124,34 @@ StatusOr<DisplacementHighPass> DisplacementHighPass::Create(const Mesh& mesh, do
   // Laplacian, so a wave of wavelength lambda (in edges) has eigenvalue 1.5 (2 pi / lambda)^2:
   // (I + t L)^-1 halves it where t = lambda^2 / (1.5 (2 pi)^2).
   const double t = wavelength_edges * wavelength_edges / (1.5 * 4 * M_PI * M_PI);
-  const auto neighbors = VertexNeighbors(mesh);
-  std::vector<Eigen::Triplet<double>> triplets;
-  for (size_t i = 0; i < neighbors.size(); ++i) {
-    const int row = static_cast<int>(i);
-    triplets.emplace_back(row, row, 1 + t * static_cast<double>(neighbors[i].size()));
-    for (int j : neighbors[i]) triplets.emplace_back(row, j, -t);
+  // I + t L in the lower triangle, in the pattern of the `normal` motion's steps (one unknown per
+  // vertex), whose analysis they can then share (TakeAnalysis).
+  VertexGraphPattern pattern = BuildVertexGraphPattern(mesh, 1);
+  std::vector<int> degree(mesh.vertices.size(), 0);
+  for (size_t j = 0; j < mesh.vertices.size(); ++j) {
+    for (int k = pattern.edge_start[j]; k < pattern.edge_start[j + 1]; ++k) {
+      ++degree[j];
+      ++degree[pattern.edge_to[k]];
+    }
   }
-  const auto n = static_cast<Eigen::Index>(mesh.vertices.size());
-  Eigen::SparseMatrix<double> a(n, n);
-  a.setFromTriplets(triplets.begin(), triplets.end());
-  M23_RETURN_IF_ERROR(filter.impl_->solver.Factorize(a, "enhancement: the low-band filter"));
+  Eigen::SparseMatrix<double>& a = pattern.matrix;
+  for (Eigen::Index j = 0; j < a.outerSize(); ++j) {
+    const auto begin = a.outerIndexPtr()[j], end = a.outerIndexPtr()[j + 1];
+    a.valuePtr()[begin] = 1 + t * static_cast<double>(degree[j]);  // the diagonal comes first
+    for (auto k = begin + 1; k < end; ++k) a.valuePtr()[k] = -t;
+  }
+  Impl& impl = *filter.impl_;
+  M23_RETURN_IF_ERROR(impl.solver.Analyze(a, "enhancement: the low-band filter"));
+  M23_ASSIGN_OR_RETURN(impl.analysis, impl.solver.CopyAnalysis());  // before the factor: small
+  M23_RETURN_IF_ERROR(impl.solver.Factorize(a, "enhancement: the low-band filter"));
   // The anchor's own geometric normals (ComputeVertexNormals' definition), not any it carries.
-  if (field == "normal") filter.impl_->normals = VertexNormalsFromFaceNormals(mesh, FaceNormals(mesh));
-  filter.impl_->active = true;
+  if (field == "normal") impl.normals = VertexNormalsFromFaceNormals(mesh, FaceNormals(mesh));
+  impl.active = true;
   return filter;
+}
+
+SparseCholesky DisplacementHighPass::TakeAnalysis() {
+  return std::exchange(impl_->analysis, SparseCholesky());  // a moved-from solver has no state
 }
 
 Status DisplacementHighPass::Apply(const std::vector<Eigen::Vector3d>& anchor,
@@ -119,15 +184,14 @@ Status DisplacementHighPass::Apply(const std::vector<Eigen::Vector3d>& anchor,
 // ---- the direct solver ------------------------------------------------------------------------
 
 // The normal equations H delta = -g of one step, in the unknowns delta (d per vertex: 3 for free
-// motion, 1 along the vertex normal), stored as H's lower triangle in compressed columns. Column
-// d j + c holds, in order, the rows d j + c .. d j + d - 1 of vertex j's own block, then the d
-// rows of each neighbour i > j (UniqueEdges' order).
+// motion, 1 along the vertex normal), stored as H's lower triangle (VertexGraphPattern).
 struct EnhancementFactorCache::Impl {
   std::vector<Eigen::Vector3i> faces;  // the connectivity the pattern was made for
   size_t vertices = 0;
   int dof = 0;
   std::vector<int> edge_start;  // per vertex j, its first edge (j, i > j) in `edges`
   std::vector<int> edge_to;     // the i of each edge, ascending per j
+  size_t repeated_edges = 0;    // edges (a, a), which edge_to leaves out
   Eigen::SparseMatrix<double> matrix;
   SparseCholesky factor;
   bool built = false;
@@ -141,31 +205,23 @@ struct EnhancementFactorCache::Impl {
     vertices = mesh.vertices.size();
     dof = d;
     built = true;
-    std::vector<std::pair<int, int>> edges = UniqueEdges(mesh);
-    // A face that repeats a vertex gives an edge (a, a): its rows are the diagonal block's.
-    edges.erase(std::remove_if(edges.begin(), edges.end(), [](const auto& e) { return e.first == e.second; }),
-                edges.end());
-    edge_start.assign(vertices + 1, 0);
-    edge_to.resize(edges.size());
-    for (const auto& e : edges) ++edge_start[e.first + 1];
-    for (size_t j = 0; j < vertices; ++j) edge_start[j + 1] += edge_start[j];
-    for (size_t k = 0; k < edges.size(); ++k) edge_to[k] = edges[k].second;  // sorted by (j, i)
-    const auto n = static_cast<Eigen::Index>(d * vertices);
-    matrix = Eigen::SparseMatrix<double>(n, n);
-    const size_t nnz = vertices * static_cast<size_t>(d * (d + 1) / 2) + edges.size() * static_cast<size_t>(d * d);
-    matrix.resizeNonZeros(static_cast<Eigen::Index>(nnz));
-    auto* outer = matrix.outerIndexPtr();
-    auto* inner = matrix.innerIndexPtr();
-    Eigen::Index at = 0;
-    for (size_t j = 0; j < vertices; ++j) {
-      for (int c = 0; c < d; ++c) {
-        outer[d * j + c] = static_cast<int>(at);
-        for (int r = c; r < d; ++r) inner[at++] = static_cast<int>(d * j + r);
-        for (int k = edge_start[j]; k < edge_start[j + 1]; ++k)
-          for (int r = 0; r < d; ++r) inner[at++] = d * edge_to[k] + r;
-      }
-    }
-    outer[n] = static_cast<int>(at);
+    VertexGraphPattern pattern = BuildVertexGraphPattern(mesh, d);
+    edge_start = std::move(pattern.edge_start);
+    edge_to = std::move(pattern.edge_to);
+    repeated_edges = pattern.repeated;
+    matrix = std::move(pattern.matrix);
+  }
+
+  // MeanEdgeLength(mesh) of a mesh it fits, from the kept edges: the same sum in the same order
+  // (an edge (a, a) adds 0), without sorting the half-edges again.
+  double MeanEdgeLength(const Mesh& mesh) const {
+    const size_t count = edge_to.size() + repeated_edges;
+    if (count == 0) return 0;
+    double total = 0;
+    for (size_t j = 0; j < vertices; ++j)
+      for (int k = edge_start[j]; k < edge_start[j + 1]; ++k)
+        total += (mesh.vertices[j] - mesh.vertices[edge_to[k]]).norm();
+    return total / static_cast<double>(count);
   }
 
   // The index in the value array of H's entry (d i + r, d j + c), i >= j (r >= c when i == j),
@@ -184,6 +240,14 @@ EnhancementFactorCache::EnhancementFactorCache() : impl_(std::make_unique<Impl>(
 EnhancementFactorCache::EnhancementFactorCache(EnhancementFactorCache&&) noexcept = default;
 EnhancementFactorCache& EnhancementFactorCache::operator=(EnhancementFactorCache&&) noexcept = default;
 EnhancementFactorCache::~EnhancementFactorCache() = default;
+
+void EnhancementFactorCache::AdoptAnalysis(SparseCholesky analysis) {
+  impl_->factor = std::move(analysis);
+}
+
+int EnhancementFactorCache::analyses() const {
+  return impl_->factor.analyses();
+}
 
 namespace {
 
@@ -407,7 +471,9 @@ StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eig
   const auto start = std::chrono::steady_clock::now();
   Mesh mesh = current;
   if (!mesh.has_normals()) ComputeVertexNormals(&mesh);
-  const double scale = MeanEdgeLength(mesh);
+  const int dof = options.motion == "normal" ? 1 : 3;
+  const bool kept_edges = options.linear_solver == "direct" && cache && cache->impl().Fits(mesh, dof);
+  const double scale = kept_edges ? cache->impl().MeanEdgeLength(mesh) : MeanEdgeLength(mesh);
   const std::vector<double> face_areas = FaceAreas(mesh);
   double mean_face_area = 0;
   for (double a : face_areas) mean_face_area += a;
@@ -510,9 +576,10 @@ StatusOr<EnhancementResult> EnhanceGeometry(const Mesh& input, const FaceTargets
   M23_RETURN_IF_ERROR(options.Check());
   M23_RETURN_IF_ERROR(ValidateMesh(input, "enhancement"));
   const auto start = std::chrono::steady_clock::now();
-  M23_ASSIGN_OR_RETURN(const DisplacementHighPass high_pass,
+  M23_ASSIGN_OR_RETURN(DisplacementHighPass high_pass,
                        DisplacementHighPass::Create(input, options.anchor_wavelength_frac, options.anchor_field));
   EnhancementFactorCache cache;
+  cache.AdoptAnalysis(high_pass.TakeAnalysis());
   EnhancementResult result;
   result.mesh = input;
   result.mesh.face_normals.clear();

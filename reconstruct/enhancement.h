@@ -44,6 +44,7 @@
 #include "core/mesh.h"
 #include "core/options.h"
 #include "core/status.h"
+#include "reconstruct/sparse_cholesky.h"
 
 namespace m23 {
 
@@ -162,6 +163,9 @@ class DisplacementHighPass {
   ~DisplacementHighPass();
   /// Replaces the low band of `vertices` - `anchor` by zero (both of the mesh's vertex count).
   Status Apply(const std::vector<Eigen::Vector3d>& anchor, std::vector<Eigen::Vector3d>* vertices) const;
+  /// The symbolic analysis of its factorisation (once: later calls give an empty solver), for
+  /// EnhancementFactorCache::AdoptAnalysis. The `normal` motion's steps have its pattern.
+  SparseCholesky TakeAnalysis();
 
  private:
   DisplacementHighPass();
@@ -178,6 +182,11 @@ class EnhancementFactorCache {
   EnhancementFactorCache(EnhancementFactorCache&&) noexcept;
   EnhancementFactorCache& operator=(EnhancementFactorCache&&) noexcept;
   ~EnhancementFactorCache();
+  /// Starts from `analysis` (e.g. DisplacementHighPass::TakeAnalysis): the first step whose
+  /// pattern is the analysis' makes no analysis of its own; one of another pattern makes one.
+  void AdoptAnalysis(SparseCholesky analysis);
+  /// How many symbolic analyses its steps made (0 while an adopted one serves).
+  int analyses() const;
   struct Impl;
   Impl& impl() { return *impl_; }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <future>
 
 #include "core/heap_retention.h"
 #include "core/logging.h"
@@ -293,6 +294,7 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
   std::vector<ViewInput> views = views_in;
   std::vector<Eigen::Vector3d> anchor = mesh.vertices;
   std::optional<DisplacementHighPass> high_pass;
+  std::future<StatusOr<DisplacementHighPass>> high_pass_made;
   std::vector<Eigen::Vector3d> anchor_normals;
   std::vector<Eigen::Vector3d> last_blend;  // where the next blend's solve starts
   EnhancementFactorCache factor_cache;
@@ -336,8 +338,14 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
       }
     }
     if (pass == 0) {  // the mesh is still the anchor
-      M23_ASSIGN_OR_RETURN(high_pass, DisplacementHighPass::Create(mesh, options.enhancement.anchor_wavelength_frac,
-                                                                   options.enhancement.anchor_field));
+      // The low-band filter (its factorisation, 5 to 7 s at a million vertices) is made on another
+      // thread beside the first blend, which does not need it; the first step waits for it. Not
+      // beside a step: two factorisations at once contend for OpenBLAS's threads (a step's 3.3 s
+      // became 14.7 s). It reads the anchor, which nothing changes until the first step.
+      high_pass_made = std::async(std::launch::async, [&mesh, &options] {
+        return DisplacementHighPass::Create(mesh, options.enhancement.anchor_wavelength_frac,
+                                            options.enhancement.anchor_field);
+      });
       // What a face folded over where no map sees it falls back on in the blend.
       anchor_normals = FaceNormals(mesh);
     }
@@ -357,6 +365,11 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
         result.first_blend = blend;
       }
       auto t2 = std::chrono::steady_clock::now();
+      if (high_pass_made.valid()) {
+        M23_ASSIGN_OR_RETURN(high_pass, high_pass_made.get());
+        // The `normal` motion's steps have the filter's pattern: its analysis serves them.
+        factor_cache.AdoptAnalysis(high_pass->TakeAnalysis());
+      }
       const FaceTargets targets{std::move(blend.face_normals), {}};
       Mesh next;
       M23_ASSIGN_OR_RETURN(const EnhancementStep enhanced,

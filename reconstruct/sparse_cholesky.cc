@@ -15,8 +15,31 @@ class KeptAnalysisLLT : public Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<d
  public:
   bool ReleaseNumeric() {
     if (!m_cholmodFactor) return true;
+    return ToPattern(m_cholmodFactor);
+  }
+  // Takes a copy of `other`'s analysis (its symbolic factor): as if analyzePattern had been called
+  // on a matrix of its pattern.
+  bool CopyAnalysisFrom(KeptAnalysisLLT& other) {
+    if (!other.m_analysisIsOk || !other.m_cholmodFactor) return false;
+    cholmod_factor* copy = cholmod_copy_factor(other.m_cholmodFactor, &cholmod());
+    if (!copy) return false;
+    if (copy->xtype != CHOLMOD_PATTERN && !ToPattern(copy)) {
+      cholmod_free_factor(&copy, &cholmod());
+      return false;
+    }
+    if (m_cholmodFactor) cholmod_free_factor(&m_cholmodFactor, &cholmod());
+    m_cholmodFactor = copy;
+    m_isInitialized = true;
+    m_info = Eigen::Success;
+    m_analysisIsOk = true;
+    m_factorizationIsOk = false;
+    return true;
+  }
+
+ private:
+  bool ToPattern(cholmod_factor* factor) {
     return cholmod_change_factor(CHOLMOD_PATTERN, /*to_ll=*/1, /*to_super=*/1, /*to_packed=*/1, /*to_monotonic=*/1,
-                                 m_cholmodFactor, &cholmod()) != 0;
+                                 factor, &cholmod()) != 0;
   }
 };
 
@@ -44,7 +67,7 @@ SparseCholesky::SparseCholesky(SparseCholesky&&) noexcept = default;
 SparseCholesky& SparseCholesky::operator=(SparseCholesky&&) noexcept = default;
 SparseCholesky::~SparseCholesky() = default;
 
-Status SparseCholesky::Factorize(const Eigen::SparseMatrix<double>& lower, const std::string& what) {
+Status SparseCholesky::Analyze(const Eigen::SparseMatrix<double>& lower, const std::string& what) {
   Impl& impl = *impl_;
   impl.what = what;
   impl.factorised = false;
@@ -62,6 +85,12 @@ Status SparseCholesky::Factorize(const Eigen::SparseMatrix<double>& lower, const
     impl.analysed = true;
     ++impl.analyses;
   }
+  return Status::Ok();
+}
+
+Status SparseCholesky::Factorize(const Eigen::SparseMatrix<double>& lower, const std::string& what) {
+  M23_RETURN_IF_ERROR(Analyze(lower, what));
+  Impl& impl = *impl_;
   impl.solver.factorize(lower);
   if (impl.solver.info() != Eigen::Success) {
     return Failed(what + ": the sparse Cholesky factorisation failed (the matrix is not positive definite)");
@@ -76,6 +105,19 @@ StatusOr<Eigen::MatrixXd> SparseCholesky::Solve(const Eigen::MatrixXd& rhs) cons
   if (impl_->solver.info() != Eigen::Success || !x.allFinite())
     return Failed(impl_->what + ": the sparse solve failed");
   return x;
+}
+
+StatusOr<SparseCholesky> SparseCholesky::CopyAnalysis() const {
+  SparseCholesky copy;
+  if (!impl_->analysed) return copy;  // nothing to share: its first Factorize analyses
+  if (!copy.impl_->solver.CopyAnalysisFrom(impl_->solver)) {
+    return Failed(impl_->what + ": copying the sparse Cholesky's analysis failed");
+  }
+  copy.impl_->outer = impl_->outer;
+  copy.impl_->inner = impl_->inner;
+  copy.impl_->analysed = true;
+  copy.impl_->what = impl_->what;
+  return copy;
 }
 
 void SparseCholesky::ReleaseFactor() {

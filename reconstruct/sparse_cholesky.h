@@ -25,6 +25,12 @@ class SparseCholesky {
   /// made again only when the pattern differs from the last one's. `what` names the system in
   /// errors, e.g. "blending".
   Status Factorize(const Eigen::SparseMatrix<double>& lower, const std::string& what);
+  /// Makes the symbolic analysis of `lower` (the first half of Factorize) without factorising.
+  Status Analyze(const Eigen::SparseMatrix<double>& lower, const std::string& what);
+  /// A solver that holds a copy of this one's analysis (not its numeric factor), for another
+  /// matrix of the same pattern: its first Factorize makes none. Copying after a factorisation
+  /// copies the factor's values too, for a moment; before one, only the analysis is copied.
+  StatusOr<SparseCholesky> CopyAnalysis() const;
   /// Solves A X = B with the last factorisation. Not thread-safe (CHOLMOD's workspace is shared).
   StatusOr<Eigen::MatrixXd> Solve(const Eigen::MatrixXd& rhs) const;
   /// Frees the numeric factor (the largest part of the memory), keeping the analysis for the next

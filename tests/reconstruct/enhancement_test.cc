@@ -372,6 +372,47 @@ TEST(Enhancement, DirectSolverCacheFollowsTheConnectivity) {
   }
 }
 
+// The low-band filter's analysis serves the `normal` motion's steps, whose pattern it has: a
+// cache that adopts it analyses nothing and gives the same steps, to the last bit, as one that
+// analyses for itself. The `free` motion's pattern is another: it analyses anew, with the same
+// result. An analysis is taken once.
+TEST(Enhancement, TheFiltersAnalysisServesTheSteps) {
+  const Mesh truth = MakeBumpy(3);
+  Mesh coarse = truth;
+  ASSERT_TRUE(SmoothMesh({.sigma = 4 * MeanEdgeLength(truth)}, &coarse).ok());
+  coarse.normals.clear();
+  ComputeVertexNormals(&coarse);
+  const FaceTargets targets{FaceNormals(truth), {}};
+  for (const std::string motion : {"normal", "free"}) {
+    EnhancementOptions options;
+    options.motion = motion;
+    auto filter = DisplacementHighPass::Create(coarse, 0.33, "normal");
+    ASSERT_TRUE(filter.ok());
+    EnhancementFactorCache adopted, own;
+    adopted.AdoptAnalysis(filter->TakeAnalysis());
+    Mesh a = coarse, b = coarse;
+    for (int step = 0; step < 2; ++step) {
+      Mesh next_a, next_b;
+      const auto step_a = EnhanceStep(a, coarse.vertices, targets, 0.01, options, &*filter, &adopted, &next_a);
+      ASSERT_TRUE(step_a.ok()) << step_a.status().ToString();
+      ASSERT_TRUE(EnhanceStep(b, coarse.vertices, targets, 0.01, options, &*filter, &own, &next_b).ok());
+      a = std::move(next_a);
+      b = std::move(next_b);
+    }
+    EXPECT_EQ(adopted.analyses(), motion == "normal" ? 0 : 1) << motion;
+    EXPECT_EQ(own.analyses(), 1) << motion;
+    double largest = 0;
+    for (size_t i = 0; i < a.vertices.size(); ++i) largest = std::max(largest, (a.vertices[i] - b.vertices[i]).norm());
+    EXPECT_EQ(largest, 0.0) << motion;
+    EXPECT_GT((a.vertices[0] - coarse.vertices[0]).norm() + (a.vertices[7] - coarse.vertices[7]).norm(), 0.0);
+    EnhancementFactorCache second;
+    second.AdoptAnalysis(filter->TakeAnalysis());  // already taken: an empty solver
+    Mesh next;
+    ASSERT_TRUE(EnhanceStep(coarse, coarse.vertices, targets, 0.01, options, &*filter, &second, &next).ok());
+    EXPECT_EQ(second.analyses(), 1) << motion;
+  }
+}
+
 TEST(Enhancement, BadInputs) {
   const Mesh sphere = MakeSphere(2);
   const FaceTargets own{FaceNormals(sphere), {}};

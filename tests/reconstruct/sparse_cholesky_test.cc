@@ -56,6 +56,42 @@ TEST(SparseCholesky, KeepsTheAnalysisWhileThePatternStays) {
   EXPECT_EQ(factor.analyses(), 2);
 }
 
+// A copy of an analysis serves another matrix of the same pattern without an analysis of its
+// own, whether copied before the first factorisation or after; a matrix of another pattern is
+// analysed anew. Each solve meets its own system to 1e-10.
+TEST(SparseCholesky, ACopiedAnalysisServesTheSamePattern) {
+  const Eigen::MatrixXd b = Eigen::MatrixXd::Random(400, 2);
+  const Eigen::SparseMatrix<double> first = RingSystem(400, 0.2, 13, 1), second = RingSystem(400, 0.7, 13, 2);
+  for (const bool factorised_first : {false, true}) {
+    SparseCholesky original;
+    ASSERT_TRUE((factorised_first ? original.Factorize(first, "test") : original.Analyze(first, "test")).ok());
+    EXPECT_EQ(original.analyses(), 1);
+    auto copy = original.CopyAnalysis();
+    ASSERT_TRUE(copy.ok()) << copy.status().ToString();
+    ASSERT_TRUE(copy->Factorize(second, "test").ok());
+    EXPECT_EQ(copy->analyses(), 0) << "the copied analysis serves";
+    const auto x = copy->Solve(b);
+    ASSERT_TRUE(x.ok());
+    EXPECT_LT(Residual(second, *x, b), 1e-10);
+    if (factorised_first) {  // the original keeps its own factor
+      const auto y = original.Solve(b);
+      ASSERT_TRUE(y.ok());
+      EXPECT_LT(Residual(first, *y, b), 1e-10);
+    }
+    const Eigen::SparseMatrix<double> other = RingSystem(400, 0.5, 31, 3);
+    ASSERT_TRUE(copy->Factorize(other, "test").ok());
+    EXPECT_EQ(copy->analyses(), 1);
+    const auto z = copy->Solve(b);
+    ASSERT_TRUE(z.ok());
+    EXPECT_LT(Residual(other, *z, b), 1e-10);
+  }
+  // Nothing analysed: the copy analyses at its first factorisation.
+  auto empty = SparseCholesky().CopyAnalysis();
+  ASSERT_TRUE(empty.ok());
+  ASSERT_TRUE(empty->Factorize(first, "test").ok());
+  EXPECT_EQ(empty->analyses(), 1);
+}
+
 TEST(SparseCholesky, RefusesWhatItCannotFactor) {
   SparseCholesky factor;
   EXPECT_EQ(factor.Solve(Eigen::MatrixXd::Ones(4, 1)).status().message(),
