@@ -92,6 +92,18 @@ VertexGraphPattern BuildVertexGraphPattern(const Mesh& mesh, int d) {
   return out;
 }
 
+// MeanEdgeLength(mesh) from the graph's edges, for a mesh of the graph's faces: the same sum in
+// the same order (an edge (a, a) adds 0), without sorting the half-edges again.
+double MeanEdgeLength(const VertexGraphPattern& graph, const Mesh& mesh) {
+  const size_t count = graph.edge_to.size() + graph.repeated;
+  if (count == 0) return 0;
+  double total = 0;
+  for (size_t j = 0; j + 1 < graph.edge_start.size(); ++j)
+    for (int k = graph.edge_start[j]; k < graph.edge_start[j + 1]; ++k)
+      total += (mesh.vertices[j] - mesh.vertices[graph.edge_to[k]]).norm();
+  return total / static_cast<double>(count);
+}
+
 }  // namespace
 
 // ---- the low-band projection ------------------------------------------------------------------
@@ -117,16 +129,16 @@ StatusOr<DisplacementHighPass> DisplacementHighPass::Create(const Mesh& mesh, do
   DisplacementHighPass filter;
   filter.impl_->vertices = mesh.vertices.size();
   if (!(wavelength_frac > 0)) return filter;
-  const double edge = MeanEdgeLength(mesh);
+  // I + t L in the lower triangle, in the pattern of the `normal` motion's steps (one unknown per
+  // vertex), whose analysis they can then share (TakeAnalysis).
+  VertexGraphPattern pattern = BuildVertexGraphPattern(mesh, 1);
+  const double edge = MeanEdgeLength(pattern, mesh);
   if (!(edge > 0)) return InvalidInput("enhancement: the mesh has no edge length");
   const double wavelength_edges = wavelength_frac * 2 * BoundingSphere(mesh.vertices).radius / edge;
   // On a regular triangulation of spacing h the umbrella operator is about -1.5 h^2 times the
   // Laplacian, so a wave of wavelength lambda (in edges) has eigenvalue 1.5 (2 pi / lambda)^2:
   // (I + t L)^-1 halves it where t = lambda^2 / (1.5 (2 pi)^2).
   const double t = wavelength_edges * wavelength_edges / (1.5 * 4 * M_PI * M_PI);
-  // I + t L in the lower triangle, in the pattern of the `normal` motion's steps (one unknown per
-  // vertex), whose analysis they can then share (TakeAnalysis).
-  VertexGraphPattern pattern = BuildVertexGraphPattern(mesh, 1);
   std::vector<int> degree(mesh.vertices.size(), 0);
   for (size_t j = 0; j < mesh.vertices.size(); ++j) {
     for (int k = pattern.edge_start[j]; k < pattern.edge_start[j + 1]; ++k) {
@@ -189,10 +201,7 @@ struct EnhancementFactorCache::Impl {
   std::vector<Eigen::Vector3i> faces;  // the connectivity the pattern was made for
   size_t vertices = 0;
   int dof = 0;
-  std::vector<int> edge_start;  // per vertex j, its first edge (j, i > j) in `edges`
-  std::vector<int> edge_to;     // the i of each edge, ascending per j
-  size_t repeated_edges = 0;    // edges (a, a), which edge_to leaves out
-  Eigen::SparseMatrix<double> matrix;
+  VertexGraphPattern graph;  // H's pattern; its values are each step's
   SparseCholesky factor;
   bool built = false;
 
@@ -205,31 +214,16 @@ struct EnhancementFactorCache::Impl {
     vertices = mesh.vertices.size();
     dof = d;
     built = true;
-    VertexGraphPattern pattern = BuildVertexGraphPattern(mesh, d);
-    edge_start = std::move(pattern.edge_start);
-    edge_to = std::move(pattern.edge_to);
-    repeated_edges = pattern.repeated;
-    matrix = std::move(pattern.matrix);
-  }
-
-  // MeanEdgeLength(mesh) of a mesh it fits, from the kept edges: the same sum in the same order
-  // (an edge (a, a) adds 0), without sorting the half-edges again.
-  double MeanEdgeLength(const Mesh& mesh) const {
-    const size_t count = edge_to.size() + repeated_edges;
-    if (count == 0) return 0;
-    double total = 0;
-    for (size_t j = 0; j < vertices; ++j)
-      for (int k = edge_start[j]; k < edge_start[j + 1]; ++k)
-        total += (mesh.vertices[j] - mesh.vertices[edge_to[k]]).norm();
-    return total / static_cast<double>(count);
+    graph = BuildVertexGraphPattern(mesh, d);
   }
 
   // The index in the value array of H's entry (d i + r, d j + c), i >= j (r >= c when i == j),
   // or -1 where the pattern has none (i and j not neighbours).
   Eigen::Index Entry(int i, int j, int r, int c) const {
-    const Eigen::Index column = matrix.outerIndexPtr()[dof * j + c];
+    const Eigen::Index column = graph.matrix.outerIndexPtr()[dof * j + c];
     if (i == j) return column + (r - c);
-    const auto begin = edge_to.begin() + edge_start[j], end = edge_to.begin() + edge_start[j + 1];
+    const auto& to = graph.edge_to;
+    const auto begin = to.begin() + graph.edge_start[j], end = to.begin() + graph.edge_start[j + 1];
     const auto it = std::lower_bound(begin, end, i);
     if (it == end || *it != i) return -1;
     return column + (dof - c) + (it - begin) * dof + r;
@@ -269,7 +263,7 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
   const int d = along_normals ? 1 : 3;
   const size_t nv = mesh.vertices.size();
   if (!sys.Fits(mesh, d)) sys.Build(mesh, d);
-  const auto nnz = static_cast<size_t>(sys.matrix.nonZeros());
+  const auto nnz = static_cast<size_t>(sys.graph.matrix.nonZeros());
   // The columns of a block's Jacobian that move vertex v: J_v (3 columns) times its basis B_v
   // (the identity, or the normal).
   // Sizes are bounded (6 residuals, 3 unknowns per vertex), so none of these small matrices
@@ -347,7 +341,7 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
     }
   };
   std::vector<Sums> sums = in_parts([&](int part, Sums& sum) {
-    double* values = sys.matrix.valuePtr();
+    double* values = sys.graph.matrix.valuePtr();
     if (part > 0) {
       sum.values.assign(nnz, 0.0);
       values = sum.values.data();
@@ -363,7 +357,7 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
         },
         part, parts);
   });
-  double* values = sys.matrix.valuePtr();
+  double* values = sys.graph.matrix.valuePtr();
   Eigen::VectorXd gradient = std::move(sums[0].gradient);
   double cost = sums[0].cost;
   for (int part = 0; part < parts; ++part) {
@@ -382,7 +376,7 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
       if (diagonal == 0) diagonal = 1;
     }
   }
-  M23_RETURN_IF_ERROR(sys.factor.Factorize(sys.matrix, "enhancement"));
+  M23_RETURN_IF_ERROR(sys.factor.Factorize(sys.graph.matrix, "enhancement"));
   M23_ASSIGN_OR_RETURN(const Eigen::MatrixXd solved, sys.factor.Solve(-gradient));
   sys.factor.ReleaseFactor();
   const Eigen::VectorXd delta = solved.col(0);
@@ -471,9 +465,9 @@ StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eig
   const auto start = std::chrono::steady_clock::now();
   Mesh mesh = current;
   if (!mesh.has_normals()) ComputeVertexNormals(&mesh);
-  const int dof = options.motion == "normal" ? 1 : 3;
-  const bool kept_edges = options.linear_solver == "direct" && cache && cache->impl().Fits(mesh, dof);
-  const double scale = kept_edges ? cache->impl().MeanEdgeLength(mesh) : MeanEdgeLength(mesh);
+  const bool along_normals = options.motion == "normal";
+  const bool kept_edges = options.linear_solver == "direct" && cache && cache->impl().Fits(mesh, along_normals ? 1 : 3);
+  const double scale = kept_edges ? MeanEdgeLength(cache->impl().graph, mesh) : MeanEdgeLength(mesh);
   const std::vector<double> face_areas = FaceAreas(mesh);
   double mean_face_area = 0;
   for (double a : face_areas) mean_face_area += a;
@@ -515,8 +509,7 @@ StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eig
     EnhancementFactorCache local;
     // Each part beyond the first holds a copy of H's values: no more parts than cores.
     const int parts = std::min(threads, std::max(1, static_cast<int>(std::thread::hardware_concurrency())));
-    M23_RETURN_IF_ERROR(
-        SolveDirect(mesh, options.motion == "normal", for_each_block, parts, cache ? cache : &local, &step));
+    M23_RETURN_IF_ERROR(SolveDirect(mesh, along_normals, for_each_block, parts, cache ? cache : &local, &step));
   } else {
     std::vector<double> x(3 * nv);
     for (size_t i = 0; i < nv; ++i)
@@ -529,7 +522,7 @@ StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eig
           problem.AddResidualBlock(cost, nullptr, blocks);
         },
         0, 1);
-    if (options.motion == "normal") {
+    if (along_normals) {
       for (size_t i = 0; i < nv; ++i) {
         if (problem.HasParameterBlock(&x[3 * i]))
           problem.SetManifold(&x[3 * i], new costs::LineManifold(mesh.normals[i]));
