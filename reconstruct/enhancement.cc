@@ -5,6 +5,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <future>
 #include <opencv2/core/utility.hpp>
 #include <thread>
 #include <utility>
@@ -112,8 +113,13 @@ struct DisplacementHighPass::Impl {
   bool active = false;
   size_t vertices = 0;
   SparseCholesky solver;
-  SparseCholesky analysis;               // a copy of the solver's analysis, for TakeAnalysis
-  std::vector<Eigen::Vector3d> normals;  // the anchor's, for the `normal` field; empty for `vector`
+  SparseCholesky analysis;                // a copy of the solver's analysis, for TakeAnalysis
+  std::vector<Eigen::Vector3d> normals;   // the anchor's, for the `normal` field; empty for `vector`
+  std::shared_future<Status> factorised;  // the solver's numeric factorisation, on its own thread
+
+  ~Impl() {
+    if (factorised.valid()) factorised.wait();  // it writes `solver`
+  }
 };
 
 DisplacementHighPass::DisplacementHighPass() : impl_(std::make_unique<Impl>()) {}
@@ -155,7 +161,11 @@ StatusOr<DisplacementHighPass> DisplacementHighPass::Create(const Mesh& mesh, do
   Impl& impl = *filter.impl_;
   M23_RETURN_IF_ERROR(impl.solver.Analyze(a, "enhancement: the low-band filter"));
   M23_ASSIGN_OR_RETURN(impl.analysis, impl.solver.CopyAnalysis());  // before the factor: small
-  M23_RETURN_IF_ERROR(impl.solver.Factorize(a, "enhancement: the low-band filter"));
+  // The numeric factorisation (3 to 4 s at a million vertices) on a thread of its own, which Apply
+  // waits for: a step's assembly and factorisation, which need only the analysis, run beside it.
+  impl.factorised = std::async(std::launch::async, [solver = &impl.solver, a = std::move(a)] {
+                      return solver->Factorize(a, "enhancement: the low-band filter");
+                    }).share();
   // The anchor's own geometric normals (ComputeVertexNormals' definition), not any it carries.
   if (field == "normal") impl.normals = VertexNormalsFromFaceNormals(mesh, FaceNormals(mesh));
   impl.active = true;
@@ -169,6 +179,7 @@ SparseCholesky DisplacementHighPass::TakeAnalysis() {
 Status DisplacementHighPass::Apply(const std::vector<Eigen::Vector3d>& anchor,
                                    std::vector<Eigen::Vector3d>* vertices) const {
   if (!impl_->active) return Status::Ok();
+  M23_RETURN_IF_ERROR(impl_->factorised.get());
   const size_t n = impl_->vertices;
   if (anchor.size() != n || vertices->size() != n) {
     return InvalidInput("enhancement: the low-band filter was made for " + std::to_string(n) + " vertices");
@@ -253,27 +264,28 @@ constexpr int kMaxStepHalvings = 8;
 // orientation term, so the Gauss-Newton step is exact for the rest, as Ceres' one damped step is.
 // What this saves at a million vertices is Ceres' problem, its preprocessing and a new symbolic
 // analysis at every step (the pattern and CHOLMOD's ordering and supernodes are kept in `cache`
-// while the connectivity stays). `for_each_block(visit, part, parts)` visits the blocks of part
-// `part` of `parts`; the parts are assembled (and the energy evaluated) side by side, each into
-// its own sums, added up in part order.
-template <typename ForEachBlock>
-Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_block, int parts,
-                   EnhancementFactorCache* cache, EnhancementStep* step) {
+// while the connectivity stays). `for_each_block(visit, part, parts)` calls visit(cost, vertices)
+// for the blocks of part `part` of `parts` (a cost functor of internal/enhancement_costs.h, and
+// the vertices of its corners); the parts are assembled (and the energy evaluated) side by side,
+// each into its own sums, added up in part order. D is the unknowns per vertex: 3, or 1 along
+// its normal. Each block is evaluated on the stack with fixed-size matrices: nothing in the loop
+// over millions of blocks allocates.
+template <int D, typename ForEachBlock>
+Status SolveDirect(Mesh& mesh, const ForEachBlock& for_each_block, int parts, EnhancementFactorCache* cache,
+                   EnhancementStep* step) {
   auto& sys = cache->impl();
-  const int d = along_normals ? 1 : 3;
   const size_t nv = mesh.vertices.size();
-  if (!sys.Fits(mesh, d)) sys.Build(mesh, d);
+  if (!sys.Fits(mesh, D)) sys.Build(mesh, D);
   const auto nnz = static_cast<size_t>(sys.graph.matrix.nonZeros());
   // The columns of a block's Jacobian that move vertex v: J_v (3 columns) times its basis B_v
   // (the identity, or the normal).
-  // Sizes are bounded (6 residuals, 3 unknowns per vertex), so none of these small matrices
-  // allocates on the heap in the loop over millions of blocks.
-  using Basis = Eigen::Matrix<double, 3, Eigen::Dynamic, 0, 3, 3>;
-  using Columns = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 3>;
-  using Block = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 3, 3>;
+  using Basis = Eigen::Matrix<double, 3, D>;
   const auto basis = [&](int v) -> Basis {
-    if (along_normals) return mesh.normals[v];
-    return Eigen::Matrix3d::Identity();
+    if constexpr (D == 1) {
+      return mesh.normals[v];
+    } else {
+      return Basis::Identity();
+    }
   };
   // What one part sums: the energy, and while assembling g and H's values (part 0 writes the
   // matrix's own, the others their own copies).
@@ -292,42 +304,30 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
     return sums;
   };
   // Adds one block's residuals, gradient and Gauss-Newton Hessian (its lower triangle) to `sum`.
-  const auto add_block = [&](Sums& sum, double* values, std::vector<double>& residuals,
-                             std::vector<double>& jacobian_storage, ceres::CostFunction* raw,
-                             const std::array<int, 3>& vertices, int count) {
-    const int rows = raw->num_residuals();
-    if (rows > Columns::MaxRowsAtCompileTime) {
-      sum.status =
-          Failed("enhancement: a residual block of " + std::to_string(rows) + " residuals (the direct solver takes 6)");
-      return;
-    }
-    residuals.resize(rows);
-    jacobian_storage.resize(static_cast<size_t>(rows) * 3 * count);
-    const double* parameters[3];
-    double* jacobians[3];
-    for (int k = 0; k < count; ++k) {
-      parameters[k] = mesh.vertices[vertices[k]].data();
-      jacobians[k] = jacobian_storage.data() + static_cast<size_t>(rows) * 3 * k;
-    }
-    if (!raw->Evaluate(parameters, residuals.data(), jacobians)) {
+  const auto add_block = [&](Sums& sum, double* values, const auto& cost, const std::array<int, 3>& vertices) {
+    using Cost = std::decay_t<decltype(cost)>;
+    constexpr int kRows = Cost::kResiduals, kCorners = Cost::kCorners;
+    Eigen::Matrix<double, kRows, 1> r;
+    Eigen::Matrix<double, kRows, 3 * kCorners, Eigen::RowMajor> jacobian;  // as Linearize writes it
+    const double* parameters[kCorners];
+    for (int k = 0; k < kCorners; ++k) parameters[k] = mesh.vertices[vertices[k]].data();
+    if (!costs::Linearize(cost, parameters, r.data(), jacobian.data())) {
       sum.status = Failed("enhancement: a residual block could not be evaluated");
       return;
     }
-    const Eigen::Map<const Eigen::VectorXd> r(residuals.data(), rows);
     sum.cost += 0.5 * r.squaredNorm();
-    Columns k_blocks[3];
-    for (int k = 0; k < count; ++k) {
-      const Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>> j(jacobians[k], rows, 3);
-      k_blocks[k] = j * basis(vertices[k]);
-      sum.gradient.segment(d * vertices[k], d) += k_blocks[k].transpose() * r;
+    Eigen::Matrix<double, kRows, D> k_blocks[kCorners];
+    for (int k = 0; k < kCorners; ++k) {
+      k_blocks[k] = jacobian.template middleCols<3>(3 * k) * basis(vertices[k]);
+      sum.gradient.template segment<D>(D * vertices[k]) += k_blocks[k].transpose() * r;
     }
-    for (int a = 0; a < count; ++a) {
-      for (int b = 0; b < count; ++b) {
+    for (int a = 0; a < kCorners; ++a) {
+      for (int b = 0; b < kCorners; ++b) {
         const int i = vertices[a], j = vertices[b];
-        if (i < j) continue;                                        // the lower triangle only
-        const Block block = k_blocks[a].transpose() * k_blocks[b];  // rows of i, columns of j
-        for (int c = 0; c < d; ++c) {
-          for (int rr = (i == j ? c : 0); rr < d; ++rr) {
+        if (i < j) continue;                                                              // the lower triangle only
+        const Eigen::Matrix<double, D, D> block = k_blocks[a].transpose() * k_blocks[b];  // rows of i, columns of j
+        for (int c = 0; c < D; ++c) {
+          for (int rr = (i == j ? c : 0); rr < D; ++rr) {
             const Eigen::Index at = sys.Entry(i, j, rr, c);
             if (at < 0) {
               sum.status = Failed("enhancement: a residual block joins vertices " + std::to_string(i) + " and " +
@@ -348,12 +348,10 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
     } else {
       std::fill(values, values + nnz, 0.0);
     }
-    sum.gradient = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(d * nv));
-    std::vector<double> residuals, jacobian_storage;
+    sum.gradient = Eigen::VectorXd::Zero(static_cast<Eigen::Index>(D * nv));
     for_each_block(
-        [&](ceres::CostFunction* raw, const std::array<int, 3>& vertices, int count) {
-          const std::unique_ptr<ceres::CostFunction> owned(raw);
-          if (sum.status.ok()) add_block(sum, values, residuals, jacobian_storage, raw, vertices, count);
+        [&](const auto& cost, const std::array<int, 3>& vertices) {
+          if (sum.status.ok()) add_block(sum, values, cost, vertices);
         },
         part, parts);
   });
@@ -371,7 +369,7 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
   // An unknown no block moves (a vertex no face uses, or a zero normal along which to move) has a
   // zero column (H = J^T J): it stays where it is.
   for (size_t v = 0; v < nv; ++v) {
-    for (int c = 0; c < d; ++c) {
+    for (int c = 0; c < D; ++c) {
       double& diagonal = values[sys.Entry(static_cast<int>(v), static_cast<int>(v), c, c)];
       if (diagonal == 0) diagonal = 1;
     }
@@ -388,17 +386,16 @@ Status SolveDirect(Mesh& mesh, bool along_normals, const ForEachBlock& for_each_
   std::vector<Eigen::Vector3d> candidate(nv);
   const auto energy_at = [&](double fraction) -> StatusOr<double> {
     for (size_t v = 0; v < nv; ++v)
-      candidate[v] = mesh.vertices[v] + fraction * (basis(static_cast<int>(v)) * delta.segment(d * v, d));
+      candidate[v] = mesh.vertices[v] + fraction * (basis(static_cast<int>(v)) * delta.template segment<D>(D * v));
     const std::vector<Sums> ends = in_parts([&](int part, Sums& sum) {
-      std::vector<double> residuals;
       for_each_block(
-          [&](ceres::CostFunction* raw, const std::array<int, 3>& vertices, int count) {
-            const std::unique_ptr<ceres::CostFunction> owned(raw);
+          [&](const auto& cost, const std::array<int, 3>& vertices) {
+            using Cost = std::decay_t<decltype(cost)>;
             if (!sum.status.ok()) return;
-            residuals.resize(raw->num_residuals());
-            const double* parameters[3];
-            for (int k = 0; k < count; ++k) parameters[k] = candidate[vertices[k]].data();
-            if (!raw->Evaluate(parameters, residuals.data(), nullptr)) {
+            double residuals[Cost::kResiduals];
+            const double* parameters[Cost::kCorners];
+            for (int k = 0; k < Cost::kCorners; ++k) parameters[k] = candidate[vertices[k]].data();
+            if (!costs::Residuals(cost, parameters, residuals)) {
               sum.status = Failed("enhancement: a residual block could not be evaluated");
               return;
             }
@@ -485,19 +482,18 @@ StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eig
       const double w = (targets.weights.empty() ? 1.0 : targets.weights[f]) * face_areas[f] / mean_face_area;
       if (!(w > 0)) continue;
       const auto& face = mesh.faces[f];
-      visit(costs::FaceEdgesCost::Create(targets.normals[f], w, scale), std::array<int, 3>{face[0], face[1], face[2]},
-            3);
+      const std::array<int, 3> corners{face[0], face[1], face[2]};
+      visit(costs::FaceEdgesCost(targets.normals[f], w, scale), corners);
       if (options.orientation_weight > 0 && face_areas[f] > 0) {
-        visit(costs::OrientationCost::Create(targets.normals[f], face_areas[f], options.orientation_weight * w),
-              std::array<int, 3>{face[0], face[1], face[2]}, 3);
+        visit(costs::OrientationCost(targets.normals[f], face_areas[f], options.orientation_weight * w), corners);
       }
     }
     for (size_t i = share(nv, part); i < share(nv, part + 1); ++i) {
       if (!(vertex_areas[i] > 0)) continue;
       const double a = 2 * vertex_areas[i] / mean_face_area;
-      visit(costs::AnchorCost::Create(anchor[i], mesh.vertices[i], mesh.normals[i], position_weight * a,
-                                      options.tangential_weight * a, scale),
-            std::array<int, 3>{static_cast<int>(i), 0, 0}, 1);
+      visit(costs::AnchorCost(anchor[i], mesh.vertices[i], mesh.normals[i], position_weight * a,
+                              options.tangential_weight * a, scale),
+            std::array<int, 3>{static_cast<int>(i), 0, 0});
     }
   };
 
@@ -509,17 +505,19 @@ StatusOr<EnhancementStep> EnhanceStep(const Mesh& current, const std::vector<Eig
     EnhancementFactorCache local;
     // Each part beyond the first holds a copy of H's values: no more parts than cores.
     const int parts = std::min(threads, std::max(1, static_cast<int>(std::thread::hardware_concurrency())));
-    M23_RETURN_IF_ERROR(SolveDirect(mesh, along_normals, for_each_block, parts, cache ? cache : &local, &step));
+    EnhancementFactorCache* const sys = cache ? cache : &local;
+    M23_RETURN_IF_ERROR(along_normals ? SolveDirect<1>(mesh, for_each_block, parts, sys, &step)
+                                      : SolveDirect<3>(mesh, for_each_block, parts, sys, &step));
   } else {
     std::vector<double> x(3 * nv);
     for (size_t i = 0; i < nv; ++i)
       for (int k = 0; k < 3; ++k) x[3 * i + k] = mesh.vertices[i][k];
     ceres::Problem problem;
     for_each_block(
-        [&](ceres::CostFunction* cost, const std::array<int, 3>& vertices, int count) {
+        [&](const auto& cost, const std::array<int, 3>& vertices) {
           std::vector<double*> blocks;
-          for (int k = 0; k < count; ++k) blocks.push_back(&x[3 * vertices[k]]);
-          problem.AddResidualBlock(cost, nullptr, blocks);
+          for (int k = 0; k < std::decay_t<decltype(cost)>::kCorners; ++k) blocks.push_back(&x[3 * vertices[k]]);
+          problem.AddResidualBlock(costs::AutoDiff(cost), nullptr, blocks);
         },
         0, 1);
     if (along_normals) {

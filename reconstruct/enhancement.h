@@ -155,7 +155,9 @@ struct EnhancementResult {
 class DisplacementHighPass {
  public:
   /// `wavelength_frac` (of the mesh's bounding-sphere diameter) <= 0 makes Apply a no-op. `field`
-  /// as EnhancementOptions::anchor_field.
+  /// as EnhancementOptions::anchor_field. Returns once the filter's symbolic analysis is made
+  /// (TakeAnalysis); its numeric factorisation runs on, on a thread of its own, and the first
+  /// Apply waits for it (and returns its error, if it failed).
   static StatusOr<DisplacementHighPass> Create(const Mesh& mesh, double wavelength_frac,
                                                const std::string& field = "normal");
   DisplacementHighPass(DisplacementHighPass&&) noexcept;

@@ -338,10 +338,12 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
       }
     }
     if (pass == 0) {  // the mesh is still the anchor
-      // The low-band filter (its factorisation, 5 to 7 s at a million vertices) is made on another
-      // thread beside the first blend, which does not need it; the first step waits for it. Not
-      // beside a step: two factorisations at once contend for OpenBLAS's threads (a step's 3.3 s
-      // became 14.7 s). It reads the anchor, which nothing changes until the first step.
+      // The low-band filter is made on another thread beside the first blend, which does not need
+      // it; the first step waits for its symbolic analysis (which it shares), and its numeric
+      // factorisation runs on beside that step's own until the step applies it (Create). Two
+      // factorisations at once take a core each: BLAS runs on the calling thread
+      // (sparse_cholesky.cc), where OpenBLAS's own threads had made a step's 3.3 s into 14.7 s.
+      // It reads the anchor, which nothing changes until the first step.
       high_pass_made = std::async(std::launch::async, [&mesh, &options] {
         return DisplacementHighPass::Create(mesh, options.enhancement.anchor_wavelength_frac,
                                             options.enhancement.anchor_field);

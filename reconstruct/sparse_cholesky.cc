@@ -2,7 +2,11 @@
 
 #include <Eigen/CholmodSupport>
 #include <algorithm>
+#include <mutex>
 #include <vector>
+
+// OpenBLAS's own interface (its cblas.h, which would clash with other BLAS headers, declares it).
+extern "C" void openblas_set_num_threads(int threads);
 
 namespace m23 {
 
@@ -43,9 +47,21 @@ class KeptAnalysisLLT : public Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<d
   }
 };
 
+// OpenBLAS (CMakeLists.txt) on the calling thread only. The merge pipeline factorises on one
+// thread while its own work runs on the other core (the low-band filter's factorisation beside a
+// step's assembly and factorisation); OpenBLAS's threads would take that core, and measured at a
+// million vertices they gained the factorisation nothing (3.1 to 3.7 s a step either way), while
+// spinning between calls (the process's system time 28 s to 15 s; docs/baselines.md, Scale).
+void BlasOnTheCallingThread() {
+  static std::once_flag once;
+  std::call_once(once, [] { openblas_set_num_threads(1); });
+}
+
 }  // namespace
 
 struct SparseCholesky::Impl {
+  Impl() { BlasOnTheCallingThread(); }
+
   KeptAnalysisLLT solver;
   std::vector<int> outer, inner;  // the pattern of the last analysis
   bool analysed = false;

@@ -5,13 +5,64 @@
 #include <ceres/ceres.h>
 
 #include <Eigen/Core>
+#include <utility>
 
 namespace m23::costs {
+
+// Each functor below states its residual count (kResiduals) and how many corners (3-vectors) it
+// reads (kCorners); its templated operator() is the one definition of its residuals, evaluated
+// on doubles, on ceres::Jets for derivatives, and by Ceres itself (AutoDiff).
+
+template <typename Cost, typename T, size_t... I>
+bool CallCost(const Cost& cost, const T* const* corners, T* residuals, std::index_sequence<I...>) {
+  return cost(corners[I]..., residuals);
+}
+
+/// The residuals at `corners` (Cost::kCorners pointers to 3 doubles).
+template <typename Cost>
+bool Residuals(const Cost& cost, const double* const* corners, double* residuals) {
+  return CallCost(cost, corners, residuals, std::make_index_sequence<Cost::kCorners>());
+}
+
+/// The residuals and their Jacobian (row-major, kResiduals x 3 kCorners: corner k's coordinates in
+/// columns 3k .. 3k+2) by forward-mode automatic differentiation on ceres::Jet, the derivatives
+/// ceres::AutoDiffCostFunction takes, without building one: the direct solver evaluates millions
+/// of blocks a step.
+template <typename Cost>
+bool Linearize(const Cost& cost, const double* const* corners, double* residuals, double* jacobian) {
+  constexpr int kColumns = 3 * Cost::kCorners;
+  using Jet = ceres::Jet<double, kColumns>;
+  Jet x[Cost::kCorners][3];
+  const Jet* at[Cost::kCorners];
+  for (int k = 0; k < Cost::kCorners; ++k) {
+    for (int c = 0; c < 3; ++c) x[k][c] = Jet(corners[k][c], 3 * k + c);
+    at[k] = x[k];
+  }
+  Jet r[Cost::kResiduals];
+  if (!CallCost(cost, at, r, std::make_index_sequence<Cost::kCorners>())) return false;
+  for (int i = 0; i < Cost::kResiduals; ++i) {
+    residuals[i] = r[i].a;
+    for (int j = 0; j < kColumns; ++j) jacobian[i * kColumns + j] = r[i].v[j];
+  }
+  return true;
+}
+
+/// A Ceres cost function of the functor, for Ceres' solvers and its gradient checker.
+template <typename Cost>
+ceres::CostFunction* AutoDiff(const Cost& cost) {
+  static_assert(Cost::kCorners == 1 || Cost::kCorners == 3, "a cost reads one corner or three");
+  if constexpr (Cost::kCorners == 3) {
+    return new ceres::AutoDiffCostFunction<Cost, Cost::kResiduals, 3, 3, 3>(new Cost(cost));
+  } else {
+    return new ceres::AutoDiffCostFunction<Cost, Cost::kResiduals, 3>(new Cost(cost));
+  }
+}
 
 /// The three residuals r_k = factor N . (x_{k+1} - x_k) of a triangle (x_0, x_1, x_2): each edge
 /// orthogonal to the face's target normal N (the linear normal constraint of Nehab et al. 2005,
 /// section 4, with one target per face). factor = sqrt(weight) / scale.
 struct FaceEdgesCost {
+  static constexpr int kResiduals = 3, kCorners = 3;
   FaceEdgesCost(const Eigen::Vector3d& normal, double weight, double scale)
       : normal_(normal), factor_(std::sqrt(weight) / scale) {}
   template <typename T>
@@ -26,7 +77,7 @@ struct FaceEdgesCost {
     return true;
   }
   static ceres::CostFunction* Create(const Eigen::Vector3d& normal, double weight, double scale) {
-    return new ceres::AutoDiffCostFunction<FaceEdgesCost, 3, 3, 3, 3>(new FaceEdgesCost(normal, weight, scale));
+    return AutoDiff(FaceEdgesCost(normal, weight, scale));
   }
 
  private:
@@ -40,6 +91,7 @@ struct FaceEdgesCost {
 /// alike, it tells a folded face from an unfolded one, and it resists a face's shrinking. Bilinear
 /// in the corners: each enhancement step takes one Gauss-Newton step of it.
 struct OrientationCost {
+  static constexpr int kResiduals = 3, kCorners = 3;
   OrientationCost(const Eigen::Vector3d& normal, double area, double weight)
       : normal_(normal), inv_(1.0 / (2 * area)), factor_(std::sqrt(weight)) {}
   template <typename T>
@@ -51,7 +103,7 @@ struct OrientationCost {
     return true;
   }
   static ceres::CostFunction* Create(const Eigen::Vector3d& normal, double area, double weight) {
-    return new ceres::AutoDiffCostFunction<OrientationCost, 3, 3, 3, 3>(new OrientationCost(normal, area, weight));
+    return AutoDiff(OrientationCost(normal, area, weight));
   }
 
  private:
@@ -63,6 +115,7 @@ struct OrientationCost {
 /// position, and sqrt(tangential_weight) (I - n n^T)(x - xk) / scale, the pull to its previous
 /// position xk within the tangent plane of its previous normal n.
 struct AnchorCost {
+  static constexpr int kResiduals = 6, kCorners = 1;
   AnchorCost(const Eigen::Vector3d& x0, const Eigen::Vector3d& xk, const Eigen::Vector3d& n, double position_weight,
              double tangential_weight, double scale)
       : x0_(x0),
@@ -82,8 +135,7 @@ struct AnchorCost {
   }
   static ceres::CostFunction* Create(const Eigen::Vector3d& x0, const Eigen::Vector3d& xk, const Eigen::Vector3d& n,
                                      double position_weight, double tangential_weight, double scale) {
-    return new ceres::AutoDiffCostFunction<AnchorCost, 6, 3>(
-        new AnchorCost(x0, xk, n, position_weight, tangential_weight, scale));
+    return AutoDiff(AnchorCost(x0, xk, n, position_weight, tangential_weight, scale));
   }
 
  private:

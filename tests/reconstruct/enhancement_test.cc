@@ -43,6 +43,46 @@ TEST(EnhancementCosts, AutomaticDerivativesMatchNumeric) {
   ExpectDerivativesMatch(costs::OrientationCost::Create(Eigen::Vector3d(0, 0.6, 0.8), 0.7, 1.5), 3);
 }
 
+// The direct solver differentiates the functors on the stack (costs::Linearize, ceres::Jet);
+// Ceres' solvers through AutoDiffCostFunction. Both must give the same residuals and Jacobians,
+// to the bit (the same Jets, the same arithmetic), at random points.
+template <typename Cost>
+void ExpectLinearizeIsAutoDiff(const Cost& cost) {
+  const std::unique_ptr<ceres::CostFunction> reference(costs::AutoDiff(cost));
+  constexpr int kRows = Cost::kResiduals, kCorners = Cost::kCorners;
+  std::mt19937 rng(11);
+  std::normal_distribution<double> g;
+  for (int trial = 0; trial < 10; ++trial) {
+    double corners[kCorners][3];
+    const double* at[kCorners];
+    for (int k = 0; k < kCorners; ++k) {
+      for (double& x : corners[k]) x = g(rng);
+      at[k] = corners[k];
+    }
+    double residuals[kRows], jacobian[kRows * 3 * kCorners], plain[kRows];
+    ASSERT_TRUE(costs::Linearize(cost, at, residuals, jacobian));
+    ASSERT_TRUE(costs::Residuals(cost, at, plain));
+    double expected[kRows], blocks[kCorners][kRows * 3];
+    double* jacobians[kCorners];
+    for (int k = 0; k < kCorners; ++k) jacobians[k] = blocks[k];
+    ASSERT_TRUE(reference->Evaluate(at, expected, jacobians));
+    for (int i = 0; i < kRows; ++i) {
+      EXPECT_EQ(residuals[i], expected[i]) << i;
+      EXPECT_EQ(plain[i], expected[i]) << i;
+      for (int k = 0; k < kCorners; ++k)
+        for (int c = 0; c < 3; ++c)
+          EXPECT_EQ(jacobian[i * 3 * kCorners + 3 * k + c], blocks[k][i * 3 + c]) << i << " " << k << " " << c;
+    }
+  }
+}
+
+TEST(EnhancementCosts, StackDerivativesAreAutoDiffCostFunctions) {
+  ExpectLinearizeIsAutoDiff(costs::FaceEdgesCost(Eigen::Vector3d(0, 0.6, 0.8), 1.5, 0.3));
+  ExpectLinearizeIsAutoDiff(costs::OrientationCost(Eigen::Vector3d(0, 0.6, 0.8), 0.7, 1.5));
+  ExpectLinearizeIsAutoDiff(
+      costs::AnchorCost({0.1, -0.2, 0.3}, {0.4, 0.1, -0.3}, Eigen::Vector3d(1, 2, -2).normalized(), 0.5, 2.0, 0.7));
+}
+
 TEST(EnhancementCosts, OrientationTellsAFaceFromItsMirrorImage) {
   const costs::OrientationCost cost(Eigen::Vector3d(0, 0, 1), 0.5, 4.0);  // area 0.5, factor 2
   const double a[3] = {0, 0, 0}, b[3] = {1, 0, 0}, c[3] = {0, 1, 0};
@@ -174,6 +214,17 @@ TEST(Enhancement, HighPassAlongTheNormalsRemovesAUniformOffset) {
   double moved = 0;
   for (size_t i = 0; i < turned.size(); ++i) moved = std::max(moved, (after_turn[i] - turned[i]).norm());
   EXPECT_LT(moved, 1e-3 * 0.01);
+
+  // The filter factorises on a thread of its own after Create returns; moved at once (while that
+  // thread may still run) it filters as one that was used where it was made, to the bit.
+  auto again = DisplacementHighPass::Create(sphere, 20 * MeanEdgeLength(sphere) / 2, "normal");
+  ASSERT_TRUE(again.ok());
+  DisplacementHighPass moved_filter = std::move(*again);
+  std::vector<Eigen::Vector3d> kept_again = bumps;
+  ASSERT_TRUE(moved_filter.Apply(sphere.vertices, &kept_again).ok());
+  EXPECT_EQ(kept_again, kept);
+  // One dropped before its factorisation is read waits for it and goes.
+  EXPECT_TRUE(DisplacementHighPass::Create(sphere, 20 * MeanEdgeLength(sphere) / 2, "normal").ok());
 
   auto wrong = DisplacementHighPass::Create(sphere, 0.1, "radial");
   ASSERT_FALSE(wrong.ok());
