@@ -14,39 +14,51 @@
 
 namespace {
 
-// Large allocations on transparent huge pages: glibc's malloc.hugetlb tunable (glibc 2.35 and
-// later; Debian 12 has 2.36) advises every buffer malloc maps to the kernel, which then faults a
-// 2 MB page where it faulted 512 small ones (what a small page's first touch costs on these
-// machines: core/large_mat.h, which does the same for the library's own large images wherever it
-// runs). The merge allocates and frees buffers of hundreds of megabytes at every step (the
-// blend's pixels and systems, the enhancement's factor): the 1,000,000-vertex merge spent a fifth
-// of its time faulting fresh pages in (docs/baselines.md, Scale). Tunables are read only when a
-// process starts, so the binary starts itself again, once, with the tunable added: the same
-// process (exec keeps the pid, the arguments, the environment and the open files).
-// GLIBC_TUNABLES that already names the tunable is left as it is; M23_HUGE_PAGES=0 keeps the
-// default allocator. Where exec fails the process goes on as it is.
+// The environment the merge is measured in, which only takes effect when a process starts (glibc
+// reads its tunables, libgomp its settings, before main), so the binary starts itself again, once,
+// with what is missing added: the same process (exec keeps the pid, the arguments, the environment
+// and the open files). Where exec fails the process goes on as it is.
+//
+// - Large allocations on transparent huge pages: glibc's malloc.hugetlb tunable (glibc 2.35 and
+//   later; Debian 12 has 2.36) advises every buffer malloc maps to the kernel, which then faults a
+//   2 MB page where it faulted 512 small ones (what a small page's first touch costs on these
+//   machines: core/large_mat.h, which does the same for the library's own large images wherever
+//   it runs). The merge allocates and frees buffers of hundreds of megabytes at every step (the
+//   blend's pixels and systems, the enhancement's factor): the 1,000,000-vertex merge spent a
+//   fifth of its time faulting fresh pages in (docs/baselines.md, Scale). GLIBC_TUNABLES that
+//   already names the tunable is left as it is; M23_HUGE_PAGES=0 keeps the default allocator.
+// - OpenMP threads that sleep when idle (OMP_WAIT_POLICY=passive, unless set): CHOLMOD's
+//   factorisation runs short OpenMP loops, and libgomp's threads spin after each, on the core
+//   that the pipeline's other work (the low-band filter's factorisation, the first blend) runs on:
+//   the 1,000,000-vertex merge 58.8 s to 56.6 s, its factorisations 3.45 s to 3.0 s.
 constexpr char kHugePagesTunable[] = "glibc.malloc.hugetlb";
 
-void RestartOnHugePages(char** argv) {
+void RestartInTunedEnvironment(char** argv) {
+  bool changed = false;
   const char* off = std::getenv("M23_HUGE_PAGES");
-  if (off && std::string(off) == "0") return;
   const char* given = std::getenv("GLIBC_TUNABLES");
   const std::string before = given ? given : "";
-  if (before.find(kHugePagesTunable) != std::string::npos) return;
-  const std::string tunables = before + (before.empty() ? "" : ":") + kHugePagesTunable + "=1";
-  if (setenv("GLIBC_TUNABLES", tunables.c_str(), 1) != 0) return;
+  if (!(off && std::string(off) == "0") && before.find(kHugePagesTunable) == std::string::npos) {
+    const std::string tunables = before + (before.empty() ? "" : ":") + kHugePagesTunable + "=1";
+    changed = setenv("GLIBC_TUNABLES", tunables.c_str(), 1) == 0 || changed;
+  }
+  const bool wait_policy_given = std::getenv("OMP_WAIT_POLICY") != nullptr;
+  if (!wait_policy_given) changed = setenv("OMP_WAIT_POLICY", "passive", 1) == 0 || changed;
+  if (!changed) return;
   execv("/proc/self/exe", argv);
+  // Still here: exec failed, and the process goes on in the environment it was given.
   if (given) {
     setenv("GLIBC_TUNABLES", before.c_str(), 1);
   } else {
     unsetenv("GLIBC_TUNABLES");
   }
+  if (!wait_policy_given) unsetenv("OMP_WAIT_POLICY");
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  RestartOnHugePages(argv);
+  RestartInTunedEnvironment(argv);
   CLI::App app{"merge23d: capture, photometric stereo and Merge2-3D reconstruction"};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("merge23d ") + M23_VERSION);
@@ -81,6 +93,9 @@ int main(int argc, char** argv) {
       tunables && std::string(tunables).find(kHugePagesTunable) != std::string::npos) {
     m23::GetLogger("merge23d")
         ->debug("process {}: large allocations on transparent huge pages (GLIBC_TUNABLES={})", getpid(), tunables);
+  }
+  if (const char* policy = std::getenv("OMP_WAIT_POLICY")) {
+    m23::GetLogger("merge23d")->debug("process {}: OMP_WAIT_POLICY={}", getpid(), policy);
   }
   m23::Status status = m23::Status::Ok();
   try {

@@ -259,9 +259,44 @@ StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::
   return table;
 }
 
+namespace {
+
+// The blend's system on `mesh`'s faces: a diagonal entry per face and the four entries of each
+// adjacent pair, in the order the blend adds its terms (so the sums are the same as when the
+// matrix was assembled from triplets in that order).
+void MakeBlendingTopology(const Mesh& mesh, BlendingTopology* topology) {
+  const auto n = static_cast<int>(mesh.faces.size());
+  topology->faces = mesh.faces;
+  topology->pairs = AdjacentFacePairs(mesh);
+  std::vector<Eigen::Triplet<double>> triplets;
+  triplets.reserve(static_cast<size_t>(n) + 4 * topology->pairs.size());
+  for (int f = 0; f < n; ++f) triplets.emplace_back(f, f, 1.0);
+  for (const auto& [f, g] : topology->pairs) {
+    triplets.emplace_back(f, g, 1.0);
+    triplets.emplace_back(g, f, 1.0);
+  }
+  Eigen::SparseMatrix<double>& a = topology->pattern;
+  a.resize(n, n);
+  a.setFromTriplets(triplets.begin(), triplets.end());
+  const auto entry = [&](int row, int col) -> Eigen::Index {
+    const int* begin = a.innerIndexPtr() + a.outerIndexPtr()[col];
+    const int* end = a.innerIndexPtr() + a.outerIndexPtr()[col + 1];
+    return a.outerIndexPtr()[col] + (std::lower_bound(begin, end, row) - begin);
+  };
+  topology->diagonal.resize(static_cast<size_t>(n));
+  for (int f = 0; f < n; ++f) topology->diagonal[f] = entry(f, f);
+  topology->pair_entries.resize(topology->pairs.size());
+  for (size_t p = 0; p < topology->pairs.size(); ++p) {
+    const auto [f, g] = topology->pairs[p];
+    topology->pair_entries[p] = {entry(f, f), entry(g, g), entry(f, g), entry(g, f)};
+  }
+}
+
+}  // namespace
+
 StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<AlignedView>& views,
                                    const BlendingOptions& options, const std::vector<Eigen::Vector3d>* fold_prior,
-                                   const std::vector<Eigen::Vector3d>* initial) {
+                                   const std::vector<Eigen::Vector3d>* initial, BlendingTopology* topology) {
   const auto start = std::chrono::steady_clock::now();
   M23_ASSIGN_OR_RETURN(const FaceSampleTable table, MapNormalsToFaces(caster, views, options));
   const Mesh& mesh = caster.mesh();
@@ -282,8 +317,13 @@ StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<Al
       if (own[f].dot((*fold_prior)[f]) < 0) own[f] = (*fold_prior)[f];
     }
   }
-  std::vector<Eigen::Triplet<double>> triplets;
-  triplets.reserve(static_cast<size_t>(n) * 7);
+  BlendingTopology local;
+  BlendingTopology& system = topology ? *topology : local;
+  if (system.faces != mesh.faces || system.diagonal.size() != static_cast<size_t>(n))
+    MakeBlendingTopology(mesh, &system);
+  Eigen::SparseMatrix<double>& a = system.pattern;
+  double* values = a.valuePtr();
+  std::fill(values, values + a.nonZeros(), 0.0);
   Eigen::MatrixXd rhs = Eigen::MatrixXd::Zero(n, 3);
   BlendResult result;
   result.views_per_face.assign(n, 0);
@@ -301,37 +341,36 @@ StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<Al
     } else {
       ++result.seen_faces;
     }
-    triplets.emplace_back(f, f, w_total);
+    values[system.diagonal[f]] += w_total;
     rhs.row(f) += b.transpose();
   }
   // Gradient terms: per view that sees both faces, its own difference; the mesh's where none does.
-  for (const auto& [f, g] : AdjacentFacePairs(mesh)) {
+  for (size_t p = 0; p < system.pairs.size(); ++p) {
+    const auto [f, g] = system.pairs[p];
     double w_sum = 0;
     Eigen::Vector3d d = Eigen::Vector3d::Zero();
     for (size_t i = table.Begin(f); i < table.End(f); ++i) {
       for (size_t j = table.Begin(g); j < table.End(g); ++j) {
-        const FaceSample& a = table.samples[i];
-        const FaceSample& b = table.samples[j];
-        if (a.view != b.view) continue;
-        const double w = options.edge_weight * std::min(a.weight, b.weight);
+        const FaceSample& sa = table.samples[i];
+        const FaceSample& sb = table.samples[j];
+        if (sa.view != sb.view) continue;
+        const double w = options.edge_weight * std::min(sa.weight, sb.weight);
         w_sum += w;
-        d += w * (a.normal - b.normal);
+        d += w * (sa.normal - sb.normal);
       }
     }
     if (w_sum == 0) {
       w_sum = options.unseen_weight;
       d = options.unseen_weight * (own[f] - own[g]);
     }
-    triplets.emplace_back(f, f, w_sum);
-    triplets.emplace_back(g, g, w_sum);
-    triplets.emplace_back(f, g, -w_sum);
-    triplets.emplace_back(g, f, -w_sum);
+    const auto& at = system.pair_entries[p];
+    values[at[0]] += w_sum;
+    values[at[1]] += w_sum;
+    values[at[2]] -= w_sum;
+    values[at[3]] -= w_sum;
     rhs.row(f) += d.transpose();
     rhs.row(g) -= d.transpose();
   }
-  Eigen::SparseMatrix<double> a(n, n);
-  a.setFromTriplets(triplets.begin(), triplets.end());
-  triplets = {};
   // Conjugate gradients (diagonal preconditioner) from `initial` or the mesh's own normals: the
   // system is strongly diagonal (each seen face's sample weights), so about 30 iterations meet
   // kBlendTolerance where a factorisation of 2,000,000 faces takes 9 s (docs/algorithms.md,

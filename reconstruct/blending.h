@@ -25,7 +25,10 @@
 // blended face normals (ComputeVertexNormals' definition).
 #pragma once
 
+#include <Eigen/SparseCore>
+#include <array>
 #include <opencv2/core.hpp>
+#include <utility>
 #include <vector>
 
 #include "core/camera.h"
@@ -145,6 +148,17 @@ StatusOr<FacePixels> CollectFacePixels(const RayCaster& caster, const AlignedVie
 StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::vector<AlignedView>& views,
                                             const BlendingOptions& options);
 
+/// What the blends on one connectivity share (a merge's steps blend on the same faces): the
+/// adjacent face pairs and the sparsity of the blend's system, with where each face's and each
+/// pair's terms go in its values.
+struct BlendingTopology {
+  std::vector<Eigen::Vector3i> faces;                     ///< The faces it was made for.
+  std::vector<std::pair<int, int>> pairs;                 ///< AdjacentFacePairs, in its order.
+  Eigen::SparseMatrix<double> pattern;                    ///< The system's sparsity (both triangles).
+  std::vector<Eigen::Index> diagonal;                     ///< Per face: its diagonal entry in the values.
+  std::vector<std::array<Eigen::Index, 4>> pair_entries;  ///< Per pair (f, g): (f, f), (g, g), (f, g), (g, f).
+};
+
 /// Blends the views' normals on the caster's mesh. Errors name the view that does not match.
 /// The system is solved by conjugate gradients to a relative residual of 1e-8, or, should they
 /// not converge, by a sparse Cholesky factorisation. `fold_prior` (optional, one normal per face;
@@ -153,10 +167,13 @@ StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::
 /// instead of its own (which would keep the fold). `initial` (optional, one vector per face) is
 /// where the conjugate gradients begin, the mesh's own normals otherwise: the merge pipeline
 /// passes the last step's blend, which the small step between two blends leaves nearly solved.
+/// `topology` (may be null) is used when it was made for the mesh's faces, and made again
+/// otherwise; the result is the same either way.
 StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<AlignedView>& views,
                                    const BlendingOptions& options,
                                    const std::vector<Eigen::Vector3d>* fold_prior = nullptr,
-                                   const std::vector<Eigen::Vector3d>* initial = nullptr);
+                                   const std::vector<Eigen::Vector3d>* initial = nullptr,
+                                   BlendingTopology* topology = nullptr);
 
 /// The views' masks and confidences checked against their maps and cameras.
 Status CheckAlignedViews(const std::vector<AlignedView>& views);

@@ -299,6 +299,7 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
   std::vector<Eigen::Vector3d> last_blend;  // where the next blend's solve starts
   EnhancementFactorCache factor_cache;
   SnappingTopology snapping_topology;
+  BlendingTopology blending_topology;
   MergeResult result;
   int step_index = 0;  // the position-weight schedule runs on across passes
   for (int pass = 0; pass < passes; ++pass) {
@@ -355,8 +356,9 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
     for (int step = 0; step < iterations; ++step) {
       auto t1 = std::chrono::steady_clock::now();
       M23_ASSIGN_OR_RETURN(caster, RayCaster::Create(mesh));
-      M23_ASSIGN_OR_RETURN(BlendResult blend, BlendNormals(*caster, aligned, options.blending, &anchor_normals,
-                                                           last_blend.empty() ? nullptr : &last_blend));
+      M23_ASSIGN_OR_RETURN(BlendResult blend,
+                           BlendNormals(*caster, aligned, options.blending, &anchor_normals,
+                                        last_blend.empty() ? nullptr : &last_blend, &blending_topology));
       last_blend = blend.face_normals;
       // Its acceleration structure is not read again: freed before the step's factorisation and
       // the snapping's own caster (the 1,000,000-vertex merge: 3480 MiB at peak against 3690).

@@ -148,9 +148,10 @@ TEST(Cli, MissingMeshExitsTwoNamingIt) {
   EXPECT_NE(run.out.find("/nonexistent/a.ply: no such file"), std::string::npos) << run.out;
 }
 
-// The binary starts itself again once with glibc's huge-page tunable (apps/main.cc): the same
-// process (the pid the shell exec'd), the user's own tunables kept, none with M23_HUGE_PAGES=0.
-TEST(Cli, RestartsOnceOnHugePagesAsTheSameProcess) {
+// The binary starts itself again once with glibc's huge-page tunable and OpenMP's passive wait
+// policy (apps/main.cc): the same process (the pid the shell exec'd), the user's own tunables and
+// policy kept, no huge pages with M23_HUGE_PAGES=0.
+TEST(Cli, RestartsOnceInItsTunedEnvironmentAsTheSameProcess) {
   const std::string args = " --log-level debug eval --mesh /nonexistent/a.ply --truth /nonexistent/b.ply";
   const auto run_in_shell = [&](const std::string& env) {
     return RunMerge23d_Env("sh -c 'echo shell $$; exec env " + env + " ", args + "' ");
@@ -165,13 +166,17 @@ TEST(Cli, RestartsOnceOnHugePagesAsTheSameProcess) {
                          "glibc.malloc.hugetlb=1)"),
             std::string::npos)
       << run.out;
+  EXPECT_NE(run.out.find("process " + pid + ": OMP_WAIT_POLICY=passive"), std::string::npos) << run.out;
   EXPECT_NE(run.out.find("/nonexistent/a.ply: no such file"), std::string::npos) << run.out;
+  run = run_in_shell("OMP_WAIT_POLICY=active");
+  EXPECT_NE(run.out.find(": OMP_WAIT_POLICY=active"), std::string::npos) << run.out;
   run = run_in_shell("GLIBC_TUNABLES=glibc.malloc.arena_max=2");
   EXPECT_NE(run.out.find("(GLIBC_TUNABLES=glibc.malloc.arena_max=2:glibc.malloc.hugetlb=1)"), std::string::npos)
       << run.out;
   run = run_in_shell("M23_HUGE_PAGES=0");
   EXPECT_EQ(run.exit_code, 2) << run.out;
   EXPECT_EQ(run.out.find("huge pages"), std::string::npos) << run.out;
+  EXPECT_NE(run.out.find(": OMP_WAIT_POLICY=passive"), std::string::npos) << run.out;
 }
 
 TEST(Cli, SimulateThenEvalJson) {

@@ -286,6 +286,31 @@ TEST(Blending, AStartFromTheLastBlendMeetsTheSameNormalsSooner) {
   EXPECT_NE(wrong.status().message().find("initial normals"), std::string::npos) << wrong.status().message();
 }
 
+// The merge's steps keep the blend's topology (its face pairs and its system's sparsity): a blend
+// with a kept topology gives what one without gives, to the bit, and a topology made for other
+// faces is made again.
+TEST(Blending, AKeptTopologyGivesTheSameBlend) {
+  TwoViews t = MakeTwoViews();
+  const auto plain = BlendNormals(*t.caster, t.views, {});
+  ASSERT_TRUE(plain.ok());
+  BlendingTopology topology;
+  for (int round = 0; round < 2; ++round) {  // made, then kept
+    const auto kept = BlendNormals(*t.caster, t.views, {}, nullptr, nullptr, &topology);
+    ASSERT_TRUE(kept.ok()) << kept.status().ToString();
+    EXPECT_EQ(kept->face_normals, plain->face_normals) << round;
+    EXPECT_EQ(kept->solver_iterations, plain->solver_iterations);
+    EXPECT_EQ(topology.faces, t.caster->mesh().faces);
+  }
+  // A topology of another mesh (a coarser sphere) is not used as it is.
+  auto other = RayCaster::Create(MakeSphere(3));
+  ASSERT_TRUE(other.ok());
+  BlendingTopology stale;
+  ASSERT_TRUE(BlendNormals(**other, t.views, {}, nullptr, nullptr, &stale).ok());
+  const auto remade = BlendNormals(*t.caster, t.views, {}, nullptr, nullptr, &stale);
+  ASSERT_TRUE(remade.ok()) << remade.status().ToString();
+  EXPECT_EQ(remade->face_normals, plain->face_normals);
+}
+
 TEST(Blending, MismatchedSizesAreRefused) {
   TwoViews t = MakeTwoViews();
   t.views[0].intrinsics = t.views[0].intrinsics.Scaled(0.5);
