@@ -40,10 +40,10 @@ void RestartInTunedEnvironment(char** argv) {
   const std::string before = given ? given : "";
   if (!(off && std::string(off) == "0") && before.find(kHugePagesTunable) == std::string::npos) {
     const std::string tunables = before + (before.empty() ? "" : ":") + kHugePagesTunable + "=1";
-    changed = setenv("GLIBC_TUNABLES", tunables.c_str(), 1) == 0 || changed;
+    if (setenv("GLIBC_TUNABLES", tunables.c_str(), 1) == 0) changed = true;
   }
   const bool wait_policy_given = std::getenv("OMP_WAIT_POLICY") != nullptr;
-  if (!wait_policy_given) changed = setenv("OMP_WAIT_POLICY", "passive", 1) == 0 || changed;
+  if (!wait_policy_given && setenv("OMP_WAIT_POLICY", "passive", 1) == 0) changed = true;
   if (!changed) return;
   execv("/proc/self/exe", argv);
   // Still here: exec failed, and the process goes on in the environment it was given.

@@ -288,7 +288,7 @@ void MakeBlendingTopology(const Mesh& mesh, BlendingTopology* topology) {
   topology->pair_entries.resize(topology->pairs.size());
   for (size_t p = 0; p < topology->pairs.size(); ++p) {
     const auto [f, g] = topology->pairs[p];
-    topology->pair_entries[p] = {entry(f, f), entry(g, g), entry(f, g), entry(g, f)};
+    topology->pair_entries[p] = {entry(f, g), entry(g, f)};
   }
 }
 
@@ -319,8 +319,7 @@ StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<Al
   }
   BlendingTopology local;
   BlendingTopology& system = topology ? *topology : local;
-  if (system.faces != mesh.faces || system.diagonal.size() != static_cast<size_t>(n))
-    MakeBlendingTopology(mesh, &system);
+  if (system.faces != mesh.faces) MakeBlendingTopology(mesh, &system);
   Eigen::SparseMatrix<double>& a = system.pattern;
   double* values = a.valuePtr();
   std::fill(values, values + a.nonZeros(), 0.0);
@@ -363,11 +362,10 @@ StatusOr<BlendResult> BlendNormals(const RayCaster& caster, const std::vector<Al
       w_sum = options.unseen_weight;
       d = options.unseen_weight * (own[f] - own[g]);
     }
-    const auto& at = system.pair_entries[p];
-    values[at[0]] += w_sum;
-    values[at[1]] += w_sum;
-    values[at[2]] -= w_sum;
-    values[at[3]] -= w_sum;
+    values[system.diagonal[f]] += w_sum;
+    values[system.diagonal[g]] += w_sum;
+    values[system.pair_entries[p][0]] -= w_sum;
+    values[system.pair_entries[p][1]] -= w_sum;
     rhs.row(f) += d.transpose();
     rhs.row(g) -= d.transpose();
   }

@@ -156,7 +156,7 @@ struct BlendingTopology {
   std::vector<std::pair<int, int>> pairs;                 ///< AdjacentFacePairs, in its order.
   Eigen::SparseMatrix<double> pattern;                    ///< The system's sparsity (both triangles).
   std::vector<Eigen::Index> diagonal;                     ///< Per face: its diagonal entry in the values.
-  std::vector<std::array<Eigen::Index, 4>> pair_entries;  ///< Per pair (f, g): (f, f), (g, g), (f, g), (g, f).
+  std::vector<std::array<Eigen::Index, 2>> pair_entries;  ///< Per pair (f, g): (f, g) and (g, f).
 };
 
 /// Blends the views' normals on the caster's mesh. Errors name the view that does not match.
