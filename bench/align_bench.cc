@@ -64,6 +64,7 @@ StatusOr<Json> RunAlignBench(const AlignBenchOptions& options) {
     MergeOptions merge;
     merge.alignment = alignment;
     merge.passes = options.passes;
+    merge.refine_targets = options.refine_targets;
     ViewsAlignment aligned;
     if (options.passes == 1) {
       M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(scene.coarse));

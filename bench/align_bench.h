@@ -8,6 +8,7 @@
 #include "core/options.h"
 #include "core/status.h"
 #include "reconstruct/alignment.h"
+#include "reconstruct/merge.h"
 
 namespace m23::bench {
 
@@ -30,6 +31,8 @@ struct AlignBenchOptions {
   bool reference = false;
   /// Passes of the merge pipeline (merge23d merge's --passes): the errors are the last pass's.
   int passes = 1;
+  /// What the later passes align each view against (MergeOptions::refine_targets).
+  std::string refine_targets = MergeOptions().refine_targets;
   AlignmentOptions alignment;  ///< Its own table and flags.
 
   Status Check() const;
@@ -53,6 +56,11 @@ struct AlignBenchOptions {
               .Help("also align each seed as issue 15 found it (full render of every pixel, one ray at a time): speed "
                     "ratio, its errors"));
     visit("passes", self.passes, Opt().In(1, 100).Flag("--passes").Help("merge pipeline passes; errors of the last"));
+    visit("refine_targets", self.refine_targets,
+          Opt()
+              .OneOf({"mesh", "other_views"})
+              .Flag("--refine-targets")
+              .Help("what the later passes align each view against (merge's [merge] refine_targets)"));
     visit("alignment", self.alignment, Opt().Runtime());  // its own table, its own flags
   }
 };

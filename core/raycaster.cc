@@ -244,8 +244,9 @@ const RayCaster::LeanShading& RayCaster::lean_shading() const {
 
 int64_t RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world,
                                  const PixelSpans& spans, bool face_normals, cv::Mat* normals, cv::Mat* mask, int step,
-                                 bool packets) const {
+                                 bool packets, const std::vector<Eigen::Vector3f>* shown_face_normals) const {
   step = std::max(step, 1);
+  M23_CHECK(shown_face_normals == nullptr || (face_normals && shown_face_normals->size() == mesh_.faces.size()));
   const auto pixel_rays = PixelRaysFor(intrinsics);
   const int width = intrinsics.width, height = intrinsics.height;
   if (normals->rows != height || normals->cols != width || normals->type() != CV_32FC3)
@@ -271,7 +272,8 @@ int64_t RayCaster::RenderNormals(const CameraIntrinsics& intrinsics, const Rigid
       uint8_t* m_row = mask->ptr<uint8_t>(y);
       auto shade = [&](int x, const embree::Hit& hit) {
         if (!std::isfinite(hit.t)) return;
-        Eigen::Vector3f n = shading.face_normals[hit.primitive];
+        Eigen::Vector3f n = shown_face_normals != nullptr ? (*shown_face_normals)[face_of_primitive_[hit.primitive]]
+                                                          : shading.face_normals[hit.primitive];
         if (!face_normals) {
           // SurfaceNormalAt in single precision: the corners' normals interpolated, renormalised.
           const Eigen::Vector3f interpolated =

@@ -95,9 +95,12 @@ class RayCaster {
   /// (a subsample of 1/step of them, spread evenly). Thread-safe for distinct buffers.
   /// `packets` casts each row's rays 8 at a time (embree::IntersectPacket), else one at a time
   /// (the same hits up to rounding on shared edges, where a ray may report the other face).
-  /// Normals are interpolated in single precision (the outputs' own). Returns the rays cast.
+  /// Normals are interpolated in single precision (the outputs' own). `shown_face_normals`
+  /// (optional, with `face_normals`; one world-frame normal per mesh face) replaces each face's own
+  /// normal with the given one. Returns the rays cast.
   int64_t RenderNormals(const CameraIntrinsics& intrinsics, const Rigid3d& cam_from_world, const PixelSpans& spans,
-                        bool face_normals, cv::Mat* normals, cv::Mat* mask, int step = 1, bool packets = true) const;
+                        bool face_normals, cv::Mat* normals, cv::Mat* mask, int step = 1, bool packets = true,
+                        const std::vector<Eigen::Vector3f>* shown_face_normals = nullptr) const;
 
   /// Every pixel where the mesh can appear at `cam_from_world`: per row, the span of the
   /// projection of the mesh's convex hull over that row and its two neighbours, plus one pixel

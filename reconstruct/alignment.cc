@@ -107,7 +107,7 @@ double AlignmentEnergy(const RayCaster& caster, const NormalMap& map, const Came
   if (render.lean) {
     if (render.bounded) spans = caster.ImageSpans(intrinsics, cam_from_world);
     const int64_t cast = caster.RenderNormals(intrinsics, cam_from_world, spans, render.face_normals, &rendered,
-                                              &rendered_mask, pixel_step, render.packets);
+                                              &rendered_mask, pixel_step, render.packets, render.shown_face_normals);
     seen.rays = cast;
   } else {
     const RenderedView view = caster.Render(intrinsics, cam_from_world);
@@ -172,6 +172,7 @@ struct LevelView {
   Rigid3d base;
   double z0 = 0;       // the depth prior's reference: the centre's camera-frame depth at the start
   int pixel_step = 1;  // 1/pixel_step of the pixels scored (AlignmentEnergy)
+  const std::vector<Eigen::Vector3f>* shown_face_normals = nullptr;
 };
 
 // The mean of the views' energies at poses base_v * motion(x), plus the depth prior
@@ -201,6 +202,7 @@ class MotionEnergy : public cv::MinProblemSolver::Function {
       const double dz = ((pose * center_).z() - v.z0) / prior_sigma_;
       EnergyRender render = render_;
       render.pixel_step = v.pixel_step;
+      render.shown_face_normals = v.shown_face_normals;
       EnergyStats stats;
       sum += AlignmentEnergy(caster_, *v.map, *v.camera, pose, sigma_deg_, render, &stats) + prior_weight_ * dz * dz;
       rays_ += stats.rays;
@@ -265,6 +267,16 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
   const double mean_edge = caster.mean_edge_length();
   const EnergyRender render{options.mesh_normals == "face", options.bounded_render, 1, options.packet_rays,
                             options.lean_render};
+  for (const AlignmentView& v : views) {
+    if (v.shown_face_normals == nullptr) continue;
+    if (!render.face_normals || !render.lean)
+      return InvalidInput(
+          "alignment: normals shown in place of the faces' own need mesh_normals = \"face\" and "
+          "lean_render");
+    if (v.shown_face_normals->size() != caster.mesh().faces.size())
+      return InvalidInput("alignment: " + std::to_string(v.shown_face_normals->size()) + " normals shown for " +
+                          std::to_string(caster.mesh().faces.size()) + " faces");
+  }
 
   std::vector<Pyramid> pyramids;
   int levels = std::numeric_limits<int>::max();
@@ -284,8 +296,10 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
     double sum = 0;
     for (size_t v = 0; v < views.size(); ++v) {
       EnergyStats stats;
+      EnergyRender view_render = render;
+      view_render.shown_face_normals = views[v].shown_face_normals;
       const double e = AlignmentEnergy(caster, pyramids[v].maps[finest], pyramids[v].cameras[finest], poses[v],
-                                       options.sigma_deg, render, &stats);
+                                       options.sigma_deg, view_render, &stats);
       result.rays += stats.rays;
       (initial ? (*out)[v].initial_energy : (*out)[v].energy) = e;
       (*out)[v].overlap = stats.overlap;
@@ -322,7 +336,8 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
       // nearly the same, and rays are the cost.
       const int step = level == levels - 1 ? 1 : std::max(1, options.fine_pixel_step >> (level - finest));
       level_views.push_back({&pyramids[v].maps[level], &pyramids[v].cameras[level],
-                             views[v].cam_from_world_init * motion, (init_poses[v] * sphere.center).z(), step});
+                             views[v].cam_from_world_init * motion, (init_poses[v] * sphere.center).z(), step,
+                             views[v].shown_face_normals});
     }
     cv::Ptr<MotionEnergy> energy = cv::makePtr<MotionEnergy>(caster, std::move(level_views), sphere.center, size,
                                                              trans_unit_frac * size, energy_scale, options, render);
@@ -385,8 +400,10 @@ StatusOr<RigidAlignment> AlignRigidly(const RayCaster& caster, const std::vector
 }
 
 StatusOr<AlignmentResult> AlignView(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
-                                    const Rigid3d& cam_from_world_init, const AlignmentOptions& options) {
-  M23_ASSIGN_OR_RETURN(RigidAlignment joint, AlignRigidly(caster, {{&map, intrinsics, cam_from_world_init}}, options));
+                                    const Rigid3d& cam_from_world_init, const AlignmentOptions& options,
+                                    const std::vector<Eigen::Vector3f>* shown_face_normals) {
+  M23_ASSIGN_OR_RETURN(RigidAlignment joint,
+                       AlignRigidly(caster, {{&map, intrinsics, cam_from_world_init, shown_face_normals}}, options));
   return joint.views[0];
 }
 

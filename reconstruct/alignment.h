@@ -165,14 +165,19 @@ struct AlignmentResult {
 
 /// Aligns one view. `map` and `intrinsics` must have the same size; `caster` is the mesh's,
 /// built once and shared by every view and evaluation.
+/// `shown_face_normals` as in AlignmentView.
 StatusOr<AlignmentResult> AlignView(const RayCaster& caster, const NormalMap& map, const CameraIntrinsics& intrinsics,
-                                    const Rigid3d& cam_from_world_init, const AlignmentOptions& options);
+                                    const Rigid3d& cam_from_world_init, const AlignmentOptions& options,
+                                    const std::vector<Eigen::Vector3f>* shown_face_normals = nullptr);
 
 /// One view of a rigid alignment.
 struct AlignmentView {
   const NormalMap* map = nullptr;  ///< Must outlive the call.
   CameraIntrinsics intrinsics;     ///< Of the map's size.
   Rigid3d cam_from_world_init;
+  /// Optional, with `mesh_normals = "face"`: the normal shown for each mesh face (world frame) in
+  /// place of its own, e.g. what the other views' maps say there (must outlive the call).
+  const std::vector<Eigen::Vector3f>* shown_face_normals = nullptr;
 };
 
 /// Views aligned by one object motion M (about the object's centre, in world coordinates): view
@@ -204,6 +209,8 @@ struct EnergyRender {
   int pixel_step = 1;         ///< > 1: only the pixels with (x + y) % pixel_step == 0.
   bool packets = true;        ///< Rays 8 at a time (the same hits up to edge rounding, faster).
   bool lean = true;           ///< False: RayCaster::Render, every pixel (the three above ignored).
+  /// With `face_normals` and `lean`: one normal per mesh face shown in place of its own.
+  const std::vector<Eigen::Vector3f>* shown_face_normals = nullptr;
 };
 
 /// What one evaluation of the alignment energy saw.

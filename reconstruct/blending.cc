@@ -259,6 +259,27 @@ StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::
   return table;
 }
 
+StatusOr<std::vector<std::vector<Eigen::Vector3f>>> OtherViewsFaceNormals(const RayCaster& caster,
+                                                                          const std::vector<AlignedView>& views,
+                                                                          const BlendingOptions& options) {
+  M23_ASSIGN_OR_RETURN(const FaceSampleTable table, MapNormalsToFaces(caster, views, options));
+  const std::vector<Eigen::Vector3d>& own = caster.face_normals();
+  const size_t nf = own.size();
+  std::vector<std::vector<Eigen::Vector3f>> shown(views.size());
+  for (size_t v = 0; v < views.size(); ++v) {
+    shown[v].resize(nf);
+    for (size_t f = 0; f < nf; ++f) {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (size_t i = table.Begin(f); i < table.End(f); ++i) {
+        const FaceSample& sample = table.samples[i];
+        if (sample.view != static_cast<int>(v)) sum += sample.weight * sample.normal;
+      }
+      shown[v][f] = (sum.norm() > 1e-12 ? Eigen::Vector3d(sum.normalized()) : own[f]).cast<float>();
+    }
+  }
+  return shown;
+}
+
 namespace {
 
 // The blend's system on `mesh`'s faces: a diagonal entry per face and the four entries of each

@@ -148,6 +148,15 @@ StatusOr<FacePixels> CollectFacePixels(const RayCaster& caster, const AlignedVie
 StatusOr<FaceSampleTable> MapNormalsToFaces(const RayCaster& caster, const std::vector<AlignedView>& views,
                                             const BlendingOptions& options);
 
+/// Per view, each face's normal as the *other* views' maps show it (world frame): the weighted
+/// mean of their samples (MapNormalsToFaces, the blend's data weights), and the face's own normal
+/// where no other view sees it. What a view is aligned against in the merge's later passes
+/// (`[merge] refine_targets`): the enhanced mesh carries the detail of every map, each at its own
+/// pose, so a view aligned on the mesh's own faces finds its own detail where it put it.
+StatusOr<std::vector<std::vector<Eigen::Vector3f>>> OtherViewsFaceNormals(const RayCaster& caster,
+                                                                          const std::vector<AlignedView>& views,
+                                                                          const BlendingOptions& options);
+
 /// What the blends on one connectivity share (a merge's steps blend on the same faces): the
 /// adjacent face pairs and the sparsity of the blend's system, with where each face's and each
 /// pair's terms go in its values.

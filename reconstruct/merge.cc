@@ -174,8 +174,12 @@ StatusOr<bool> ViewsAreTied(const std::vector<ViewInput>& views, const Alignment
 }
 
 StatusOr<ViewsAlignment> AlignViews(const RayCaster& caster, const std::vector<ViewInput>& views,
-                                    const AlignmentOptions& options, bool skip_alignment) {
+                                    const AlignmentOptions& options, bool skip_alignment,
+                                    const std::vector<std::vector<Eigen::Vector3f>>* shown_face_normals) {
   M23_RETURN_IF_ERROR(options.Check());
+  if (shown_face_normals != nullptr && shown_face_normals->size() != views.size())
+    return InvalidInput("alignment: shown normals for " + std::to_string(shown_face_normals->size()) + " of " +
+                        std::to_string(views.size()) + " views");
   if (views.empty()) return InvalidInput("alignment: no views");
   auto log = GetLogger("reconstruct");
   const auto start = std::chrono::steady_clock::now();
@@ -201,8 +205,10 @@ StatusOr<ViewsAlignment> AlignViews(const RayCaster& caster, const std::vector<V
     result.alignments = std::move(joint.views);
   } else {
     Progress progress("aligning views", static_cast<int64_t>(views.size()));
-    for (const ViewInput& view : views) {
-      auto aligned_view = AlignView(caster, view.map, view.camera.intrinsics, view.camera.cam_from_world_init, options);
+    for (size_t i = 0; i < views.size(); ++i) {
+      const ViewInput& view = views[i];
+      auto aligned_view = AlignView(caster, view.map, view.camera.intrinsics, view.camera.cam_from_world_init, options,
+                                    shown_face_normals != nullptr ? &(*shown_face_normals)[i] : nullptr);
       if (!aligned_view.ok()) return aligned_view.status().WithContext("view " + view.name);
       if (!aligned_view->usable) log->warn("view {}: {}", view.name, aligned_view->reason);
       result.alignments.push_back(*aligned_view);
@@ -216,6 +222,16 @@ StatusOr<ViewsAlignment> AlignViews(const RayCaster& caster, const std::vector<V
       log->info("view {}: energy {:.4f} -> {:.4f}, rotation error {:.3f} deg, translation error {:.5f} of the size",
                 views[i].name, result.alignments[i].initial_energy, result.alignments[i].energy, error->rotation_deg,
                 error->translation_frac);
+      // The error as an object motion in the world frame: shared by every view, it is the gauge the
+      // coarse mesh sets; differing, the views disagree with one another.
+      const Rigid3d motion = views[i].camera.cam_from_world_true->Inverse() * result.alignments[i].cam_from_world;
+      const Eigen::AngleAxisd turn(motion.rotation);
+      const Eigen::Vector3d omega = turn.axis() * turn.angle() * (180 / M_PI);
+      const Eigen::Vector3d shift = (motion * sphere.center - sphere.center) / (2 * sphere.radius);
+      log->debug(
+          "view {}: error as an object motion: rotation ({:.3f}, {:.3f}, {:.3f}) deg, centre moved ({:.5f}, "
+          "{:.5f}, {:.5f}) of the size",
+          views[i].name, omega.x(), omega.y(), omega.z(), shift.x(), shift.y(), shift.z());
     }
     result.pose_errors.push_back(error);
   }
@@ -317,7 +333,13 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
         alignment.initial_trans_frac = options.refine_trans_frac;
         alignment.mesh_normals = options.refine_mesh_normals;
       }
-      M23_ASSIGN_OR_RETURN(result.alignment, AlignViews(*caster, views, alignment, options.skip_alignment));
+      std::vector<std::vector<Eigen::Vector3f>> shown;
+      if (pass > 0 && !tied && !options.skip_alignment && options.refine_targets == "other_views") {
+        M23_ASSIGN_OR_RETURN(shown, OtherViewsFaceNormals(*caster, ToAlignedViews(views), options.blending));
+        alignment.mesh_normals = "face";  // what the others show is one normal per face
+      }
+      M23_ASSIGN_OR_RETURN(result.alignment, AlignViews(*caster, views, alignment, options.skip_alignment,
+                                                        shown.empty() ? nullptr : &shown));
     }
     stats.align_seconds = SecondsSince(t0);
     const PoseError worst = result.alignment.Worst();

@@ -4,7 +4,8 @@
 //
 //   for pass = 1 .. passes:
 //     align every view on the current mesh (pass 1: the coarse mesh from the initial poses, the
-//       maps low-passed; later passes: the enhanced mesh from the previous poses, unblurred)
+//       maps low-passed; later passes: the enhanced mesh from the previous poses, unblurred, each
+//       view against the other views' maps on its faces when the views are aligned one by one)
 //     (pass 1 only) subdivide where the maps are denser than the mesh (off by default)
 //     for step = 1 .. enhancement.iterations:
 //       blend the maps on the current mesh (per-face targets, reconstruct/blending.h)
@@ -83,9 +84,17 @@ struct MergeOptions {
   double refine_blur_edges = 0.0;
   double refine_rot_deg = 1.0;
   double refine_trans_frac = 0.01;
-  /// ... and the normals rendered there (AlignmentOptions::mesh_normals): the enhanced mesh's
-  /// faces were fitted to the maps, so its face normals are what the maps show.
+  /// ... and the normals rendered there (AlignmentOptions::mesh_normals) with refine_targets =
+  /// `mesh`: the enhanced mesh's faces were fitted to the maps, so its face normals are what the
+  /// maps show. With `other_views` the faces are always rendered flat (a face's normal from the
+  /// other views' samples, or its own).
   std::string refine_mesh_normals = "face";
+  /// ... against which faces' normals, for views aligned one by one: `mesh` (the enhanced mesh's
+  /// own) or `other_views` (each face's as the other views' maps show it, OtherViewsFaceNormals;
+  /// the mesh's own where no other view sees the face). With `mesh` a view meets the detail it
+  /// put on the mesh itself, at its own (wrong) pose, and stays near it; `other_views` (the
+  /// default) measured better on five of six paper-protocol runs (docs/algorithms.md, The pipeline).
+  std::string refine_targets = "other_views";
 
   Status Check() const;
   /// Reads `[align]`, `[blend]` (with `max_edge_px`, `max_subdivision_rounds`), `[enhance]`,
@@ -111,7 +120,15 @@ struct MergeOptions {
     visit("refine_trans_frac", self.refine_trans_frac,
           Opt().Above(0).AtMost(1).Help("later passes' expected translation error, of the size"));
     visit("refine_mesh_normals", self.refine_mesh_normals,
-          Opt().OneOf({"smooth", "face"}).Help("normals rendered in the later passes' alignment"));
+          Opt()
+              .OneOf({"smooth", "face"})
+              .Help("normals rendered in the later passes' alignment (refine_targets = mesh)"));
+    visit("refine_targets", self.refine_targets,
+          Opt()
+              .OneOf({"mesh", "other_views"})
+              .Flag("--refine-targets")
+              .Help("what the later passes align each view against: the mesh's face normals, or the other views' "
+                    "maps on the faces"));
   }
 };
 
@@ -144,8 +161,11 @@ StatusOr<bool> ViewsAreTied(const std::vector<ViewInput>& views, const Alignment
 /// Aligns every view from its `camera.cam_from_world_init` (or takes that pose as it is with
 /// `skip_alignment`): jointly, by one object motion, when `options.tied` or every view's camera
 /// is tied (some but not all is an error), else each on its own. Errors name the view.
+/// `shown_face_normals` (optional, one set per view; views aligned one by one) are the normals each
+/// view is aligned against (AlignmentView).
 StatusOr<ViewsAlignment> AlignViews(const RayCaster& caster, const std::vector<ViewInput>& views,
-                                    const AlignmentOptions& options, bool skip_alignment = false);
+                                    const AlignmentOptions& options, bool skip_alignment = false,
+                                    const std::vector<std::vector<Eigen::Vector3f>>* shown_face_normals = nullptr);
 
 /// The views with their aligned poses, as BlendNormals takes them.
 std::vector<AlignedView> ToAlignedViews(const std::vector<ViewInput>& views, const ViewsAlignment& alignment);

@@ -4,6 +4,7 @@
 
 #include <iostream>
 
+#include "reconstruct/blending.h"
 #include "reconstruct/merge.h"
 #include "reconstruct/synthetic.h"
 #include "tests/testing/testing.h"
@@ -393,6 +394,65 @@ TEST(Alignment, KeepsTheStartWhenNothingImproves) {
   const PoseError e = ComparePoses(result->cam_from_world, view.cam_from_world_true, scene->bounding_sphere);
   EXPECT_EQ(e.rotation_deg, 0);
   EXPECT_EQ(e.translation_frac, 0);
+}
+
+// Why the merge's later passes align each view on the other views' maps (`refine_targets`): a mesh
+// that carries a view's detail where that view put it, at its wrong pose, holds the view there;
+// the other views' maps on the same faces, at their true poses, bring it back. The truth mesh with
+// face-shaded maps, view 0 started 1 degree and 0.01 of the size off.
+TEST(Alignment, TheOtherViewsMapsCorrectAPoseItsOwnDetailHolds) {
+  SimulateOptions o = Scene();
+  o.views = 6;
+  o.noise_deg = 0;
+  o.map_normals = "face";
+  o.init_rot_deg = 1.0;
+  o.init_trans_frac = 0.01;
+  auto scene = Simulate(o);
+  ASSERT_TRUE(scene.ok());
+  auto caster = RayCaster::Create(scene->truth);
+  ASSERT_TRUE(caster.ok());
+  std::vector<AlignedView> views = ToAlignedViews(*scene);
+  const SyntheticView& view = scene->views[0];
+  views[0].cam_from_world = view.cam_from_world_init;  // left out of its own set anyway
+  const auto others = OtherViewsFaceNormals(**caster, views, {});
+  ASSERT_TRUE(others.ok()) << others.status().ToString();
+  // Its own detail where it put it: its map's samples on the faces at the wrong pose.
+  const auto own_table = MapNormalsToFaces(**caster, {views[0]}, {});
+  ASSERT_TRUE(own_table.ok());
+  std::vector<Eigen::Vector3f> own((*caster)->face_normals().size());
+  for (size_t f = 0; f < own.size(); ++f)
+    own[f] = own_table->Begin(f) == own_table->End(f) ? (*caster)->face_normals()[f].cast<float>()
+                                                      : own_table->samples[own_table->Begin(f)].normal.cast<float>();
+  AlignmentOptions options;
+  options.initial_rot_deg = 1.0;
+  options.initial_trans_frac = 0.01;
+  options.finest_level = 0;
+  options.map_blur_edges = 0;
+  options.mesh_normals = "face";
+  const PoseError start = ComparePoses(view.cam_from_world_init, view.cam_from_world_true, scene->bounding_sphere);
+  const auto held = AlignView(**caster, view.normal_map, view.intrinsics, view.cam_from_world_init, options, &own);
+  ASSERT_TRUE(held.ok()) << held.status().ToString();
+  const auto freed =
+      AlignView(**caster, view.normal_map, view.intrinsics, view.cam_from_world_init, options, &(*others)[0]);
+  ASSERT_TRUE(freed.ok()) << freed.status().ToString();
+  const PoseError held_error = ComparePoses(held->cam_from_world, view.cam_from_world_true, scene->bounding_sphere);
+  const PoseError freed_error = ComparePoses(freed->cam_from_world, view.cam_from_world_true, scene->bounding_sphere);
+  std::cout << "start " << start.rotation_deg << " deg, " << start.translation_frac << "; on its own detail "
+            << held_error.rotation_deg << " deg, " << held_error.translation_frac << "; on the other views' "
+            << freed_error.rotation_deg << " deg, " << freed_error.translation_frac << "\n";
+  EXPECT_GT(start.rotation_deg, 0.5);
+  EXPECT_GT(held_error.rotation_deg, 0.5 * start.rotation_deg);
+  EXPECT_LT(freed_error.rotation_deg, 0.1);
+  EXPECT_LT(freed_error.translation_frac, 0.002);
+  // Shown normals need the face render, and one per face.
+  AlignmentOptions smooth = options;
+  smooth.mesh_normals = "smooth";
+  EXPECT_EQ(
+      AlignView(**caster, view.normal_map, view.intrinsics, view.cam_from_world_init, smooth, &own).status().code(),
+      StatusCode::kInvalidInput);
+  own.pop_back();
+  const auto short_set = AlignView(**caster, view.normal_map, view.intrinsics, view.cam_from_world_init, options, &own);
+  EXPECT_NE(short_set.status().message().find("normals shown for"), std::string::npos);
 }
 
 TEST(Alignment, BadInputsAreRefused) {

@@ -179,7 +179,9 @@ TEST(Blending, UnseenFoldedFacesFallBackOnTheFoldPrior) {
 
 // Maps drawn with the mesh's own face normals, at true poses, blend back to exactly those
 // normals: a face's target is the mean of the pixels it covers.
-TEST(Blending, FlatMapsOfTheMeshGiveItsFaceNormals) {
+// Three views of the bumpy shell, face-shaded maps without noise: each face's samples are its own
+// normal exactly.
+SimulateOptions FlatBumpyScene() {
   SimulateOptions o;
   o.scene = "bumpy";
   o.level = 4;
@@ -188,7 +190,11 @@ TEST(Blending, FlatMapsOfTheMeshGiveItsFaceNormals) {
   o.height = 240;
   o.noise_deg = 0;
   o.map_normals = "face";
-  auto scene = Simulate(o);
+  return o;
+}
+
+TEST(Blending, FlatMapsOfTheMeshGiveItsFaceNormals) {
+  auto scene = Simulate(FlatBumpyScene());
   ASSERT_TRUE(scene.ok());
   auto caster = RayCaster::Create(scene->truth);
   ASSERT_TRUE(caster.ok());
@@ -309,6 +315,66 @@ TEST(Blending, AKeptTopologyGivesTheSameBlend) {
   const auto remade = BlendNormals(*t.caster, t.views, {}, nullptr, nullptr, &stale);
   ASSERT_TRUE(remade.ok()) << remade.status().ToString();
   EXPECT_EQ(remade->face_normals, plain->face_normals);
+}
+
+// Each view's "other views' normals" are the others' maps on the faces, never its own: with view 1's
+// map turned by 3 degrees, view 1's own set shows the truth wherever another view sees a face, the
+// others' sets show its turn where view 1 alone of the others sees a face, and a face no other
+// view sees keeps the mesh's own normal.
+TEST(Blending, OtherViewsFaceNormalsLeaveEachViewOut) {
+  auto scene = Simulate(FlatBumpyScene());
+  ASSERT_TRUE(scene.ok());
+  auto caster = RayCaster::Create(scene->truth);
+  ASSERT_TRUE(caster.ok());
+  std::vector<AlignedView> views = ToAlignedViews(*scene);
+  const Eigen::Matrix3f turn =
+      QuaternionFromAxisAngle(Eigen::Vector3d(1, 0, 0) * (3.0 * M_PI / 180)).toRotationMatrix().cast<float>();
+  for (int y = 0; y < views[1].map.normals.rows; ++y)
+    for (int x = 0; x < views[1].map.normals.cols; ++x) {
+      cv::Vec3f& n = views[1].map.normals.at<cv::Vec3f>(y, x);
+      const Eigen::Vector3f m = turn * Eigen::Vector3f(n[0], n[1], n[2]);
+      n = cv::Vec3f(m.x(), m.y(), m.z());
+    }
+  const auto shown = OtherViewsFaceNormals(**caster, views, {});
+  ASSERT_TRUE(shown.ok()) << shown.status().ToString();
+  ASSERT_EQ(shown->size(), 3u);
+  const auto table = MapNormalsToFaces(**caster, views, {});
+  ASSERT_TRUE(table.ok());
+  const std::vector<Eigen::Vector3d> truth = FaceNormals(scene->truth);
+  // View 1's turn in the mesh frame.
+  const Eigen::Matrix3d cam1 = views[1].cam_from_world.RotationMatrix();
+  const Eigen::Matrix3d turned_in_world = cam1.transpose() * turn.cast<double>() * cam1;
+  double own_worst = 0, truth_worst = 0, turned_worst = 0, turned_from_truth = 0;
+  int own_faces = 0, truth_faces = 0, turned_faces = 0;
+  for (size_t f = 0; f < truth.size(); ++f) {
+    bool seen[3] = {false, false, false};
+    for (size_t i = table->Begin(f); i < table->End(f); ++i) seen[table->samples[i].view] = true;
+    for (int v = 0; v < 3; ++v) {
+      const Eigen::Vector3d n = (*shown)[v][f].cast<double>();
+      const bool by_others = (seen[0] && v != 0) || (seen[1] && v != 1) || (seen[2] && v != 2);
+      if (!by_others) {  // the mesh's own normal
+        own_worst = std::max(own_worst, AngleBetweenDeg(n, truth[f]));
+        ++own_faces;
+      } else if (v == 1 || !seen[1]) {  // only unturned maps among the others
+        truth_worst = std::max(truth_worst, AngleBetweenDeg(n, truth[f]));
+        ++truth_faces;
+      } else if (!seen[v == 0 ? 2 : 0]) {  // the turned map alone among the others
+        turned_worst = std::max(turned_worst, AngleBetweenDeg(n, turned_in_world * truth[f]));
+        turned_from_truth = std::max(turned_from_truth, AngleBetweenDeg(n, truth[f]));
+        ++turned_faces;
+      }
+    }
+  }
+  EXPECT_GT(own_faces, 100);
+  EXPECT_GT(truth_faces, 1000);
+  EXPECT_GT(turned_faces, 100);
+  EXPECT_LT(own_worst, 1e-5);
+  EXPECT_LT(truth_worst, 0.01);  // face-shaded maps without noise: the faces' own normals
+  EXPECT_LT(turned_worst, 0.01);
+  EXPECT_GT(turned_from_truth, 2.0);  // the turn is there to be seen
+  std::vector<AlignedView> mismatched = views;
+  mismatched[2].intrinsics = mismatched[2].intrinsics.Scaled(0.5);
+  EXPECT_EQ(OtherViewsFaceNormals(**caster, mismatched, {}).status().code(), StatusCode::kInvalidInput);
 }
 
 TEST(Blending, MismatchedSizesAreRefused) {
