@@ -93,7 +93,8 @@ struct MergeOptions {
   /// own) or `other_views` (each face's as the other views' maps show it, OtherViewsFaceNormals;
   /// the mesh's own where no other view sees the face). With `mesh` a view meets the detail it
   /// put on the mesh itself, at its own (wrong) pose, and stays near it; `other_views` (the
-  /// default) measured better on five of six paper-protocol runs (docs/algorithms.md, The pipeline).
+  /// default) measured better on five of six paper-protocol runs (docs/algorithms.md, Alignment,
+  /// Later passes).
   std::string refine_targets = "other_views";
 
   Status Check() const;
