@@ -5,8 +5,10 @@
 // that face a sample of the map, rotated into the mesh frame and weighted by the cosine between
 // the view ray and the face, the distance to the mask border (ramping to 1 at `border_px`) and
 // the map's confidence. Pixels within `occlusion_margin_px` of a depth discontinuity of the
-// render (or of its silhouette) are left out: there the map may show another part of the object
-// than the mesh does. A face's sample in a view is the weighted mean of its pixels: the mean
+// render (or of its silhouette) can be left out, where the map may show another part of the object
+// than the mesh does; off by default, because the strips it drops are where the faces seen only
+// near an outline get their samples (the snapping keeps its own margin: docs/algorithms.md,
+// Blending, The occlusion margin). A face's sample in a view is the weighted mean of its pixels: the mean
 // normal over a surface patch is its vector area, the normal of the flat face through the patch's
 // corners, so this is the target a flat face can meet exactly (bilinear samples at the vertices
 // would average three such normals again).
@@ -58,9 +60,12 @@ struct BlendingOptions {
   /// Depth tolerance, mean edge lengths (> 0): a vertex sample's depth test, and the depth step
   /// between neighbouring pixels of a render that counts as a discontinuity.
   double visibility_tolerance = 1.5;
-  double border_px = 5.0;            ///< Distance to the mask border where weights reach 1 (>= 0).
-  double min_cosine = 0.3;           ///< Samples seen more obliquely are dropped (in [0, 1)).
-  double occlusion_margin_px = 2.0;  ///< Pixels this close to a depth discontinuity are dropped (>= 0).
+  double border_px = 5.0;   ///< Distance to the mask border where weights reach 1 (>= 0).
+  double min_cosine = 0.3;  ///< Samples seen more obliquely are dropped (in [0, 1)).
+  /// Pixels this close to a depth discontinuity of the render are dropped (>= 0; 0: none, the
+  /// default since 2026-12-25: 2 px measured worse on every scene and on the demo session; the
+  /// snapping has its own, SnappingOptions::occlusion_margin_px).
+  double occlusion_margin_px = 0.0;
   /// A face's sample in a view reaches full weight with this many pixels (>= 1); fewer pixels
   /// (a face cut by a silhouette or seen edge-on) weigh proportionally less.
   double full_weight_pixels = 3.0;
@@ -77,7 +82,7 @@ struct BlendingOptions {
     visit("border_px", self.border_px, Opt().AtLeast(0).Help("distance to the mask border where weights reach 1"));
     visit("min_cosine", self.min_cosine, Opt().AtLeast(0).Below(1).Help("samples seen more obliquely are dropped"));
     visit("occlusion_margin_px", self.occlusion_margin_px,
-          Opt().In(0, 1000).Help("pixels this close to a depth discontinuity are dropped"));
+          Opt().In(0, 1000).Help("pixels this close to a depth discontinuity are dropped (0: none)"));
     visit("full_weight_pixels", self.full_weight_pixels,
           Opt().AtLeast(1).Help("pixels a face needs in a view for that view's full weight"));
   }

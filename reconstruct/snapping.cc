@@ -288,12 +288,14 @@ StatusOr<SnappingResult> SnapToMaps(Mesh* mesh, const std::vector<AlignedView>& 
   if (!mesh->has_normals()) ComputeVertexNormals(mesh);
   std::vector<ViewPixels> pixels(views.size());
   double mean_edge_length = 0;  // the caster's, of the same positions (computed once)
+  BlendingOptions visibility = blending;
+  visibility.occlusion_margin_px = options.occlusion_margin_px;
   {
     M23_ASSIGN_OR_RETURN(auto caster, RayCaster::Create(*mesh));
     mean_edge_length = caster->mean_edge_length();
     for (size_t v = 0; v < views.size(); ++v) {
       M23_ASSIGN_OR_RETURN(pixels[v].pixels,
-                           CollectFacePixels(*caster, views[v], blending, options.max_pixels_per_face));
+                           CollectFacePixels(*caster, views[v], visibility, options.max_pixels_per_face));
       pixels[v].view = &views[v];
     }
   }

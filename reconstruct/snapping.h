@@ -40,6 +40,12 @@ struct SnappingOptions {
   double proximity_weight = 0.05;
   /// Pixels kept per face and view (>= 1): bounds memory when the maps are much denser than the mesh.
   int max_pixels_per_face = 16;
+  /// Pixels this close to a depth discontinuity of the render (or its outline) are left out of
+  /// the snapping (>= 0; 0: none), whatever the blend's own `occlusion_margin_px` (0): at an
+  /// outline the map may show the face across a crease that the mesh puts there, and a vertex
+  /// would follow it; the blend only averages such a pixel into a face's mean, where it fills
+  /// faces seen near an outline alone (docs/algorithms.md, Blending, The occlusion margin).
+  double occlusion_margin_px = 2.0;
 
   Status Check() const;
   /// The fields, once (core/options.h): the `[snap]` table, its CLI flags, bounds and help.
@@ -52,6 +58,8 @@ struct SnappingOptions {
     visit("min_pixels", self.min_pixels, Opt().AtLeast(1).Help("a vertex whose one-ring covers fewer pixels stays"));
     visit("proximity_weight", self.proximity_weight, Opt().AtLeast(0).Help("pull toward the vertex's place"));
     visit("max_pixels_per_face", self.max_pixels_per_face, Opt().AtLeast(1).Help("pixels sampled per face"));
+    visit("occlusion_margin_px", self.occlusion_margin_px,
+          Opt().In(0, 1000).Help("pixels this close to a depth discontinuity are left out of the snapping (0: none)"));
   }
 };
 
@@ -73,7 +81,7 @@ struct SnappingTopology {
 };
 
 /// Snaps `mesh` (in place; vertex normals recomputed) to the aligned views. The pixels' weights
-/// and the visibility follow `blending` (min_cosine, border_px, occlusion_margin_px). `topology`
+/// and the visibility follow `blending` (min_cosine, border_px), the margin at depth steps `options`' own. `topology`
 /// (may be null) is used when it was made for the mesh's faces, and made again otherwise.
 StatusOr<SnappingResult> SnapToMaps(Mesh* mesh, const std::vector<AlignedView>& views, const BlendingOptions& blending,
                                     const SnappingOptions& options, SnappingTopology* topology = nullptr);

@@ -23,6 +23,15 @@ StatusOr<SyntheticScene> CubeScene(double noise_deg, int level = 3) {
   return Simulate(o);
 }
 
+// The cube's vertices shuffled off its surface by 0.1 edge lengths (a deterministic pattern).
+Mesh ShuffledCube(const SyntheticScene& scene) {
+  Mesh start = scene.truth;
+  const double edge = MeanEdgeLength(start);
+  for (size_t i = 0; i < start.vertices.size(); ++i)
+    start.vertices[i] += 0.1 * edge * Eigen::Vector3d(std::sin(3.0 * i), std::cos(5.0 * i), std::sin(7.0 * i));
+  return start;
+}
+
 // The cube's edge vertices pushed off the edges within their tangent planes: snapping against
 // flat maps of the true cube brings them back, because only there do the pixels on either side
 // of the vertex's faces agree with those faces' normals.
@@ -124,10 +133,7 @@ TEST(Snapping, AKeptTopologyGivesTheSameSnapAndFollowsTheFaces) {
   auto scene = CubeScene(0.5);
   ASSERT_TRUE(scene.ok()) << scene.status().ToString();
   const std::vector<AlignedView> views = ToAlignedViews(*scene);
-  Mesh start = scene->truth;
-  const double edge = MeanEdgeLength(start);
-  for (size_t i = 0; i < start.vertices.size(); ++i)  // a deterministic shuffle off the surface
-    start.vertices[i] += 0.1 * edge * Eigen::Vector3d(std::sin(3.0 * i), std::cos(5.0 * i), std::sin(7.0 * i));
+  const Mesh start = ShuffledCube(*scene);
   Mesh fresh = start, kept = start;
   SnappingTopology topology;
   for (int round = 0; round < 2; ++round) {
@@ -155,6 +161,42 @@ TEST(Snapping, AKeptTopologyGivesTheSameSnapAndFollowsTheFaces) {
   EXPECT_EQ(topology.vertex_faces.size(), coarser->truth.vertices.size());
   EXPECT_EQ(a->considered_vertices, b->considered_vertices);
   EXPECT_DOUBLE_EQ(a->energy_after, b->energy_after);
+}
+
+// The snapping leaves out the pixels near the render's depth steps by its own margin, whatever the
+// blend's: a blend margin of 0 or 6 snaps the same, a snapping margin of 0 does not (it takes the
+// outline's pixels, where the map may show the face across a crease).
+TEST(Snapping, ItsOwnMarginNotTheBlendsLeavesOutTheOutline) {
+  auto scene = CubeScene(0.5);
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  const std::vector<AlignedView> views = ToAlignedViews(*scene);
+  const Mesh start = ShuffledCube(*scene);
+  const double edge = MeanEdgeLength(start);
+  BlendingOptions none, wide;
+  none.occlusion_margin_px = 0;
+  wide.occlusion_margin_px = 6;
+  SnappingOptions own_none;
+  own_none.occlusion_margin_px = 0;
+  EXPECT_EQ(SnappingOptions{}.occlusion_margin_px, 2.0);
+  EXPECT_EQ(BlendingOptions{}.occlusion_margin_px, 0.0);
+  Mesh a = start, b = start, c = start;
+  const auto ra = SnapToMaps(&a, views, none, SnappingOptions{});
+  const auto rb = SnapToMaps(&b, views, wide, SnappingOptions{});
+  const auto rc = SnapToMaps(&c, views, none, own_none);
+  ASSERT_TRUE(ra.ok() && rb.ok() && rc.ok());
+  EXPECT_GT(ra->moved_vertices, 10);
+  EXPECT_EQ(ra->considered_vertices, rb->considered_vertices);
+  EXPECT_DOUBLE_EQ(ra->energy_before, rb->energy_before);
+  EXPECT_DOUBLE_EQ(ra->energy_after, rb->energy_after);
+  double same = 0, differs = 0;
+  for (size_t i = 0; i < a.vertices.size(); ++i) {
+    same = std::max(same, (a.vertices[i] - b.vertices[i]).norm());
+    differs = std::max(differs, (a.vertices[i] - c.vertices[i]).norm());
+  }
+  EXPECT_EQ(same, 0.0);
+  // Without its margin the outline's pixels count: another energy to start from, other moves.
+  EXPECT_GT(std::abs(rc->energy_before - ra->energy_before), 0.01 * ra->energy_before);
+  EXPECT_GT(differs, 0.01 * edge);
 }
 
 // Views past the 64 that a face's view mask holds are read as the first ones are: 68 views, the
