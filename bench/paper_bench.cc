@@ -255,6 +255,7 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
   FaceTargets face_targets_from_vertices;          // ours, calibration mode, from the vertex normals
   std::map<std::string, MethodRun> pipeline_runs;  // ours and ours_true_poses, with maps
   std::vector<ViewInput> view_inputs;
+  std::vector<int> seen_faces;  // with maps: how many views ours' first blend gave each face of `input`
   Json input_json;
   if (cube) {
     M23_ASSIGN_OR_RETURN(truth, MakeSceneMesh(sim));
@@ -328,6 +329,7 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
       }
       vertex_targets = r.first_blend.normals;
       if (r.first_mesh.vertices.size() != input.vertices.size()) input = r.first_mesh;  // subdivided
+      seen_faces = r.first_blend.views_per_face;
       input_json = {{"targets", "aligned and blended normal maps"},
                     {"map_normals", options.map_normals},
                     {"views", r.alignment.ToJson(view_inputs)},
@@ -394,6 +396,11 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
               {"hausdorff_over_radius", e.hausdorff_over_radius},
               {"normal_mean_deg", e.normal_mean_deg},
               {"normal_median_deg", e.normal_median_deg}};
+    if (!seen_faces.empty()) {
+      // Where the error is: in what the maps saw (ours' first blend) or beside it.
+      M23_ASSIGN_OR_RETURN(const SeenSplit split, SplitErrorBySeen(mesh, truth, input, seen_faces));
+      j["seen_split"] = split.ToJson();
+    }
     if (cube) {
       // Headline at 1.5 edge lengths (the second ring of faces); the profile also gives 0.5 (inside
       // the faces along the edge, whose corner normals on the edge are the diagonal every method

@@ -101,6 +101,52 @@ StatusOr<std::vector<double>> VertexDistances(const Mesh& mesh, const Mesh& trut
   return distances;
 }
 
+Json SeenSplit::ToJson() const {
+  return {{"seen_rms_over_radius", seen_rms_over_radius},
+          {"unseen_rms_over_radius", unseen_rms_over_radius},
+          {"unseen_vertex_fraction", unseen_vertex_fraction},
+          {"unseen_share_of_squares", unseen_share_of_squares}};
+}
+
+StatusOr<SeenSplit> SplitErrorBySeen(const Mesh& mesh, const Mesh& truth, const Mesh& reference,
+                                     const std::vector<int>& views_per_face) {
+  if (views_per_face.size() != reference.faces.size()) {
+    return InvalidInput("seen split: " + std::to_string(views_per_face.size()) + " view counts for " +
+                        std::to_string(reference.faces.size()) + " faces of the reference mesh");
+  }
+  if (truth.vertices.empty()) return InvalidInput("seen split: the truth has no vertices");
+  // The reference's seen and unseen faces as two meshes: a truth vertex belongs to the nearer.
+  Mesh parts[2] = {reference, reference};  // [0] unseen, [1] seen
+  for (Mesh& part : parts) {
+    part.faces.clear();
+    part.face_normals.clear();
+  }
+  for (size_t f = 0; f < reference.faces.size(); ++f) parts[views_per_face[f] > 0].faces.push_back(reference.faces[f]);
+  std::vector<double> to_part[2];
+  for (int k = 0; k < 2; ++k) {
+    Mesh part = Cleaned(parts[k]);
+    if (part.faces.empty()) continue;
+    M23_ASSIGN_OR_RETURN(to_part[k], VertexDistances(truth, part));
+  }
+  M23_ASSIGN_OR_RETURN(const std::vector<double> errors, VertexDistances(truth, mesh));
+  double sum2[2] = {0, 0};
+  size_t count[2] = {0, 0};
+  for (size_t i = 0; i < errors.size(); ++i) {
+    const bool seen = to_part[0].empty() || (!to_part[1].empty() && to_part[1][i] <= to_part[0][i]);
+    sum2[seen] += errors[i] * errors[i];
+    ++count[seen];
+  }
+  const double radius = BoundingSphere(truth.vertices).radius;
+  SeenSplit split;
+  for (int k = 0; k < 2; ++k) {
+    const double rms = count[k] ? std::sqrt(sum2[k] / static_cast<double>(count[k])) / radius : 0.0;
+    (k ? split.seen_rms_over_radius : split.unseen_rms_over_radius) = rms;
+  }
+  split.unseen_vertex_fraction = static_cast<double>(count[0]) / static_cast<double>(errors.size());
+  split.unseen_share_of_squares = sum2[0] + sum2[1] > 0 ? sum2[0] / (sum2[0] + sum2[1]) : 0.0;
+  return split;
+}
+
 Status WriteErrorHeatmap(const std::filesystem::path& path, const Mesh& mesh, const std::vector<double>& vertex_errors,
                          double saturation, int width, int height) {
   if (vertex_errors.size() != mesh.vertices.size()) {

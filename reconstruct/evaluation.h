@@ -44,6 +44,21 @@ StatusOr<EvaluationResult> EvaluateMesh(const Mesh& mesh, const Mesh& truth, con
 /// Distance of each vertex of `mesh` to the surface of `truth`.
 StatusOr<std::vector<double>> VertexDistances(const Mesh& mesh, const Mesh& truth);
 
+/// Where a result's error is: in what the normal maps saw, or beside it. Each vertex of the truth
+/// is labelled by the closest face of `reference` (the mesh the maps were blended on): seen when
+/// that face received a sample of some map (`views_per_face` > 0, BlendResult's). For each part,
+/// the rms distance of its truth vertices to the surface of `mesh`, in units of the truth's
+/// bounding-sphere radius.
+struct SeenSplit {
+  double seen_rms_over_radius = 0;
+  double unseen_rms_over_radius = 0;   ///< 0 when every vertex was seen.
+  double unseen_vertex_fraction = 0;   ///< Of the truth's vertices.
+  double unseen_share_of_squares = 0;  ///< The unseen vertices' part of the squared distances' sum.
+  Json ToJson() const;
+};
+StatusOr<SeenSplit> SplitErrorBySeen(const Mesh& mesh, const Mesh& truth, const Mesh& reference,
+                                     const std::vector<int>& views_per_face);
+
 /// Writes a PNG render of `mesh` coloured by `vertex_errors` (blue at 0 to red at
 /// `saturation` or more), shaded by a headlight, seen from the world +z axis (y up). The paper's
 /// Figure 3 saturates at 0.001 of the radius.

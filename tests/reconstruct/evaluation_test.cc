@@ -46,6 +46,38 @@ TEST(Evaluation, ShiftedCubeGivesKnownNumbers) {
   EXPECT_NEAR(result->p95_over_radius * radius, 0.01, 1e-5);
 }
 
+// The split `bench paper` reports: a sphere whose half that no map saw is 0.002 of the radius too
+// large. The error is all in the unseen half, and the seen half has none.
+TEST(Evaluation, SplitErrorBySeenPutsTheErrorWhereTheMapsDidNotLook) {
+  const Mesh truth = MakeSphere(5);
+  std::vector<int> views_per_face(truth.faces.size());
+  for (size_t f = 0; f < truth.faces.size(); ++f) {
+    const auto& face = truth.faces[f];
+    const double x = truth.vertices[face[0]].x() + truth.vertices[face[1]].x() + truth.vertices[face[2]].x();
+    views_per_face[f] = x > 0 ? 2 : 0;
+  }
+  Mesh result = truth;
+  for (auto& v : result.vertices)
+    if (v.x() < 0) v *= 1.002;
+  const auto split = SplitErrorBySeen(result, truth, truth, views_per_face);
+  ASSERT_TRUE(split.ok()) << split.status().ToString();
+  // The unseen half is off by 0.002 but for the seam's vertices, which sit on the seen side too.
+  EXPECT_NEAR(split->unseen_rms_over_radius, 0.002, 0.002 * 0.05);
+  EXPECT_LT(split->seen_rms_over_radius, 1e-4);
+  EXPECT_NEAR(split->unseen_vertex_fraction, 0.5, 0.03);
+  EXPECT_GT(split->unseen_share_of_squares, 0.98);
+
+  // Everything seen: one part, and it carries the error.
+  const auto all_seen = SplitErrorBySeen(result, truth, truth, std::vector<int>(truth.faces.size(), 1));
+  ASSERT_TRUE(all_seen.ok());
+  EXPECT_EQ(all_seen->unseen_vertex_fraction, 0.0);
+  EXPECT_NEAR(all_seen->seen_rms_over_radius, 0.002 / std::sqrt(2.0), 0.002 * 0.05);
+
+  const auto wrong = SplitErrorBySeen(result, truth, truth, std::vector<int>(3, 1));
+  ASSERT_FALSE(wrong.ok());
+  EXPECT_NE(wrong.status().message().find("3 view counts for"), std::string::npos) << wrong.status().ToString();
+}
+
 TEST(Evaluation, HeatmapIsWritten) {
   const auto dir = testing::MakeTempDir("heatmap");
   const Mesh sphere = MakeSphere(3);
