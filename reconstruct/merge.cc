@@ -77,6 +77,16 @@ Json MergeOptions::ToJson(OptionFieldsJson which) const {
           {"merge", OptionFieldsToJson(*this, which)}};
 }
 
+FaceTargets TargetsOfBlend(BlendResult blend, double unseen_face_weight) {
+  FaceTargets targets{std::move(blend.face_normals), {}};
+  if (unseen_face_weight != 1.0) {
+    targets.weights.resize(blend.views_per_face.size());
+    for (size_t f = 0; f < targets.weights.size(); ++f)
+      targets.weights[f] = blend.views_per_face[f] > 0 ? 1.0 : unseen_face_weight;
+  }
+  return targets;
+}
+
 PoseError ComparePoses(const Rigid3d& estimate, const Rigid3d& truth, const Sphere& sphere) {
   // The object motion M with estimate = truth * M.
   const Rigid3d motion = truth.Inverse() * estimate;
@@ -396,7 +406,7 @@ StatusOr<MergeResult> RunMergePipeline(const Mesh& coarse_in, const std::vector<
         // The `normal` motion's steps have the filter's pattern: its analysis serves them.
         factor_cache.AdoptAnalysis(high_pass->TakeAnalysis());
       }
-      const FaceTargets targets{std::move(blend.face_normals), {}};
+      const FaceTargets targets = TargetsOfBlend(std::move(blend), options.unseen_face_weight);
       Mesh next;
       M23_ASSIGN_OR_RETURN(const EnhancementStep enhanced,
                            EnhanceStep(mesh, anchor, targets, options.enhancement.PositionWeightAt(step_index++),

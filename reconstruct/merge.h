@@ -96,6 +96,14 @@ struct MergeOptions {
   /// default) measured better on five of six paper-protocol runs (docs/algorithms.md, Alignment,
   /// Later passes).
   std::string refine_targets = "other_views";
+  /// Weight of the enhancement's normal and orientation terms at the faces no map saw, that is
+  /// no pixel of any map fell on (in [0, 1]; 1, the default: as much as a face that was seen).
+  /// The blend gives such a face the mesh's own normal, so at full weight it holds its orientation
+  /// while its seen neighbours move, and the strips beside what the maps saw lag behind; 0.3
+  /// measured better at 1 to 2 pixels per face, worse where faces are smaller than a pixel (many
+  /// then get no pixel though they are in view); with 0 nothing keeps them from folding
+  /// (docs/algorithms.md, Enhancement, Faces no map saw).
+  double unseen_face_weight = 1.0;
 
   Status Check() const;
   /// Reads `[align]`, `[blend]` (with `max_edge_px`, `max_subdivision_rounds`), `[enhance]`,
@@ -124,6 +132,11 @@ struct MergeOptions {
           Opt()
               .OneOf({"smooth", "face"})
               .Help("normals rendered in the later passes' alignment (refine_targets = mesh)"));
+    visit("unseen_face_weight", self.unseen_face_weight,
+          Opt()
+              .In(0, 1)
+              .Flag("--unseen-face-weight")
+              .Help("weight of the faces no map saw in the enhancement (1: as the seen ones)"));
     visit("refine_targets", self.refine_targets,
           Opt()
               .OneOf({"mesh", "other_views"})
@@ -208,6 +221,11 @@ struct MergeResult {
   double align_seconds = 0, blend_seconds = 0, enhance_seconds = 0, snap_seconds = 0;  ///< Over all passes.
   Json ToJson(const std::vector<ViewInput>& views) const;
 };
+
+/// The enhancement's targets from a blend: its face normals, each weighted 1 where some map saw
+/// the face and `unseen_face_weight` where none did (MergeOptions::unseen_face_weight; no weights
+/// at all when it is 1, which is the same).
+FaceTargets TargetsOfBlend(BlendResult blend, double unseen_face_weight);
 
 /// Progress of a pipeline: (steps done, steps in all, what).
 using MergeProgress = std::function<void(int, int, const std::string&)>;

@@ -2,7 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <cstdio>
+
 #include "core/file_util.h"
+#include "reconstruct/evaluation.h"
 #include "reconstruct/synthetic.h"
 #include "tests/testing/testing.h"
 
@@ -101,6 +104,60 @@ TEST(Merge, DefaultPassesFollowTheViews) {
   MergeOptions two = options;
   two.passes = 2;
   EXPECT_EQ(passes_run(tied, two), 2);
+}
+
+// The rule the enhancement's targets follow: a blend's face normals, weighted down where no map
+// saw the face, and no weights at all at full weight.
+TEST(Merge, TargetsOfBlendWeighDownTheFacesNoMapSaw) {
+  BlendResult blend;
+  blend.face_normals = {Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY(), Eigen::Vector3d::UnitZ()};
+  blend.views_per_face = {2, 0, 1};
+  const FaceTargets weighted = TargetsOfBlend(blend, 0.3);
+  ASSERT_EQ(weighted.weights.size(), 3u);
+  EXPECT_EQ(weighted.weights[0], 1.0);
+  EXPECT_EQ(weighted.weights[1], 0.3);
+  EXPECT_EQ(weighted.weights[2], 1.0);
+  EXPECT_EQ(weighted.normals, blend.face_normals);
+  const FaceTargets full = TargetsOfBlend(blend, 1.0);
+  EXPECT_TRUE(full.weights.empty());
+  EXPECT_EQ(full.normals, blend.face_normals);
+}
+
+// Why (docs/algorithms.md, Enhancement, Faces no map saw): six views of the armadillo leave
+// strips beside what they see, and the faces there, held at full weight to the mesh's own normals,
+// lag behind their seen neighbours. Weighted down they follow them closer to the truth, and the
+// seen faces gain too. The pipeline's defaults at the true poses, measured against the truth
+// (SplitErrorBySeen).
+TEST(Merge, FacesNoMapSawWeighedDownComeCloserToTheTruth) {
+  M23_REQUIRE_SHARED_DATA(path, "meshes/armadillo.obj");
+  SimulateOptions o;
+  o.scene = path.string();
+  o.views = 6;  // 1024x768, the paper protocol's maps: about a pixel per face
+  auto scene = Simulate(o);
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  std::vector<ViewInput> views = ToViewInputs(*scene);
+  ASSERT_TRUE(StartFromTruePoses(&views).ok());
+  MergeOptions options;
+  options.skip_alignment = true;
+  auto split_of = [&](double weight) -> SeenSplit {
+    MergeOptions merge = options;
+    merge.unseen_face_weight = weight;
+    auto merged = RunMergePipeline(scene->coarse, views, merge);
+    EXPECT_TRUE(merged.ok()) << merged.status().ToString();
+    if (!merged.ok()) return {};
+    auto split = SplitErrorBySeen(merged->mesh, scene->truth, merged->first_mesh, merged->first_blend.views_per_face);
+    EXPECT_TRUE(split.ok()) << split.status().ToString();
+    return split.ok() ? *split : SeenSplit{};
+  };
+  const SeenSplit full = split_of(1.0), down = split_of(0.3);
+  std::printf("unseen %.3f%% of the vertices: rms %.6f -> %.6f; seen %.6f -> %.6f\n", 100 * full.unseen_vertex_fraction,
+              full.unseen_rms_over_radius, down.unseen_rms_over_radius, full.seen_rms_over_radius,
+              down.seen_rms_over_radius);
+  // Measured (2026-12-25): 5.0% of the vertices unseen; their rms 0.00388 -> 0.00371 of the radius,
+  // the seen ones' 0.00153 -> 0.00147, both 4.4% lower. Asked: at least 2% lower in both.
+  ASSERT_GT(full.unseen_vertex_fraction, 0.02);
+  EXPECT_LT(down.unseen_rms_over_radius, 0.98 * full.unseen_rms_over_radius);
+  EXPECT_LT(down.seen_rms_over_radius, 0.98 * full.seen_rms_over_radius);
 }
 
 }  // namespace
