@@ -255,7 +255,7 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
   FaceTargets face_targets_from_vertices;          // ours, calibration mode, from the vertex normals
   std::map<std::string, MethodRun> pipeline_runs;  // ours and ours_true_poses, with maps
   std::vector<ViewInput> view_inputs;
-  std::vector<int> seen_faces;  // with maps: how many views ours' first blend gave each face of `input`
+  std::vector<bool> seen_vertices;  // with maps: the truth's vertices ours' first blend saw (SeenTruthVertices)
   Json input_json;
   if (cube) {
     M23_ASSIGN_OR_RETURN(truth, MakeSceneMesh(sim));
@@ -329,7 +329,7 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
       }
       vertex_targets = r.first_blend.normals;
       if (r.first_mesh.vertices.size() != input.vertices.size()) input = r.first_mesh;  // subdivided
-      seen_faces = r.first_blend.views_per_face;
+      M23_ASSIGN_OR_RETURN(seen_vertices, SeenTruthVertices(truth, input, r.first_blend.views_per_face));
       input_json = {{"targets", "aligned and blended normal maps"},
                     {"map_normals", options.map_normals},
                     {"views", r.alignment.ToJson(view_inputs)},
@@ -396,9 +396,9 @@ StatusOr<Json> RunPaperBench(const PaperBenchOptions& options) {
               {"hausdorff_over_radius", e.hausdorff_over_radius},
               {"normal_mean_deg", e.normal_mean_deg},
               {"normal_median_deg", e.normal_median_deg}};
-    if (!seen_faces.empty()) {
+    if (!seen_vertices.empty()) {
       // Where the error is: in what the maps saw (ours' first blend) or beside it.
-      M23_ASSIGN_OR_RETURN(const SeenSplit split, SplitErrorBySeen(mesh, truth, input, seen_faces));
+      M23_ASSIGN_OR_RETURN(const SeenSplit split, SplitErrorBySeen(mesh, truth, seen_vertices));
       j["seen_split"] = split.ToJson();
     }
     if (cube) {

@@ -108,33 +108,41 @@ Json SeenSplit::ToJson() const {
           {"unseen_share_of_squares", unseen_share_of_squares}};
 }
 
-StatusOr<SeenSplit> SplitErrorBySeen(const Mesh& mesh, const Mesh& truth, const Mesh& reference,
-                                     const std::vector<int>& views_per_face) {
+StatusOr<std::vector<bool>> SeenTruthVertices(const Mesh& truth, const Mesh& reference,
+                                              const std::vector<int>& views_per_face) {
   if (views_per_face.size() != reference.faces.size()) {
     return InvalidInput("seen split: " + std::to_string(views_per_face.size()) + " view counts for " +
                         std::to_string(reference.faces.size()) + " faces of the reference mesh");
   }
-  if (truth.vertices.empty()) return InvalidInput("seen split: the truth has no vertices");
-  // The reference's seen and unseen faces as two meshes: a truth vertex belongs to the nearer.
-  Mesh parts[2] = {reference, reference};  // [0] unseen, [1] seen
-  for (Mesh& part : parts) {
-    part.faces.clear();
-    part.face_normals.clear();
-  }
+  // The reference's unseen [0] and seen [1] faces as two meshes: a truth vertex belongs to the
+  // nearer.
+  Mesh parts[2];
+  for (Mesh& part : parts) part.vertices = reference.vertices;
   for (size_t f = 0; f < reference.faces.size(); ++f) parts[views_per_face[f] > 0].faces.push_back(reference.faces[f]);
   std::vector<double> to_part[2];
   for (int k = 0; k < 2; ++k) {
-    Mesh part = Cleaned(parts[k]);
-    if (part.faces.empty()) continue;
-    M23_ASSIGN_OR_RETURN(to_part[k], VertexDistances(truth, part));
+    RemoveDegenerateFaces(&parts[k]);
+    if (parts[k].faces.empty()) continue;
+    M23_ASSIGN_OR_RETURN(to_part[k], VertexDistances(truth, parts[k]));
+  }
+  std::vector<bool> seen(truth.vertices.size());
+  for (size_t i = 0; i < seen.size(); ++i)
+    seen[i] = to_part[0].empty() || (!to_part[1].empty() && to_part[1][i] <= to_part[0][i]);
+  return seen;
+}
+
+StatusOr<SeenSplit> SplitErrorBySeen(const Mesh& mesh, const Mesh& truth, const std::vector<bool>& seen) {
+  if (truth.vertices.empty()) return InvalidInput("seen split: the truth has no vertices");
+  if (seen.size() != truth.vertices.size()) {
+    return InvalidInput("seen split: " + std::to_string(seen.size()) + " labels for " +
+                        std::to_string(truth.vertices.size()) + " vertices of the truth");
   }
   M23_ASSIGN_OR_RETURN(const std::vector<double> errors, VertexDistances(truth, mesh));
   double sum2[2] = {0, 0};
   size_t count[2] = {0, 0};
   for (size_t i = 0; i < errors.size(); ++i) {
-    const bool seen = to_part[0].empty() || (!to_part[1].empty() && to_part[1][i] <= to_part[0][i]);
-    sum2[seen] += errors[i] * errors[i];
-    ++count[seen];
+    sum2[seen[i]] += errors[i] * errors[i];
+    ++count[seen[i]];
   }
   const double radius = BoundingSphere(truth.vertices).radius;
   SeenSplit split;

@@ -44,11 +44,15 @@ StatusOr<EvaluationResult> EvaluateMesh(const Mesh& mesh, const Mesh& truth, con
 /// Distance of each vertex of `mesh` to the surface of `truth`.
 StatusOr<std::vector<double>> VertexDistances(const Mesh& mesh, const Mesh& truth);
 
-/// Where a result's error is: in what the normal maps saw, or beside it. Each vertex of the truth
-/// is labelled by the closest face of `reference` (the mesh the maps were blended on): seen when
-/// that face received a sample of some map (`views_per_face` > 0, BlendResult's). For each part,
-/// the rms distance of its truth vertices to the surface of `mesh`, in units of the truth's
-/// bounding-sphere radius.
+/// Which of the truth's vertices the normal maps saw: each is labelled by the closest face of
+/// `reference` (the mesh the maps were blended on), seen when that face received a sample of some
+/// map (`views_per_face` > 0, BlendResult's). Depends on neither result: label once, split many.
+StatusOr<std::vector<bool>> SeenTruthVertices(const Mesh& truth, const Mesh& reference,
+                                              const std::vector<int>& views_per_face);
+
+/// Where a result's error is: in what the maps saw, or beside it. For the truth's vertices
+/// labelled seen (SeenTruthVertices) and the others, the rms distance to the surface of `mesh`, in
+/// units of the truth's bounding-sphere radius.
 struct SeenSplit {
   double seen_rms_over_radius = 0;
   double unseen_rms_over_radius = 0;   ///< 0 when every vertex was seen.
@@ -56,8 +60,7 @@ struct SeenSplit {
   double unseen_share_of_squares = 0;  ///< The unseen vertices' part of the squared distances' sum.
   Json ToJson() const;
 };
-StatusOr<SeenSplit> SplitErrorBySeen(const Mesh& mesh, const Mesh& truth, const Mesh& reference,
-                                     const std::vector<int>& views_per_face);
+StatusOr<SeenSplit> SplitErrorBySeen(const Mesh& mesh, const Mesh& truth, const std::vector<bool>& seen);
 
 /// Writes a PNG render of `mesh` coloured by `vertex_errors` (blue at 0 to red at
 /// `saturation` or more), shaded by a headlight, seen from the world +z axis (y up). The paper's

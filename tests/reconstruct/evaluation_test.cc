@@ -59,7 +59,9 @@ TEST(Evaluation, SplitErrorBySeenPutsTheErrorWhereTheMapsDidNotLook) {
   Mesh result = truth;
   for (auto& v : result.vertices)
     if (v.x() < 0) v *= 1.002;
-  const auto split = SplitErrorBySeen(result, truth, truth, views_per_face);
+  const auto seen = SeenTruthVertices(truth, truth, views_per_face);
+  ASSERT_TRUE(seen.ok()) << seen.status().ToString();
+  const auto split = SplitErrorBySeen(result, truth, *seen);
   ASSERT_TRUE(split.ok()) << split.status().ToString();
   // The unseen half is off by 0.002 but for the seam's vertices, which sit on the seen side too.
   EXPECT_NEAR(split->unseen_rms_over_radius, 0.002, 0.002 * 0.05);
@@ -68,14 +70,20 @@ TEST(Evaluation, SplitErrorBySeenPutsTheErrorWhereTheMapsDidNotLook) {
   EXPECT_GT(split->unseen_share_of_squares, 0.98);
 
   // Everything seen: one part, and it carries the error.
-  const auto all_seen = SplitErrorBySeen(result, truth, truth, std::vector<int>(truth.faces.size(), 1));
+  const auto every_vertex = SeenTruthVertices(truth, truth, std::vector<int>(truth.faces.size(), 1));
+  ASSERT_TRUE(every_vertex.ok());
+  const auto all_seen = SplitErrorBySeen(result, truth, *every_vertex);
   ASSERT_TRUE(all_seen.ok());
   EXPECT_EQ(all_seen->unseen_vertex_fraction, 0.0);
   EXPECT_NEAR(all_seen->seen_rms_over_radius, 0.002 / std::sqrt(2.0), 0.002 * 0.05);
 
-  const auto wrong = SplitErrorBySeen(result, truth, truth, std::vector<int>(3, 1));
+  const auto wrong = SeenTruthVertices(truth, truth, std::vector<int>(3, 1));
   ASSERT_FALSE(wrong.ok());
   EXPECT_NE(wrong.status().message().find("3 view counts for"), std::string::npos) << wrong.status().ToString();
+  const auto wrong_labels = SplitErrorBySeen(result, truth, std::vector<bool>(3, true));
+  ASSERT_FALSE(wrong_labels.ok());
+  EXPECT_NE(wrong_labels.status().message().find("3 labels for"), std::string::npos)
+      << wrong_labels.status().ToString();
 }
 
 TEST(Evaluation, HeatmapIsWritten) {

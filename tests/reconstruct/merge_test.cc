@@ -145,7 +145,10 @@ TEST(Merge, FacesNoMapSawWeighedDownComeCloserToTheTruth) {
     auto merged = RunMergePipeline(scene->coarse, views, merge);
     EXPECT_TRUE(merged.ok()) << merged.status().ToString();
     if (!merged.ok()) return {};
-    auto split = SplitErrorBySeen(merged->mesh, scene->truth, merged->first_mesh, merged->first_blend.views_per_face);
+    auto seen = SeenTruthVertices(scene->truth, merged->first_mesh, merged->first_blend.views_per_face);
+    EXPECT_TRUE(seen.ok()) << seen.status().ToString();
+    if (!seen.ok()) return {};
+    auto split = SplitErrorBySeen(merged->mesh, scene->truth, *seen);
     EXPECT_TRUE(split.ok()) << split.status().ToString();
     return split.ok() ? *split : SeenSplit{};
   };
